@@ -1,0 +1,82 @@
+cmake_minimum_required(VERSION 3.16)
+
+project(nemf VERSION 0.1.0 DESCRIPTION "Neural Motion Fields runtime (header-only C++17)" LANGUAGES CXX)
+
+# Options default on only when nemf is the top-level project (doctest / nlohmann_json rule), so a
+# parent that add_subdirectory()s us builds nothing but the INTERFACE target.
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
+  set(NEMF_MAIN_PROJECT ON)
+else()
+  set(NEMF_MAIN_PROJECT OFF)
+endif()
+if(POLICY CMP0077)
+  cmake_policy(SET CMP0077 NEW)  # parents may preset our options with set()
+endif()
+
+option(NEMF_BUILD_TESTS "Build the nemf tests" ${NEMF_MAIN_PROJECT})
+option(NEMF_BUILD_BENCHMARKS "Build the nemf benchmarks" ${NEMF_MAIN_PROJECT})
+option(NEMF_BUILD_TOOLS "Build the nemf command-line tool" ${NEMF_MAIN_PROJECT})
+option(NEMF_INSTALL "Generate the install target" ${NEMF_MAIN_PROJECT})
+option(NEMF_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+option(NEMF_NO_EXCEPTIONS "Build the tests with -fno-exceptions -fno-rtti" OFF)
+set(NEMF_SANITIZE "" CACHE STRING "Sanitizers for tests and tools, e.g. address,undefined")
+
+include(GNUInstallDirs)
+
+find_package(glm CONFIG QUIET)
+if(NOT glm_FOUND OR NOT TARGET glm::glm)
+  message(FATAL_ERROR "nemf needs GLM (>= 0.9.9). On Debian/Ubuntu: sudo apt-get install libglm-dev")
+endif()
+
+add_library(nemf INTERFACE)
+add_library(nemf::nemf ALIAS nemf)
+target_compile_features(nemf INTERFACE cxx_std_17)
+target_include_directories(nemf INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(nemf INTERFACE glm::glm)
+
+# Flags for our own targets only (never forced on a parent project).
+add_library(nemf_dev_flags INTERFACE)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(nemf_dev_flags INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion)
+endif()
+if(NEMF_SANITIZE)
+  target_compile_options(nemf_dev_flags INTERFACE -fsanitize=${NEMF_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  target_link_options(nemf_dev_flags INTERFACE -fsanitize=${NEMF_SANITIZE})
+endif()
+
+if(NEMF_INSTALL)
+  include(CMakePackageConfigHelpers)
+  install(DIRECTORY include/nemf DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS nemf EXPORT nemfTargets)
+  set(NEMF_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/nemf)
+  install(EXPORT nemfTargets NAMESPACE nemf:: DESTINATION ${NEMF_CMAKE_DIR})
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/nemfConfig.cmake.in [[
+@PACKAGE_INIT@
+include(CMakeFindDependencyMacro)
+find_dependency(glm CONFIG)
+include("${CMAKE_CURRENT_LIST_DIR}/nemfTargets.cmake")
+check_required_components(nemf)
+]])
+  configure_package_config_file(${CMAKE_CURRENT_BINARY_DIR}/nemfConfig.cmake.in
+    ${CMAKE_CURRENT_BINARY_DIR}/nemfConfig.cmake INSTALL_DESTINATION ${NEMF_CMAKE_DIR})
+  if(CMAKE_VERSION VERSION_GREATER_EQUAL 3.14)
+    set(NEMF_ARCH_INDEPENDENT ARCH_INDEPENDENT)  # header-only: fine for 32-bit consumers too
+  endif()
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/nemfConfigVersion.cmake
+    COMPATIBILITY SameMajorVersion ${NEMF_ARCH_INDEPENDENT})
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/nemfConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/nemfConfigVersion.cmake
+    DESTINATION ${NEMF_CMAKE_DIR})
+endif()
+
+if(NEMF_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(NEMF_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+if(NEMF_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,798 @@
+// nemf: the weight blob (format in weights_format.md) and the immutable model view over it.
+//
+// A `model` is a view over caller-owned bytes. `model::create` validates everything once (bounds,
+// sizes, alignment, checksum, version, shapes against the architecture, finiteness) and resolves
+// the tensors the decoder needs into pointers into those bytes. Nothing is copied: the caller keeps
+// the bytes alive and unchanged for as long as the model is used. A model is immutable after
+// creation and may be shared by any number of threads.
+//
+// The blob is little-endian. A big-endian host is refused with status::unsupported_endianness.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+
+#include "nemf/error.hpp"
+
+namespace nemf {
+
+// Append-only format versions (never renumber; ACL's rule).
+enum class format_version : std::uint32_t {
+    v1 = 1,
+    first = v1,
+    latest = v1,
+};
+
+enum class dtype : std::uint32_t {
+    f32 = 1,
+    f16 = 2,   // reserved for a later version
+    bf16 = 3,  // reserved
+    i8 = 4,    // reserved: per-row f32 scales
+    i16 = 5,   // reserved: per-row f32 scales
+};
+
+enum class model_kind : std::uint32_t {
+    generative = 1,     // conditioned on z_l / z_g (reference §1.5)
+    single_motion = 2,  // one motion, no latents (reference §11)
+};
+
+// Codes of a block's inputs, in the order they are concatenated.
+enum class layer_input : std::uint8_t { none = 0, h = 1, pe = 2, z_l = 3, z_g = 4 };
+
+// What a range of head output channels means (weights_format.md §4.2).
+enum class channel_meaning : std::uint8_t {
+    unused = 0,
+    joint_rotations_6d = 1,   // root-frame global joint rotations, rows-6D
+    root_orientation_6d = 2,  // world root rotation, rows-6D
+    root_velocity = 3,        // world m/s
+    root_height = 4,          // metres along the up axis
+    contact_logits = 5,
+};
+
+enum class head_id : std::uint8_t { local = 0, global = 1 };
+
+namespace blob_layout {
+constexpr std::uint32_t magic = 0x464D454Eu;  // bytes 'N' 'E' 'M' 'F'
+constexpr std::uint32_t endian_tag = 0x01020304u;
+constexpr std::uint32_t endian_tag_swapped = 0x04030201u;
+constexpr std::size_t header_size = 64;
+constexpr std::size_t section_entry_size = 32;
+constexpr std::size_t arch_size = 488;
+constexpr std::size_t tensor_table_header_size = 16;
+constexpr std::size_t tensor_entry_size = 96;
+constexpr std::size_t tensor_name_size = 48;
+constexpr std::size_t joint_name_size = 32;
+constexpr std::size_t alignment = 64;
+constexpr std::size_t min_base_alignment = 16;
+constexpr std::uint32_t max_sections = 64;
+constexpr std::uint32_t max_tensors = 4096;
+constexpr std::uint32_t max_layers = 32;
+constexpr std::uint32_t max_segments = 16;
+constexpr std::uint32_t max_joint_copies = 8;
+constexpr std::uint32_t max_joints = 256;
+constexpr std::uint32_t max_hidden = 8192;
+constexpr std::uint32_t max_pe_bandwidth = 16;
+constexpr std::uint32_t max_latent = 65536;
+constexpr std::uint32_t max_head = 65535;
+constexpr std::uint32_t no_layer = 0xFFFFFFFFu;
+
+constexpr std::uint32_t fourcc(char a, char b, char c, char d) {
+    return static_cast<std::uint32_t>(static_cast<unsigned char>(a)) |
+           (static_cast<std::uint32_t>(static_cast<unsigned char>(b)) << 8) |
+           (static_cast<std::uint32_t>(static_cast<unsigned char>(c)) << 16) |
+           (static_cast<std::uint32_t>(static_cast<unsigned char>(d)) << 24);
+}
+constexpr std::uint32_t kind_arch = fourcc('A', 'R', 'C', 'H');
+constexpr std::uint32_t kind_tensors = fourcc('T', 'E', 'N', 'S');
+constexpr std::uint32_t kind_skeleton = fourcc('S', 'K', 'E', 'L');
+}  // namespace blob_layout
+
+// CRC-32 (IEEE, reflected 0xEDB88320; zlib's crc32). `crc` is the running value: start at 0.
+namespace detail {
+struct crc32_table {
+    std::uint32_t entries[256];
+    constexpr crc32_table() : entries{} {
+        for (std::uint32_t i = 0; i < 256; ++i) {
+            std::uint32_t c = i;
+            for (int k = 0; k < 8; ++k) c = (c & 1u) ? (0xEDB88320u ^ (c >> 1)) : (c >> 1);
+            entries[i] = c;
+        }
+    }
+};
+}  // namespace detail
+
+inline std::uint32_t crc32_update(std::uint32_t crc, const void* data, std::size_t size) noexcept {
+    static constexpr detail::crc32_table table{};
+    const auto* p = static_cast<const unsigned char*>(data);
+    std::uint32_t c = crc ^ 0xFFFFFFFFu;
+    for (std::size_t i = 0; i < size; ++i) c = table.entries[(c ^ p[i]) & 0xFFu] ^ (c >> 8);
+    return c ^ 0xFFFFFFFFu;
+}
+
+// The checksum a blob must carry: CRC-32 of [0, size) with the checksum field read as zero.
+inline std::uint32_t blob_checksum(const void* data, std::size_t size) noexcept {
+    const auto* p = static_cast<const unsigned char*>(data);
+    const unsigned char zeros[4] = {0, 0, 0, 0};
+    std::uint32_t c = crc32_update(0, p, 24);
+    c = crc32_update(c, zeros, 4);
+    return crc32_update(c, p + 28, size - 28);
+}
+
+// One block of the field, resolved to pointers into the blob.
+struct layer_info {
+    std::uint8_t num_inputs = 0;
+    layer_input inputs[4] = {};
+    bool layer_norm = false;
+    bool relu = false;
+    std::uint32_t in_features = 0;
+    // Column where each input starts in the weight rows, or no_column when the block lacks it.
+    static constexpr std::uint32_t no_column = 0xFFFFFFFFu;
+    std::uint32_t col_h = no_column, col_pe = no_column, col_z_l = no_column, col_z_g = no_column;
+    const float* weight = nullptr;  // (hidden, in_features), row-major
+    const float* bias = nullptr;    // (hidden)
+    const float* ln_weight = nullptr;
+    const float* ln_bias = nullptr;
+};
+
+struct segment_info {
+    head_id head = head_id::local;
+    channel_meaning meaning = channel_meaning::unused;
+    std::uint16_t first = 0;
+    std::uint16_t count = 0;
+};
+
+struct joint_copy {
+    std::uint16_t dst = 0;
+    std::uint16_t src = 0;
+};
+
+// The architecture record, decoded once by model::create.
+struct architecture {
+    model_kind kind = model_kind::generative;
+    std::uint32_t hidden = 0;
+    std::uint32_t num_layers = 0;
+    std::uint32_t pe_bandwidth = 0;
+    std::uint32_t z_l_size = 0;
+    std::uint32_t z_g_size = 0;
+    std::uint32_t local_head_layer = 0;
+    std::uint32_t global_head_layer = blob_layout::no_layer;
+    std::uint32_t local_out = 0;
+    std::uint32_t global_out = 0;
+    std::uint32_t clip_length = 0;
+    float fps = 0.0f;
+    float layer_norm_eps = 0.0f;
+    std::uint32_t num_joints = 0;
+    bool root_transform = false;
+    std::uint32_t num_segments = 0;
+    std::uint32_t num_joint_copies = 0;
+    layer_info layers[blob_layout::max_layers] = {};
+    segment_info segments[blob_layout::max_segments] = {};
+    joint_copy joint_copies[blob_layout::max_joint_copies] = {};
+
+    bool has_global_head() const noexcept { return global_head_layer != blob_layout::no_layer; }
+    // Width of PE(t): 2n, or 1 (raw t) when n = 0.
+    std::uint32_t pe_width() const noexcept { return pe_bandwidth == 0 ? 1u : 2u * pe_bandwidth; }
+    // The segment with a given meaning, or nullptr.
+    const segment_info* find_segment(channel_meaning m) const noexcept {
+        for (std::uint32_t i = 0; i < num_segments; ++i)
+            if (segments[i].meaning == m) return &segments[i];
+        return nullptr;
+    }
+};
+
+// A tensor of the table, pointing into the blob.
+struct tensor_info {
+    const char* name = nullptr;  // NUL-terminated inside the blob
+    nemf::dtype type = nemf::dtype::f32;
+    std::uint32_t rank = 0;
+    std::uint32_t shape[4] = {0, 0, 0, 0};
+    const void* data = nullptr;
+    std::uint64_t data_size = 0;
+
+    std::uint64_t element_count() const noexcept {
+        std::uint64_t n = 1;
+        for (std::uint32_t i = 0; i < rank; ++i) n *= shape[i];
+        return n;
+    }
+};
+
+// The skeleton used by forward kinematics (weights_format.md §6).
+struct skeleton_view {
+    std::uint32_t num_joints = 0;
+    std::uint32_t up_axis = 2;         // 0 = x, 1 = y, 2 = z
+    const std::int32_t* parents = nullptr;  // parents[0] = -1, parents[j] < j
+    const float* offsets = nullptr;    // (J, 3) metres, body frame
+    const char* names = nullptr;       // J × 32 bytes, NUL-terminated
+
+    const char* joint_name(std::uint32_t j) const noexcept {
+        return names + static_cast<std::size_t>(j) * blob_layout::joint_name_size;
+    }
+};
+
+struct validate_options {
+    bool verify_checksum = true;  // skip only for bytes you already trust (CRC costs ~1 ms per MB)
+    bool verify_finite = true;    // reject NaN/inf weights
+};
+
+namespace detail {
+inline std::uint32_t load_u32(const unsigned char* p) noexcept {
+    std::uint32_t v;
+    std::memcpy(&v, p, 4);
+    return v;
+}
+inline std::uint64_t load_u64(const unsigned char* p) noexcept {
+    std::uint64_t v;
+    std::memcpy(&v, p, 8);
+    return v;
+}
+inline float load_f32(const unsigned char* p) noexcept {
+    float v;
+    std::memcpy(&v, p, 4);
+    return v;
+}
+inline bool is_zero(const unsigned char* p, std::size_t n) noexcept {
+    for (std::size_t i = 0; i < n; ++i)
+        if (p[i] != 0) return false;
+    return true;
+}
+// [a, a+n) and [b, b+m) intersect (both non-empty).
+inline bool overlaps(std::uint64_t a, std::uint64_t n, std::uint64_t b, std::uint64_t m) noexcept {
+    return n != 0 && m != 0 && a < b + m && b < a + n;
+}
+inline const char* fourcc_text(std::uint32_t kind, char (&out)[5]) noexcept {
+    for (int i = 0; i < 4; ++i) {
+        const char c = static_cast<char>((kind >> (8 * i)) & 0xFFu);
+        out[i] = (c >= 32 && c < 127) ? c : '?';
+    }
+    out[4] = '\0';
+    return out;
+}
+// Writes "prefix{i}suffix" into out (for tensor names such as "mlp.3.fc.weight").
+inline const char* indexed_name(char (&out)[blob_layout::tensor_name_size], const char* prefix,
+                                std::uint32_t i, const char* suffix) noexcept {
+    std::size_t n = 0;
+    auto put = [&](char c) {
+        if (n + 1 < sizeof(out)) out[n++] = c;
+    };
+    for (const char* s = prefix; *s; ++s) put(*s);
+    char digits[12];
+    int d = 0;
+    do {
+        digits[d++] = static_cast<char>('0' + i % 10);
+        i /= 10;
+    } while (i != 0);
+    while (d > 0) put(digits[--d]);
+    for (const char* s = suffix; *s; ++s) put(*s);
+    out[n] = '\0';
+    return out;
+}
+}  // namespace detail
+
+class model {
+public:
+    model() = default;
+
+    // Validates `size` bytes at `data` and, on success, makes `out` a view over them.
+    // On failure `out` is left invalid and the result says what is wrong.
+    static result create(const void* data, std::size_t size, model& out,
+                         const validate_options& options = {}) noexcept;
+
+    bool valid() const noexcept { return bytes_ != nullptr; }
+    const architecture& arch() const noexcept { return arch_; }
+    const layer_info& layer(std::uint32_t i) const noexcept {
+        NEMF_ASSERT(i < arch_.num_layers);
+        return arch_.layers[i];
+    }
+    const float* local_head_weight() const noexcept { return local_w_; }
+    const float* local_head_bias() const noexcept { return local_b_; }
+    const float* global_head_weight() const noexcept { return global_w_; }
+    const float* global_head_bias() const noexcept { return global_b_; }
+
+    bool has_skeleton() const noexcept { return skeleton_.parents != nullptr; }
+    const skeleton_view& skeleton() const noexcept { return skeleton_; }
+
+    std::uint32_t format() const noexcept { return version_; }
+    std::size_t size_bytes() const noexcept { return static_cast<std::size_t>(total_size_); }
+    std::uint32_t stored_checksum() const noexcept { return checksum_; }
+    // True when create() verified the checksum (it may have been skipped by the caller).
+    bool checksum_verified() const noexcept { return checksum_verified_; }
+    const void* data() const noexcept { return bytes_; }
+
+    std::uint32_t tensor_count() const noexcept { return tensor_count_; }
+    tensor_info tensor(std::uint32_t i) const noexcept;
+    // Looks a tensor up by name; returns false when absent.
+    bool find_tensor(const char* name, tensor_info& out) const noexcept;
+    // Sum of the element counts of all tensors in the table.
+    std::uint64_t parameter_count() const noexcept;
+
+private:
+    const unsigned char* bytes_ = nullptr;
+    std::uint64_t total_size_ = 0;
+    std::uint32_t version_ = 0;
+    std::uint32_t checksum_ = 0;
+    bool checksum_verified_ = false;
+    const unsigned char* tensor_table_ = nullptr;
+    std::uint32_t tensor_count_ = 0;
+    architecture arch_{};
+    const float* local_w_ = nullptr;
+    const float* local_b_ = nullptr;
+    const float* global_w_ = nullptr;
+    const float* global_b_ = nullptr;
+    skeleton_view skeleton_{};
+
+    static tensor_info read_entry(const unsigned char* base, const unsigned char* e) noexcept;
+};
+
+inline tensor_info model::read_entry(const unsigned char* base, const unsigned char* e) noexcept {
+    tensor_info t;
+    t.name = reinterpret_cast<const char*>(e);
+    t.type = static_cast<nemf::dtype>(detail::load_u32(e + 48));
+    t.rank = detail::load_u32(e + 52);
+    for (int i = 0; i < 4; ++i) t.shape[i] = detail::load_u32(e + 56 + 4 * i);
+    t.data = base + detail::load_u64(e + 72);
+    t.data_size = detail::load_u64(e + 80);
+    return t;
+}
+
+inline tensor_info model::tensor(std::uint32_t i) const noexcept {
+    NEMF_ASSERT(i < tensor_count_);
+    return read_entry(bytes_, tensor_table_ + blob_layout::tensor_table_header_size +
+                                  static_cast<std::size_t>(i) * blob_layout::tensor_entry_size);
+}
+
+inline bool model::find_tensor(const char* name, tensor_info& out) const noexcept {
+    if (!valid() || name == nullptr) return false;
+    for (std::uint32_t i = 0; i < tensor_count_; ++i) {
+        const unsigned char* e = tensor_table_ + blob_layout::tensor_table_header_size +
+                                 static_cast<std::size_t>(i) * blob_layout::tensor_entry_size;
+        if (std::strncmp(reinterpret_cast<const char*>(e), name, blob_layout::tensor_name_size) == 0) {
+            out = read_entry(bytes_, e);
+            return true;
+        }
+    }
+    return false;
+}
+
+inline std::uint64_t model::parameter_count() const noexcept {
+    std::uint64_t n = 0;
+    for (std::uint32_t i = 0; i < tensor_count_; ++i) n += tensor(i).element_count();
+    return n;
+}
+
+namespace detail {
+
+// The validation steps, in the order of weights_format.md §7. Each returns false after filling r.
+struct blob_validator {
+    const unsigned char* p;
+    std::uint64_t total;
+    result& r;
+
+    struct region {
+        std::uint64_t offset, size;
+    };
+
+    bool in_blob(std::uint64_t offset, std::uint64_t size) const noexcept {
+        return offset <= total && size <= total - offset;
+    }
+
+    bool check_name(const unsigned char* name, std::size_t capacity) const noexcept {
+        std::size_t n = 0;
+        while (n < capacity && name[n] != 0) {
+            if (name[n] < 32 || name[n] > 126) return false;
+            ++n;
+        }
+        if (n == 0 || n == capacity) return false;
+        return is_zero(name + n, capacity - n);  // NUL-padded
+    }
+};
+
+inline bool read_architecture(const unsigned char* a, architecture& arch, result& r) noexcept {
+    using namespace blob_layout;
+    const std::uint32_t kind = load_u32(a + 0);
+    if (kind != 1u && kind != 2u) {
+        fail(r, status::bad_architecture).text("ARCH.model_kind ").num(kind).text(" is not 1 or 2");
+        return false;
+    }
+    arch.kind = static_cast<model_kind>(kind);
+    arch.hidden = load_u32(a + 4);
+    arch.num_layers = load_u32(a + 8);
+    arch.pe_bandwidth = load_u32(a + 12);
+    arch.z_l_size = load_u32(a + 16);
+    arch.z_g_size = load_u32(a + 20);
+    arch.local_head_layer = load_u32(a + 24);
+    arch.global_head_layer = load_u32(a + 28);
+    arch.local_out = load_u32(a + 32);
+    arch.global_out = load_u32(a + 36);
+    arch.clip_length = load_u32(a + 40);
+    arch.fps = load_f32(a + 44);
+    arch.layer_norm_eps = load_f32(a + 48);
+    arch.num_joints = load_u32(a + 52);
+    const std::uint32_t flags = load_u32(a + 56);
+    arch.num_segments = load_u32(a + 60);
+    arch.num_joint_copies = load_u32(a + 64);
+
+    auto bad = [&](const char* what) -> message_writer {
+        return fail(r, status::bad_architecture).text("ARCH.").text(what);
+    };
+    if (arch.hidden < 1 || arch.hidden > max_hidden) return bad("hidden ").num(arch.hidden).text(" out of range"), false;
+    if (arch.num_layers < 1 || arch.num_layers > max_layers)
+        return bad("num_layers ").num(arch.num_layers).text(" out of range 1..32"), false;
+    if (arch.pe_bandwidth > max_pe_bandwidth)
+        return bad("pe_bandwidth ").num(arch.pe_bandwidth).text(" exceeds 16"), false;
+    if (arch.z_l_size > max_latent || arch.z_g_size > max_latent) return bad("latent size out of range"), false;
+    if ((arch.kind == model_kind::single_motion) && (arch.z_l_size != 0 || arch.z_g_size != 0))
+        return bad("single-motion model with a latent"), false;
+    if (arch.local_head_layer >= arch.num_layers)
+        return bad("local_head_layer ").num(arch.local_head_layer).text(" >= num_layers"), false;
+    if (arch.has_global_head()) {
+        if (arch.global_head_layer != arch.num_layers - 1 || arch.global_head_layer <= arch.local_head_layer)
+            return bad("global_head_layer ").num(arch.global_head_layer).text(" must be num_layers-1 and after the local head"), false;
+        if (arch.global_out < 1 || arch.global_out > max_head) return bad("global_out out of range"), false;
+    } else {
+        if (arch.num_layers != arch.local_head_layer + 1)
+            return bad("num_layers must be local_head_layer+1 without a global head"), false;
+        if (arch.global_out != 0) return bad("global_out must be 0 without a global head"), false;
+    }
+    if (arch.local_out < 1 || arch.local_out > max_head) return bad("local_out out of range"), false;
+    if (arch.clip_length < 1) return bad("clip_length is 0"), false;
+    if (!(std::isfinite(arch.fps) && arch.fps > 0.0f)) return bad("fps must be finite and > 0"), false;
+    if (!(std::isfinite(arch.layer_norm_eps) && arch.layer_norm_eps > 0.0f))
+        return bad("layer_norm_eps must be finite and > 0"), false;
+    if (arch.num_joints < 1 || arch.num_joints > max_joints)
+        return bad("num_joints ").num(arch.num_joints).text(" out of range 1..256"), false;
+    if ((flags & ~1u) != 0) return bad("flags has unknown bits ").hex(flags), false;
+    arch.root_transform = (flags & 1u) != 0;
+    if (arch.num_segments < 1 || arch.num_segments > max_segments) return bad("num_segments out of range 1..16"), false;
+    if (arch.num_joint_copies > max_joint_copies) return bad("num_joint_copies exceeds 8"), false;
+    if (load_u32(a + 68) != 0) return bad("reserved field at 68 is not zero"), false;
+
+    // Layers.
+    const std::uint32_t pe_w = arch.pe_width();
+    for (std::uint32_t i = 0; i < max_layers; ++i) {
+        const unsigned char* l = a + 72 + 8 * i;
+        if (i >= arch.num_layers) {
+            if (!is_zero(l, 8)) return bad("unused layer record ").num(i).text(" is not zero"), false;
+            continue;
+        }
+        layer_info& li = arch.layers[i];
+        bool seen[5] = {false, false, false, false, false};
+        bool ended = false;
+        std::uint32_t col = 0;
+        for (int k = 0; k < 4; ++k) {
+            const std::uint8_t code = l[k];
+            if (code == 0) {
+                ended = true;
+                continue;
+            }
+            if (ended) return bad("layer ").num(i).text(" input list has a gap"), false;
+            if (code > 4 || seen[code]) return bad("layer ").num(i).text(" input code invalid or repeated"), false;
+            seen[code] = true;
+            std::uint32_t width = 0;
+            switch (static_cast<layer_input>(code)) {
+                case layer_input::h:
+                    if (i == 0) return bad("layer 0 cannot take h"), false;
+                    li.col_h = col;
+                    width = arch.hidden;
+                    break;
+                case layer_input::pe:
+                    li.col_pe = col;
+                    width = pe_w;
+                    break;
+                case layer_input::z_l:
+                    if (arch.z_l_size == 0) return bad("layer ").num(i).text(" takes z_l but z_l_size is 0"), false;
+                    li.col_z_l = col;
+                    width = arch.z_l_size;
+                    break;
+                case layer_input::z_g:
+                    if (arch.z_g_size == 0) return bad("layer ").num(i).text(" takes z_g but z_g_size is 0"), false;
+                    li.col_z_g = col;
+                    width = arch.z_g_size;
+                    break;
+                default: break;
+            }
+            li.inputs[li.num_inputs++] = static_cast<layer_input>(code);
+            col += width;
+        }
+        if (li.num_inputs == 0) return bad("layer ").num(i).text(" has no inputs"), false;
+        li.in_features = col;
+        const std::uint8_t lf = l[4];
+        if ((lf & ~3u) != 0 || !is_zero(l + 5, 3)) return bad("layer ").num(i).text(" flags/reserved invalid"), false;
+        li.layer_norm = (lf & 1u) != 0;
+        li.relu = (lf & 2u) != 0;
+    }
+
+    // Segments: inside their head, no overlap, one joint-rotation segment of 6J channels.
+    std::uint32_t joint_segments = 0;
+    for (std::uint32_t i = 0; i < max_segments; ++i) {
+        const unsigned char* s = a + 328 + 8 * i;
+        if (i >= arch.num_segments) {
+            if (!is_zero(s, 8)) return bad("unused segment record ").num(i).text(" is not zero"), false;
+            continue;
+        }
+        segment_info& si = arch.segments[i];
+        if (s[0] > 1 || s[1] > 5 || s[6] != 0 || s[7] != 0) return bad("segment ").num(i).text(" invalid"), false;
+        si.head = static_cast<head_id>(s[0]);
+        si.meaning = static_cast<channel_meaning>(s[1]);
+        std::uint16_t first, count;
+        std::memcpy(&first, s + 2, 2);
+        std::memcpy(&count, s + 4, 2);
+        si.first = first;
+        si.count = count;
+        const std::uint32_t width = si.head == head_id::local ? arch.local_out : arch.global_out;
+        if (count == 0 || static_cast<std::uint32_t>(first) + count > width)
+            return bad("segment ").num(i).text(" channels outside its head"), false;
+        const std::uint32_t expected[6] = {0, 6 * arch.num_joints, 6, 3, 1, 0};
+        if (expected[s[1]] != 0 && count != expected[s[1]])
+            return bad("segment ").num(i).text(" has ").num(count).text(" channels, meaning needs ").num(expected[s[1]]), false;
+        for (std::uint32_t j = 0; j < i; ++j) {
+            const segment_info& o = arch.segments[j];
+            if (o.head == si.head && overlaps(o.first, o.count, si.first, si.count))
+                return bad("segments ").num(j).text(" and ").num(i).text(" overlap"), false;
+            if (si.meaning != channel_meaning::unused && o.meaning == si.meaning)
+                return bad("segment meaning repeated at ").num(i), false;
+        }
+        if (si.meaning == channel_meaning::joint_rotations_6d) ++joint_segments;
+    }
+    if (joint_segments != 1) return bad("needs exactly one joint_rotations_6d segment"), false;
+
+    for (std::uint32_t i = 0; i < max_joint_copies; ++i) {
+        const unsigned char* c = a + 456 + 4 * i;
+        if (i >= arch.num_joint_copies) {
+            if (!is_zero(c, 4)) return bad("unused joint copy ").num(i).text(" is not zero"), false;
+            continue;
+        }
+        std::uint16_t dst, src;
+        std::memcpy(&dst, c, 2);
+        std::memcpy(&src, c + 2, 2);
+        if (dst >= arch.num_joints || src >= arch.num_joints)
+            return bad("joint copy ").num(i).text(" names a joint >= num_joints"), false;
+        arch.joint_copies[i] = joint_copy{dst, src};
+    }
+    return true;
+}
+
+}  // namespace detail
+
+inline result model::create(const void* data, std::size_t size, model& out,
+                            const validate_options& options) noexcept {
+    using namespace blob_layout;
+    using detail::fail;
+    using detail::load_u32;
+    using detail::load_u64;
+    result r;
+    out = model{};
+
+    // 1. The buffer.
+    if (data == nullptr) return fail(r, status::null_argument).text("blob pointer is null"), r;
+    if (reinterpret_cast<std::uintptr_t>(data) % min_base_alignment != 0)
+        return fail(r, status::misaligned_buffer).text("blob base address must be 16-byte aligned (64 recommended)"), r;
+    if (size < header_size) return fail(r, status::truncated).text("buffer of ").num(size).text(" bytes is shorter than the 64-byte header"), r;
+    const auto* p = static_cast<const unsigned char*>(data);
+
+    // 2. The header.
+    if (load_u32(p) != magic) return fail(r, status::bad_magic).text("not a nemf blob (magic is not 'NEMF')"), r;
+    const std::uint32_t tag = load_u32(p + 4);
+    if (tag == endian_tag_swapped)
+        return fail(r, status::unsupported_endianness).text("blob is little-endian and this host is big-endian; nemf supports little-endian hosts only"), r;
+    if (tag != endian_tag) return fail(r, status::bad_header).text("endian tag ").hex(tag).text(" is not 0x01020304"), r;
+    const std::uint32_t version = load_u32(p + 8);
+    if (version < static_cast<std::uint32_t>(format_version::first) ||
+        version > static_cast<std::uint32_t>(format_version::latest))
+        return fail(r, status::unsupported_version).text("format_version ").num(version).text(" is not supported (this reader knows 1..1)"), r;
+    if (load_u32(p + 12) != header_size) return fail(r, status::bad_header).text("header_size is not 64"), r;
+    const std::uint64_t total = load_u64(p + 16);
+    if (total < header_size || total % alignment != 0)
+        return fail(r, status::bad_header).text("total_size ").num(total).text(" is not a multiple of 64 >= 64"), r;
+    if (total > size)
+        return fail(r, status::truncated).text("blob says ").num(total).text(" bytes but the buffer holds ").num(size), r;
+    const std::uint32_t checksum = load_u32(p + 24);
+    const std::uint32_t section_count = load_u32(p + 28);
+    const std::uint64_t table_offset = load_u64(p + 32);
+    if (load_u32(p + 40) != 0) return fail(r, status::bad_header).text("header flags are not zero"), r;
+    if (!detail::is_zero(p + 44, 20)) return fail(r, status::bad_header).text("reserved header bytes are not zero"), r;
+
+    // 3. The checksum.
+    if (options.verify_checksum) {
+        const std::uint32_t actual = blob_checksum(p, static_cast<std::size_t>(total));
+        if (actual != checksum)
+            return fail(r, status::checksum_mismatch).text("checksum mismatch: stored ").hex(checksum).text(", computed ").hex(actual), r;
+    }
+
+    detail::blob_validator v{p, total, r};
+
+    // 4. Sections.
+    if (section_count < 1 || section_count > max_sections)
+        return fail(r, status::bad_section_table).text("section_count ").num(section_count).text(" out of range 1..64"), r;
+    const std::uint64_t table_size = std::uint64_t{section_count} * section_entry_size;
+    if (table_offset % alignment != 0 || table_offset < header_size || !v.in_blob(table_offset, table_size))
+        return fail(r, status::bad_section_table).text("section table outside the blob or misaligned"), r;
+    const unsigned char* table = p + table_offset;
+    const unsigned char* arch_ptr = nullptr;
+    const unsigned char* tens_ptr = nullptr;
+    const unsigned char* skel_ptr = nullptr;
+    std::uint64_t tens_size = 0, skel_size = 0, tens_offset = 0;
+    for (std::uint32_t i = 0; i < section_count; ++i) {
+        const unsigned char* e = table + i * section_entry_size;
+        const std::uint32_t kind = load_u32(e);
+        const std::uint32_t sversion = load_u32(e + 4);
+        const std::uint64_t off = load_u64(e + 8);
+        const std::uint64_t sz = load_u64(e + 16);
+        char k4[5];
+        detail::fourcc_text(kind, k4);
+        if (load_u64(e + 24) != 0) return fail(r, status::bad_section_table).text("section ").text(k4).text(" reserved field not zero"), r;
+        if (off % alignment != 0 || !v.in_blob(off, sz) || sz == 0)
+            return fail(r, status::bad_section_table).text("section ").text(k4).text(" is empty, misaligned or outside the blob"), r;
+        if (detail::overlaps(off, sz, 0, header_size) || detail::overlaps(off, sz, table_offset, table_size))
+            return fail(r, status::bad_section_table).text("section ").text(k4).text(" overlaps the header or the section table"), r;
+        for (std::uint32_t j = 0; j < i; ++j) {
+            const unsigned char* o = table + j * section_entry_size;
+            if (load_u32(o) == kind) return fail(r, status::bad_section_table).text("section ").text(k4).text(" appears twice"), r;
+            if (detail::overlaps(off, sz, load_u64(o + 8), load_u64(o + 16)))
+                return fail(r, status::bad_section_table).text("section ").text(k4).text(" overlaps another section"), r;
+        }
+        const bool known = kind == kind_arch || kind == kind_tensors || kind == kind_skeleton;
+        if (known && sversion != 1)
+            return fail(r, status::bad_section_table).text("section ").text(k4).text(" has layout version ").num(sversion).text(", expected 1"), r;
+        if (kind == kind_arch) {
+            if (sz != arch_size) return fail(r, status::bad_section_table).text("ARCH size ").num(sz).text(" is not 488"), r;
+            arch_ptr = p + off;
+        } else if (kind == kind_tensors) {
+            tens_ptr = p + off;
+            tens_size = sz;
+            tens_offset = off;
+        } else if (kind == kind_skeleton) {
+            skel_ptr = p + off;
+            skel_size = sz;
+        }
+    }
+    if (arch_ptr == nullptr) return fail(r, status::missing_section).text("no ARCH section"), r;
+    if (tens_ptr == nullptr) return fail(r, status::missing_section).text("no TENS section"), r;
+
+    // 5a. Architecture.
+    model m;
+    if (!detail::read_architecture(arch_ptr, m.arch_, r)) return r;
+
+    // 5b. Tensor table: names, dtypes, shapes, data regions.
+    if (tens_size < tensor_table_header_size) return fail(r, status::bad_tensor_table).text("TENS smaller than its header"), r;
+    const std::uint32_t count = load_u32(tens_ptr);
+    if (count < 1 || count > max_tensors) return fail(r, status::bad_tensor_table).text("tensor count ").num(count).text(" out of range 1..4096"), r;
+    if (load_u32(tens_ptr + 4) != tensor_entry_size || load_u64(tens_ptr + 8) != 0)
+        return fail(r, status::bad_tensor_table).text("TENS entry_size is not 96 or reserved is not zero"), r;
+    if (tens_size != tensor_table_header_size + std::uint64_t{count} * tensor_entry_size)
+        return fail(r, status::bad_tensor_table).text("TENS size does not match ").num(count).text(" entries"), r;
+    for (std::uint32_t i = 0; i < count; ++i) {
+        const unsigned char* e = tens_ptr + tensor_table_header_size + std::size_t{i} * tensor_entry_size;
+        if (!v.check_name(e, tensor_name_size))
+            return fail(r, status::bad_tensor_table).text("tensor ").num(i).text(" has an invalid name"), r;
+        const std::uint32_t dt = load_u32(e + 48);
+        const std::uint32_t rank = load_u32(e + 52);
+        auto where = [&](status s) -> detail::message_writer {
+            return fail(r, s).text("tensor '").text_n(reinterpret_cast<const char*>(e), tensor_name_size).text("': ");
+        };
+        if (dt < 1 || dt > 5) return where(status::bad_tensor_table).text("dtype ").num(dt).text(" unknown"), r;
+        if (dt != static_cast<std::uint32_t>(dtype::f32))
+            return where(status::unsupported_dtype).text("dtype ").num(dt).text(" is reserved for a later format version; this reader supports f32"), r;
+        if (rank < 1 || rank > 4) return where(status::bad_tensor_table).text("rank ").num(rank).text(" out of range 1..4"), r;
+        std::uint64_t elements = 1;
+        for (std::uint32_t d = 0; d < 4; ++d) {
+            const std::uint32_t s = load_u32(e + 56 + 4 * d);
+            if (d < rank) {
+                if (s == 0) return where(status::bad_tensor_table).text("zero-sized dimension"), r;
+                elements *= s;  // <= (2^32)^4 would overflow, so bound as we go
+                if (elements > total) return where(status::bad_tensor).text("larger than the blob"), r;
+            } else if (s != 0) {
+                return where(status::bad_tensor_table).text("shape entries beyond rank are not zero"), r;
+            }
+        }
+        const std::uint64_t off = load_u64(e + 72);
+        const std::uint64_t sz = load_u64(e + 80);
+        if (load_u64(e + 88) != 0) return where(status::bad_tensor_table).text("scale_offset must be 0 for f32"), r;
+        if (sz != elements * 4) return where(status::bad_tensor).text("data_size ").num(sz).text(" is not ").num(elements * 4), r;
+        if (off % alignment != 0 || !v.in_blob(off, sz)) return where(status::bad_tensor).text("data misaligned or outside the blob"), r;
+        if (detail::overlaps(off, sz, 0, header_size) || detail::overlaps(off, sz, table_offset, table_size))
+            return where(status::bad_tensor).text("data overlaps the header or the section table"), r;
+        for (std::uint32_t s = 0; s < section_count; ++s) {
+            const unsigned char* se = table + s * section_entry_size;
+            if (detail::overlaps(off, sz, load_u64(se + 8), load_u64(se + 16)))
+                return where(status::bad_tensor).text("data overlaps a section"), r;
+        }
+        for (std::uint32_t j = 0; j < i; ++j) {
+            const unsigned char* o = tens_ptr + tensor_table_header_size + std::size_t{j} * tensor_entry_size;
+            if (std::memcmp(o, e, tensor_name_size) == 0) return where(status::bad_tensor_table).text("name appears twice"), r;
+            if (detail::overlaps(off, sz, load_u64(o + 72), load_u64(o + 80)))
+                return where(status::bad_tensor).text("data overlaps another tensor"), r;
+        }
+        if (options.verify_finite) {
+            const unsigned char* d = p + off;
+            for (std::uint64_t k = 0; k < elements; ++k) {
+                if (!std::isfinite(detail::load_f32(d + 4 * k)))
+                    return where(status::non_finite_weights).text("element ").num(k).text(" is not finite"), r;
+            }
+        }
+    }
+    (void)tens_offset;
+    m.bytes_ = p;  // find_tensor needs the view; reset below on failure
+    m.total_size_ = total;
+    m.tensor_table_ = tens_ptr;
+    m.tensor_count_ = count;
+
+    // 5c. The tensors the decoder needs, with the shapes the architecture implies.
+    auto require = [&](const char* name, std::uint32_t rows, std::uint32_t cols, const float*& ptr) -> bool {
+        tensor_info t;
+        if (!m.find_tensor(name, t)) {
+            fail(r, status::missing_tensor).text("tensor '").text(name).text("' is missing");
+            return false;
+        }
+        const bool is_vector = cols == 0;
+        const bool shape_ok = is_vector ? (t.rank == 1 && t.shape[0] == rows)
+                                        : (t.rank == 2 && t.shape[0] == rows && t.shape[1] == cols);
+        if (!shape_ok) {
+            auto w = fail(r, status::shape_mismatch).text("tensor '").text(name).text("' has shape (");
+            for (std::uint32_t d = 0; d < t.rank; ++d) w.text(d ? "," : "").num(t.shape[d]);
+            w.text("), architecture needs (").num(rows);
+            if (!is_vector) w.text(",").num(cols);
+            w.text(")");
+            return false;
+        }
+        ptr = static_cast<const float*>(t.data);
+        return true;
+    };
+    architecture& a = m.arch_;
+    char name[tensor_name_size];
+    for (std::uint32_t i = 0; i < a.num_layers; ++i) {
+        layer_info& l = a.layers[i];
+        if (!require(detail::indexed_name(name, "mlp.", i, ".fc.weight"), a.hidden, l.in_features, l.weight)) return r;
+        if (!require(detail::indexed_name(name, "mlp.", i, ".fc.bias"), a.hidden, 0, l.bias)) return r;
+        if (l.layer_norm) {
+            if (!require(detail::indexed_name(name, "mlp.", i, ".norm_layer.weight"), a.hidden, 0, l.ln_weight)) return r;
+            if (!require(detail::indexed_name(name, "mlp.", i, ".norm_layer.bias"), a.hidden, 0, l.ln_bias)) return r;
+        }
+    }
+    if (!require("local_linear.0.weight", a.local_out, a.hidden, m.local_w_)) return r;
+    if (!require("local_linear.0.bias", a.local_out, 0, m.local_b_)) return r;
+    if (a.has_global_head()) {
+        if (!require("global_linear.0.weight", a.global_out, a.hidden, m.global_w_)) return r;
+        if (!require("global_linear.0.bias", a.global_out, 0, m.global_b_)) return r;
+    }
+
+    // 6. Skeleton.
+    if (skel_ptr != nullptr) {
+        auto bad = [&]() { return fail(r, status::bad_skeleton).text("SKEL: "); };
+        if (skel_size < 16) return bad().text("smaller than its header"), r;
+        const std::uint32_t j = load_u32(skel_ptr);
+        if (j != a.num_joints) return bad().text("num_joints ").num(j).text(" differs from ARCH.num_joints ").num(a.num_joints), r;
+        if (skel_size != 16 + 48ull * j) return bad().text("size ").num(skel_size).text(" is not 16+48*J"), r;
+        const std::uint32_t up = load_u32(skel_ptr + 4);
+        if (up > 2) return bad().text("up_axis ").num(up).text(" is not 0, 1 or 2"), r;
+        if (load_u32(skel_ptr + 8) != joint_name_size || load_u32(skel_ptr + 12) != 0)
+            return bad().text("name_size is not 32 or reserved is not zero"), r;
+        const unsigned char* parents = skel_ptr + 16;
+        for (std::uint32_t k = 0; k < j; ++k) {
+            const auto parent = static_cast<std::int32_t>(load_u32(parents + 4 * k));
+            if ((k == 0 && parent != -1) || (k > 0 && (parent < 0 || parent >= static_cast<std::int32_t>(k))))
+                return bad().text("joint ").num(k).text(" has parent ").snum(parent).text(" (needs -1 for the root, else 0 <= parent < joint)"), r;
+        }
+        const unsigned char* offsets = parents + 4ull * j;
+        for (std::uint32_t k = 0; k < 3 * j; ++k)
+            if (!std::isfinite(detail::load_f32(offsets + 4ull * k))) return bad().text("offset is not finite"), r;
+        const unsigned char* names = offsets + 12ull * j;
+        for (std::uint32_t k = 0; k < j; ++k)
+            if (!v.check_name(names + 32ull * k, joint_name_size)) return bad().text("joint ").num(k).text(" has an invalid name"), r;
+        m.skeleton_.num_joints = j;
+        m.skeleton_.up_axis = up;
+        m.skeleton_.parents = reinterpret_cast<const std::int32_t*>(parents);
+        m.skeleton_.offsets = reinterpret_cast<const float*>(offsets);
+        m.skeleton_.names = reinterpret_cast<const char*>(names);
+    }
+
+    m.version_ = version;
+    m.checksum_ = checksum;
+    m.checksum_verified_ = options.verify_checksum;
+    out = m;
+    return r;
+}
+
+}  // namespace nemf

@@ -1,0 +1,186 @@
+// nemf: rotation representations and conversions.
+//
+// Conventions, everywhere in nemf:
+// * Rotation matrices act on column vectors (v' = R v); composition is parent * child.
+// * rows-6D: the first two ROWS of R, row-major: [R00 R01 R02 R10 R11 R12] (PyTorch3D, the NeMF
+//   code). Not the columns of Zhou et al.'s paper.
+// * Quaternions at our boundaries are w-first (w, x, y, z) with w >= 0. GLM's glm::quat is used as
+//   a type only; its fields are always set by name (.w .x .y .z), never through the 4-scalar
+//   constructor whose argument order depends on GLM configuration macros.
+// * The raw kernels work on row-major float[9] (m[3*r + c]) so that firmware builds pay nothing
+//   for GLM; glm::mat3 (column-major, m[col][row]) appears only at the API edge.
+#pragma once
+
+#include <cmath>
+
+#include <glm/gtc/quaternion.hpp>
+#include <glm/mat3x3.hpp>
+#include <glm/vec3.hpp>
+
+namespace nemf {
+namespace rot {
+
+// 6D (rows) -> row-major 3x3, exactly as the reference's rotation_6d_to_matrix: Gram-Schmidt on
+// the first row then the second, each normalised with max(|v|, 1e-12) (F.normalize's eps), third
+// row = b1 x b2.
+inline void matrix_from_6d(const float* d6, float* m) noexcept {
+    constexpr float eps = 1e-12f;
+    const float a1x = d6[0], a1y = d6[1], a1z = d6[2];
+    const float a2x = d6[3], a2y = d6[4], a2z = d6[5];
+    float n1 = std::sqrt(a1x * a1x + a1y * a1y + a1z * a1z);
+    n1 = n1 > eps ? n1 : eps;
+    const float b1x = a1x / n1, b1y = a1y / n1, b1z = a1z / n1;
+    const float d = b1x * a2x + b1y * a2y + b1z * a2z;
+    const float ux = a2x - d * b1x, uy = a2y - d * b1y, uz = a2z - d * b1z;
+    float n2 = std::sqrt(ux * ux + uy * uy + uz * uz);
+    n2 = n2 > eps ? n2 : eps;
+    const float b2x = ux / n2, b2y = uy / n2, b2z = uz / n2;
+    m[0] = b1x, m[1] = b1y, m[2] = b1z;
+    m[3] = b2x, m[4] = b2y, m[5] = b2z;
+    m[6] = b1y * b2z - b1z * b2y;
+    m[7] = b1z * b2x - b1x * b2z;
+    m[8] = b1x * b2y - b1y * b2x;
+}
+
+inline void set_identity(float* m) noexcept {
+    for (int i = 0; i < 9; ++i) m[i] = (i % 4 == 0) ? 1.0f : 0.0f;
+}
+
+inline void copy(const float* a, float* out) noexcept {
+    for (int i = 0; i < 9; ++i) out[i] = a[i];
+}
+
+// out = a * b (row-major). out must not alias a or b.
+inline void multiply(const float* a, const float* b, float* out) noexcept {
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c)
+            out[3 * r + c] = a[3 * r] * b[c] + a[3 * r + 1] * b[3 + c] + a[3 * r + 2] * b[6 + c];
+}
+
+// out = a * v.
+inline void transform(const float* a, const float* v, float* out) noexcept {
+    for (int r = 0; r < 3; ++r) out[r] = a[3 * r] * v[0] + a[3 * r + 1] * v[1] + a[3 * r + 2] * v[2];
+}
+
+// General 3x3 inverse (the reference uses torch.linalg.inv, not a transpose). A singular matrix
+// (impossible for Gram-Schmidt output) yields the transpose instead of dividing by zero.
+inline void inverse(const float* a, float* out) noexcept {
+    const float c00 = a[4] * a[8] - a[5] * a[7];
+    const float c01 = a[5] * a[6] - a[3] * a[8];
+    const float c02 = a[3] * a[7] - a[4] * a[6];
+    const float det = a[0] * c00 + a[1] * c01 + a[2] * c02;
+    if (!(std::fabs(det) > 1e-30f)) {
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) out[3 * r + c] = a[3 * c + r];
+        return;
+    }
+    const float inv = 1.0f / det;
+    out[0] = c00 * inv;
+    out[1] = (a[2] * a[7] - a[1] * a[8]) * inv;
+    out[2] = (a[1] * a[5] - a[2] * a[4]) * inv;
+    out[3] = c01 * inv;
+    out[4] = (a[0] * a[8] - a[2] * a[6]) * inv;
+    out[5] = (a[2] * a[3] - a[0] * a[5]) * inv;
+    out[6] = c02 * inv;
+    out[7] = (a[1] * a[6] - a[0] * a[7]) * inv;
+    out[8] = (a[0] * a[4] - a[1] * a[3]) * inv;
+}
+
+inline glm::mat3 to_glm(const float* m) noexcept {
+    glm::mat3 g;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) g[c][r] = m[3 * r + c];
+    return g;
+}
+
+inline void from_glm(const glm::mat3& g, float* m) noexcept {
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) m[3 * r + c] = g[c][r];
+}
+
+}  // namespace rot
+
+// rows-6D -> rotation matrix (acts on column vectors).
+inline glm::mat3 rotation_6d_to_matrix(const float* d6) noexcept {
+    float m[9];
+    rot::matrix_from_6d(d6, m);
+    return rot::to_glm(m);
+}
+
+// Rotation matrix -> rows-6D [R00 R01 R02 R10 R11 R12].
+inline void matrix_to_rotation_6d(const glm::mat3& r, float* d6) noexcept {
+    for (int c = 0; c < 3; ++c) {
+        d6[c] = r[c][0];
+        d6[3 + c] = r[c][1];
+    }
+}
+
+// Rotation matrix -> unit quaternion with w >= 0 (Shepperd's method, stable for every angle).
+inline glm::quat matrix_to_quat(const glm::mat3& g) noexcept {
+    float m[9];
+    rot::from_glm(g, m);
+    const float tr = m[0] + m[4] + m[8];
+    float w, x, y, z;
+    if (tr > 0.0f) {
+        const float s = std::sqrt(tr + 1.0f) * 2.0f;
+        w = 0.25f * s;
+        x = (m[7] - m[5]) / s;
+        y = (m[2] - m[6]) / s;
+        z = (m[3] - m[1]) / s;
+    } else if (m[0] > m[4] && m[0] > m[8]) {
+        const float s = std::sqrt(1.0f + m[0] - m[4] - m[8]) * 2.0f;
+        w = (m[7] - m[5]) / s;
+        x = 0.25f * s;
+        y = (m[1] + m[3]) / s;
+        z = (m[2] + m[6]) / s;
+    } else if (m[4] > m[8]) {
+        const float s = std::sqrt(1.0f + m[4] - m[0] - m[8]) * 2.0f;
+        w = (m[2] - m[6]) / s;
+        x = (m[1] + m[3]) / s;
+        y = 0.25f * s;
+        z = (m[5] + m[7]) / s;
+    } else {
+        const float s = std::sqrt(1.0f + m[8] - m[0] - m[4]) * 2.0f;
+        w = (m[3] - m[1]) / s;
+        x = (m[2] + m[6]) / s;
+        y = (m[5] + m[7]) / s;
+        z = 0.25f * s;
+    }
+    const float n = std::sqrt(w * w + x * x + y * y + z * z);
+    const float sign = w < 0.0f ? -1.0f : 1.0f;
+    glm::quat q;
+    q.w = sign * w / n;
+    q.x = sign * x / n;
+    q.y = sign * y / n;
+    q.z = sign * z / n;
+    return q;
+}
+
+// Unit quaternion -> rotation matrix.
+inline glm::mat3 quat_to_matrix(const glm::quat& q) noexcept {
+    const float w = q.w, x = q.x, y = q.y, z = q.z;
+    const float m[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+                        2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                        2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+    return rot::to_glm(m);
+}
+
+// Writes q as w-first (w, x, y, z).
+inline void quat_to_wxyz(const glm::quat& q, float* wxyz) noexcept {
+    wxyz[0] = q.w;
+    wxyz[1] = q.x;
+    wxyz[2] = q.y;
+    wxyz[3] = q.z;
+}
+
+// Angle in radians between two rotations, acos((trace(A B^T) - 1) / 2) clamped to [-1, 1].
+inline float geodesic_angle(const glm::mat3& a, const glm::mat3& b) noexcept {
+    float tr = 0.0f;
+    for (int c = 0; c < 3; ++c)
+        for (int r = 0; r < 3; ++r) tr += a[c][r] * b[c][r];
+    float cosine = (tr - 1.0f) * 0.5f;
+    cosine = cosine > 1.0f ? 1.0f : (cosine < -1.0f ? -1.0f : cosine);
+    return std::acos(cosine);
+}
+
+}  // namespace nemf

@@ -1,0 +1,47 @@
+// libFuzzer target: any byte string through model::create (with and without the checksum, which
+// would otherwise stop almost every mutation) and, when accepted, bind + decode of a few frames.
+// ASan/UBSan turn any out-of-bounds read or undefined behaviour into a crash the fuzzer reports.
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "nemf/nemf.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+    // Exactly `size` bytes at a 64-aligned address, so ASan sees every read past the end.
+    std::vector<unsigned char> storage(size + 64);
+    const auto addr = reinterpret_cast<std::uintptr_t>(storage.data());
+    unsigned char* p = storage.data() + (64 - addr % 64) % 64;
+    if (size) std::memcpy(p, data, size);
+    std::vector<unsigned char> exact(p, p + size);  // tight copy: reads beyond size hit the redzone
+    unsigned char* bytes = exact.data();
+    if (reinterpret_cast<std::uintptr_t>(bytes) % 16 != 0) bytes = p;
+
+    nemf::model m;
+    nemf::model::create(bytes, size, m);
+    nemf::validate_options o;
+    o.verify_checksum = false;
+    if (!nemf::model::create(bytes, size, m, o).ok()) return 0;
+
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, 0.5f), z_g(a.z_g_size, -0.5f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
+    nemf::latent_binding b;
+    if (!nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b)) return 0;
+    std::vector<unsigned char> ws(nemf::workspace_size_bytes(m));
+    std::vector<float> local(a.local_out), global(a.global_out);
+    std::vector<glm::vec3> pos(a.num_joints);
+    std::vector<glm::quat> q(a.num_joints);
+    glm::mat3 root;
+    nemf::frame_outputs out;
+    out.local_head = local.data();
+    out.global_head = a.has_global_head() ? global.data() : nullptr;
+    if (m.has_skeleton()) {
+        out.positions = pos.data();
+        out.local_quaternions = q.data();
+    }
+    if (a.find_segment(nemf::channel_meaning::root_orientation_6d)) out.root_orientation = &root;
+    for (float t : {-1.0f, 0.25f, 3.0f}) nemf::decode_frame(b, t, ws.data(), ws.size(), out);
+    return 0;
+}

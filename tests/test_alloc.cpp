@@ -1,0 +1,121 @@
+// Proves that bind and per-frame decode never touch the heap: every allocation function of this
+// process (operator new in all forms, malloc, calloc, realloc, aligned_alloc, posix_memalign) is
+// counted, and the counter must not move across the calls. Built without sanitizers, which
+// replace the allocator themselves.
+#include <doctest/doctest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <vector>
+
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void __libc_free(void*);
+
+void* malloc(std::size_t n) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return __libc_malloc(n);
+}
+void* calloc(std::size_t n, std::size_t k) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return __libc_calloc(n, k);
+}
+void* realloc(void* p, std::size_t n) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return __libc_realloc(p, n);
+}
+void* aligned_alloc(std::size_t a, std::size_t n) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return __libc_memalign(a, n);
+}
+int posix_memalign(void** out, std::size_t a, std::size_t n) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    *out = __libc_memalign(a, n);
+    return *out ? 0 : 12;
+}
+void free(void* p) { __libc_free(p); }
+}
+
+void* operator new(std::size_t n) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    if (void* p = __libc_malloc(n ? n : 1)) return p;
+    std::abort();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return __libc_malloc(n ? n : 1);
+}
+void* operator new[](std::size_t n, const std::nothrow_t& t) noexcept { return operator new(n, t); }
+void* operator new(std::size_t n, std::align_val_t a) {
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+    if (void* p = __libc_memalign(static_cast<std::size_t>(a), n ? n : 1)) return p;
+    std::abort();
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
+void operator delete(void* p) noexcept { __libc_free(p); }
+void operator delete[](void* p) noexcept { __libc_free(p); }
+void operator delete(void* p, std::size_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::size_t) noexcept { __libc_free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { __libc_free(p); }
+
+TEST_CASE("the counter sees allocations") {
+    const long before = g_allocations.load();
+    std::vector<int>* v = new std::vector<int>(100);
+    void* p = std::malloc(10);
+    std::free(p);
+    delete v;
+    CHECK(g_allocations.load() - before >= 3);
+}
+
+TEST_CASE("model::create, bind and decode_frame make no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), bytes));
+    // All caller memory is set up before counting starts.
+    nemf::model m;
+    std::vector<float> z_l(16, 0.25f), z_g(8, -0.5f), local(144), global(6);
+    std::vector<float> binding(4096);
+    nemf_test::aligned_buffer ws(65536);
+    std::vector<glm::mat3> rots(24), locals(24);
+    std::vector<glm::quat> quats(24);
+    std::vector<glm::vec3> pos(24);
+    glm::mat3 root;
+
+    // Nothing but library calls between the two counter reads (no doctest macros either).
+    const long before = g_allocations.load();
+    const nemf::result r = nemf::model::create(bytes.data(), bytes.size(), m);
+    const bool sizes_fit = nemf::binding_size_bytes(m) <= binding.size() * 4 && nemf::workspace_size_bytes(m) <= ws.size();
+    nemf::latent_binding b;
+    const nemf::result rb = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * 4, b);
+    nemf::frame_outputs out;
+    out.local_head = local.data();
+    out.global_head = global.data();
+    out.joint_rotations = rots.data();
+    out.local_rotations = locals.data();
+    out.local_quaternions = quats.data();
+    out.positions = pos.data();
+    out.root_orientation = &root;
+    int ok = 0;
+    for (int i = 0; i < 300; ++i)
+        ok += nemf::decode_frame(b, nemf::frame_to_t(m, i * 0.7), ws.data(), ws.size(), out) == nemf::status::ok;
+    const long during = g_allocations.load() - before;
+    CHECK(r.ok());
+    CHECK(sizes_fit);
+    CHECK(rb.ok());
+    CHECK(ok == 300);
+    CHECK(during == 0);
+}

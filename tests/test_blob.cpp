@@ -1,0 +1,291 @@
+// Tests of include/nemf/blob.hpp: the committed v1 fixture, every rejection path, truncations and
+// random corruptions (never a crash or an out-of-bounds read: this file also runs under ASan/UBSan).
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+using nemf_test::aligned_buffer;
+
+namespace {
+
+aligned_buffer load_small() {
+    aligned_buffer b;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), b));
+    return b;
+}
+
+void put_u32(unsigned char* p, std::uint32_t v) { std::memcpy(p, &v, 4); }
+void put_u64(unsigned char* p, std::uint64_t v) { std::memcpy(p, &v, 8); }
+std::uint32_t get_u32(const unsigned char* p) {
+    std::uint32_t v;
+    std::memcpy(&v, p, 4);
+    return v;
+}
+std::uint64_t get_u64(const unsigned char* p) {
+    std::uint64_t v;
+    std::memcpy(&v, p, 8);
+    return v;
+}
+
+// Recomputes the checksum after an edit, so that the structural checks behind it are reached.
+void reseal(aligned_buffer& b) { put_u32(b.data() + 24, nemf::blob_checksum(b.data(), get_u64(b.data() + 16))); }
+
+// Offset of a section by kind.
+std::uint64_t section_offset(const aligned_buffer& b, std::uint32_t kind) {
+    const std::uint32_t n = get_u32(b.data() + 28);
+    const std::uint64_t table = get_u64(b.data() + 32);
+    for (std::uint32_t i = 0; i < n; ++i) {
+        const unsigned char* e = b.data() + table + 32 * i;
+        if (get_u32(e) == kind) return get_u64(e + 8);
+    }
+    return 0;
+}
+
+// Offset of a tensor-table entry by name.
+std::uint64_t tensor_entry(const aligned_buffer& b, const char* name) {
+    const std::uint64_t t = section_offset(b, nemf::blob_layout::kind_tensors);
+    const std::uint32_t n = get_u32(b.data() + t);
+    for (std::uint32_t i = 0; i < n; ++i) {
+        const std::uint64_t e = t + 16 + 96 * std::uint64_t(i);
+        if (std::strcmp(reinterpret_cast<const char*>(b.data() + e), name) == 0) return e;
+    }
+    FAIL("no tensor " << name);
+    return 0;
+}
+
+nemf::result create(const aligned_buffer& b, bool checksum = true) {
+    nemf::model m;
+    nemf::validate_options o;
+    o.verify_checksum = checksum;
+    return nemf::model::create(b.data(), b.size(), m, o);
+}
+
+bool contains(const nemf::result& r, const char* text) { return std::string(r.message).find(text) != std::string::npos; }
+
+// Decodes a few frames; true when every value is finite or decode refused with an error code.
+bool decodes_finite_or_refuses(const nemf::model& m, std::mt19937& rng) {
+    const auto& a = m.arch();
+    std::normal_distribution<float> normal;
+    std::vector<float> z_l(a.z_l_size), z_g(a.z_g_size);
+    for (auto& v : z_l) v = normal(rng);
+    for (auto& v : z_g) v = normal(rng);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / 4);
+    nemf::latent_binding b;
+    if (!nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b)) return true;
+    aligned_buffer ws(nemf::workspace_size_bytes(m));
+    std::vector<float> local(a.local_out), global(a.global_out);
+    std::vector<glm::vec3> pos(a.num_joints);
+    std::vector<glm::quat> q(a.num_joints);
+    glm::mat3 root;
+    for (float t : {-1.0f, -0.3f, 0.5f, 2.5f}) {
+        nemf::frame_outputs out;
+        out.local_head = local.data();
+        out.global_head = a.has_global_head() ? global.data() : nullptr;
+        if (m.has_skeleton()) {
+            out.positions = pos.data();
+            out.local_quaternions = q.data();
+        }
+        if (a.find_segment(nemf::channel_meaning::root_orientation_6d)) out.root_orientation = &root;
+        if (nemf::decode_frame(b, t, ws.data(), ws.size(), out) != nemf::status::ok) continue;  // refused: fine
+        for (float v : local)
+            if (!std::isfinite(v)) return false;
+        for (float v : global)
+            if (!std::isfinite(v)) return false;
+        if (m.has_skeleton()) {
+            for (const auto& p : pos)
+                if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) return false;
+            for (const auto& r : q)
+                if (!std::isfinite(r.w) || !std::isfinite(r.x) || !std::isfinite(r.y) || !std::isfinite(r.z)) return false;
+        }
+    }
+    return true;
+}
+
+}  // namespace
+
+TEST_CASE("CRC-32 is zlib's") {
+    const char* check = "123456789";
+    CHECK(nemf::crc32_update(0, check, 9) == 0xCBF43926u);
+    CHECK(nemf::crc32_update(nemf::crc32_update(0, check, 4), check + 4, 5) == 0xCBF43926u);
+}
+
+TEST_CASE("the committed v1 fixture validates and describes the small generative model") {
+    aligned_buffer b = load_small();
+    nemf::model m;
+    const nemf::result r = nemf::model::create(b.data(), b.size(), m);
+    REQUIRE_MESSAGE(r.ok(), r.message);
+    CHECK(m.format() == 1);
+    CHECK(m.checksum_verified());
+    const auto& a = m.arch();
+    CHECK(a.kind == nemf::model_kind::generative);
+    CHECK(a.hidden == 32);
+    CHECK(a.num_layers == 11);
+    CHECK(a.pe_bandwidth == 7);
+    CHECK(a.z_l_size == 16);
+    CHECK(a.z_g_size == 8);
+    CHECK(a.local_head_layer == 7);
+    CHECK(a.global_head_layer == 10);
+    CHECK(a.local_out == 144);
+    CHECK(a.global_out == 6);
+    CHECK(a.num_joints == 24);
+    CHECK(a.root_transform);
+    CHECK(a.layers[0].in_features == 14 + 16);
+    CHECK(a.layers[3].in_features == 32 + 14 + 16);
+    CHECK(a.layers[9].in_features == 32 + 14 + 16 + 8);
+    CHECK(a.layers[9].col_z_g == 32 + 14 + 16);
+    CHECK(a.num_joint_copies == 2);
+    CHECK(a.joint_copies[0].dst == 22);
+    CHECK(a.joint_copies[0].src == 20);
+    REQUIRE(m.has_skeleton());
+    CHECK(std::string(m.skeleton().joint_name(15)) == "Head");
+    CHECK(m.skeleton().parents[15] == 12);
+    // Tensors are used in place: pointers into the caller's bytes, 64-aligned.
+    const auto* w = reinterpret_cast<const unsigned char*>(m.layer(0).weight);
+    CHECK(w >= b.data());
+    CHECK(w < b.data() + b.size());
+    CHECK(reinterpret_cast<std::uintptr_t>(w) % 64 == 0);
+    nemf::tensor_info t;
+    CHECK(m.find_tensor("mlp.4.fc.weight", t));
+    CHECK(t.shape[0] == 32);
+    CHECK_FALSE(m.find_tensor("mlp.11.fc.weight", t));
+}
+
+TEST_CASE("each kind of bad blob gets its own code and a message") {
+    aligned_buffer good = load_small();
+    auto edit = [&](auto&& change, bool seal = true) {
+        aligned_buffer b = good;
+        change(b);
+        if (seal) reseal(b);
+        return create(b);
+    };
+    nemf::result r;
+
+    nemf::model m;
+    r = nemf::model::create(nullptr, 100, m);
+    CHECK(r.code == nemf::status::null_argument);
+    r = nemf::model::create(good.data() + 4, good.size() - 4, m);
+    CHECK(r.code == nemf::status::misaligned_buffer);
+
+    r = edit([](aligned_buffer& b) { b.data()[0] = 'X'; });
+    CHECK(r.code == nemf::status::bad_magic);
+    r = edit([](aligned_buffer& b) { put_u32(b.data() + 4, 0x04030201u); });
+    CHECK(r.code == nemf::status::unsupported_endianness);
+    CHECK(contains(r, "big-endian"));
+    r = edit([](aligned_buffer& b) { put_u32(b.data() + 8, 2); });
+    CHECK(r.code == nemf::status::unsupported_version);
+    CHECK(contains(r, "format_version 2"));
+    r = edit([](aligned_buffer& b) { b.data()[50] = 1; });
+    CHECK(r.code == nemf::status::bad_header);
+    r = edit([](aligned_buffer& b) { b.data()[b.size() - 1] ^= 0x40; }, false);
+    CHECK(r.code == nemf::status::checksum_mismatch);
+    CHECK(contains(r, "checksum"));
+    r = edit([](aligned_buffer& b) { put_u32(b.data() + 28, 0); });
+    CHECK(r.code == nemf::status::bad_section_table);
+
+    const std::uint64_t arch = section_offset(good, nemf::blob_layout::kind_arch);
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + arch + 8, 40); });
+    CHECK(r.code == nemf::status::bad_architecture);
+    CHECK(contains(r, "num_layers"));
+    r = edit([&](aligned_buffer& b) { b.data()[arch + 72] = 1; });  // layer 0 takes h
+    CHECK(r.code == nemf::status::bad_architecture);
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + arch + 16, 17); });  // z_l 16 -> 17
+    CHECK(r.code == nemf::status::shape_mismatch);
+    CHECK(contains(r, "mlp.0.fc.weight"));
+
+    const std::uint64_t e = tensor_entry(good, "mlp.3.fc.bias");
+    r = edit([&](aligned_buffer& b) { b.data()[e + 4] = 'X'; });  // rename: "mlp.X..."
+    CHECK(r.code == nemf::status::missing_tensor);
+    CHECK(contains(r, "mlp.3.fc.bias"));
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + e + 48, 2); });
+    CHECK(r.code == nemf::status::unsupported_dtype);
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + e + 72, get_u64(b.data() + e + 72) + 4); });
+    CHECK(r.code == nemf::status::bad_tensor);
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + e + 72, b.size()); });
+    CHECK(r.code == nemf::status::bad_tensor);
+    const std::uint64_t other = tensor_entry(good, "mlp.4.fc.bias");
+    r = edit([&](aligned_buffer& b) { std::memcpy(b.data() + e + 72, b.data() + other + 72, 8); });
+    CHECK(r.code == nemf::status::bad_tensor);
+    CHECK(contains(r, "overlaps"));
+    r = edit([&](aligned_buffer& b) {
+        const float nan = std::nanf("");
+        std::memcpy(b.data() + get_u64(b.data() + e + 72) + 8, &nan, 4);
+    });
+    CHECK(r.code == nemf::status::non_finite_weights);
+    CHECK(contains(r, "mlp.3.fc.bias"));
+
+    const std::uint64_t skel = section_offset(good, nemf::blob_layout::kind_skeleton);
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + skel + 16 + 4 * 5, 9); });  // parent after child
+    CHECK(r.code == nemf::status::bad_skeleton);
+}
+
+TEST_CASE("every truncation is rejected") {
+    aligned_buffer good = load_small();
+    std::size_t rejected = 0, restructured = 0;
+    for (std::size_t n = 0; n < good.size(); ++n) {
+        nemf::model m;
+        if (!nemf::model::create(good.data(), n, m).ok()) ++rejected;
+    }
+    // A truncation whose header was rewritten to the shorter size (and resealed) must fail on
+    // structure: some section or tensor now lies outside the blob.
+    for (std::size_t n = 64; n < good.size(); n += 64) {
+        aligned_buffer b(n);
+        std::memcpy(b.data(), good.data(), n);
+        put_u64(b.data() + 16, n);
+        reseal(b);
+        if (!create(b).ok()) ++restructured;
+    }
+    MESSAGE("truncations rejected: " << rejected << " of " << good.size() << ", resealed: " << restructured << " of "
+                                     << good.size() / 64 - 1);
+    CHECK(rejected == good.size());
+    CHECK(restructured == good.size() / 64 - 1);
+}
+
+TEST_CASE("10,000 random corruptions: rejected, or decoded to finite numbers") {
+    aligned_buffer good = load_small();
+    std::mt19937 rng(12345);
+    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
+    std::uniform_int_distribution<int> byte(0, 255), len(1, 16), kind(0, 3);
+    int checksum_rejected = 0, structure_rejected = 0, accepted = 0, bad_decodes = 0;
+    const int trials = 10000;
+    for (int i = 0; i < trials; ++i) {
+        aligned_buffer b = good;
+        const int k = kind(rng);
+        std::size_t at = pos(rng);
+        if (k == 0) {
+            b.data()[at] = static_cast<unsigned char>(b.data()[at] ^ (1u << (byte(rng) % 8)));  // one bit
+        } else if (k == 1) {
+            b.data()[at] = static_cast<unsigned char>(byte(rng));  // one byte
+        } else {
+            // a burst of bytes, half of the time in the first 4 KB where the tables live
+            if (k == 3) at %= 4096;
+            const int n = len(rng);
+            for (int j = 0; j < n && at + std::size_t(j) < b.size(); ++j) b.data()[at + j] = static_cast<unsigned char>(byte(rng));
+        }
+        if (std::memcmp(b.data(), good.data(), good.size()) == 0) {
+            --i;
+            continue;
+        }
+        if (!create(b, true).ok()) ++checksum_rejected;
+        // Without the checksum the structural checks must hold on their own.
+        nemf::model m;
+        nemf::validate_options o;
+        o.verify_checksum = false;
+        if (!nemf::model::create(b.data(), b.size(), m, o).ok()) {
+            ++structure_rejected;
+            continue;
+        }
+        ++accepted;
+        if (!decodes_finite_or_refuses(m, rng)) ++bad_decodes;
+    }
+    MESSAGE("corruptions: " << trials << "; rejected with checksum " << checksum_rejected << "; without checksum: rejected "
+                            << structure_rejected << ", accepted " << accepted << " (decoding non-finite: " << bad_decodes << ")");
+    CHECK(checksum_rejected == trials);
+    CHECK(bad_decodes == 0);
+}

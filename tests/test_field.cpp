@@ -1,0 +1,214 @@
+// Tests of include/nemf/field.hpp: golden comparisons against the PyTorch reference, bind/decode
+// contracts, time mapping, thread sharing.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+using nemf_test::aligned_buffer;
+
+namespace {
+
+struct loaded_model {
+    aligned_buffer bytes;
+    nemf::model model;
+    bool load(const std::string& path) {
+        if (!nemf_test::read_file(path, bytes)) return false;
+        const nemf::result r = nemf::model::create(bytes.data(), bytes.size(), model);
+        if (!r) MESSAGE("model::create failed: " << r.message);
+        return r.ok();
+    }
+};
+
+struct decoder_memory {
+    std::vector<float> binding;
+    aligned_buffer workspace;
+    explicit decoder_memory(const nemf::model& m)
+        : binding(nemf::binding_size_bytes(m) / sizeof(float)), workspace(nemf::workspace_size_bytes(m)) {}
+};
+
+// Decodes every (z, t) of a golden file and reports the largest deviations from the reference.
+void compare_with_golden(const char* label, const std::string& model_path, const std::string& golden_path) {
+    loaded_model lm;
+    REQUIRE_MESSAGE(lm.load(model_path), "cannot load " << model_path);
+    nemf_test::golden g;
+    REQUIRE_MESSAGE(nemf_test::read_golden(golden_path, g), "cannot read " << golden_path);
+    const nemf::model& m = lm.model;
+    const nemf::architecture& a = m.arch();
+    REQUIRE(g.z_l_size == a.z_l_size);
+    REQUIRE(g.z_g_size == a.z_g_size);
+    REQUIRE(g.local_out == a.local_out);
+    REQUIRE(g.global_out == a.global_out);
+    REQUIRE(g.joints == a.num_joints);
+    REQUIRE(m.has_skeleton());
+
+    decoder_memory mem(m);
+    std::vector<float> local(a.local_out), global(a.global_out);
+    std::vector<glm::vec3> pos(a.num_joints);
+    double max_head = 0.0, max_pos = 0.0, max_abs_head = 0.0;
+    std::size_t frames = 0;
+    for (const auto& c : g.cases) {
+        nemf::latent_binding b;
+        const nemf::result r = nemf::bind(m, c.z_l.data(), c.z_l.size(), c.z_g.data(), c.z_g.size(), mem.binding.data(),
+                                          mem.binding.size() * sizeof(float), b);
+        REQUIRE_MESSAGE(r.ok(), r.message);
+        for (std::size_t i = 0; i < c.t.size(); ++i) {
+            nemf::frame_outputs out;
+            out.local_head = local.data();
+            out.global_head = a.has_global_head() ? global.data() : nullptr;
+            out.positions = pos.data();
+            REQUIRE(nemf::decode_frame(b, c.t[i], mem.workspace.data(), mem.workspace.size(), out) == nemf::status::ok);
+            for (std::uint32_t k = 0; k < a.local_out; ++k) {
+                max_head = std::max(max_head, std::fabs(double(local[k]) - c.local[i * a.local_out + k]));
+                max_abs_head = std::max(max_abs_head, std::fabs(double(c.local[i * a.local_out + k])));
+            }
+            for (std::uint32_t k = 0; k < a.global_out; ++k)
+                max_head = std::max(max_head, std::fabs(double(global[k]) - c.global[i * a.global_out + k]));
+            for (std::uint32_t j = 0; j < a.num_joints; ++j)
+                for (int k = 0; k < 3; ++k)
+                    max_pos = std::max(max_pos, std::fabs(double(pos[j][k]) - c.positions[(i * a.num_joints + j) * 3 + k]));
+            ++frames;
+        }
+    }
+    MESSAGE(std::string(label) << ": " << g.cases.size() << " latents, " << frames << " frames; max |6D head error| = " << max_head
+                  << " (outputs up to " << max_abs_head << "), max |position error| = " << max_pos << " m");
+    CHECK(frames >= 200);
+    CHECK(max_head <= 1e-5);
+    CHECK(max_pos <= 1e-5);
+}
+
+// A model and memory for the contract tests: the committed small fixture.
+struct small_fixture {
+    loaded_model lm;
+    small_fixture() { REQUIRE(lm.load(nemf_test::fixture_path("small_v1.nemf"))); }
+    const nemf::model& model() const { return lm.model; }
+};
+
+}  // namespace
+
+TEST_CASE("golden small: committed format-v1 fixture matches the PyTorch reference") {
+    compare_with_golden("small (hidden 32)", nemf_test::fixture_path("small_v1.nemf"), nemf_test::fixture_path("small_v1.golden"));
+}
+
+TEST_CASE("golden paper: 1024-wide generative decoder with seeded random weights") {
+    compare_with_golden("paper generative", nemf_test::generated_path("paper.nemf"), nemf_test::generated_path("paper.golden"));
+}
+
+TEST_CASE("golden single motion: basic decoder with seeded random weights") {
+    compare_with_golden("single motion", nemf_test::generated_path("basic.nemf"), nemf_test::generated_path("basic.golden"));
+}
+
+TEST_CASE("t mapping follows reference 1.2") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    REQUIRE(m.arch().clip_length == 128);
+    CHECK(nemf::frame_to_t(m, 0) == -1.0f);
+    CHECK(nemf::frame_to_t(m, 127) == 0.984375f);
+    CHECK(nemf::frame_to_t(m, 64) == 0.0f);
+    CHECK(nemf::frame_to_t(m, 0.5) == doctest::Approx(-1.0 + 1.0 / 128.0));
+    CHECK(nemf::seconds_to_t(m, 1.0) == doctest::Approx(30.0 / 64.0 - 1.0));
+    CHECK(nemf::seconds_to_t(m, 128.0 / 30.0) == doctest::Approx(1.0));
+}
+
+TEST_CASE("bind checks its arguments") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, 0.1f), z_g(a.z_g_size, -0.2f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
+    nemf::latent_binding b;
+    CHECK(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b).ok());
+    CHECK(b.is_bound_to(m));
+
+    nemf::result r = nemf::bind(m, z_l.data(), z_l.size() - 1, z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b);
+    CHECK(r.code == nemf::status::bad_latent_size);
+    CHECK(std::string(r.message).find("z_l has") != std::string::npos);
+    CHECK_FALSE(b.is_bound_to(m));
+    r = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4 - 4, b);
+    CHECK(r.code == nemf::status::buffer_too_small);
+    z_g[3] = std::nanf("");
+    r = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b);
+    CHECK(r.code == nemf::status::non_finite_input);
+    nemf::model invalid;
+    r = nemf::bind(invalid, nullptr, 0, nullptr, 0, mem.data(), mem.size() * 4, b);
+    CHECK(r.code == nemf::status::invalid_model);
+}
+
+TEST_CASE("decode_frame checks its arguments and honours the overrides") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, 0.3f), z_g(a.z_g_size, 0.5f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
+    nemf::latent_binding b;
+    REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b).ok());
+    aligned_buffer ws(nemf::workspace_size_bytes(m));
+
+    std::vector<glm::mat3> rots(a.num_joints), local(a.num_joints);
+    std::vector<glm::vec3> pos(a.num_joints);
+    glm::mat3 root;
+    nemf::frame_outputs out;
+    out.joint_rotations = rots.data();
+    out.local_rotations = local.data();
+    out.positions = pos.data();
+    out.root_orientation = &root;
+    REQUIRE(nemf::decode_frame(b, 0.25f, ws.data(), ws.size(), out) == nemf::status::ok);
+
+    // Reference §9.7: root forced to identity puts joint 0 at the origin; the hands copy the wrists.
+    CHECK(pos[0] == glm::vec3(0.0f));
+    CHECK(rots[0] == glm::mat3(1.0f));
+    CHECK(rots[22] == rots[20]);
+    CHECK(rots[23] == rots[21]);
+    CHECK(local[22][0][0] == doctest::Approx(1.0f).epsilon(1e-5));
+    // Rotations are orthonormal with det +1.
+    for (const auto& r : rots) CHECK(glm::determinant(r) == doctest::Approx(1.0f).epsilon(1e-5));
+
+    // Argument errors.
+    CHECK(nemf::decode_frame(b, std::nanf(""), ws.data(), ws.size(), out) == nemf::status::non_finite_input);
+    CHECK(nemf::decode_frame(b, INFINITY, ws.data(), ws.size(), out) == nemf::status::non_finite_input);
+    CHECK(nemf::decode_frame(b, 0.0f, ws.data(), ws.size() - 128, out) == nemf::status::buffer_too_small);
+    CHECK(nemf::decode_frame(b, 0.0f, nullptr, ws.size(), out) == nemf::status::null_argument);
+    nemf::latent_binding unbound;
+    CHECK(nemf::decode_frame(unbound, 0.0f, ws.data(), ws.size(), out) == nemf::status::binding_mismatch);
+}
+
+TEST_CASE("skipping the global head leaves the local head unchanged") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, -0.4f), z_g(a.z_g_size, 0.9f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
+    nemf::latent_binding b;
+    REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b).ok());
+    aligned_buffer ws(nemf::workspace_size_bytes(m));
+    std::vector<float> l1(a.local_out), l2(a.local_out), g(a.global_out);
+    REQUIRE(nemf::decode_heads(b, 0.7f, ws.data(), ws.size(), l1.data(), g.data()) == nemf::status::ok);
+    REQUIRE(nemf::decode_heads(b, 0.7f, ws.data(), ws.size(), l2.data(), nullptr) == nemf::status::ok);
+    CHECK(l1 == l2);
+}
+
+TEST_CASE("one model and one binding serve several threads, each with its own workspace") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, 0.2f), z_g(a.z_g_size, 0.1f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
+    nemf::latent_binding b;
+    REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b).ok());
+    const int frames = 64;
+    std::vector<std::vector<float>> results(2, std::vector<float>(std::size_t(frames) * a.local_out));
+    auto worker = [&](int id) {
+        aligned_buffer ws(nemf::workspace_size_bytes(m));
+        for (int i = 0; i < frames; ++i)
+            nemf::decode_heads(b, nemf::frame_to_t(m, i), ws.data(), ws.size(), results[id].data() + i * a.local_out, nullptr);
+    };
+    std::thread t0(worker, 0), t1(worker, 1);
+    t0.join();
+    t1.join();
+    CHECK(results[0] == results[1]);
+}

@@ -1,0 +1,96 @@
+// Tests of include/nemf/rotations.hpp: the rows-6D convention, quaternions (w-first), GLM storage.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <random>
+
+#include <glm/gtc/quaternion.hpp>
+
+#include "nemf/rotations.hpp"
+
+namespace {
+glm::mat3 random_rotation(std::mt19937& rng) {
+    std::normal_distribution<float> n;
+    glm::quat q;
+    q.w = n(rng), q.x = n(rng), q.y = n(rng), q.z = n(rng);
+    const float len = std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z);
+    q.w /= len, q.x /= len, q.y /= len, q.z /= len;
+    return nemf::quat_to_matrix(q);
+}
+float max_diff(const glm::mat3& a, const glm::mat3& b) {
+    float d = 0;
+    for (int c = 0; c < 3; ++c)
+        for (int r = 0; r < 3; ++r) d = std::fmax(d, std::fabs(a[c][r] - b[c][r]));
+    return d;
+}
+}  // namespace
+
+TEST_CASE("6D holds the first two rows") {
+    // R = rotation by 90 degrees about z: x -> y. Rows: (0,-1,0), (1,0,0), (0,0,1).
+    const float d6[6] = {0, -1, 0, 1, 0, 0};
+    const glm::mat3 r = nemf::rotation_6d_to_matrix(d6);
+    const glm::vec3 y = r * glm::vec3(1, 0, 0);
+    CHECK(y.x == doctest::Approx(0.0f));
+    CHECK(y.y == doctest::Approx(1.0f));
+    CHECK(r[2][2] == doctest::Approx(1.0f));
+    float back[6];
+    nemf::matrix_to_rotation_6d(r, back);
+    for (int i = 0; i < 6; ++i) CHECK(back[i] == doctest::Approx(d6[i]));
+}
+
+TEST_CASE("Gram-Schmidt of arbitrary 6D gives a proper rotation, and round-trips") {
+    std::mt19937 rng(3);
+    std::normal_distribution<float> n;
+    for (int k = 0; k < 200; ++k) {
+        float d6[6];
+        for (float& v : d6) v = 3.0f * n(rng);
+        const glm::mat3 r = nemf::rotation_6d_to_matrix(d6);
+        const glm::mat3 rrt = r * glm::transpose(r);
+        CHECK(max_diff(rrt, glm::mat3(1.0f)) < 1e-5f);
+        CHECK(glm::determinant(r) == doctest::Approx(1.0f).epsilon(1e-5));
+    }
+    // A proper rotation survives matrix -> 6D -> matrix.
+    for (int k = 0; k < 200; ++k) {
+        const glm::mat3 r = random_rotation(rng);
+        float e6[6];
+        nemf::matrix_to_rotation_6d(r, e6);
+        CHECK(max_diff(nemf::rotation_6d_to_matrix(e6), r) < 1e-6f);
+    }
+    const float zero[6] = {0, 0, 0, 0, 0, 0};
+    const glm::mat3 z = nemf::rotation_6d_to_matrix(zero);  // eps guard: no NaN
+    CHECK(std::isfinite(z[0][0]));
+}
+
+TEST_CASE("quaternions are w-first, unit, w >= 0, and agree with GLM") {
+    std::mt19937 rng(5);
+    for (int k = 0; k < 500; ++k) {
+        const glm::mat3 r = random_rotation(rng);
+        const glm::quat q = nemf::matrix_to_quat(r);
+        CHECK(q.w >= 0.0f);
+        CHECK(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z == doctest::Approx(1.0f).epsilon(1e-5));
+        CHECK(max_diff(nemf::quat_to_matrix(q), r) < 2e-6f);
+        CHECK(max_diff(glm::mat3_cast(q), r) < 2e-6f);  // GLM's own conversion, whatever its storage order
+        float wxyz[4];
+        nemf::quat_to_wxyz(q, wxyz);
+        CHECK(wxyz[0] == q.w);
+        CHECK(wxyz[3] == q.z);
+    }
+    // 180-degree turns take the non-trace branches.
+    const float flips[3][6] = {{1, 0, 0, 0, -1, 0}, {-1, 0, 0, 0, 1, 0}, {-1, 0, 0, 0, -1, 0}};
+    for (const auto& f : flips) {
+        const glm::mat3 r = nemf::rotation_6d_to_matrix(f);
+        CHECK(max_diff(nemf::quat_to_matrix(nemf::matrix_to_quat(r)), r) < 1e-6f);
+    }
+}
+
+TEST_CASE("inverse is a general inverse and geodesic angle measures rotations") {
+    std::mt19937 rng(9);
+    const glm::mat3 a = random_rotation(rng);
+    float m[9], inv[9], prod[9];
+    nemf::rot::from_glm(a * 2.0f, m);
+    nemf::rot::inverse(m, inv);
+    nemf::rot::multiply(m, inv, prod);
+    CHECK(max_diff(nemf::rot::to_glm(prod), glm::mat3(1.0f)) < 1e-6f);
+    const float d6[6] = {1, 0, 0, 0, std::cos(0.5f), -std::sin(0.5f)};  // 0.5 rad about x
+    CHECK(nemf::geodesic_angle(nemf::rotation_6d_to_matrix(d6), glm::mat3(1.0f)) == doctest::Approx(0.5f).epsilon(1e-4));
+}

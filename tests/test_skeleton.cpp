@@ -1,0 +1,60 @@
+// Tests of include/nemf/skeleton.hpp: forward kinematics and global <-> local rotations.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "nemf/skeleton.hpp"
+
+namespace {
+// A 4-joint chain with a branch: 0 -> 1 -> 2, 0 -> 3.
+const std::int32_t parents[4] = {-1, 0, 1, 0};
+const float offsets[12] = {5, 5, 5, 0, 1, 0, 0, 1, 0, 1, 0, 0};
+const char names[4 * 32] = {};
+
+nemf::skeleton_view chain() {
+    nemf::skeleton_view s;
+    s.num_joints = 4;
+    s.parents = parents;
+    s.offsets = offsets;
+    s.names = names;
+    return s;
+}
+glm::mat3 rot_z(float a) {
+    const float d6[6] = {std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a), 0};
+    return nemf::rotation_6d_to_matrix(d6);
+}
+}  // namespace
+
+TEST_CASE("FK with identity rotations sums the offsets; the root offset is ignored") {
+    std::vector<glm::mat3> local(4, glm::mat3(1.0f)), global(4);
+    std::vector<glm::vec3> pos(4);
+    REQUIRE(nemf::forward_kinematics(chain(), local.data(), global.data(), pos.data()) == nemf::status::ok);
+    CHECK(pos[0] == glm::vec3(0, 0, 0));
+    CHECK(pos[1] == glm::vec3(0, 1, 0));
+    CHECK(pos[2] == glm::vec3(0, 2, 0));
+    CHECK(pos[3] == glm::vec3(1, 0, 0));
+}
+
+TEST_CASE("FK composes parent * child and rotates children's offsets by the parent") {
+    std::vector<glm::mat3> local(4, glm::mat3(1.0f)), global(4);
+    local[1] = rot_z(1.57079632679f);  // joint 1 turns: its child's offset (0,1,0) becomes (-1,0,0)
+    std::vector<glm::vec3> pos(4);
+    REQUIRE(nemf::forward_kinematics(chain(), local.data(), global.data(), pos.data()) == nemf::status::ok);
+    CHECK(pos[1].y == doctest::Approx(1.0f));
+    CHECK(pos[2].x == doctest::Approx(-1.0f));
+    CHECK(pos[2].y == doctest::Approx(1.0f));
+    CHECK(pos[3].x == doctest::Approx(1.0f));
+    CHECK(nemf::forward_kinematics(chain(), nullptr, global.data(), pos.data()) == nemf::status::null_argument);
+}
+
+TEST_CASE("global_to_local inverts FK's rotation composition") {
+    std::mt19937 rng(2);
+    std::uniform_real_distribution<float> angle(-3.0f, 3.0f);
+    float local[36], global[36], back[36], pos[12];
+    for (int j = 0; j < 4; ++j) nemf::rot::from_glm(rot_z(angle(rng)), local + 9 * j);
+    nemf::fk::forward_kinematics(parents, offsets, 4, local, global, pos);
+    nemf::fk::global_to_local(parents, 4, global, back);
+    for (int i = 0; i < 36; ++i) CHECK(back[i] == doctest::Approx(local[i]).epsilon(1e-5).scale(1.0));
+}

@@ -1,0 +1,670 @@
+#!/usr/bin/env -S /usr/bin/python3
+"""Writer and strict reader of the nemf weight blob (``.nemf``), format version 1 (weights_format.md).
+
+Stdlib + numpy only (no torch), so it can be imported anywhere.
+
+    blob = write_blob(arch, tensors, skeleton)      # bytes
+    info = read_blob(blob)                           # dict; raises BlobError on any violation
+
+``arch`` is a dict with the ARCH fields (see ``ARCH_FIELDS``) plus
+    layers        list of {"inputs": [codes], "flags": int}   (codes INPUT_H/PE/ZL/ZG)
+    segments      list of {"head": 0|1, "meaning": int, "first": int, "count": int}
+    joint_copies  list of (dst, src)
+``tensors`` is a list of (name, numpy array); they are written as little-endian f32 in that order.
+``skeleton`` is None or {"names": [...], "parents": [...], "offsets": [[x, y, z], ...], "up": "x"|"y"|"z"}.
+
+Layout written: header (64) | section table (padded to 64) | ARCH | TENS | SKEL | tensor data, every
+section and tensor 64-aligned, all padding zero, total size a multiple of 64, CRC-32 (zlib) over the
+whole blob with the checksum field zeroed.
+
+Run as a script to dump a blob: ``/usr/bin/python3 tools/nemf_blob.py MODEL.nemf``.
+"""
+
+import math
+import struct
+import sys
+import zlib
+
+import numpy as np
+
+MAGIC = b"NEMF"
+ENDIAN_TAG = 0x01020304
+FORMAT_VERSION = 1
+HEADER_SIZE = 64
+SECTION_ENTRY_SIZE = 32
+MAX_SECTIONS = 64
+ARCH_SIZE = 488
+TENS_HEADER_SIZE = 16
+TENS_ENTRY_SIZE = 96
+TENSOR_NAME_SIZE = 48
+MAX_TENSORS = 4096
+SKEL_HEADER_SIZE = 16
+JOINT_NAME_SIZE = 32
+MAX_LAYERS = 32
+MAX_SEGMENTS = 16
+MAX_JOINT_COPIES = 8
+MAX_JOINTS = 256
+MAX_HIDDEN = 8192
+MAX_BANDWIDTH = 16
+ALIGN = 64
+
+KIND_ARCH = b"ARCH"
+KIND_TENS = b"TENS"
+KIND_SKEL = b"SKEL"
+KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT")
+
+MODEL_GENERATIVE = 1
+MODEL_SINGLE_MOTION = 2
+NO_HEAD = 0xFFFFFFFF
+
+INPUT_H, INPUT_PE, INPUT_ZL, INPUT_ZG = 1, 2, 3, 4
+INPUT_NAMES = {INPUT_H: "h", INPUT_PE: "PE", INPUT_ZL: "z_l", INPUT_ZG: "z_g"}
+LAYER_NORM = 1
+LAYER_RELU = 2
+ARCH_FLAG_ROOT_TRANSFORM = 1
+
+HEAD_LOCAL, HEAD_GLOBAL = 0, 1
+MEANING_UNUSED = 0
+MEANING_JOINT_ROTATIONS_6D = 1
+MEANING_ROOT_ORIENTATION_6D = 2
+MEANING_ROOT_VELOCITY = 3
+MEANING_ROOT_HEIGHT = 4
+MEANING_CONTACT_LOGITS = 5
+MEANING_NAMES = {0: "unused", 1: "joint_rotations_6d", 2: "root_orientation_6d", 3: "root_velocity",
+                 4: "root_height", 5: "contact_logits"}
+
+DTYPE_F32 = 1
+UP_AXES = {"x": 0, "y": 1, "z": 2}
+
+# The fixed part of ARCH (offsets 0..71), in order.
+ARCH_FIELDS = [
+    ("model_kind", "I"), ("hidden", "I"), ("num_layers", "I"), ("pe_bandwidth", "I"), ("z_l_size", "I"),
+    ("z_g_size", "I"), ("local_head_layer", "I"), ("global_head_layer", "I"), ("local_out", "I"),
+    ("global_out", "I"), ("clip_length", "I"), ("fps", "f"), ("layer_norm_eps", "f"), ("num_joints", "I"),
+    ("flags", "I"), ("num_segments", "I"), ("num_joint_copies", "I"), ("reserved", "I"),
+]
+_ARCH_FIXED = struct.Struct("<" + "".join(f for _, f in ARCH_FIELDS))
+assert _ARCH_FIXED.size == 72
+_HEADER = struct.Struct("<4sIIIQIIQI20s")
+assert _HEADER.size == HEADER_SIZE
+_SECTION = struct.Struct("<4sIQQQ")
+assert _SECTION.size == SECTION_ENTRY_SIZE
+_TENS_HEADER = struct.Struct("<IIQ")
+_TENS_ENTRY = struct.Struct("<48sII4IQQQ")
+assert _TENS_ENTRY.size == TENS_ENTRY_SIZE
+_SKEL_HEADER = struct.Struct("<IIII")
+
+
+class BlobError(ValueError):
+    """The bytes are not a valid version-1 nemf blob (or the writer was given an invalid description)."""
+
+
+def align(n, a=ALIGN):
+    return (n + a - 1) // a * a
+
+
+def pe_width(bandwidth):
+    return 2 * bandwidth if bandwidth > 0 else 1
+
+
+def input_width(code, arch):
+    if code == INPUT_H:
+        return arch["hidden"]
+    if code == INPUT_PE:
+        return pe_width(arch["pe_bandwidth"])
+    if code == INPUT_ZL:
+        return arch["z_l_size"]
+    if code == INPUT_ZG:
+        return arch["z_g_size"]
+    raise BlobError("unknown input code %d" % code)
+
+
+def layer_in_features(arch, i):
+    return sum(input_width(c, arch) for c in arch["layers"][i]["inputs"])
+
+
+def decoder_tensor_shapes(arch):
+    """The tensors of weights_format.md §5.1 the architecture implies: list of (name, shape), in the
+    order the converter writes them."""
+    out = []
+    h = arch["hidden"]
+    for i in range(arch["num_layers"]):
+        out.append(("mlp.%d.fc.weight" % i, (h, layer_in_features(arch, i))))
+        out.append(("mlp.%d.fc.bias" % i, (h,)))
+        if arch["layers"][i]["flags"] & LAYER_NORM:
+            out.append(("mlp.%d.norm_layer.weight" % i, (h,)))
+            out.append(("mlp.%d.norm_layer.bias" % i, (h,)))
+    out.append(("local_linear.0.weight", (arch["local_out"], h)))
+    out.append(("local_linear.0.bias", (arch["local_out"],)))
+    if arch["global_head_layer"] != NO_HEAD:
+        out.append(("global_linear.0.weight", (arch["global_out"], h)))
+        out.append(("global_linear.0.bias", (arch["global_out"],)))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------
+# Architecture rules (§4), shared by the writer (to refuse writing garbage) and the reader.
+
+_SEGMENT_COUNTS = {MEANING_ROOT_ORIENTATION_6D: 6, MEANING_ROOT_VELOCITY: 3, MEANING_ROOT_HEIGHT: 1}
+
+
+def check_arch(arch):
+    """Raise BlobError if the architecture dict breaks a rule of weights_format.md §4."""
+    def bad(msg):
+        raise BlobError("ARCH: " + msg)
+
+    for name, _ in ARCH_FIELDS:
+        if name not in ("num_segments", "num_joint_copies", "reserved") and name not in arch:
+            bad("field %s missing" % name)
+    if arch["model_kind"] not in (MODEL_GENERATIVE, MODEL_SINGLE_MOTION):
+        bad("model_kind %r is not 1 or 2" % arch["model_kind"])
+    if not 1 <= arch["hidden"] <= MAX_HIDDEN:
+        bad("hidden %d out of range 1..8192" % arch["hidden"])
+    L = arch["num_layers"]
+    if not 1 <= L <= MAX_LAYERS:
+        bad("num_layers %d out of range 1..32" % L)
+    if not 0 <= arch["pe_bandwidth"] <= MAX_BANDWIDTH:
+        bad("pe_bandwidth %d out of range 0..16" % arch["pe_bandwidth"])
+    if arch["model_kind"] == MODEL_SINGLE_MOTION and (arch["z_l_size"] or arch["z_g_size"]):
+        bad("a single-motion model has no latents")
+    lh, gh = arch["local_head_layer"], arch["global_head_layer"]
+    if not lh < L:
+        bad("local_head_layer %d >= num_layers %d" % (lh, L))
+    if gh != NO_HEAD:
+        if not (lh < gh == L - 1):
+            bad("with a global head, need local_head_layer < global_head_layer = num_layers - 1")
+        if arch["global_out"] < 1:
+            bad("global_out must be >= 1 with a global head")
+    else:
+        if L != lh + 1:
+            bad("without a global head, num_layers must be local_head_layer + 1")
+        if arch["global_out"] != 0:
+            bad("global_out must be 0 without a global head")
+    if not 1 <= arch["local_out"] <= 0xFFFF:
+        bad("local_out %d out of range" % arch["local_out"])
+    if arch["global_out"] > 0xFFFF:
+        bad("global_out out of range")
+    if arch["clip_length"] < 1:
+        bad("clip_length must be >= 1")
+    for k in ("fps", "layer_norm_eps"):
+        v = float(np.float32(arch[k]))
+        if not (math.isfinite(v) and v > 0):
+            bad("%s must be finite and > 0" % k)
+    J = arch["num_joints"]
+    if not 1 <= J <= MAX_JOINTS:
+        bad("num_joints %d out of range 1..256" % J)
+    if arch["flags"] & ~ARCH_FLAG_ROOT_TRANSFORM:
+        bad("unknown flag bits")
+    layers = arch["layers"]
+    if len(layers) != L:
+        bad("%d layer records for num_layers %d" % (len(layers), L))
+    for i, layer in enumerate(layers):
+        codes = list(layer["inputs"])
+        if not 1 <= len(codes) <= 4:
+            bad("layer %d needs 1..4 inputs" % i)
+        if len(set(codes)) != len(codes):
+            bad("layer %d repeats an input" % i)
+        for c in codes:
+            if c not in INPUT_NAMES:
+                bad("layer %d has unknown input code %r" % (i, c))
+            if c == INPUT_H and i == 0:
+                bad("layer 0 cannot take h")
+            if c == INPUT_ZL and arch["z_l_size"] == 0:
+                bad("layer %d takes z_l but z_l_size is 0" % i)
+            if c == INPUT_ZG and arch["z_g_size"] == 0:
+                bad("layer %d takes z_g but z_g_size is 0" % i)
+        if layer["flags"] & ~(LAYER_NORM | LAYER_RELU):
+            bad("layer %d has unknown flag bits" % i)
+    segs = arch["segments"]
+    if not 1 <= len(segs) <= MAX_SEGMENTS:
+        bad("need 1..16 segments")
+    joint_segments = 0
+    seen = set()
+    for i, s in enumerate(segs):
+        head, meaning, first, count = s["head"], s["meaning"], s["first"], s["count"]
+        if head not in (HEAD_LOCAL, HEAD_GLOBAL):
+            bad("segment %d head %r" % (i, head))
+        if meaning not in MEANING_NAMES:
+            bad("segment %d meaning %r" % (i, meaning))
+        width = arch["local_out"] if head == HEAD_LOCAL else arch["global_out"]
+        if count < 1 or first + count > width or first > 0xFFFF or count > 0xFFFF:
+            bad("segment %d [%d, %d) outside its head (width %d)" % (i, first, first + count, width))
+        if meaning == MEANING_JOINT_ROTATIONS_6D:
+            joint_segments += 1
+            if count != 6 * J:
+                bad("joint_rotations_6d segment has %d channels, need 6J = %d" % (count, 6 * J))
+        elif meaning in _SEGMENT_COUNTS and count != _SEGMENT_COUNTS[meaning]:
+            bad("segment %d (%s) has %d channels, need %d" % (i, MEANING_NAMES[meaning], count,
+                                                              _SEGMENT_COUNTS[meaning]))
+        if meaning != MEANING_UNUSED:
+            if meaning in seen:
+                bad("segment meaning %s repeated" % MEANING_NAMES[meaning])
+            seen.add(meaning)
+        for j in range(i):
+            o = segs[j]
+            if o["head"] == head and o["first"] < first + count and first < o["first"] + o["count"]:
+                bad("segments %d and %d overlap" % (j, i))
+    if joint_segments != 1:
+        bad("need exactly one joint_rotations_6d segment")
+    copies = arch["joint_copies"]
+    if len(copies) > MAX_JOINT_COPIES:
+        bad("at most 8 joint copies")
+    for i, (dst, src) in enumerate(copies):
+        if not (0 <= dst < J and 0 <= src < J):
+            bad("joint copy %d (%d <- %d) names a joint >= num_joints" % (i, dst, src))
+
+
+def check_skeleton(skel, num_joints=None):
+    """Raise BlobError if a skeleton dict breaks §6."""
+    def bad(msg):
+        raise BlobError("SKEL: " + msg)
+
+    names, parents, offsets = skel["names"], skel["parents"], skel["offsets"]
+    J = len(parents)
+    if not 1 <= J <= MAX_JOINTS:
+        bad("number of joints %d out of range 1..256" % J)
+    if len(names) != J or len(offsets) != J:
+        bad("names (%d), parents (%d) and offsets (%d) differ in length" % (len(names), J, len(offsets)))
+    if num_joints is not None and J != num_joints:
+        bad("skeleton has %d joints, the architecture %d" % (J, num_joints))
+    if skel.get("up") not in UP_AXES:
+        bad("up axis must be 'x', 'y' or 'z', not %r" % (skel.get("up"),))
+    if parents[0] != -1:
+        bad("parents[0] must be -1")
+    for j in range(1, J):
+        if not (isinstance(parents[j], (int, np.integer)) and 0 <= parents[j] < j):
+            bad("parents[%d] = %r: need 0 <= parent < %d (topological order)" % (j, parents[j], j))
+    for j, o in enumerate(offsets):
+        if len(o) != 3:
+            bad("offset %d does not have 3 values" % j)
+        for v in o:
+            if not math.isfinite(float(np.float32(v))):
+                bad("offset %d is not finite" % j)
+    for j, n in enumerate(names):
+        if not isinstance(n, str):
+            bad("name %d is not a string" % j)
+        if len(n) > JOINT_NAME_SIZE - 1 or not all(32 <= ord(c) <= 126 for c in n):
+            bad("joint name %r must be printable ASCII of at most 31 characters" % (n,))
+
+
+# ----------------------------------------------------------------------------------------------------
+# Writer
+
+def pack_arch(arch):
+    check_arch(arch)
+    fixed = []
+    for name, _ in ARCH_FIELDS:
+        if name == "num_segments":
+            fixed.append(len(arch["segments"]))
+        elif name == "num_joint_copies":
+            fixed.append(len(arch["joint_copies"]))
+        elif name == "reserved":
+            fixed.append(0)
+        elif name in ("fps", "layer_norm_eps"):
+            fixed.append(float(arch[name]))
+        else:
+            fixed.append(int(arch[name]))
+    out = bytearray(ARCH_SIZE)
+    _ARCH_FIXED.pack_into(out, 0, *fixed)
+    for i, layer in enumerate(arch["layers"]):
+        codes = list(layer["inputs"]) + [0] * (4 - len(layer["inputs"]))
+        struct.pack_into("<4BB3x", out, 72 + 8 * i, *codes, int(layer["flags"]))
+    for i, s in enumerate(arch["segments"]):
+        struct.pack_into("<BBHHH", out, 328 + 8 * i, s["head"], s["meaning"], s["first"], s["count"], 0)
+    for i, (dst, src) in enumerate(arch["joint_copies"]):
+        struct.pack_into("<HH", out, 456 + 4 * i, dst, src)
+    return bytes(out)
+
+
+def pack_skeleton(skel, num_joints):
+    check_skeleton(skel, num_joints)
+    J = len(skel["parents"])
+    out = bytearray(SKEL_HEADER_SIZE + 48 * J)
+    _SKEL_HEADER.pack_into(out, 0, J, UP_AXES[skel["up"]], JOINT_NAME_SIZE, 0)
+    out[16:16 + 4 * J] = np.asarray(skel["parents"], dtype="<i4").tobytes()
+    out[16 + 4 * J:16 + 16 * J] = np.asarray(skel["offsets"], dtype=np.float64).astype("<f4").reshape(J, 3).tobytes()
+    base = 16 + 16 * J
+    for j, n in enumerate(skel["names"]):
+        b = n.encode("ascii")
+        out[base + 32 * j:base + 32 * j + len(b)] = b
+    return bytes(out)
+
+
+def _check_tensor_name(name):
+    if not (isinstance(name, str) and 1 <= len(name) <= TENSOR_NAME_SIZE - 1
+            and all(32 <= ord(c) <= 126 for c in name)):
+        raise BlobError("tensor name %r must be 1..47 printable ASCII characters" % (name,))
+    return name.encode("ascii")
+
+
+def write_blob(arch, tensors, skeleton=None):
+    """Return the bytes of a version-1 blob. ``tensors``: list of (name, array-like), written as f32
+    in the given order. The architecture and skeleton are checked first (BlobError)."""
+    arch_bytes = pack_arch(arch)
+    skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
+    if not 1 <= len(tensors) <= MAX_TENSORS:
+        raise BlobError("need 1..4096 tensors")
+    arrays = []
+    names = set()
+    for name, arr in tensors:
+        b = _check_tensor_name(name)
+        if name in names:
+            raise BlobError("tensor name %r appears twice" % name)
+        names.add(name)
+        a = np.ascontiguousarray(np.asarray(arr), dtype="<f4")
+        if not 1 <= a.ndim <= 4 or any(d < 1 for d in a.shape):
+            raise BlobError("tensor %r has shape %s: need rank 1..4 with sizes >= 1" % (name, a.shape))
+        arrays.append((b, a))
+
+    sections = [(KIND_ARCH, arch_bytes), (KIND_TENS, TENS_HEADER_SIZE + TENS_ENTRY_SIZE * len(arrays))]
+    if skel_bytes is not None:
+        sections.append((KIND_SKEL, skel_bytes))
+    table_offset = HEADER_SIZE
+    off = align(table_offset + SECTION_ENTRY_SIZE * len(sections))
+    placed = []
+    for kind, content in sections:
+        size = content if isinstance(content, int) else len(content)
+        placed.append((kind, off, size))
+        off = align(off + size)
+    data_offsets = []
+    for _, a in arrays:
+        data_offsets.append(off)
+        off = align(off + a.nbytes)
+    total = align(off)
+
+    buf = bytearray(total)
+    for i, (kind, soff, size) in enumerate(placed):
+        _SECTION.pack_into(buf, table_offset + SECTION_ENTRY_SIZE * i, kind, 1, soff, size, 0)
+    buf[placed[0][1]:placed[0][1] + ARCH_SIZE] = arch_bytes
+    tens_off = placed[1][1]
+    _TENS_HEADER.pack_into(buf, tens_off, len(arrays), TENS_ENTRY_SIZE, 0)
+    for i, ((b, a), doff) in enumerate(zip(arrays, data_offsets)):
+        shape = list(a.shape) + [0] * (4 - a.ndim)
+        _TENS_ENTRY.pack_into(buf, tens_off + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i,
+                              b, DTYPE_F32, a.ndim, *shape, doff, a.nbytes, 0)
+        buf[doff:doff + a.nbytes] = a.tobytes()
+    if skel_bytes is not None:
+        soff = placed[2][1]
+        buf[soff:soff + len(skel_bytes)] = skel_bytes
+    _HEADER.pack_into(buf, 0, MAGIC, ENDIAN_TAG, FORMAT_VERSION, HEADER_SIZE, total, 0, len(placed),
+                      table_offset, 0, bytes(20))
+    crc = zlib.crc32(buf) & 0xFFFFFFFF
+    struct.pack_into("<I", buf, 24, crc)
+    return bytes(buf)
+
+
+def blob_crc(data, total_size=None):
+    """CRC-32 of data[0:total_size] with bytes 24..27 taken as zero."""
+    if total_size is None:
+        total_size = len(data)
+    mv = memoryview(data)
+    crc = zlib.crc32(mv[:24])
+    crc = zlib.crc32(b"\0\0\0\0", crc)
+    crc = zlib.crc32(mv[28:total_size], crc)
+    return crc & 0xFFFFFFFF
+
+
+# ----------------------------------------------------------------------------------------------------
+# Reader
+
+def _name_from(raw, what):
+    n = raw.find(b"\0")
+    if n < 0:
+        raise BlobError("%s is not NUL-terminated" % what)
+    if any(c < 32 or c > 126 for c in raw[:n]):
+        raise BlobError("%s has non-printable characters" % what)
+    if any(raw[n:]):
+        raise BlobError("%s is not NUL-padded" % what)
+    return raw[:n].decode("ascii")
+
+
+def unpack_arch(raw):
+    if len(raw) != ARCH_SIZE:
+        raise BlobError("ARCH must be %d bytes" % ARCH_SIZE)
+    vals = _ARCH_FIXED.unpack_from(raw, 0)
+    arch = {name: v for (name, _), v in zip(ARCH_FIELDS, vals)}
+    if arch.pop("reserved") != 0:
+        raise BlobError("ARCH: reserved field at 68 is not zero")
+    L, S, C = arch["num_layers"], arch["num_segments"], arch["num_joint_copies"]
+    if not 1 <= L <= MAX_LAYERS:
+        raise BlobError("ARCH: num_layers %d out of range 1..32" % L)
+    if not 1 <= S <= MAX_SEGMENTS:
+        raise BlobError("ARCH: num_segments %d out of range 1..16" % S)
+    if C > MAX_JOINT_COPIES:
+        raise BlobError("ARCH: num_joint_copies %d out of range 0..8" % C)
+    layers = []
+    for i in range(MAX_LAYERS):
+        rec = raw[72 + 8 * i:80 + 8 * i]
+        if i >= L:
+            if any(rec):
+                raise BlobError("ARCH: unused layer record %d is not zero" % i)
+            continue
+        codes = list(rec[:4])
+        if 0 in codes:
+            k = codes.index(0)
+            if any(codes[k:]):
+                raise BlobError("ARCH: layer %d has an input code after the terminating 0" % i)
+            codes = codes[:k]
+        if any(rec[5:8]):
+            raise BlobError("ARCH: layer %d reserved bytes are not zero" % i)
+        layers.append({"inputs": codes, "flags": rec[4]})
+    segments = []
+    for i in range(MAX_SEGMENTS):
+        rec = raw[328 + 8 * i:336 + 8 * i]
+        if i >= S:
+            if any(rec):
+                raise BlobError("ARCH: unused segment record %d is not zero" % i)
+            continue
+        head, meaning, first, count, res = struct.unpack("<BBHHH", rec)
+        if res:
+            raise BlobError("ARCH: segment %d reserved field is not zero" % i)
+        segments.append({"head": head, "meaning": meaning, "first": first, "count": count})
+    copies = []
+    for i in range(MAX_JOINT_COPIES):
+        rec = raw[456 + 4 * i:460 + 4 * i]
+        if i >= C:
+            if any(rec):
+                raise BlobError("ARCH: unused joint copy %d is not zero" % i)
+            continue
+        copies.append(struct.unpack("<HH", rec))
+    arch["layers"] = layers
+    arch["segments"] = segments
+    arch["joint_copies"] = copies
+    check_arch(arch)
+    return arch
+
+
+def read_blob(data, check_crc=True, check_padding=True):
+    """Parse and validate a blob (weights_format.md §7, plus: every byte outside the header, table,
+    sections and tensor data is zero when check_padding). Returns a dict with keys
+    header, sections, arch, tensors (name -> float32 numpy array, read-only view), tensor_entries,
+    skeleton (dict or None), unknown_sections. Raises BlobError."""
+    data = bytes(data) if not isinstance(data, (bytes, bytearray, memoryview)) else data
+    mv = memoryview(data)
+    if len(mv) < HEADER_SIZE:
+        raise BlobError("buffer shorter than the 64-byte header")
+    magic, endian, version, hsize, total, crc, nsec, table_off, flags, reserved = _HEADER.unpack_from(mv, 0)
+    if magic != MAGIC:
+        raise BlobError("bad magic %r" % (magic,))
+    if endian != ENDIAN_TAG:
+        raise BlobError("endian tag 0x%08x (not a little-endian blob)" % endian)
+    if version != FORMAT_VERSION:
+        raise BlobError("format_version %d is not 1" % version)
+    if hsize != HEADER_SIZE:
+        raise BlobError("header_size %d is not 64" % hsize)
+    if total % ALIGN or total < HEADER_SIZE:
+        raise BlobError("total_size %d is not a positive multiple of 64" % total)
+    if total > len(mv):
+        raise BlobError("truncated: total_size %d > buffer %d" % (total, len(mv)))
+    if flags != 0 or any(reserved):
+        raise BlobError("header flags/reserved bytes are not zero")
+    if check_crc:
+        actual = blob_crc(mv, total)
+        if actual != crc:
+            raise BlobError("checksum mismatch: stored 0x%08x, computed 0x%08x" % (crc, actual))
+    if not 1 <= nsec <= MAX_SECTIONS:
+        raise BlobError("section_count %d out of range 1..64" % nsec)
+    table_size = SECTION_ENTRY_SIZE * nsec
+    if table_off % ALIGN or table_off < HEADER_SIZE or table_off + table_size > total:
+        raise BlobError("section table at %d is misaligned, overlaps the header or leaves the blob" % table_off)
+
+    regions = [(0, HEADER_SIZE, "header"), (table_off, table_off + table_size, "section table")]
+    sections = {}
+    unknown = {}
+    for i in range(nsec):
+        kind, sver, off, size, res = _SECTION.unpack_from(mv, table_off + SECTION_ENTRY_SIZE * i)
+        label = kind.decode("latin-1")
+        if res:
+            raise BlobError("section %s reserved field is not zero" % label)
+        if off % ALIGN or off + size > total:
+            raise BlobError("section %s at %d (+%d) is misaligned or leaves the blob" % (label, off, size))
+        if kind in sections or kind in unknown:
+            raise BlobError("section %s appears twice" % label)
+        if kind in KNOWN_KINDS:
+            if sver != 1:
+                raise BlobError("section %s version %d is not 1" % (label, sver))
+            sections[kind] = (off, size)
+        else:
+            unknown[kind] = (off, size, sver)
+        if size:
+            regions.append((off, off + size, "section " + label))
+    for kind in (KIND_ARCH, KIND_TENS):
+        if kind not in sections:
+            raise BlobError("required section %s is missing" % kind.decode())
+
+    aoff, asize = sections[KIND_ARCH]
+    if asize != ARCH_SIZE:
+        raise BlobError("ARCH size %d is not 488" % asize)
+    arch = unpack_arch(bytes(mv[aoff:aoff + ARCH_SIZE]))
+
+    toff, tsize = sections[KIND_TENS]
+    if tsize < TENS_HEADER_SIZE:
+        raise BlobError("TENS too small")
+    count, esize, tres = _TENS_HEADER.unpack_from(mv, toff)
+    if esize != TENS_ENTRY_SIZE or tres:
+        raise BlobError("TENS entry_size is not 96 or reserved is not zero")
+    if not 1 <= count <= MAX_TENSORS:
+        raise BlobError("TENS count %d out of range 1..4096" % count)
+    if tsize != TENS_HEADER_SIZE + TENS_ENTRY_SIZE * count:
+        raise BlobError("TENS size %d does not match %d entries" % (tsize, count))
+    tensors = {}
+    entries = []
+    for i in range(count):
+        eoff = toff + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i
+        rawname, dtype, rank, s0, s1, s2, s3, doff, dsize, scale = _TENS_ENTRY.unpack_from(mv, eoff)
+        name = _name_from(rawname, "tensor %d name" % i)
+        if not name:
+            raise BlobError("tensor %d has an empty name" % i)
+        if name in tensors:
+            raise BlobError("tensor name %r appears twice" % name)
+        if dtype != DTYPE_F32:
+            raise BlobError("tensor %r: dtype %d is not f32 (1)" % (name, dtype))
+        if not 1 <= rank <= 4:
+            raise BlobError("tensor %r: rank %d out of range" % (name, rank))
+        shape = (s0, s1, s2, s3)
+        if any(d < 1 for d in shape[:rank]) or any(shape[rank:]):
+            raise BlobError("tensor %r: bad shape %s for rank %d" % (name, shape, rank))
+        shape = shape[:rank]
+        n = int(np.prod(shape))
+        if dsize != 4 * n:
+            raise BlobError("tensor %r: data_size %d, shape implies %d" % (name, dsize, 4 * n))
+        if scale != 0:
+            raise BlobError("tensor %r: scale_offset must be 0 for f32" % name)
+        if doff % ALIGN or doff + dsize > total:
+            raise BlobError("tensor %r: data at %d is misaligned or leaves the blob" % (name, doff))
+        regions.append((doff, doff + dsize, "tensor " + name))
+        tensors[name] = np.frombuffer(mv, dtype="<f4", count=n, offset=doff).reshape(shape)
+        entries.append({"name": name, "dtype": dtype, "shape": shape, "data_offset": doff, "data_size": dsize})
+
+    regions.sort()
+    for (a0, a1, an), (b0, b1, bn) in zip(regions, regions[1:]):
+        if b0 < a1:
+            raise BlobError("%s overlaps %s" % (an, bn))
+    if check_padding:
+        pos = 0
+        for r0, r1, rn in regions + [(total, total, "end")]:
+            if r0 > pos and any(mv[pos:r0]):
+                raise BlobError("non-zero padding bytes in [%d, %d)" % (pos, r0))
+            pos = max(pos, r1)
+
+    for name, shape in decoder_tensor_shapes(arch):
+        if name not in tensors:
+            raise BlobError("tensor %r is missing" % name)
+        if tensors[name].shape != tuple(shape):
+            raise BlobError("tensor %r has shape %s, the architecture implies %s"
+                            % (name, tensors[name].shape, tuple(shape)))
+        if not np.all(np.isfinite(tensors[name])):
+            raise BlobError("tensor %r holds non-finite values" % name)
+
+    skeleton = None
+    if KIND_SKEL in sections:
+        soff, ssize = sections[KIND_SKEL]
+        if ssize < SKEL_HEADER_SIZE:
+            raise BlobError("SKEL too small")
+        J, up, name_size, sres = _SKEL_HEADER.unpack_from(mv, soff)
+        if J != arch["num_joints"]:
+            raise BlobError("SKEL num_joints %d differs from ARCH %d" % (J, arch["num_joints"]))
+        if up > 2:
+            raise BlobError("SKEL up_axis %d" % up)
+        if name_size != JOINT_NAME_SIZE or sres:
+            raise BlobError("SKEL name_size is not 32 or reserved is not zero")
+        if ssize != SKEL_HEADER_SIZE + 48 * J:
+            raise BlobError("SKEL size %d is not 16 + 48J = %d" % (ssize, 16 + 48 * J))
+        parents = np.frombuffer(mv, dtype="<i4", count=J, offset=soff + 16).tolist()
+        offsets = np.frombuffer(mv, dtype="<f4", count=3 * J, offset=soff + 16 + 4 * J).reshape(J, 3)
+        names = [_name_from(bytes(mv[soff + 16 + 16 * J + 32 * j:soff + 16 + 16 * J + 32 * (j + 1)]),
+                            "joint %d name" % j) for j in range(J)]
+        skeleton = {"names": names, "parents": parents, "offsets": offsets.copy(),
+                    "up": "xyz"[up]}
+        check_skeleton({"names": names, "parents": parents, "offsets": offsets.tolist(), "up": "xyz"[up]}, J)
+
+    return {
+        "header": {"format_version": version, "total_size": total, "checksum": crc, "section_count": nsec,
+                   "section_table_offset": table_off, "flags": flags},
+        "sections": {k.decode(): v for k, v in sections.items()},
+        "unknown_sections": {k.decode("latin-1"): v for k, v in unknown.items()},
+        "arch": arch,
+        "tensors": tensors,
+        "tensor_entries": entries,
+        "skeleton": skeleton,
+    }
+
+
+def describe_layers(arch):
+    """Layer input lists as strings, e.g. ['PE, z_l', 'h, PE, z_l', ...]."""
+    return [", ".join(INPUT_NAMES[c] for c in layer["inputs"]) for layer in arch["layers"]]
+
+
+def _main(argv):
+    if len(argv) != 2 or argv[1] in ("-h", "--help"):
+        print("usage: nemf_blob.py MODEL.nemf   (validate and dump a version-1 nemf blob)")
+        return 0 if len(argv) == 2 else 2
+    with open(argv[1], "rb") as f:
+        data = f.read()
+    try:
+        info = read_blob(data)
+    except BlobError as e:
+        print("invalid blob: %s" % e, file=sys.stderr)
+        return 2
+    a = info["arch"]
+    print("valid nemf blob v%d, %d bytes, CRC-32 0x%08x" % (info["header"]["format_version"],
+                                                          info["header"]["total_size"], info["header"]["checksum"]))
+    for k, _ in ARCH_FIELDS:
+        if k in a:
+            print("  %-18s %s" % (k, a[k]))
+    for i, d in enumerate(describe_layers(a)):
+        print("  layer %-2d [%s] in %d flags %d" % (i, d, layer_in_features(a, i), a["layers"][i]["flags"]))
+    for s in a["segments"]:
+        print("  segment %s [%d, %d) %s" % ("local" if s["head"] == 0 else "global", s["first"],
+                                            s["first"] + s["count"], MEANING_NAMES[s["meaning"]]))
+    for dst, src in a["joint_copies"]:
+        print("  copy %d <- %d" % (dst, src))
+    for e in info["tensor_entries"]:
+        print("  tensor %-28s %-14s @%d" % (e["name"], e["shape"], e["data_offset"]))
+    if info["skeleton"] is not None:
+        print("  skeleton %d joints, up %s" % (len(info["skeleton"]["parents"]), info["skeleton"]["up"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv))
