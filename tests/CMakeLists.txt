@@ -128,3 +128,7 @@ foreach(h ${NEMF_PUBLIC_HEADERS})
 endforeach()
 add_library(nemf_header_check OBJECT ${NEMF_HEADER_CHECKS})
 target_link_libraries(nemf_header_check PRIVATE nemf::nemf nemf_dev_flags)
+
+# Test groups kept in their own files (motion I/O and preparation; kernels and precisions).
+include(${CMAKE_CURRENT_SOURCE_DIR}/motion_tests.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/speed_tests.cmake OPTIONAL)
