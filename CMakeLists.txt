@@ -70,6 +70,11 @@ check_required_components(nemf)
     DESTINATION ${NEMF_CMAKE_DIR})
 endif()
 
+# Motion I/O (BVH) and preparation for the tools and tests: not part of nemf::nemf, never installed.
+if(NEMF_BUILD_TOOLS OR NEMF_BUILD_TESTS)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/tools/motion/motion.cmake OPTIONAL)
+endif()
+
 if(NEMF_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()

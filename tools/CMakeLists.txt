@@ -13,6 +13,3 @@ endif()
 add_executable(nemf_cli nemf_cli.cpp)
 set_target_properties(nemf_cli PROPERTIES OUTPUT_NAME nemf)
 target_link_libraries(nemf_cli PRIVATE nemf::nemf CLI11::CLI11 nlohmann_json::nlohmann_json nemf_dev_flags)
-
-# Motion I/O (BVH) and preparation, shared by the tool and the tests; never part of the core headers.
-include(${CMAKE_CURRENT_SOURCE_DIR}/motion/motion.cmake OPTIONAL)
