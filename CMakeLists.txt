@@ -23,7 +23,21 @@ set(NEMF_SANITIZE "" CACHE STRING "Sanitizers for tests and tools, e.g. address,
 
 include(GNUInstallDirs)
 
-find_package(glm CONFIG QUIET)
+# Cross builds (aarch64 under qemu, firmware) must not see the host's /usr/include: they point this at a
+# folder that holds only the header-only dependencies (glm/, doctest/) instead of using find_package.
+set(NEMF_HEADER_DEPS_DIR "" CACHE PATH "Folder with glm/ and doctest/ headers, used instead of find_package")
+if(NEMF_HEADER_DEPS_DIR)
+  foreach(dep glm::glm doctest::doctest)
+    if(NOT TARGET ${dep})
+      add_library(${dep} INTERFACE IMPORTED)
+      set_target_properties(${dep} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES ${NEMF_HEADER_DEPS_DIR})
+    endif()
+  endforeach()
+  set(glm_FOUND TRUE)
+  set(doctest_FOUND TRUE)
+else()
+  find_package(glm CONFIG QUIET)
+endif()
 if(NOT glm_FOUND OR NOT TARGET glm::glm)
   message(FATAL_ERROR "nemf needs GLM (>= 0.9.9). On Debian/Ubuntu: sudo apt-get install libglm-dev")
 endif()

@@ -1,5 +1,7 @@
-find_package(doctest CONFIG QUIET)
-if(NOT doctest_FOUND OR NOT TARGET doctest::doctest)
+if(NOT TARGET doctest::doctest)
+  find_package(doctest CONFIG QUIET)
+endif()
+if(NOT TARGET doctest::doctest)
   message(FATAL_ERROR "nemf's tests need doctest (>= 2.4). On Debian/Ubuntu: sudo apt-get install doctest-dev, "
                       "or configure with -DNEMF_BUILD_TESTS=OFF")
 endif()
@@ -80,6 +82,8 @@ if(TARGET nemf_cli)
 endif()
 
 # Consumers: add_subdirectory and find_package after install (nlohmann_json's tests/cmake_* idea).
+option(NEMF_CONSUMER_TESTS "Build and run the consumer projects" ON)
+if(NEMF_CONSUMER_TESTS)
 add_test(NAME consumer_add_subdirectory
          COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/consumer
                  ${CMAKE_CURRENT_BINARY_DIR}/consumer_subdirectory --build-generator ${CMAKE_GENERATOR}
@@ -96,6 +100,7 @@ if(NEMF_INSTALL)
                    -DCMAKE_PREFIX_PATH=${CMAKE_CURRENT_BINARY_DIR}/consumer_prefix
                    --test-command consumer ${PROJECT_SOURCE_DIR}/tests/fixtures/small_v1.nemf)
   set_tests_properties(consumer_find_package PROPERTIES FIXTURES_REQUIRED nemf_installed)
+endif()
 endif()
 
 # libFuzzer over model::create + decode (clang only); a short run is part of the test command.

@@ -5,36 +5,54 @@
 #   2. The tests again with -fno-exceptions -fno-rtti.
 #   3. The tests and the CLI under AddressSanitizer + UndefinedBehaviorSanitizer.
 #   4. A short libFuzzer run over blob validation and decode (clang-14).
+#   5. The C++ tests cross-built for aarch64 and run under qemu-user.
+#   6. The Cortex-M4F/M7 firmware example (decode from a const array in flash), with its code size and RAM.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/deps.sh
-nemf_install_deps "${NEMF_BASE_DEPS[@]}" clang-14 libclang-rt-14-dev
+nemf_install_deps "${NEMF_BASE_DEPS[@]}" clang-14 libclang-rt-14-dev g++-aarch64-linux-gnu qemu-user \
+                  gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib
 
 jobs=$(nproc)
 golden="$PWD/build/release/tests/golden"
 
-echo "== 1/4 release build and tests"
+echo "== 1/6 release build and tests"
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release
 cmake --build build/release -j "$jobs"
 ctest --test-dir build/release --output-on-failure -j 1
 
-echo "== 2/4 tests built with -fno-exceptions -fno-rtti"
+echo "== 2/6 tests built with -fno-exceptions -fno-rtti"
 cmake -S . -B build/noexcept -DCMAKE_BUILD_TYPE=Release -DNEMF_NO_EXCEPTIONS=ON -DNEMF_BUILD_TOOLS=OFF \
       -DNEMF_BUILD_BENCHMARKS=OFF -DNEMF_PYTHON_TESTS=OFF -DNEMF_GENERATE_GOLDEN=OFF -DNEMF_GOLDEN_DIR="$golden"
 cmake --build build/noexcept -j "$jobs"
 ctest --test-dir build/noexcept --output-on-failure -j 1
 
-echo "== 3/4 AddressSanitizer + UndefinedBehaviorSanitizer"
+echo "== 3/6 AddressSanitizer + UndefinedBehaviorSanitizer"
 cmake -S . -B build/asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNEMF_SANITIZE=address,undefined \
       -DNEMF_BUILD_BENCHMARKS=OFF -DNEMF_PYTHON_TESTS=OFF -DNEMF_GENERATE_GOLDEN=OFF -DNEMF_GOLDEN_DIR="$golden"
 cmake --build build/asan -j "$jobs"
 ctest --test-dir build/asan --output-on-failure -j 1
 
-echo "== 4/4 libFuzzer (blob validation + decode), ${NEMF_FUZZ_SECONDS:-30} s"
+echo "== 4/6 libFuzzer (blob validation + decode), ${NEMF_FUZZ_SECONDS:-30} s"
 CXX=clang++-14 cmake -S . -B build/fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNEMF_BUILD_FUZZERS=ON \
       -DNEMF_BUILD_TOOLS=OFF -DNEMF_BUILD_BENCHMARKS=OFF -DNEMF_PYTHON_TESTS=OFF -DNEMF_GENERATE_GOLDEN=OFF \
       -DNEMF_FUZZ_SECONDS="${NEMF_FUZZ_SECONDS:-30}"
 cmake --build build/fuzz -j "$jobs" --target fuzz_blob
 ctest --test-dir build/fuzz --output-on-failure -R fuzz_blob
+
+echo "== 5/6 aarch64 cross build, tests under qemu-user"
+# Header-only dependencies from a folder of their own: the host's /usr/include must not leak in.
+mkdir -p build/deps-include
+ln -sfn /usr/include/glm build/deps-include/glm
+ln -sfn /usr/include/doctest build/deps-include/doctest
+cmake -S . -B build/aarch64 -DCMAKE_TOOLCHAIN_FILE=tools/aarch64-toolchain.cmake -DCMAKE_BUILD_TYPE=Release \
+      -DNEMF_HEADER_DEPS_DIR="$PWD/build/deps-include" -DNEMF_BUILD_TOOLS=OFF -DNEMF_BUILD_BENCHMARKS=OFF \
+      -DNEMF_PYTHON_TESTS=OFF -DNEMF_GENERATE_GOLDEN=OFF -DNEMF_GOLDEN_DIR="$golden" -DNEMF_CONSUMER_TESTS=OFF \
+      -DNEMF_INSTALL=OFF
+cmake --build build/aarch64 -j "$jobs"
+ctest --test-dir build/aarch64 --output-on-failure -j 1
+
+echo "== 6/6 Cortex-M firmware example"
+bash tools/firmware/build.sh
 
 echo "== all nemf test stages passed"
