@@ -119,3 +119,27 @@ TEST_CASE("model::create, bind and decode_frame make no heap allocation") {
     CHECK(ok == 300);
     CHECK(during == 0);
 }
+
+TEST_CASE("encode makes no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(nemf_test::generated_path("encoders.nemf"), bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const nemf::encoder_program& lp = m.encoder(nemf::encoder_id::local);
+    const nemf::encoder_program& gp = m.encoder(nemf::encoder_id::global);
+    REQUIRE(lp.present);
+    REQUIRE(gp.present);
+    std::vector<float> xl(std::size_t{lp.input_channels} * lp.input_frames, 0.2f);
+    std::vector<float> xg(std::size_t{gp.input_channels} * gp.input_frames, -0.1f);
+    std::vector<float> mu_l(lp.output_size), mu_g(gp.output_size);
+    nemf_test::aligned_buffer wl(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::local));
+    nemf_test::aligned_buffer wg(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::global));
+
+    const long before = g_allocations.load();
+    const nemf::status a = nemf::encode(m, nemf::encoder_id::local, xl.data(), xl.size(), wl.data(), wl.size(), mu_l.data());
+    const nemf::status b = nemf::encode(m, nemf::encoder_id::global, xg.data(), xg.size(), wg.data(), wg.size(), mu_g.data());
+    const long during = g_allocations.load() - before;
+    CHECK(a == nemf::status::ok);
+    CHECK(b == nemf::status::ok);
+    CHECK(during == 0);
+}

@@ -94,6 +94,57 @@ _TENS_ENTRY = struct.Struct("<48sII4IQQQ")
 assert _TENS_ENTRY.size == TENS_ENTRY_SIZE
 _SKEL_HEADER = struct.Struct("<IIII")
 
+# Encoder programs (weights_format.md §7).
+KIND_LENC = b"LENC"
+KIND_GENC = b"GENC"
+ENCODER_HEADER = struct.Struct("<8I")
+ENCODER_OP = struct.Struct("<5I4I2fI")
+assert ENCODER_HEADER.size == 32 and ENCODER_OP.size == 48
+NO_TENSOR = 0xFFFFFFFF
+ENCODER_OPCODES = {"conv1d": 1, "group_norm": 2, "tanh": 3, "relu": 4, "prelu": 5, "channel_mix": 6,
+                   "avg_pool": 7, "axpby": 8, "copy": 9, "linear_out": 10}
+ENCODER_OP_NAMES = {v: k for k, v in ENCODER_OPCODES.items()}
+
+
+def pack_encoder(program, tensor_index):
+    """Bytes of an encoder section. ``program``: dict input_channels, input_frames, num_buffers, output_size,
+    input_mean / input_std (tensor names or None) and ops: list of dicts op (name), src, dst, weight / bias
+    (tensor names or None), p (up to 4 ints), f (up to 2 floats). Names become tensor-table indices."""
+    def index(name):
+        if name is None:
+            return NO_TENSOR
+        if name not in tensor_index:
+            raise BlobError("encoder refers to tensor %r, which is not in the table" % name)
+        return tensor_index[name]
+    ops = program["ops"]
+    parts = [ENCODER_HEADER.pack(program["input_channels"], program["input_frames"], program["num_buffers"], len(ops),
+                                 program["output_size"], index(program.get("input_mean")),
+                                 index(program.get("input_std")), 0)]
+    for op in ops:
+        p = list(op.get("p", [])) + [0] * (4 - len(op.get("p", [])))
+        f = list(op.get("f", [])) + [0.0] * (2 - len(op.get("f", [])))
+        parts.append(ENCODER_OP.pack(ENCODER_OPCODES[op["op"]], op["src"], op["dst"], index(op.get("weight")),
+                                     index(op.get("bias")), *p, *f, 0))
+    return b"".join(parts)
+
+
+def unpack_encoder(raw):
+    """Inverse of pack_encoder, with tensor indices (NO_TENSOR = none) instead of names."""
+    if len(raw) < ENCODER_HEADER.size:
+        raise BlobError("encoder section smaller than its header")
+    cin, tin, nbuf, nops, out, mean, std, res = ENCODER_HEADER.unpack_from(raw, 0)
+    if res or len(raw) != ENCODER_HEADER.size + ENCODER_OP.size * nops:
+        raise BlobError("encoder section size or reserved field is wrong")
+    ops = []
+    for i in range(nops):
+        code, src, dst, w, b, p0, p1, p2, p3, f0, f1, r = ENCODER_OP.unpack_from(raw, ENCODER_HEADER.size + 48 * i)
+        if code not in ENCODER_OP_NAMES or r:
+            raise BlobError("encoder op %d is invalid" % i)
+        ops.append({"op": ENCODER_OP_NAMES[code], "src": src, "dst": dst, "weight": w, "bias": b,
+                    "p": [p0, p1, p2, p3], "f": [f0, f1]})
+    return {"input_channels": cin, "input_frames": tin, "num_buffers": nbuf, "output_size": out,
+            "input_mean": mean, "input_std": std, "ops": ops}
+
 
 class BlobError(ValueError):
     """The bytes are not a valid version-1 nemf blob (or the writer was given an invalid description)."""
@@ -337,9 +388,10 @@ def _check_tensor_name(name):
     return name.encode("ascii")
 
 
-def write_blob(arch, tensors, skeleton=None):
+def write_blob(arch, tensors, skeleton=None, encoders=None):
     """Return the bytes of a version-1 blob. ``tensors``: list of (name, array-like), written as f32
-    in the given order. The architecture and skeleton are checked first (BlobError)."""
+    in the given order. ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). The
+    architecture and skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
@@ -359,6 +411,11 @@ def write_blob(arch, tensors, skeleton=None):
     sections = [(KIND_ARCH, arch_bytes), (KIND_TENS, TENS_HEADER_SIZE + TENS_ENTRY_SIZE * len(arrays))]
     if skel_bytes is not None:
         sections.append((KIND_SKEL, skel_bytes))
+    tensor_index = {name: i for i, (name, _) in enumerate(tensors)}
+    for kind in sorted((encoders or {}).keys()):
+        if kind not in (KIND_LENC, KIND_GENC):
+            raise BlobError("unknown encoder section %r" % kind)
+        sections.append((kind, pack_encoder(encoders[kind], tensor_index)))
     table_offset = HEADER_SIZE
     off = align(table_offset + SECTION_ENTRY_SIZE * len(sections))
     placed = []
@@ -383,9 +440,9 @@ def write_blob(arch, tensors, skeleton=None):
         _TENS_ENTRY.pack_into(buf, tens_off + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i,
                               b, DTYPE_F32, a.ndim, *shape, doff, a.nbytes, 0)
         buf[doff:doff + a.nbytes] = a.tobytes()
-    if skel_bytes is not None:
-        soff = placed[2][1]
-        buf[soff:soff + len(skel_bytes)] = skel_bytes
+    for (kind, content), (_, soff, size) in zip(sections, placed):
+        if kind not in (KIND_ARCH, KIND_TENS):
+            buf[soff:soff + size] = content
     _HEADER.pack_into(buf, 0, MAGIC, ENDIAN_TAG, FORMAT_VERSION, HEADER_SIZE, total, 0, len(placed),
                       table_offset, 0, bytes(20))
     crc = zlib.crc32(buf) & 0xFFFFFFFF
@@ -618,7 +675,14 @@ def read_blob(data, check_crc=True, check_padding=True):
                     "up": "xyz"[up]}
         check_skeleton({"names": names, "parents": parents, "offsets": offsets.tolist(), "up": "xyz"[up]}, J)
 
+    encoders = {}
+    for kind in (KIND_LENC, KIND_GENC):
+        if kind in sections:
+            eoff, esize = sections[kind]
+            encoders[kind.decode()] = unpack_encoder(bytes(mv[eoff:eoff + esize]))
+
     return {
+        "encoders": encoders,
         "header": {"format_version": version, "total_size": total, "checksum": crc, "section_count": nsec,
                    "section_table_offset": table_off, "flags": flags},
         "sections": {k.decode(): v for k, v in sections.items()},

@@ -400,11 +400,33 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
     return conv
 
 
-def build(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
-    """analyse_state_dict + write the blob + read it back through the strict reader."""
+def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
+          encoder_frames=None):
+    """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
+    global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py),
+    written as LENC / GENC encoder programs over windows of encoder_frames (default clip_length) frames."""
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
+    import nemf_encoders as ne  # torch-based; only needed here
+
+    encoders = {}
+    frames = encoder_frames or clip_length
     try:
-        conv.blob = nb.write_blob(conv.arch, conv.tensors, conv.skeleton)
+        for kind, sd, size, make in ((nb.KIND_LENC, local_encoder, conv.arch["z_l_size"], ne.local_encoder_program),
+                                     (nb.KIND_GENC, global_encoder, conv.arch["z_g_size"], ne.global_encoder_program)):
+            if sd is None:
+                continue
+            if size == 0:
+                raise ConversionError("the decoder has no %s latent, so it takes no %s encoder"
+                                      % ("z_l" if kind == nb.KIND_LENC else "z_g", kind.decode()))
+            program, tensors = make(sd, size, frames)
+            encoders[kind] = program
+            conv.tensors += ne.as_numpy_tensors(tensors)
+            conv.notes.append("%s: %d ops over %d x %d input features" % (
+                kind.decode(), len(program["ops"]), program["input_frames"], program["input_channels"]))
+    except ne.EncoderError as e:
+        raise ConversionError(str(e))
+    try:
+        conv.blob = nb.write_blob(conv.arch, conv.tensors, conv.skeleton, encoders)
         nb.read_blob(conv.blob)
     except nb.BlobError as e:
         raise ConversionError(str(e))
@@ -487,6 +509,9 @@ def _parse_args(argv):
     p.add_argument("--skeleton", default="auto",
                    help="smpl-male | smpl-female | none | PATH.json ({names, parents, offsets, up}); "
                         "default: smpl-male when the model has 24 joints, otherwise none")
+    p.add_argument("--local-encoder", help="the authors' local_encoder.pth (LocalEncoder state_dict) -> LENC")
+    p.add_argument("--global-encoder", help="the authors' global_encoder.pth (GlobalEncoder state_dict) -> GENC")
+    p.add_argument("--encoder-frames", type=int, default=None, help="encoder window in frames; default clip length")
     return p.parse_args(argv)
 
 
@@ -494,7 +519,9 @@ def main(argv=None):
     args = _parse_args(argv)
     try:
         sd = load_checkpoint(args.checkpoint)
-        conv = build(sd, args.clip_length, args.fps, args.skeleton)
+        lenc = load_checkpoint(args.local_encoder) if args.local_encoder else None
+        genc = load_checkpoint(args.global_encoder) if args.global_encoder else None
+        conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames)
     except ConversionError as e:
         print("nemf_convert: error: %s" % e, file=sys.stderr)
         return 2

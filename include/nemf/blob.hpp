@@ -88,6 +88,14 @@ constexpr std::uint32_t fourcc(char a, char b, char c, char d) {
 constexpr std::uint32_t kind_arch = fourcc('A', 'R', 'C', 'H');
 constexpr std::uint32_t kind_tensors = fourcc('T', 'E', 'N', 'S');
 constexpr std::uint32_t kind_skeleton = fourcc('S', 'K', 'E', 'L');
+constexpr std::uint32_t kind_local_encoder = fourcc('L', 'E', 'N', 'C');
+constexpr std::uint32_t kind_global_encoder = fourcc('G', 'E', 'N', 'C');
+constexpr std::size_t encoder_header_size = 32;
+constexpr std::size_t encoder_op_size = 48;
+constexpr std::uint32_t max_encoder_ops = 64;
+constexpr std::uint32_t max_encoder_buffers = 8;
+constexpr std::uint64_t max_encoder_buffer_floats = std::uint64_t{1} << 26;
+constexpr std::uint32_t no_tensor = 0xFFFFFFFFu;
 }  // namespace blob_layout
 
 // CRC-32 (IEEE, reflected 0xEDB88320; zlib's crc32). `crc` is the running value: start at 0.
@@ -212,6 +220,45 @@ struct skeleton_view {
     }
 };
 
+// Encoder programs (weights_format.md §7): a straight-line program over channel-major buffers.
+enum class encoder_op : std::uint32_t {
+    conv1d = 1,
+    group_norm = 2,
+    tanh = 3,
+    relu = 4,
+    prelu = 5,
+    channel_mix = 6,
+    avg_pool = 7,
+    axpby = 8,
+    copy = 9,
+    linear_out = 10,
+};
+
+enum class encoder_id : std::uint32_t { local = 0, global = 1 };
+
+// One op, resolved: pointers into the blob and the shapes validation derived.
+struct encoder_op_info {
+    encoder_op op = encoder_op::copy;
+    std::uint32_t src = 0, dst = 0;
+    const float* weight = nullptr;
+    const float* bias = nullptr;
+    std::uint32_t weight_count = 0;            // prelu: 1 or C
+    std::uint32_t in_channels = 0, in_frames = 0, out_channels = 0, out_frames = 0;
+    std::uint32_t kernel = 0, stride = 0, pad_left = 0, pad_right = 0;
+    bool reflect = false;                      // conv1d padding mode
+    std::uint32_t groups = 0, window = 0;      // group_norm, avg_pool
+    float f0 = 0.0f, f1 = 0.0f;
+};
+
+struct encoder_program {
+    bool present = false;
+    std::uint32_t input_channels = 0, input_frames = 0, num_buffers = 0, num_ops = 0, output_size = 0;
+    const float* input_mean = nullptr;  // (input_channels) or null
+    const float* input_std = nullptr;
+    std::uint64_t buffer_floats = 0;    // floats per buffer (the largest C*T any op writes)
+    encoder_op_info ops[blob_layout::max_encoder_ops] = {};
+};
+
 struct validate_options {
     bool verify_checksum = true;  // skip only for bytes you already trust (CRC costs ~1 ms per MB)
     bool verify_finite = true;    // reject NaN/inf weights
@@ -291,6 +338,11 @@ public:
     const float* global_head_weight() const noexcept { return global_w_; }
     const float* global_head_bias() const noexcept { return global_b_; }
 
+    // The encoder program that maps a feature window to z_l (local) or z_g (global); check .present.
+    const encoder_program& encoder(encoder_id id) const noexcept {
+        return id == encoder_id::local ? local_encoder_ : global_encoder_;
+    }
+
     bool has_skeleton() const noexcept { return skeleton_.parents != nullptr; }
     const skeleton_view& skeleton() const noexcept { return skeleton_; }
 
@@ -322,6 +374,8 @@ private:
     const float* global_w_ = nullptr;
     const float* global_b_ = nullptr;
     skeleton_view skeleton_{};
+    encoder_program local_encoder_{};
+    encoder_program global_encoder_{};
 
     static tensor_info read_entry(const unsigned char* base, const unsigned char* e) noexcept;
 };
@@ -554,6 +608,189 @@ inline bool read_architecture(const unsigned char* a, architecture& arch, result
     return true;
 }
 
+// Validates an encoder program section against the tensor table and simulates its buffer shapes.
+inline bool read_encoder(const unsigned char* e, std::uint64_t size, const model& m, std::uint32_t latent_size,
+                         const char* label, encoder_program& prog, result& r) noexcept {
+    using namespace blob_layout;
+    auto bad = [&]() -> message_writer { return fail(r, status::bad_encoder).text(label).text(": "); };
+    if (size < encoder_header_size) return bad().text("smaller than its header"), false;
+    prog.input_channels = load_u32(e);
+    prog.input_frames = load_u32(e + 4);
+    prog.num_buffers = load_u32(e + 8);
+    prog.num_ops = load_u32(e + 12);
+    prog.output_size = load_u32(e + 16);
+    const std::uint32_t mean_index = load_u32(e + 20), std_index = load_u32(e + 24);
+    if (prog.input_channels < 1 || prog.input_channels > 65536 || prog.input_frames < 1 || prog.input_frames > 65536)
+        return bad().text("input channels/frames out of range 1..65536"), false;
+    if (prog.num_buffers < 1 || prog.num_buffers > max_encoder_buffers) return bad().text("num_buffers out of range 1..8"), false;
+    if (prog.num_ops < 1 || prog.num_ops > max_encoder_ops) return bad().text("num_ops out of range 1..64"), false;
+    if (prog.output_size != latent_size || latent_size == 0)
+        return bad().text("output_size ").num(prog.output_size).text(" differs from the latent size ").num(latent_size), false;
+    if (load_u32(e + 28) != 0) return bad().text("reserved field is not zero"), false;
+    if (size != encoder_header_size + std::uint64_t{prog.num_ops} * encoder_op_size)
+        return bad().text("section size does not match ").num(prog.num_ops).text(" ops"), false;
+
+    // A tensor by index with an exact shape (rank = number of given dims; 0 = any size, returned).
+    auto tensor_of = [&](std::uint32_t index, std::uint32_t rank, std::uint32_t* dims, const float*& ptr,
+                         const char* what, std::uint32_t op) -> bool {
+        if (index >= m.tensor_count()) {
+            bad().text("op ").num(op).text(" ").text(what).text(" tensor index ").num(index).text(" out of range");
+            return false;
+        }
+        const tensor_info t = m.tensor(index);
+        bool ok = t.rank == rank;
+        for (std::uint32_t d = 0; ok && d < rank; ++d) {
+            if (dims[d] == 0) dims[d] = t.shape[d];
+            ok = t.shape[d] == dims[d];
+        }
+        if (!ok) {
+            fail(r, status::shape_mismatch).text(label).text(" op ").num(op).text(": ").text(what).text(" tensor '")
+                .text(t.name).text("' has the wrong shape");
+            return false;
+        }
+        ptr = static_cast<const float*>(t.data);
+        return true;
+    };
+    if ((mean_index == no_tensor) != (std_index == no_tensor)) return bad().text("input_mean and input_std come together"), false;
+    if (mean_index != no_tensor) {
+        std::uint32_t d1[1] = {prog.input_channels}, d2[1] = {prog.input_channels};
+        if (!tensor_of(mean_index, 1, d1, prog.input_mean, "input_mean", 0) ||
+            !tensor_of(std_index, 1, d2, prog.input_std, "input_std", 0))
+            return false;
+        for (std::uint32_t c = 0; c < prog.input_channels; ++c)
+            if (!(prog.input_std[c] > 0.0f)) return bad().text("input_std[").num(c).text("] is not > 0"), false;
+    }
+
+    bool written[max_encoder_buffers] = {true};
+    std::uint32_t chans[max_encoder_buffers] = {prog.input_channels}, frames[max_encoder_buffers] = {prog.input_frames};
+    prog.buffer_floats = std::uint64_t{prog.input_channels} * prog.input_frames;
+    if (prog.buffer_floats > max_encoder_buffer_floats) return bad().text("input window larger than 2^26 floats"), false;
+    for (std::uint32_t i = 0; i < prog.num_ops; ++i) {
+        const unsigned char* o = e + encoder_header_size + std::size_t{i} * encoder_op_size;
+        encoder_op_info& op = prog.ops[i];
+        const std::uint32_t code = load_u32(o);
+        op.src = load_u32(o + 4);
+        op.dst = load_u32(o + 8);
+        const std::uint32_t wi = load_u32(o + 12), bi = load_u32(o + 16);
+        const std::uint32_t p0 = load_u32(o + 20), p1 = load_u32(o + 24), p2 = load_u32(o + 28), p3 = load_u32(o + 32);
+        op.f0 = load_f32(o + 36);
+        op.f1 = load_f32(o + 40);
+        if (code < 1 || code > 10) return bad().text("op ").num(i).text(" has unknown opcode ").num(code), false;
+        op.op = static_cast<encoder_op>(code);
+        if (load_u32(o + 44) != 0) return bad().text("op ").num(i).text(" reserved field is not zero"), false;
+        if (op.src >= prog.num_buffers || op.dst >= prog.num_buffers || !written[op.src])
+            return bad().text("op ").num(i).text(" reads an unwritten or missing buffer"), false;
+        const bool in_place = code == 2 || code == 3 || code == 4 || code == 5 || code == 10;  // 10: writes z only
+        if (in_place != (op.src == op.dst)) return bad().text("op ").num(i).text(in_place ? " must work in place" : " needs src != dst"), false;
+        if (!std::isfinite(op.f0) || !std::isfinite(op.f1)) return bad().text("op ").num(i).text(" float parameter not finite"), false;
+        const bool last = i + 1 == prog.num_ops;
+        if ((op.op == encoder_op::linear_out) != last) return bad().text("linear_out must be the last op, exactly once"), false;
+        op.in_channels = chans[op.src];
+        op.in_frames = frames[op.src];
+        op.out_channels = op.in_channels;
+        op.out_frames = op.in_frames;
+        // Which inputs an op takes: unused weight/bias indices and parameters must be none/zero.
+        bool takes_weight = false, takes_bias = false, bias_required = false;
+        std::uint32_t params_used = 0;  // p0..p(n-1)
+        bool floats_used[2] = {false, false};
+        switch (op.op) {
+            case encoder_op::conv1d: {
+                takes_weight = takes_bias = true;
+                params_used = 4;
+                std::uint32_t dims[3] = {0, op.in_channels, 0};
+                if (!tensor_of(wi, 3, dims, op.weight, "weight", i)) return false;
+                op.out_channels = dims[0];
+                op.kernel = dims[2];
+                op.stride = p0;
+                op.pad_left = p1;
+                op.pad_right = p2;
+                op.reflect = p3 == 1;
+                if (p0 < 1 || p0 > 65536 || p1 > 65536 || p2 > 65536 || p3 > 1)
+                    return bad().text("op ").num(i).text(" conv1d stride/padding out of range"), false;
+                if (op.reflect && (p1 >= op.in_frames || p2 >= op.in_frames))
+                    return bad().text("op ").num(i).text(" reflect padding needs pad < frames"), false;
+                const std::uint64_t span = std::uint64_t{op.in_frames} + p1 + p2;
+                if (span < op.kernel) return bad().text("op ").num(i).text(" kernel longer than the padded input"), false;
+                op.out_frames = static_cast<std::uint32_t>((span - op.kernel) / p0 + 1);
+                break;
+            }
+            case encoder_op::group_norm: {
+                takes_weight = takes_bias = bias_required = true;
+                params_used = 1;
+                floats_used[0] = true;
+                op.groups = p0;
+                if (p0 < 1 || op.in_channels % p0 != 0) return bad().text("op ").num(i).text(" group count must divide the channels"), false;
+                if (!(op.f0 > 0.0f)) return bad().text("op ").num(i).text(" group_norm eps must be > 0"), false;
+                std::uint32_t dims[1] = {op.in_channels};
+                if (!tensor_of(wi, 1, dims, op.weight, "weight", i)) return false;
+                break;
+            }
+            case encoder_op::tanh:
+            case encoder_op::relu:
+                break;
+            case encoder_op::prelu: {
+                takes_weight = true;
+                std::uint32_t dims[1] = {0};
+                if (!tensor_of(wi, 1, dims, op.weight, "weight", i)) return false;
+                if (dims[0] != 1 && dims[0] != op.in_channels) return bad().text("op ").num(i).text(" prelu slope must have 1 or C values"), false;
+                op.weight_count = dims[0];
+                break;
+            }
+            case encoder_op::channel_mix: {
+                takes_weight = takes_bias = true;
+                std::uint32_t dims[2] = {0, op.in_channels};
+                if (!tensor_of(wi, 2, dims, op.weight, "weight", i)) return false;
+                op.out_channels = dims[0];
+                break;
+            }
+            case encoder_op::avg_pool:
+                params_used = 1;
+                op.window = p0;
+                if (p0 < 1 || p0 > op.in_frames) return bad().text("op ").num(i).text(" avg_pool window out of range"), false;
+                op.out_frames = op.in_frames / p0;
+                break;
+            case encoder_op::axpby:
+                floats_used[0] = floats_used[1] = true;
+                if (!written[op.dst] || chans[op.dst] != op.in_channels || frames[op.dst] != op.in_frames)
+                    return bad().text("op ").num(i).text(" axpby needs two buffers of one shape"), false;
+                break;
+            case encoder_op::copy:
+                break;
+            case encoder_op::linear_out: {
+                takes_weight = takes_bias = bias_required = true;
+                const std::uint64_t flat = std::uint64_t{op.in_channels} * op.in_frames;
+                if (flat > 0xFFFFFFFFull) return bad().text("linear_out input too large"), false;
+                std::uint32_t dims[2] = {prog.output_size, static_cast<std::uint32_t>(flat)};
+                if (!tensor_of(wi, 2, dims, op.weight, "weight", i)) return false;
+                op.out_channels = prog.output_size;
+                op.out_frames = 1;
+                break;
+            }
+        }
+        if (takes_bias && (bi != no_tensor || bias_required)) {
+            std::uint32_t dims[1] = {op.out_channels};
+            if (!tensor_of(bi, 1, dims, op.bias, "bias", i)) return false;
+        }
+        if ((!takes_weight && wi != no_tensor) || (!takes_bias && bi != no_tensor))
+            return bad().text("op ").num(i).text(" names a tensor it does not use"), false;
+        const std::uint32_t params[4] = {p0, p1, p2, p3};
+        for (std::uint32_t k = params_used; k < 4; ++k)
+            if (params[k] != 0) return bad().text("op ").num(i).text(" unused parameter is not zero"), false;
+        if ((!floats_used[0] && op.f0 != 0.0f) || (!floats_used[1] && op.f1 != 0.0f))
+            return bad().text("op ").num(i).text(" unused float parameter is not zero"), false;
+        const std::uint64_t floats = std::uint64_t{op.out_channels} * op.out_frames;
+        if (floats > max_encoder_buffer_floats) return bad().text("op ").num(i).text(" output larger than 2^26 floats"), false;
+        if (op.op != encoder_op::linear_out) {
+            written[op.dst] = true;
+            chans[op.dst] = op.out_channels;
+            frames[op.dst] = op.out_frames;
+            if (floats > prog.buffer_floats) prog.buffer_floats = floats;
+        }
+    }
+    prog.present = true;
+    return true;
+}
+
 }  // namespace detail
 
 inline result model::create(const void* data, std::size_t size, model& out,
@@ -613,6 +850,8 @@ inline result model::create(const void* data, std::size_t size, model& out,
     const unsigned char* arch_ptr = nullptr;
     const unsigned char* tens_ptr = nullptr;
     const unsigned char* skel_ptr = nullptr;
+    const unsigned char* encoder_ptr[2] = {nullptr, nullptr};
+    std::uint64_t encoder_size[2] = {0, 0};
     std::uint64_t tens_size = 0, skel_size = 0, tens_offset = 0;
     for (std::uint32_t i = 0; i < section_count; ++i) {
         const unsigned char* e = table + i * section_entry_size;
@@ -633,7 +872,8 @@ inline result model::create(const void* data, std::size_t size, model& out,
             if (detail::overlaps(off, sz, load_u64(o + 8), load_u64(o + 16)))
                 return fail(r, status::bad_section_table).text("section ").text(k4).text(" overlaps another section"), r;
         }
-        const bool known = kind == kind_arch || kind == kind_tensors || kind == kind_skeleton;
+        const bool known = kind == kind_arch || kind == kind_tensors || kind == kind_skeleton ||
+                           kind == kind_local_encoder || kind == kind_global_encoder;
         if (known && sversion != 1)
             return fail(r, status::bad_section_table).text("section ").text(k4).text(" has layout version ").num(sversion).text(", expected 1"), r;
         if (kind == kind_arch) {
@@ -646,6 +886,10 @@ inline result model::create(const void* data, std::size_t size, model& out,
         } else if (kind == kind_skeleton) {
             skel_ptr = p + off;
             skel_size = sz;
+        } else if (kind == kind_local_encoder || kind == kind_global_encoder) {
+            const int k = kind == kind_local_encoder ? 0 : 1;
+            encoder_ptr[k] = p + off;
+            encoder_size[k] = sz;
         }
     }
     if (arch_ptr == nullptr) return fail(r, status::missing_section).text("no ARCH section"), r;
@@ -787,6 +1031,14 @@ inline result model::create(const void* data, std::size_t size, model& out,
         m.skeleton_.offsets = reinterpret_cast<const float*>(offsets);
         m.skeleton_.names = reinterpret_cast<const char*>(names);
     }
+
+    // 7. Encoder programs.
+    if (encoder_ptr[0] != nullptr &&
+        !detail::read_encoder(encoder_ptr[0], encoder_size[0], m, a.z_l_size, "LENC", m.local_encoder_, r))
+        return r;
+    if (encoder_ptr[1] != nullptr &&
+        !detail::read_encoder(encoder_ptr[1], encoder_size[1], m, a.z_g_size, "GENC", m.global_encoder_, r))
+        return r;
 
     m.version_ = version;
     m.checksum_ = checksum;

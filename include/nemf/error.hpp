@@ -49,6 +49,7 @@ enum class status : std::uint32_t {
     non_finite_input,        // t or z is NaN or infinite
     non_finite_output,       // the network produced NaN or infinity (weights out of range)
     bad_argument,            // another argument out of range
+    bad_encoder,             // LENC / GENC encoder program malformed
 };
 
 // Stable, human-readable name of a status code.
@@ -72,6 +73,7 @@ constexpr const char* status_name(status s) noexcept {
         case status::shape_mismatch: return "shape_mismatch";
         case status::unsupported_dtype: return "unsupported_dtype";
         case status::bad_skeleton: return "bad_skeleton";
+        case status::bad_encoder: return "bad_encoder";
         case status::non_finite_weights: return "non_finite_weights";
         case status::invalid_model: return "invalid_model";
         case status::buffer_too_small: return "buffer_too_small";

@@ -14,3 +14,4 @@
 #include "nemf/rotations.hpp"
 #include "nemf/skeleton.hpp"
 #include "nemf/field.hpp"
+#include "nemf/encoder.hpp"
