@@ -123,6 +123,15 @@ int run_info(const std::string& path) {
     }
     for (std::uint32_t i = 0; i < a.num_joint_copies; ++i)
         std::printf("  copy         joint %u := joint %u\n", a.joint_copies[i].dst, a.joint_copies[i].src);
+    for (nemf::encoder_id id : {nemf::encoder_id::local, nemf::encoder_id::global}) {
+        const nemf::encoder_program& e = m.encoder(id);
+        const char* which = id == nemf::encoder_id::local ? "local encoder " : "global encoder";
+        if (e.present)
+            std::printf("%s %u frames x %u features -> %u (%u ops%s)\n", which, e.input_frames, e.input_channels,
+                        e.output_size, e.num_ops, e.input_mean ? ", input standardised" : "");
+        else
+            std::printf("%s none\n", which);
+    }
     if (m.has_skeleton()) {
         const nemf::skeleton_view& s = m.skeleton();
         std::printf("skeleton       %u joints, up axis %c, root '%s'\n", s.num_joints, "xyz"[s.up_axis], s.joint_name(0));

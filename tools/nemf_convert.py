@@ -401,24 +401,38 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
-          encoder_frames=None):
+          encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
-    global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py),
-    written as LENC / GENC encoder programs over windows of encoder_frames (default clip_length) frames."""
+    global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
+    a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
+    programs over windows of encoder_frames (default clip_length) frames, with optional input statistics
+    local_stats / global_stats = (mean, std) per channel. joint_copies: "auto" (the authors' SMPL hand copy)
+    or a list of (dst, src) pairs, [] for none (skeletons without SMPL's hand joints)."""
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
+    if joint_copies != "auto":
+        J = conv.arch["num_joints"]
+        copies = [(int(d), int(s)) for d, s in joint_copies]
+        if len(copies) > nb.MAX_JOINT_COPIES or any(not (0 <= d < J and 0 <= s < J) for d, s in copies):
+            raise ConversionError("joint copies %s do not fit %d joints (at most 8 pairs)" % (copies, J))
+        conv.arch["joint_copies"] = copies
     import nemf_encoders as ne  # torch-based; only needed here
 
     encoders = {}
     frames = encoder_frames or clip_length
     try:
-        for kind, sd, size, make in ((nb.KIND_LENC, local_encoder, conv.arch["z_l_size"], ne.local_encoder_program),
-                                     (nb.KIND_GENC, global_encoder, conv.arch["z_g_size"], ne.global_encoder_program)):
+        for kind, sd, size, stats in ((nb.KIND_LENC, local_encoder, conv.arch["z_l_size"], local_stats),
+                                      (nb.KIND_GENC, global_encoder, conv.arch["z_g_size"], global_stats)):
             if sd is None:
                 continue
             if size == 0:
                 raise ConversionError("the decoder has no %s latent, so it takes no %s encoder"
                                       % ("z_l" if kind == nb.KIND_LENC else "z_g", kind.decode()))
-            program, tensors = make(sd, size, frames)
+            mean, std = stats if stats is not None else (None, None)
+            prefix = "lenc." if kind == nb.KIND_LENC else "genc."
+            if "encoder.0.residual.0.weight" in sd:  # residual-block (GlobalEncoder) structure
+                program, tensors = ne.global_encoder_program(sd, size, frames, mean=mean, std=std, prefix=prefix)
+            else:
+                program, tensors = ne.local_encoder_program(sd, size, frames, mean=mean, std=std, prefix=prefix)
             encoders[kind] = program
             conv.tensors += ne.as_numpy_tensors(tensors)
             conv.notes.append("%s: %d ops over %d x %d input features" % (
