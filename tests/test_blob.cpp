@@ -12,6 +12,11 @@
 #include "test_support.hpp"
 
 using nemf_test::aligned_buffer;
+using nemf_test::get_u32;
+using nemf_test::get_u64;
+using nemf_test::put_u32;
+using nemf_test::put_u64;
+using nemf_test::section_offset;
 
 namespace {
 
@@ -21,32 +26,8 @@ aligned_buffer load_small() {
     return b;
 }
 
-void put_u32(unsigned char* p, std::uint32_t v) { std::memcpy(p, &v, 4); }
-void put_u64(unsigned char* p, std::uint64_t v) { std::memcpy(p, &v, 8); }
-std::uint32_t get_u32(const unsigned char* p) {
-    std::uint32_t v;
-    std::memcpy(&v, p, 4);
-    return v;
-}
-std::uint64_t get_u64(const unsigned char* p) {
-    std::uint64_t v;
-    std::memcpy(&v, p, 8);
-    return v;
-}
-
 // Recomputes the checksum after an edit, so that the structural checks behind it are reached.
 void reseal(aligned_buffer& b) { put_u32(b.data() + 24, nemf::blob_checksum(b.data(), get_u64(b.data() + 16))); }
-
-// Offset of a section by kind.
-std::uint64_t section_offset(const aligned_buffer& b, std::uint32_t kind) {
-    const std::uint32_t n = get_u32(b.data() + 28);
-    const std::uint64_t table = get_u64(b.data() + 32);
-    for (std::uint32_t i = 0; i < n; ++i) {
-        const unsigned char* e = b.data() + table + 32 * i;
-        if (get_u32(e) == kind) return get_u64(e + 8);
-    }
-    return 0;
-}
 
 // Offset of a tensor-table entry by name.
 std::uint64_t tensor_entry(const aligned_buffer& b, const char* name) {

@@ -11,6 +11,8 @@
 #include "test_support.hpp"
 
 using nemf_test::aligned_buffer;
+using nemf_test::put_u32;
+using nemf_test::section_offset;
 
 namespace {
 
@@ -48,27 +50,6 @@ struct encoder_model {
         REQUIRE_MESSAGE(r.ok(), r.message);
     }
 };
-
-std::uint32_t get_u32(const unsigned char* p) {
-    std::uint32_t v;
-    std::memcpy(&v, p, 4);
-    return v;
-}
-std::uint64_t get_u64(const unsigned char* p) {
-    std::uint64_t v;
-    std::memcpy(&v, p, 8);
-    return v;
-}
-void put_u32(unsigned char* p, std::uint32_t v) { std::memcpy(p, &v, 4); }
-
-std::uint64_t section_offset(const aligned_buffer& b, std::uint32_t kind) {
-    const std::uint32_t n = get_u32(b.data() + 28);
-    for (std::uint32_t i = 0; i < n; ++i) {
-        const unsigned char* e = b.data() + get_u64(b.data() + 32) + 32 * i;
-        if (get_u32(e) == kind) return get_u64(e + 8);
-    }
-    return 0;
-}
 
 }  // namespace
 

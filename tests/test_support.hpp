@@ -58,6 +58,31 @@ inline bool read_file(const std::string& path, aligned_buffer& out) {
     return got == out.size();
 }
 
+// Little-endian field access and section lookup, for tests that edit blobs.
+inline std::uint32_t get_u32(const unsigned char* p) {
+    std::uint32_t v;
+    std::memcpy(&v, p, 4);
+    return v;
+}
+inline std::uint64_t get_u64(const unsigned char* p) {
+    std::uint64_t v;
+    std::memcpy(&v, p, 8);
+    return v;
+}
+inline void put_u32(unsigned char* p, std::uint32_t v) { std::memcpy(p, &v, 4); }
+inline void put_u64(unsigned char* p, std::uint64_t v) { std::memcpy(p, &v, 8); }
+
+// Offset of the section of a given kind, or 0 when absent.
+inline std::uint64_t section_offset(const aligned_buffer& b, std::uint32_t kind) {
+    const std::uint32_t n = get_u32(b.data() + 28);
+    const std::uint64_t table = get_u64(b.data() + 32);
+    for (std::uint32_t i = 0; i < n; ++i) {
+        const unsigned char* e = b.data() + table + 32 * i;
+        if (get_u32(e) == kind) return get_u64(e + 8);
+    }
+    return 0;
+}
+
 // Golden outputs written by tools/make_golden.py from the PyTorch reference (format "NMFG" v1).
 struct golden_case {
     std::vector<float> z_l, z_g, t, local, global, positions;
