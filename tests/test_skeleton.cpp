@@ -58,3 +58,20 @@ TEST_CASE("global_to_local inverts FK's rotation composition") {
     nemf::fk::global_to_local(parents, 4, global, back);
     for (int i = 0; i < 36; ++i) CHECK(back[i] == doctest::Approx(local[i]).epsilon(1e-5).scale(1.0));
 }
+
+TEST_CASE("root trajectory: forward Euler with the previous velocity, up axis from the height") {
+    const float v[12] = {1, 5, 0, 2, 5, 0, 3, 5, 0, 4, 5, 0};  // y is up here: its velocity is ignored
+    const float h[4] = {0.9f, 1.0f, 1.1f, 1.2f};
+    const float origin[3] = {10, 0, -2};
+    float p[12];
+    REQUIRE(nemf::integrate_root_trajectory(v, h, 4, 1, 0.5f, origin, p) == nemf::status::ok);
+    CHECK(p[0] == 10.0f);
+    CHECK(p[2] == -2.0f);
+    CHECK(p[1] == doctest::Approx(0.9f));
+    CHECK(p[3] == doctest::Approx(10.5f));   // 10 + 1 * 0.5
+    CHECK(p[6] == doctest::Approx(11.5f));   // + 2 * 0.5
+    CHECK(p[9] == doctest::Approx(13.0f));   // + 3 * 0.5: the last velocity is unused
+    CHECK(p[10] == doctest::Approx(1.2f));
+    CHECK(p[11] == -2.0f);
+    CHECK(nemf::integrate_root_trajectory(v, h, 4, 3, 0.5f, origin, p) == nemf::status::bad_argument);
+}

@@ -63,4 +63,23 @@ inline status forward_kinematics(const skeleton_view& skeleton, const glm::mat3*
     return status::ok;
 }
 
+// Root translation from the decoder's per-frame root velocity and height (reference §4.3,
+// compute_trajectory): the horizontal axes integrate by forward Euler with the previous frame's velocity,
+// p[t] = p[t-1] + v[t-1] * dt, from the origin's horizontal coordinates; the up coordinate of every frame,
+// frame 0 included, is the predicted height. velocity: frames x 3 (world, m/s); height: frames; out:
+// frames x 3. dt = 1 / fps of the decoded frames.
+inline status integrate_root_trajectory(const float* velocity, const float* height, std::uint32_t frames,
+                                        std::uint32_t up_axis, float dt, const float* origin, float* out) noexcept {
+    if (velocity == nullptr || height == nullptr || origin == nullptr || out == nullptr) return status::null_argument;
+    if (up_axis > 2 || !(dt > 0.0f)) return status::bad_argument;
+    for (std::uint32_t t = 0; t < frames; ++t)
+        for (std::uint32_t k = 0; k < 3; ++k) {
+            if (k == up_axis)
+                out[3 * t + k] = height[t];
+            else
+                out[3 * t + k] = t == 0 ? origin[k] : out[3 * (t - 1) + k] + velocity[3 * (t - 1) + k] * dt;
+        }
+    return status::ok;
+}
+
 }  // namespace nemf
