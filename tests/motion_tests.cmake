@@ -1,0 +1,52 @@
+# Motion I/O and preparation tests (tools/motion/): BVH reader/writer, preparation pipeline, the
+# C++ <-> Python feature cross-check and the BVH fuzzer. Included from tests/CMakeLists.txt.
+set(NEMF_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
+    "The shared folder holding data/mocap (CMU BVH clips); tests that need it skip when it is absent")
+set(NEMF_MOTION_CROSSCHECK_CLIP "cmu_mb/02_01.bvh" CACHE STRING "Clip (under data/mocap) of the C++/Python feature cross-check")
+
+if(TARGET nemf_motion)
+  foreach(t test_bvh test_motion_prep)
+    nemf_test(${t})
+    target_link_libraries(${t} PRIVATE nemf_motion)
+    target_compile_definitions(${t} PRIVATE NEMF_SHARED_DIR="${NEMF_SHARED_DIR}")
+  endforeach()
+  add_test(NAME bvh COMMAND test_bvh)
+  add_test(NAME motion_prep COMMAND test_motion_prep)
+  set_tests_properties(bvh motion_prep PROPERTIES TIMEOUT 600)
+
+  # Cross-check: C++ writes the features of one clip, the Python twin computes and compares them.
+  add_executable(motion_features_dump motion_features_dump.cpp)
+  target_link_libraries(motion_features_dump PRIVATE nemf_motion nemf_dev_flags)
+  if(NEMF_NO_EXCEPTIONS)
+    target_compile_options(motion_features_dump PRIVATE -fno-exceptions -fno-rtti)
+  endif()
+  set(NEMF_MOTION_CLIP "${NEMF_SHARED_DIR}/data/mocap/${NEMF_MOTION_CROSSCHECK_CLIP}")
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/motion_work)
+  # 30 fps (the model's rate: every 4th source frame) and 45 fps (slerp between source frames).
+  foreach(fps 30 45)
+    set(features "${CMAKE_CURRENT_BINARY_DIR}/motion_work/features_cpp_${fps}fps.txt")
+    add_test(NAME motion_features_cpp_${fps}fps COMMAND motion_features_dump ${NEMF_MOTION_CLIP} ${features} ${fps})
+    set_tests_properties(motion_features_cpp_${fps}fps PROPERTIES FIXTURES_SETUP motion_features_${fps} SKIP_RETURN_CODE 77)
+    if(NEMF_PYTHON_TESTS AND EXISTS ${NEMF_MOTION_CLIP})  # absent: motion_features_cpp_* report the skip
+      add_test(NAME motion_features_crosscheck_${fps}fps
+               COMMAND ${CMAKE_COMMAND} -E env NEMF_CPP_FEATURES=${features} NEMF_CPP_FEATURES_CLIP=${NEMF_MOTION_CLIP}
+                       NEMF_CPP_FEATURES_FPS=${fps} ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
+               WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+      set_tests_properties(motion_features_crosscheck_${fps}fps PROPERTIES FIXTURES_REQUIRED motion_features_${fps} TIMEOUT 300)
+    endif()
+  endforeach()
+endif()
+
+if(NEMF_BUILD_FUZZERS AND TARGET nemf_motion)
+  add_executable(fuzz_bvh fuzz_bvh.cpp)
+  target_link_libraries(fuzz_bvh PRIVATE nemf_motion)
+  target_compile_options(fuzz_bvh PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1)
+  target_link_options(fuzz_bvh PRIVATE -fsanitize=fuzzer,address,undefined)
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh)
+  add_test(NAME fuzz_bvh
+           COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
+                   $<TARGET_FILE:fuzz_bvh> -max_total_time=${NEMF_FUZZ_SECONDS} -seed=1 -max_len=4096
+                   -dict=${CMAKE_CURRENT_SOURCE_DIR}/fuzz_bvh.dict
+                   -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_corpus_bvh)
+  set_tests_properties(fuzz_bvh PROPERTIES TIMEOUT 300)
+endif()

@@ -1,0 +1,197 @@
+"""Tests of tools/nemf_motion.py (BVH, motion preparation, features) and its cross-check against
+the C++ twin tools/motion/motion_prep.hpp.
+
+    /usr/bin/python3 -m unittest discover -s tests/python -v      # CrossCheck skips without C++ output
+CTest's motion_features_crosscheck runs CrossCheck with NEMF_CPP_FEATURES (the file written by
+motion_features_dump) and NEMF_CPP_FEATURES_CLIP (the clip it was made from).
+"""
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+TOOLS = REPO / "tools"
+if str(TOOLS) not in sys.path:
+    sys.path.insert(0, str(TOOLS))
+
+import numpy as np  # noqa: E402
+
+import nemf_motion as nm  # noqa: E402
+
+SHARED = Path(os.environ.get("NEMF_SHARED_DIR", str(REPO.parent / "shared")))
+MOCAP = SHARED / "data" / "mocap"
+
+TINY = (
+    "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n"
+    "\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n"
+    "\tJOINT Chest\n\t{\n\t\tOFFSET 0 5.5 -0.25\n\t\tCHANNELS 3 Xrotation Zrotation Yrotation\n"
+    "\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 2 0\n\t\t}\n\t}\n"
+    "\tJOINT Leg\n\t{\n\t\tOFFSET 1 -3 0\n\t\tCHANNELS 4 Yrotation Xposition Xrotation Zposition\n"
+    "\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 -4 .5\n\t\t}\n\t}\n}\n"
+    "MOTION\nFrames: 2\nFrame Time: .0083333\n"
+    "1 2 3 10 20 30 -1 -2 -3 4 5 6 7\n"
+    "1.5 2.5 3.5 11 21 31 -1.5 -2.5 -3.5 4.5 5.5 6.5 7.5e-3\n")
+
+
+def need_mocap(test):
+    return unittest.skipUnless((MOCAP / "cmu_mb").is_dir(), "no %s (set NEMF_SHARED_DIR)" % MOCAP)(test)
+
+
+def rz(deg):
+    a = math.radians(deg)
+    return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+
+
+def rx(deg):
+    a = math.radians(deg)
+    return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+
+def ry(deg):
+    a = math.radians(deg)
+    return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+
+class BVH(unittest.TestCase):
+    def check_tiny(self, c):
+        self.assertEqual(c.names, ["Hips", "Chest", "Leg"])
+        self.assertEqual(c.parents, [-1, 0, 0])
+        self.assertEqual(c.offsets[1], [0, 5.5, -0.25])
+        self.assertEqual(c.end_sites[2], [0, -4, 0.5])
+        self.assertIsNone(c.end_sites[0])
+        self.assertEqual(c.channels[2], [4, 0, 3, 2])
+        self.assertEqual(c.motion.shape, (2, 13))
+        self.assertEqual(c.motion[1, 12], 7.5e-3)
+        self.assertEqual(c.frame_time, 0.0083333)
+
+    def test_line_endings_and_tabs(self):
+        mixed = "".join(("\r\n" if i % 2 else "\n") + l for i, l in enumerate(TINY.split("\n")))[1:]
+        for text in (TINY, TINY.replace("\n", "\r\n"), TINY.replace("\n", "\r"), mixed,
+                     TINY.replace("\t", " \t "), TINY.replace("Frames: 2", "Frames:\t2"), TINY + "\n\n"):
+            self.check_tiny(nm.parse_bvh(text))
+
+    def test_errors_name_the_line(self):
+        cases = [(TINY.replace("Wrotation", "x").replace("CHANNELS 3 Xrotation", "CHANNELS 3 Wrotation"), 9),
+                 (TINY.replace("Frames: 2", "Frames: 3"), 30), (TINY.replace("Frames: 2", "Frames: 1"), 29),
+                 (TINY.replace(" 7\n", "\n"), 28), (TINY.replace(" 7\n", " nan\n"), 28), ("", 1)]
+        for text, line in cases:
+            with self.assertRaises(nm.BVHError) as cm:
+                nm.parse_bvh(text)
+            self.assertTrue(str(cm.exception).startswith("line %d:" % line), str(cm.exception))
+
+    def test_round_trip(self):
+        a = nm.parse_bvh(TINY)
+        for precision in (9, 17):
+            b = nm.parse_bvh(nm.write_bvh(a, precision))
+            self.assertEqual((a.names, a.parents, a.channels), (b.names, b.parents, b.channels))
+            np.testing.assert_allclose(b.motion, a.motion, rtol=10.0 ** (1 - precision), atol=0)
+            np.testing.assert_allclose(b.offsets, a.offsets, rtol=10.0 ** (1 - precision), atol=0)
+
+    @need_mocap
+    def test_alt_skeletons_and_some_cmu_clips(self):
+        a = nm.read_bvh(str(MOCAP / "alt_skeletons" / "131_03.bvh"))
+        self.assertEqual((len(a.names), a.num_channels, a.motion.shape[0]), (31, 96, 1102))
+        d = nm.read_bvh(str(MOCAP / "alt_skeletons" / "13_11.bvh"))
+        self.assertEqual((len(d.names), d.num_channels, d.motion.shape[0]), (43, 132, 416))
+        self.assertEqual(d.channels[1], [5, 3, 4])  # Z X Y
+        for name in ("02_01", "09_01"):
+            c = nm.read_bvh(str(MOCAP / "cmu_mb" / (name + ".bvh")))
+            self.assertEqual((len(c.names), c.num_channels), (31, 96))
+            b = nm.parse_bvh(nm.write_bvh(c, 17))
+            np.testing.assert_array_equal(b.motion, c.motion)
+
+
+class Prep(unittest.TestCase):
+    def test_euler_order_and_resampling(self):
+        c = nm.parse_bvh(TINY)
+        p = nm.to_poses(c)
+        self.assertEqual(p.fps, 120.0)
+        np.testing.assert_allclose(p.rot[0, 0], rz(10) @ ry(20) @ rx(30), atol=1e-15)
+        np.testing.assert_allclose(p.rot[0, 1], rx(-1) @ rz(-2) @ ry(-3), atol=1e-15)
+        np.testing.assert_allclose(p.rot[0, 2], ry(4) @ rx(6), atol=1e-15)
+        self.assertEqual(list(p.trans[0, 2]), [5, -3, 7])  # Xposition, OFFSET y, Zposition
+        # Slerp midpoint and shortest arc.
+        rot = np.stack([np.stack([np.eye(3), rz(0)]), np.stack([np.eye(3), rz(350)])])
+        q = nm.Poses(["a", "b"], [-1, 0], [[0, 0, 0], [1, 0, 0]], 60.0, rot, np.zeros((2, 2, 3)))
+        r = nm.resample(q, 120.0)
+        self.assertEqual(r.frames, 3)
+        np.testing.assert_allclose(r.rot[1, 1], rz(-5), atol=1e-14)
+        np.testing.assert_array_equal(r.rot[2, 1], rot[1, 1])
+
+    @need_mocap
+    def test_subset_fk_reproduces_world_positions_and_refuses_animated_folds(self):
+        c = nm.read_bvh(str(MOCAP / "cmu_mb" / "02_01.bvh"))
+        full = nm.drop_frames(nm.to_poses(c), 1)
+        sub = nm.select_joints(full, nm.CMU_SUBSET)
+        self.assertEqual(len(sub.names), 21)
+        wf, ws = nm.world_positions(full), nm.world_positions(sub)
+        idx = [full.names.index(n) for n in sub.names]
+        self.assertLess(np.abs(wf[:, idx] - ws).max(), 1e-9)
+        for animated in ("LowerBack", "Neck"):
+            with self.assertRaisesRegex(ValueError, "keep '%s'" % animated):
+                nm.select_joints(full, [n for n in nm.CMU_SUBSET if n != animated])
+
+    @need_mocap
+    def test_features_invariants_and_stats(self):
+        c = nm.read_bvh(str(MOCAP / "cmu_mb" / "02_01.bvh"))
+        p, f = nm.prepare_cmu(c)
+        self.assertEqual(f["pos"].shape, (86, 21, 3))
+        self.assertEqual(f["contacts"].shape, (86, 8))
+        self.assertTrue((f["pos"][:, 0] == 0).all())
+        self.assertTrue((f["global_xform"][:, 0] == np.array([1, 0, 0, 0, 1, 0])).all())
+        np.testing.assert_array_equal(f["height"][:, 0], f["trans"][:, 1])
+        feet = f["contacts"][:, :4].mean()
+        self.assertGreater(feet, 0.05)
+        self.assertLess(feet, 0.8)
+        mean, std = nm.normalisation_stats([f])
+        self.assertEqual(std["pos"][0].tolist(), [1.0, 1.0, 1.0])
+        np.testing.assert_array_equal(mean["global_xform"][0], [1, 0, 0, 0, 1, 0])
+
+    @need_mocap
+    def test_cli_features(self):
+        with tempfile.TemporaryDirectory() as d:
+            out = os.path.join(d, "f.npz")
+            subprocess.run([sys.executable, str(TOOLS / "nemf_motion.py"), "features",
+                            str(MOCAP / "cmu_mb" / "09_01.bvh"), "-o", out], check=True, capture_output=True)
+            z = np.load(out)
+            self.assertEqual(z["pos"].shape[1:], (21, 3))
+            bad = os.path.join(d, "bad.bvh")
+            with open(bad, "w") as fh:
+                fh.write(TINY.replace("Frames: 2", "Frames: 3"))
+            r = subprocess.run([sys.executable, str(TOOLS / "nemf_motion.py"), "features", bad, "-o", out],
+                               capture_output=True, text=True)
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("line 30:", r.stderr)
+
+
+class CrossCheck(unittest.TestCase):
+    """C++ features (motion_features_dump) against the Python ones on the same clip: <= 1e-5."""
+
+    def test_cpp_and_python_features_match(self):
+        path = os.environ.get("NEMF_CPP_FEATURES")
+        clip = os.environ.get("NEMF_CPP_FEATURES_CLIP")
+        if not path or not clip:
+            self.skipTest("run by CTest's motion_features_crosscheck (NEMF_CPP_FEATURES unset)")
+        fps = float(os.environ.get("NEMF_CPP_FEATURES_FPS", "30"))
+        cpp = nm.read_features_text(path)
+        p, feats = nm.prepare_cmu(nm.read_bvh(clip), fps)
+        diffs = nm.compare(feats, nm.normalisation_stats([feats]), cpp)
+        diffs["floor_height"] = abs(feats["floor_height"] - float(cpp["floor_height"][0]))
+        for k, v in diffs.items():
+            print("  %-22s max abs diff %.3g" % (k, v))
+        worst = max(diffs.values())
+        print("  C++ vs Python at %g fps, %d frames x %d joints: max abs difference %.3g"
+              % (fps, feats["pos"].shape[0], len(p.names), worst))
+        for k in nm.FEATURE_KEYS:
+            self.assertEqual(cpp[k].shape, feats[k].shape, k)
+        self.assertLessEqual(worst, 1e-5)
+        np.testing.assert_array_equal(cpp["contacts"], feats["contacts"])
+
+
+if __name__ == "__main__":
+    unittest.main()

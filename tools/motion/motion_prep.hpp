@@ -1,0 +1,611 @@
+// nemf tools: motion preparation for training and evaluation (reference §5), in double precision.
+// tools/nemf_motion.py is the Python twin; tests/python/test_motion.py and the motion_features
+// CTest entries check that both give the same features. See tools/motion/README.md.
+//
+// Pipeline (prepare_cmu() runs all of it):
+//   bvh_clip --to_pose_sequence--> local rotations (Euler channels in file order) + translations
+//            --drop_frames(1)-----> without the T-pose frame 0
+//            --resample(30)-------> slerp of local rotations, linear translations, at t = i / 30 s
+//            --select_joints------> the documented subset; constant joints folded exactly
+//            --scale(0.0254/0.45)-> metres
+//            --compute_features---> reference §5.3 features; normalisation_stats(): §5.4
+//
+// Matrices are row-major double[9] acting on column vectors; global = parent * local.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "motion/bvh.hpp"
+
+namespace nemf {
+namespace motion {
+
+// ---------------------------------------------------------------------------------------------
+// Small 3x3 helpers (row-major double[9]).
+namespace m3 {
+inline void identity(double* m) noexcept {
+    for (int i = 0; i < 9; ++i) m[i] = (i % 4 == 0) ? 1.0 : 0.0;
+}
+inline void mul(const double* a, const double* b, double* out) noexcept {  // out must not alias
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) out[3 * r + c] = a[3 * r] * b[c] + a[3 * r + 1] * b[3 + c] + a[3 * r + 2] * b[6 + c];
+}
+inline void apply(const double* a, const double* v, double* out) noexcept {
+    for (int r = 0; r < 3; ++r) out[r] = a[3 * r] * v[0] + a[3 * r + 1] * v[1] + a[3 * r + 2] * v[2];
+}
+// Rotation by `deg` degrees about axis 0 (x), 1 (y) or 2 (z).
+inline void axis_rotation(int axis, double deg, double* m) noexcept {
+    const double a = deg * (3.14159265358979323846 / 180.0);
+    const double c = std::cos(a), s = std::sin(a);
+    identity(m);
+    const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+    m[3 * i + i] = c;
+    m[3 * i + j] = -s;
+    m[3 * j + i] = s;
+    m[3 * j + j] = c;
+}
+// Unit quaternion (w, x, y, z), w >= 0, from a rotation matrix (Shepperd's method).
+inline void to_quat(const double* m, double* q) noexcept {
+    const double tr = m[0] + m[4] + m[8];
+    double w, x, y, z;
+    if (tr > 0.0) {
+        const double s = std::sqrt(tr + 1.0) * 2.0;
+        w = 0.25 * s, x = (m[7] - m[5]) / s, y = (m[2] - m[6]) / s, z = (m[3] - m[1]) / s;
+    } else if (m[0] > m[4] && m[0] > m[8]) {
+        const double s = std::sqrt(1.0 + m[0] - m[4] - m[8]) * 2.0;
+        w = (m[7] - m[5]) / s, x = 0.25 * s, y = (m[1] + m[3]) / s, z = (m[2] + m[6]) / s;
+    } else if (m[4] > m[8]) {
+        const double s = std::sqrt(1.0 + m[4] - m[0] - m[8]) * 2.0;
+        w = (m[2] - m[6]) / s, x = (m[1] + m[3]) / s, y = 0.25 * s, z = (m[5] + m[7]) / s;
+    } else {
+        const double s = std::sqrt(1.0 + m[8] - m[0] - m[4]) * 2.0;
+        w = (m[3] - m[1]) / s, x = (m[2] + m[6]) / s, y = (m[5] + m[7]) / s, z = 0.25 * s;
+    }
+    const double n = std::sqrt(w * w + x * x + y * y + z * z) * (w < 0.0 ? -1.0 : 1.0);
+    q[0] = w / n, q[1] = x / n, q[2] = y / n, q[3] = z / n;
+}
+inline void from_quat(const double* q, double* m) noexcept {
+    const double w = q[0], x = q[1], y = q[2], z = q[3];
+    m[0] = 1 - 2 * (y * y + z * z), m[1] = 2 * (x * y - w * z), m[2] = 2 * (x * z + w * y);
+    m[3] = 2 * (x * y + w * z), m[4] = 1 - 2 * (x * x + z * z), m[5] = 2 * (y * z - w * x);
+    m[6] = 2 * (x * z - w * y), m[7] = 2 * (y * z + w * x), m[8] = 1 - 2 * (x * x + y * y);
+}
+// Shortest-arc slerp of unit quaternions; nlerp when they are within ~1.8 degrees (dot > 0.9999).
+inline void slerp(const double* a, const double* b_in, double u, double* out) noexcept {
+    double b[4] = {b_in[0], b_in[1], b_in[2], b_in[3]};
+    double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    if (d < 0.0) {
+        for (double& v : b) v = -v;
+        d = -d;
+    }
+    double wa, wb;
+    if (d > 0.9999) {
+        wa = 1.0 - u, wb = u;
+    } else {
+        const double th = std::acos(d), s = std::sin(th);
+        wa = std::sin((1.0 - u) * th) / s, wb = std::sin(u * th) / s;
+    }
+    double n = 0.0;
+    for (int k = 0; k < 4; ++k) {
+        out[k] = wa * a[k] + wb * b[k];
+        n += out[k] * out[k];
+    }
+    n = std::sqrt(n);
+    for (int k = 0; k < 4; ++k) out[k] /= n;
+}
+}  // namespace m3
+
+// ---------------------------------------------------------------------------------------------
+struct skeleton {
+    std::vector<std::string> names;
+    std::vector<int> parents;     // parents[j] < j, parents[0] = -1
+    std::vector<double> offsets;  // J x 3 (the BVH OFFSETs, or folded offsets after select_joints)
+    std::size_t size() const noexcept { return names.size(); }
+    int find(const std::string& n) const noexcept {
+        for (std::size_t j = 0; j < names.size(); ++j)
+            if (names[j] == n) return static_cast<int>(j);
+        return -1;
+    }
+};
+
+// Local transforms per frame and joint: rotation (parent-relative) and translation (the OFFSET,
+// or the position channels where the joint has them; missing position axes keep the OFFSET's).
+struct pose_sequence {
+    skeleton skel;
+    double fps = 0.0;
+    std::size_t frames = 0;
+    std::vector<double> rotations;     // frames x J x 9
+    std::vector<double> translations;  // frames x J x 3
+    std::size_t joints() const noexcept { return skel.size(); }
+    const double* rot(std::size_t f, std::size_t j) const noexcept { return rotations.data() + (f * joints() + j) * 9; }
+    double* rot(std::size_t f, std::size_t j) noexcept { return rotations.data() + (f * joints() + j) * 9; }
+    const double* trans(std::size_t f, std::size_t j) const noexcept { return translations.data() + (f * joints() + j) * 3; }
+    double* trans(std::size_t f, std::size_t j) noexcept { return translations.data() + (f * joints() + j) * 3; }
+};
+
+struct prep_result {
+    bool ok = true;
+    std::string message;
+    explicit operator bool() const noexcept { return ok; }
+};
+inline prep_result prep_fail(const std::string& m) {
+    prep_result r;
+    r.ok = false;
+    r.message = m;
+    return r;
+}
+
+// Frame rate of a BVH frame time, snapped to the nearest integer when within 0.1% of it
+// (CMU's ".0083333" is a truncated 1/120).
+inline double frame_rate(double frame_time) noexcept {
+    if (!(frame_time > 0.0)) return 0.0;
+    const double f = 1.0 / frame_time, r = std::round(f);
+    return (r > 0.0 && std::fabs(f - r) < 1e-3 * r) ? r : f;
+}
+
+// Euler channels -> local rotation matrices: channels c1 c2 c3 in file order give
+// R = R_c1(a1) * R_c2(a2) * R_c3(a3) (degrees), the usual BVH reading.
+inline prep_result to_pose_sequence(const bvh_clip& clip, pose_sequence& out) {
+    out = pose_sequence();
+    const std::size_t J = clip.joints.size();
+    if (J == 0) return prep_fail("no joints");
+    for (std::size_t j = 0; j < J; ++j) {
+        const bvh_joint& jt = clip.joints[j];
+        if ((j == 0) != (jt.parent < 0)) return prep_fail("a clip with one ROOT, first, is needed");
+        out.skel.names.push_back(jt.name);
+        out.skel.parents.push_back(jt.parent);
+        out.skel.offsets.insert(out.skel.offsets.end(), jt.offset, jt.offset + 3);
+    }
+    out.fps = frame_rate(clip.frame_time);
+    if (!(out.fps > 0.0)) return prep_fail("frame time must be positive");
+    out.frames = clip.num_frames;
+    out.rotations.resize(out.frames * J * 9);
+    out.translations.resize(out.frames * J * 3);
+    double a[9], b[9];
+    for (std::size_t f = 0; f < out.frames; ++f) {
+        const double* row = clip.frame(f);
+        for (std::size_t j = 0; j < J; ++j) {
+            const bvh_joint& jt = clip.joints[j];
+            double* R = out.rot(f, j);
+            double* T = out.trans(f, j);
+            m3::identity(R);
+            for (int k = 0; k < 3; ++k) T[k] = jt.offset[k];
+            for (std::size_t c = 0; c < jt.channels.size(); ++c) {
+                const double v = row[jt.first_channel + c];
+                const channel ch = jt.channels[c];
+                if (is_rotation(ch)) {
+                    m3::axis_rotation(channel_axis(ch), v, a);
+                    m3::mul(R, a, b);
+                    for (int k = 0; k < 9; ++k) R[k] = b[k];
+                } else {
+                    T[channel_axis(ch)] = v;
+                }
+            }
+        }
+    }
+    return prep_result();
+}
+
+// Keeps frames [first, frames).
+inline void drop_frames(pose_sequence& s, std::size_t first) {
+    if (first >= s.frames) first = s.frames;
+    const std::size_t J = s.joints();
+    s.rotations.erase(s.rotations.begin(), s.rotations.begin() + static_cast<std::ptrdiff_t>(first * J * 9));
+    s.translations.erase(s.translations.begin(), s.translations.begin() + static_cast<std::ptrdiff_t>(first * J * 3));
+    s.frames -= first;
+}
+
+// Resamples at t_i = i / fps (seconds from the first frame), i = 0 .. floor(duration * fps + 1e-9),
+// duration = (frames - 1) / s.fps. Source position x = i * s.fps / fps, k = floor(x), u = x - k:
+// rotations slerp (shortest arc, via w-first quaternions) between frames k and k+1, translations
+// interpolate linearly; u = 0 copies frame k exactly.
+inline prep_result resample(const pose_sequence& in, double fps, pose_sequence& out) {
+    if (!(fps > 0.0) || !(in.fps > 0.0)) return prep_fail("frame rates must be positive");
+    if (in.frames == 0) return prep_fail("no frames to resample");
+    const std::size_t J = in.joints();
+    const double duration = static_cast<double>(in.frames - 1) / in.fps;
+    const std::size_t n = static_cast<std::size_t>(std::floor(duration * fps + 1e-9)) + 1;
+    out.skel = in.skel;
+    out.fps = fps;
+    out.frames = n;
+    out.rotations.assign(n * J * 9, 0.0);
+    out.translations.assign(n * J * 3, 0.0);
+    double qa[4], qb[4], q[4];
+    for (std::size_t i = 0; i < n; ++i) {
+        const double x = static_cast<double>(i) * in.fps / fps;
+        std::size_t k = static_cast<std::size_t>(std::floor(x));
+        double u = x - static_cast<double>(k);
+        if (k >= in.frames - 1) k = in.frames - 1, u = 0.0;
+        for (std::size_t j = 0; j < J; ++j) {
+            double* R = out.rot(i, j);
+            double* T = out.trans(i, j);
+            if (u == 0.0) {
+                for (int c = 0; c < 9; ++c) R[c] = in.rot(k, j)[c];
+                for (int c = 0; c < 3; ++c) T[c] = in.trans(k, j)[c];
+                continue;
+            }
+            m3::to_quat(in.rot(k, j), qa);
+            m3::to_quat(in.rot(k + 1, j), qb);
+            m3::slerp(qa, qb, u, q);
+            m3::from_quat(q, R);
+            for (int c = 0; c < 3; ++c) T[c] = (1.0 - u) * in.trans(k, j)[c] + u * in.trans(k + 1, j)[c];
+        }
+    }
+    return prep_result();
+}
+
+// The CMU (cgspeed MotionBuilder-friendly) subset: the 19 joints issue 3 asks for plus LowerBack
+// and Neck, which are animated zero-offset joints whose children have offsets (folding them would
+// move those children). Dropped: LHipJoint, RHipJoint, LeftShoulder, RightShoulder (zero offset,
+// never animated in cmu_mb: folded exactly into their children) and the hand/finger/thumb leaves.
+inline std::vector<std::string> cmu_subset() {
+    return {"Hips",     "LeftUpLeg",    "LeftLeg",   "LeftFoot", "LeftToeBase", "RightUpLeg",  "RightLeg",
+            "RightFoot", "RightToeBase", "LowerBack", "Spine",    "Spine1",      "Neck",        "Neck1",
+            "Head",     "LeftArm",      "LeftForeArm", "LeftHand", "RightArm",  "RightForeArm", "RightHand"};
+}
+// The eight contact joints in the reference's CONTACTS_IDX order (SMPL L_Ankle, R_Ankle, L_Foot,
+// R_Foot, L_Wrist, R_Wrist, L_Knee, R_Knee).
+inline std::vector<std::string> cmu_contact_joints() {
+    return {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase", "LeftHand", "RightHand", "LeftLeg", "RightLeg"};
+}
+// CMU lengths are in units of 0.45 inch ("units: length 0.45" in the ASF files): 0.0254/0.45 m.
+constexpr double cmu_unit_to_metres = 0.0254 / 0.45;
+
+// Keeps the named joints (the root must be among them), in the input's order. A kept joint's new
+// local transform is the product of the dropped joints' transforms between it and its nearest kept
+// ancestor, times its own: exact FK of the kept joints, per frame. Its new offset must then be the
+// same in every frame (within 1e-9 of the clip's length scale): otherwise a dropped joint was
+// animated and moves it, and the call fails naming the joint to keep.
+inline prep_result select_joints(const pose_sequence& in, const std::vector<std::string>& keep, pose_sequence& out) {
+    const std::size_t J = in.joints();
+    std::vector<int> new_index(J, -1);
+    for (const std::string& n : keep) {
+        const int j = in.skel.find(n);
+        if (j < 0) return prep_fail("joint '" + n + "' is not in the clip");
+        new_index[static_cast<std::size_t>(j)] = 0;
+    }
+    if (new_index[0] < 0) return prep_fail("the root joint '" + in.skel.names[0] + "' must be kept");
+    std::vector<std::size_t> kept;
+    for (std::size_t j = 0; j < J; ++j)
+        if (new_index[j] >= 0) {
+            new_index[j] = static_cast<int>(kept.size());
+            kept.push_back(j);
+        }
+    const std::size_t K = kept.size();
+    pose_sequence r;
+    for (std::size_t j : kept) r.skel.names.push_back(in.skel.names[j]);
+    r.fps = in.fps;
+    r.frames = in.frames;
+    r.rotations.assign(in.frames * K * 9, 0.0);
+    r.translations.assign(in.frames * K * 3, 0.0);
+    double scale = 0.0;
+    for (double v : in.skel.offsets) scale = std::fmax(scale, std::fabs(v));
+    const double tol = 1e-9 * (scale > 1.0 ? scale : 1.0);
+    for (std::size_t kk = 0; kk < K; ++kk) {
+        const std::size_t j = kept[kk];
+        std::vector<std::size_t> path;  // dropped joints from the kept ancestor down to j's parent
+        int p = in.skel.parents[j];
+        while (p >= 0 && new_index[static_cast<std::size_t>(p)] < 0) {
+            path.insert(path.begin(), static_cast<std::size_t>(p));
+            p = in.skel.parents[static_cast<std::size_t>(p)];
+        }
+        if (kk > 0 && p < 0) return prep_fail("joint '" + in.skel.names[j] + "' has no kept ancestor");
+        r.skel.parents.push_back(p < 0 ? -1 : new_index[static_cast<std::size_t>(p)]);
+        for (std::size_t f = 0; f < in.frames; ++f) {
+            double R[9], T[3], tmp[9], v[3];
+            m3::identity(R);
+            T[0] = T[1] = T[2] = 0.0;
+            path.push_back(j);
+            for (std::size_t d : path) {  // (R, T) = (R, T) * (R_d, T_d)
+                m3::apply(R, in.trans(f, d), v);
+                for (int c = 0; c < 3; ++c) T[c] += v[c];
+                m3::mul(R, in.rot(f, d), tmp);
+                for (int c = 0; c < 9; ++c) R[c] = tmp[c];
+            }
+            path.pop_back();
+            for (int c = 0; c < 9; ++c) r.rot(f, kk)[c] = R[c];
+            for (int c = 0; c < 3; ++c) r.trans(f, kk)[c] = T[c];
+            if (kk > 0 && f > 0)
+                for (int c = 0; c < 3; ++c)
+                    if (std::fabs(T[c] - r.trans(0, kk)[c]) > tol) {
+                        std::string who = path.empty() ? in.skel.names[j] : in.skel.names[path.back()];
+                        return prep_fail("joint '" + in.skel.names[j] + "' moves relative to its kept parent (frame " +
+                                         std::to_string(f) + "): keep '" + who + "'");
+                    }
+        }
+        const double* o = kk == 0 ? in.skel.offsets.data() + 3 * j : r.trans(0, kk);
+        r.skel.offsets.insert(r.skel.offsets.end(), o, o + 3);
+    }
+    r.skel.offsets[0] = r.skel.offsets[1] = r.skel.offsets[2] = 0.0;  // the root offset is not used by FK
+    out = std::move(r);
+    return prep_result();
+}
+
+inline void scale_lengths(pose_sequence& s, double factor) {
+    for (double& v : s.skel.offsets) v *= factor;
+    for (double& v : s.translations) v *= factor;
+}
+
+// World FK of a pose sequence (root translation and rotation included): positions frames x J x 3.
+inline void world_positions(const pose_sequence& s, std::vector<double>& pos) {
+    const std::size_t J = s.joints();
+    pos.assign(s.frames * J * 3, 0.0);
+    std::vector<double> G(J * 9);
+    double v[3];
+    for (std::size_t f = 0; f < s.frames; ++f) {
+        double* P = pos.data() + f * J * 3;
+        for (std::size_t j = 0; j < J; ++j) {
+            const int p = s.skel.parents[j];
+            if (p < 0) {
+                for (int c = 0; c < 9; ++c) G[9 * j + c] = s.rot(f, j)[c];
+                for (int c = 0; c < 3; ++c) P[3 * j + c] = s.trans(f, j)[c];
+                continue;
+            }
+            const std::size_t q = static_cast<std::size_t>(p);
+            m3::mul(&G[9 * q], s.rot(f, j), &G[9 * j]);
+            m3::apply(&G[9 * q], s.trans(f, j), v);
+            for (int c = 0; c < 3; ++c) P[3 * j + c] = P[3 * q + c] + v[c];
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Features (reference §5.3), one array per key, frames x per_frame values, row-major.
+struct feature_array {
+    std::string name;
+    std::vector<std::size_t> shape;  // per-frame shape, e.g. {J, 6}
+    std::vector<double> data;        // frames x prod(shape)
+    std::size_t per_frame() const noexcept {
+        std::size_t n = 1;
+        for (std::size_t d : shape) n *= d;
+        return n;
+    }
+};
+
+struct motion_features {
+    std::size_t frames = 0;
+    double fps = 0.0;
+    double floor_height = 0.0;  // the floor used for contacts (world up coordinate, metres)
+    std::vector<std::string> joint_names;
+    std::vector<feature_array> arrays;  // in feature_keys() order
+    const feature_array* find(const std::string& n) const noexcept {
+        for (const feature_array& a : arrays)
+            if (a.name == n) return &a;
+        return nullptr;
+    }
+};
+
+// Key order of motion_features::arrays and of the files the tests exchange.
+inline std::vector<std::string> feature_keys() {
+    return {"root_orient", "rotmat", "rot6d", "angular", "pos", "global_xform",
+            "velocity",    "trans",  "root_vel", "height", "contacts"};
+}
+
+struct feature_options {
+    int up_axis = 1;                        // world up: BVH files (CMU included) are y-up
+    std::vector<std::string> contact_joints = cmu_contact_joints();
+    std::vector<double> contact_heights = {0.08, 0.08, 0.04, 0.04, 0.08, 0.08, 0.10, 0.10};  // metres above the floor
+    double contact_speed = 0.15;            // m/s (5 mm per 30 fps frame)
+    // Floor: estimated per clip (as HuMoR estimates a floor per sequence) as the 5th percentile
+    // (lower nearest rank, index floor(0.05 * (n - 1)) of the sorted values) of the heights of the
+    // floor joints over all frames: about where a planted toe joint sits. Or a given height.
+    bool estimate_floor = true;
+    std::vector<std::string> floor_joints = {"LeftToeBase", "RightToeBase"};
+    double floor_height = 0.0;              // used when estimate_floor is false
+};
+
+// estimate_linear_velocity (§5.3): forward difference at frame 0, central in the middle, backward
+// at the end; x is frames x n. One frame gives zeros.
+inline void linear_velocity(const std::vector<double>& x, std::size_t frames, std::size_t n, double dt, std::vector<double>& v) {
+    v.assign(frames * n, 0.0);
+    if (frames < 2) return;
+    for (std::size_t f = 0; f < frames; ++f) {
+        const std::size_t a = f == 0 ? 0 : f - 1, b = f + 1 == frames ? f : f + 1;
+        const double h = static_cast<double>(b - a) * dt;
+        for (std::size_t i = 0; i < n; ++i) v[f * n + i] = (x[b * n + i] - x[a * n + i]) / h;
+    }
+}
+
+inline void rotation_to_6d(const double* m, double* d6) noexcept {
+    for (int c = 0; c < 6; ++c) d6[c] = m[c];  // rows-6D: [R00 R01 R02 R10 R11 R12]
+}
+
+// s: the subset in metres, at the model's frame rate (the output of the pipeline above).
+inline prep_result compute_features(const pose_sequence& s, motion_features& out, const feature_options& opt = {}) {
+    const std::size_t T = s.frames, J = s.joints();
+    if (T == 0 || J == 0) return prep_fail("empty sequence");
+    if (opt.up_axis < 0 || opt.up_axis > 2) return prep_fail("bad up axis");
+    if (opt.contact_heights.size() != opt.contact_joints.size()) return prep_fail("one contact height per contact joint");
+    std::vector<std::size_t> cj;
+    for (const std::string& n : opt.contact_joints) {
+        const int j = s.skel.find(n);
+        if (j < 0) return prep_fail("contact joint '" + n + "' is not in the skeleton");
+        cj.push_back(static_cast<std::size_t>(j));
+    }
+    const double dt = 1.0 / s.fps;
+    const std::size_t C = cj.size();
+    std::vector<double> root_orient(T * 6), rotmat(T * J * 9), rot6d(T * J * 6), pos(T * J * 3), gx(T * J * 6),
+        trans(T * 3), height(T * J), world(T * J * 3), contacts(T * C);
+    std::vector<double> G(J * 9);
+    double v[3];
+    for (std::size_t f = 0; f < T; ++f) {
+        const double* Rr = s.rot(f, 0);
+        const double* tr = s.trans(f, 0);
+        rotation_to_6d(Rr, &root_orient[f * 6]);
+        for (int c = 0; c < 3; ++c) trans[f * 3 + c] = tr[c];
+        double* L = &rotmat[f * J * 9];
+        double* P = &pos[f * J * 3];
+        for (std::size_t j = 0; j < J; ++j) {
+            if (j == 0) {
+                m3::identity(L);  // unified orientation: the root's local rotation is factored out
+            } else {
+                for (int c = 0; c < 9; ++c) L[9 * j + c] = s.rot(f, j)[c];
+            }
+            rotation_to_6d(L + 9 * j, &rot6d[(f * J + j) * 6]);
+            const int p = s.skel.parents[j];
+            if (p < 0) {
+                for (int c = 0; c < 9; ++c) G[9 * j + c] = L[9 * j + c];
+                P[3 * j] = P[3 * j + 1] = P[3 * j + 2] = 0.0;
+            } else {
+                const std::size_t q = static_cast<std::size_t>(p);
+                m3::mul(&G[9 * q], L + 9 * j, &G[9 * j]);
+                m3::apply(&G[9 * q], &s.skel.offsets[3 * j], v);
+                for (int c = 0; c < 3; ++c) P[3 * j + c] = P[3 * q + c] + v[c];
+            }
+            rotation_to_6d(&G[9 * j], &gx[(f * J + j) * 6]);
+            m3::apply(Rr, P + 3 * j, v);  // world = R_root * pos + trans
+            for (int c = 0; c < 3; ++c) world[(f * J + j) * 3 + c] = v[c] + tr[c];
+            height[f * J + j] = world[(f * J + j) * 3 + static_cast<std::size_t>(opt.up_axis)];
+        }
+    }
+    // angular (estimate_angular_velocity): dR by the same differences, W = dR * R^T.
+    double floor = opt.floor_height;
+    if (opt.estimate_floor) {
+        std::vector<double> hs;
+        for (const std::string& n : opt.floor_joints) {
+            const int j = s.skel.find(n);
+            if (j < 0) return prep_fail("floor joint '" + n + "' is not in the skeleton");
+            for (std::size_t f = 0; f < T; ++f) hs.push_back(height[f * J + static_cast<std::size_t>(j)]);
+        }
+        if (hs.empty()) return prep_fail("no floor joints");
+        std::sort(hs.begin(), hs.end());
+        floor = hs[static_cast<std::size_t>(std::floor(0.05 * static_cast<double>(hs.size() - 1)))];
+    }
+    std::vector<double> dR, angular(T * J * 3), velocity, root_vel, world_vel;
+    linear_velocity(rotmat, T, J * 9, dt, dR);
+    for (std::size_t i = 0; i < T * J; ++i) {
+        const double* D = &dR[i * 9];
+        const double* R = &rotmat[i * 9];
+        double W[9];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) W[3 * r + c] = D[3 * r] * R[3 * c] + D[3 * r + 1] * R[3 * c + 1] + D[3 * r + 2] * R[3 * c + 2];
+        angular[i * 3 + 0] = (W[7] - W[5]) / 2.0;
+        angular[i * 3 + 1] = (W[2] - W[6]) / 2.0;
+        angular[i * 3 + 2] = (W[3] - W[1]) / 2.0;
+    }
+    linear_velocity(pos, T, J * 3, dt, velocity);
+    linear_velocity(trans, T, 3, dt, root_vel);
+    linear_velocity(world, T, J * 3, dt, world_vel);
+    for (std::size_t f = 0; f < T; ++f)
+        for (std::size_t k = 0; k < C; ++k) {
+            const std::size_t j = cj[k];
+            const double* wv = &world_vel[(f * J + j) * 3];
+            const double speed = std::sqrt(wv[0] * wv[0] + wv[1] * wv[1] + wv[2] * wv[2]);
+            const double h = height[f * J + j] - floor;
+            contacts[f * C + k] = (speed < opt.contact_speed && h < opt.contact_heights[k]) ? 1.0 : 0.0;
+        }
+
+    out = motion_features();
+    out.frames = T;
+    out.fps = s.fps;
+    out.floor_height = floor;
+    out.joint_names = s.skel.names;
+    auto add = [&out](const char* name, std::vector<std::size_t> shape, std::vector<double>& data) {
+        feature_array a;
+        a.name = name;
+        a.shape = std::move(shape);
+        a.data.swap(data);
+        out.arrays.push_back(std::move(a));
+    };
+    add("root_orient", {6}, root_orient);
+    add("rotmat", {J, 3, 3}, rotmat);
+    add("rot6d", {J, 6}, rot6d);
+    add("angular", {J, 3}, angular);
+    add("pos", {J, 3}, pos);
+    add("global_xform", {J, 6}, gx);
+    add("velocity", {J, 3}, velocity);
+    add("trans", {3}, trans);
+    add("root_vel", {3}, root_vel);
+    add("height", {J}, height);
+    add("contacts", {C}, contacts);
+    return prep_result();
+}
+
+// Normalisation statistics (reference §5.4): per key, per channel, mean and population std over
+// every frame of every clip; a std of exactly 0 becomes 1. Accumulated in double, two passes.
+struct feature_stats {
+    std::vector<feature_array> mean, std;  // data: one frame's worth (prod(shape) values)
+};
+
+inline prep_result normalisation_stats(const std::vector<const motion_features*>& clips, feature_stats& out) {
+    out = feature_stats();
+    if (clips.empty()) return prep_fail("no clips");
+    for (const feature_array& a0 : clips[0]->arrays) {
+        const std::size_t n = a0.per_frame();
+        std::vector<double> sum(n, 0.0), sq(n, 0.0);
+        double count = 0.0;
+        for (const motion_features* c : clips) {
+            const feature_array* a = c->find(a0.name);
+            if (!a || a->per_frame() != n) return prep_fail("clips with different feature shapes");
+            for (std::size_t i = 0; i < a->data.size(); ++i) sum[i % n] += a->data[i];
+            count += static_cast<double>(a->data.size() / n);
+        }
+        for (double& x : sum) x /= count;
+        for (const motion_features* c : clips) {
+            const feature_array* a = c->find(a0.name);
+            for (std::size_t i = 0; i < a->data.size(); ++i) {
+                const double d = a->data[i] - sum[i % n];
+                sq[i % n] += d * d;
+            }
+        }
+        for (double& x : sq) {
+            x = std::sqrt(x / count);
+            if (x == 0.0) x = 1.0;
+        }
+        feature_array m, s;
+        m.name = s.name = a0.name;
+        m.shape = s.shape = a0.shape;
+        m.data = std::move(sum);
+        s.data = std::move(sq);
+        out.mean.push_back(std::move(m));
+        out.std.push_back(std::move(s));
+    }
+    return prep_result();
+}
+
+// The whole CMU pipeline: Euler -> matrices, drop frame 0 (T-pose), resample to `fps`, subset,
+// metres, features.
+struct prepared_clip {
+    pose_sequence poses;  // subset, metres, at fps
+    motion_features features;
+};
+
+inline prep_result prepare_cmu(const bvh_clip& clip, prepared_clip& out, double fps = 30.0,
+                               const feature_options& opt = {}) {
+    pose_sequence raw, rs;
+    prep_result r = to_pose_sequence(clip, raw);
+    if (!r) return r;
+    if (raw.frames < 2) return prep_fail("need the T-pose frame and at least one more");
+    drop_frames(raw, 1);
+    if (!(r = resample(raw, fps, rs))) return r;
+    if (!(r = select_joints(rs, cmu_subset(), out.poses))) return r;
+    scale_lengths(out.poses, cmu_unit_to_metres);
+    return compute_features(out.poses, out.features, opt);
+}
+
+// Text exchange format used by the cross-language tests: per array a line "name frames d1 d2 ..."
+// then the values, one frame per line, 17 significant digits.
+inline void features_to_text(const motion_features& f, const feature_stats* stats, std::string& out) {
+    auto put = [&out](const std::string& name, std::size_t frames, const feature_array& a) {
+        out += name + " " + std::to_string(frames);
+        for (std::size_t d : a.shape) out += " " + std::to_string(d);
+        out += "\n";
+        const std::size_t n = a.per_frame();
+        for (std::size_t i = 0; i < a.data.size(); ++i) {
+            detail::put_number(out, a.data[i], 17);
+            out += (i % n == n - 1) ? "\n" : " ";
+        }
+    };
+    for (const feature_array& a : f.arrays) put(a.name, f.frames, a);
+    if (stats) {
+        for (const feature_array& a : stats->mean) put("mean/" + a.name, 1, a);
+        for (const feature_array& a : stats->std) put("std/" + a.name, 1, a);
+    }
+}
+
+}  // namespace motion
+}  // namespace nemf
