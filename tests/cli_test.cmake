@@ -72,3 +72,13 @@ run(FALSE ${NEMF} info ${WORK}/truncated.nemf)
 if(NOT last_err MATCHES "truncated")
   message(FATAL_ERROR "truncated blob not reported as truncated")
 endif()
+
+# A model from the training tool (smoke mode, real CMU clips) is a valid blob with both encoders.
+if(EXISTS ${SOURCE}/../shared/data/mocap/cmu_mb)
+  run(TRUE ${PYTHON} ${SOURCE}/tools/nemf_train.py --smoke --out ${WORK}/train)
+  run(TRUE ${NEMF} info ${WORK}/train/model.nemf)
+  if(NOT last_out MATCHES "local encoder  128 frames x 315 features -> 8" OR NOT last_out MATCHES "global encoder 128 frames x 6 features -> 4")
+    message(FATAL_ERROR "trained model lacks its encoders")
+  endif()
+  run(TRUE ${NEMF} decode ${WORK}/train/model.nemf --frames 4 -o ${WORK}/train/decoded.json)
+endif()
