@@ -50,10 +50,26 @@ target_include_directories(nemf INTERFACE
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(nemf INTERFACE glm::glm)
 
-# Flags for our own targets only (never forced on a parent project).
+# Flags for our own targets only (never forced on a parent project). NEMF_NATIVE builds our tests,
+# benchmarks and tools for this machine's CPU, so that they exercise the SIMD kernels it supports
+# (consumers choose their own flags; the headers pick the kernels from the compiler's macros).
+# Off by default when cross-compiling (the build machine is not the target).
+if(NEMF_MAIN_PROJECT AND NOT CMAKE_CROSSCOMPILING)
+  set(NEMF_NATIVE_DEFAULT ON)
+else()
+  set(NEMF_NATIVE_DEFAULT OFF)
+endif()
+option(NEMF_NATIVE "Build nemf's own tests, benchmarks and tools with -march=native" ${NEMF_NATIVE_DEFAULT})
 add_library(nemf_dev_flags INTERFACE)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(nemf_dev_flags INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion)
+  if(NEMF_NATIVE)
+    include(CheckCXXCompilerFlag)
+    check_cxx_compiler_flag(-march=native NEMF_COMPILER_HAS_MARCH_NATIVE)
+    if(NEMF_COMPILER_HAS_MARCH_NATIVE)
+      target_compile_options(nemf_dev_flags INTERFACE -march=native)
+    endif()
+  endif()
 endif()
 if(NEMF_SANITIZE)
   target_compile_options(nemf_dev_flags INTERFACE -fsanitize=${NEMF_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)

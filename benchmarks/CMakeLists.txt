@@ -1,3 +1,19 @@
-# Per-frame decode cost. The full harness (peers, precisions, limits) is benchmarks/run.
+# Per-frame decode cost. The full harness (probes, peers, ratios) is benchmarks/run; nothing here is
+# a test and no test asserts a time.
 add_executable(decode_bench decode_bench.cpp)
 target_link_libraries(decode_bench PRIVATE nemf::nemf nemf_dev_flags)
+
+add_executable(nemf_bench nemf_bench.cpp)
+target_link_libraries(nemf_bench PRIVATE nemf::nemf nemf_dev_flags)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(nemf_bench PRIVATE -ffp-contract=fast)  # the FMA probe
+endif()
+
+# The hand-written Eigen 3.4 baseline, when libeigen3-dev is installed (benchmarks/run reports it as
+# skipped otherwise).
+find_package(Eigen3 3.4 CONFIG QUIET)
+if(TARGET Eigen3::Eigen)
+  add_executable(eigen_mlp eigen_mlp.cpp)
+  target_link_libraries(eigen_mlp PRIVATE nemf::nemf Eigen3::Eigen nemf_dev_flags)
+  target_compile_options(eigen_mlp PRIVATE -Wno-conversion -Wno-shadow -Wno-maybe-uninitialized -Wno-uninitialized)  # GCC 12 false positives inside Eigen
+endif()

@@ -120,6 +120,48 @@ TEST_CASE("model::create, bind and decode_frame make no heap allocation") {
     CHECK(during == 0);
 }
 
+TEST_CASE("the batched decode calls make no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    constexpr std::size_t frames = 200;  // two passes of the 128-frame workspace
+    std::vector<float> z_l(16, 0.25f), z_g(8, -0.5f), t(frames), local(frames * 144), global(frames * 6);
+    for (std::size_t i = 0; i < frames; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.7);
+    std::vector<float> binding(2 * 4096);
+    nemf_test::aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
+    std::vector<glm::mat3> rots(frames * 24), locals(frames * 24), root(frames);
+    std::vector<glm::quat> quats(frames * 24);
+    std::vector<glm::vec3> pos(frames * 24);
+    nemf::latent_binding b[2], who[frames];
+    REQUIRE(nemf::binding_size_bytes(m) <= 4096 * 4);
+    nemf::frame_outputs out;
+    out.local_head = local.data();
+    out.global_head = global.data();
+    out.joint_rotations = rots.data();
+    out.local_rotations = locals.data();
+    out.local_quaternions = quats.data();
+    out.positions = pos.data();
+    out.root_orientation = root.data();
+
+    const long before = g_allocations.load();
+    bool ok = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), 4096 * 4, b[0]).ok();
+    ok = ok && nemf::bind(m, z_g.data(), 16, z_l.data(), 8, binding.data() + 4096, 4096 * 4, b[1]).ok();
+    for (std::size_t i = 0; i < frames; ++i) who[i] = b[i % 2];
+    const std::size_t ws_bytes = nemf::batch_workspace_size_bytes(m, 128);
+    ok = ok && nemf::decode_frames(b[0], t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
+    ok = ok && nemf::decode_frames_characters(who, t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
+    ok = ok && nemf::decode_heads_batch(b[0], t.data(), frames, ws.data(), ws_bytes, local.data(), global.data()) ==
+                   nemf::status::ok;
+    ok = ok && nemf::decode_heads_characters(who, t.data(), frames, ws.data(), ws_bytes, local.data(), nullptr) ==
+                   nemf::status::ok;
+    ok = ok && nemf::decode_frames(b[1], t.data() + 50, 100, ws.data(), ws_bytes,
+                                   nemf::frame_outputs_at(out, m.arch(), 50)) == nemf::status::ok;
+    const long during = g_allocations.load() - before;
+    CHECK(ok);
+    CHECK(during == 0);
+}
+
 TEST_CASE("encode makes no heap allocation") {
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(nemf_test::generated_path("encoders.nemf"), bytes));

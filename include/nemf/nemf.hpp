@@ -10,6 +10,7 @@
 #include "nemf/version.hpp"
 #include "nemf/error.hpp"
 #include "nemf/blob.hpp"
+#include "nemf/kernels.hpp"
 #include "nemf/layers.hpp"
 #include "nemf/rotations.hpp"
 #include "nemf/skeleton.hpp"

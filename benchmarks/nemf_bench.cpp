@@ -1,0 +1,180 @@
+// nemf's side of benchmarks/run: machine limits probed in this run, then per-frame decode cost of a
+// model at batch 1 and batch 128 (one thread, f32), as JSON lines on stdout (text on stderr).
+//   nemf_bench --probe [--smoke]
+//   nemf_bench --model FILE --name NAME [--smoke] [--runs N]
+//   nemf_bench --model FILE --sizes      (latent sizes and naive per-frame work, for the ORT driver)
+// Batch 1 is one decode_heads call per frame; batch 128 one decode_heads_batch call over 128 t of one
+// clip. "poses" records add the post-processing (decode_frame(s) with quaternions and positions);
+// "characters" decodes 128 frames of 8 different bindings in one decode_heads_characters call.
+#include <cmath>
+#include <cstdint>
+#include <memory>
+
+#include "bench_common.hpp"
+
+namespace {
+
+// Read bandwidth: sums a buffer of `bytes` with several independent vector accumulators; the best
+// of `reps` passes (after one warm pass), in GB/s.
+double probe_read_gbps(std::size_t bytes, int reps) {
+    typedef float v16 __attribute__((vector_size(64)));
+    const std::size_t n = bytes / sizeof(v16);
+    std::unique_ptr<v16[]> buf(new v16[n]);
+    for (std::size_t i = 0; i < n; ++i)
+        for (int k = 0; k < 16; ++k) buf[i][k] = float((i + std::size_t(k)) & 7) * 0.125f;
+    double best = 0;
+    volatile float sink = 0;
+    for (int r = 0; r <= reps; ++r) {
+        v16 a0 = {}, a1 = {}, a2 = {}, a3 = {}, a4 = {}, a5 = {}, a6 = {}, a7 = {};
+        const auto t0 = bench::clock::now();
+        for (std::size_t i = 0; i + 8 <= n; i += 8) {
+            a0 += buf[i], a1 += buf[i + 1], a2 += buf[i + 2], a3 += buf[i + 3];
+            a4 += buf[i + 4], a5 += buf[i + 5], a6 += buf[i + 6], a7 += buf[i + 7];
+        }
+        const double ms = bench::ms_since(t0);
+        const v16 s = ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7));
+        sink = sink + s[0] + s[15];
+        if (r > 0) best = std::max(best, double(n / 8 * 8) * sizeof(v16) / (ms * 1e6));
+    }
+    return best;
+}
+
+// FMA throughput: 12 independent chains of 16-float multiply-adds (contracted to FMA with
+// -ffp-contract=fast), in GFLOP/s (2 per lane per FMA); the best of `reps`.
+double probe_fma_gflops(long iters, int reps) {
+    typedef float v16 __attribute__((vector_size(64)));
+    double best = 0;
+    volatile float sink = 0;
+    for (int r = 0; r <= reps; ++r) {
+        v16 acc[12];
+        for (int k = 0; k < 12; ++k) acc[k] = v16{} + float(k) * 1e-3f;
+        v16 m = v16{} + 0.999999f, c = v16{} + 1e-7f;
+        __asm__ volatile("" : "+x"(m), "+x"(c));
+        const auto t0 = bench::clock::now();
+        for (long i = 0; i < iters; ++i) {
+#pragma GCC unroll 12
+            for (int k = 0; k < 12; ++k) acc[k] = acc[k] * m + c;
+        }
+        const double ms = bench::ms_since(t0);
+        v16 s = {};
+        for (int k = 0; k < 12; ++k) s += acc[k];
+        sink = sink + s[0];
+        if (r > 0) best = std::max(best, double(iters) * 12 * 16 * 2 / (ms * 1e6));
+    }
+    return best;
+}
+
+template <class F>
+bench::stats time_runs(int runs, int frames_per_run, F&& body) {
+    body();  // warm-up (caches, page faults)
+    std::vector<double> per_frame;
+    for (int r = 0; r < runs; ++r) {
+        const auto t0 = bench::clock::now();
+        body();
+        per_frame.push_back(bench::ms_since(t0) / frames_per_run);
+    }
+    return bench::summarize(per_frame);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    const bool smoke = bench::has_flag(argc, argv, "--smoke");
+    if (bench::has_flag(argc, argv, "--probe")) {
+        const double dram = probe_read_gbps(smoke ? (64u << 20) : (512u << 20), smoke ? 2 : 5);
+        const double ws = probe_read_gbps(44u << 20, smoke ? 2 : 8);  // about the paper model's per-frame weights
+        const double fma = probe_fma_gflops(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
+        std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"fma_gflops\": %.2f, "
+                    "\"kernels\": \"%s\"}\n",
+                    dram, ws, fma, nemf::kernels::backend_name);
+        std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), FMA %.1f GFLOP/s, kernels %s\n", dram, ws,
+                     fma, nemf::kernels::backend_name);
+        return 0;
+    }
+    const char* path = bench::arg_value(argc, argv, "--model", nullptr);
+    const char* name = bench::arg_value(argc, argv, "--name", "model");
+    if (!path) {
+        std::fprintf(stderr, "usage: nemf_bench --probe [--smoke] | --model FILE --name NAME [--smoke] [--runs N]\n");
+        return 2;
+    }
+    bench::loaded_model lm;
+    if (!lm.load(path)) return 1;
+    const nemf::model& m = lm.m;
+    const nemf::architecture& a = m.arch();
+    const int runs = std::atoi(bench::arg_value(argc, argv, "--runs", smoke ? "3" : "15"));
+    const int frames1 = smoke ? 4 : 32;
+    const int batch = 128;
+    const bool global = a.has_global_head();
+    const bench::frame_work w = bench::work_of(m, global);
+    if (bench::has_flag(argc, argv, "--sizes")) {  // for the ONNX Runtime driver: latents and naive work
+        std::printf("--zl %u --zg %u --bytes %.0f --flops %.0f\n", a.z_l_size, a.z_g_size, w.naive_bytes, w.naive_flops);
+        return 0;
+    }
+
+    std::vector<float> z_l(a.z_l_size), z_g(a.z_g_size);
+    for (std::size_t i = 0; i < z_l.size(); ++i) z_l[i] = std::sin(float(i) * 0.37f);
+    for (std::size_t i = 0; i < z_g.size(); ++i) z_g[i] = std::cos(float(i) * 0.21f);
+    const int characters = 8;
+    std::vector<std::vector<float>> mems(characters, std::vector<float>(nemf::binding_size_bytes(m) / 4));
+    std::vector<nemf::latent_binding> bs(characters);
+    const auto tb = bench::clock::now();
+    for (int c = 0; c < characters; ++c) {
+        for (auto& v : z_l) v = -v * 0.9f;
+        if (!nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mems[c].data(), mems[c].size() * 4, bs[c]))
+            return 1;
+    }
+    const double bind_ms = bench::ms_since(tb) / characters;
+    std::vector<unsigned char> ws(nemf::batch_workspace_size_bytes(m, batch));
+    std::vector<float> t(batch), local(std::size_t(batch) * a.local_out), glob(std::size_t(batch) * a.global_out);
+    for (int i = 0; i < batch; ++i) t[i] = nemf::frame_to_t(m, i);
+    float* gp = global ? glob.data() : nullptr;
+    bool ok = true;
+    const nemf::latent_binding& b = bs[0];
+    char extra[128];
+    std::snprintf(extra, sizeof extra, ", \"kernels\": \"%s\", \"bind_ms\": %.4f", nemf::kernels::backend_name, bind_ms);
+
+    const bench::stats s1 = time_runs(runs, frames1, [&] {
+        for (int i = 0; i < frames1; ++i)
+            ok &= nemf::decode_heads(b, t[i], ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
+    });
+    std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, s1, w.folded_bytes, w.folded_flops, extra).c_str());
+    const bench::stats sb = time_runs(runs, batch, [&] {
+        ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
+    });
+    std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sb, w.folded_bytes, w.folded_flops, extra).c_str());
+
+    // Many characters in one call: frame f belongs to character f % 8.
+    std::vector<nemf::latent_binding> who(batch);
+    for (int i = 0; i < batch; ++i) who[i] = bs[i % characters];
+    const bench::stats sc = time_runs(runs, batch, [&] {
+        ok &= nemf::decode_heads_characters(who.data(), t.data(), batch, ws.data(), ws.size(), local.data(), gp) ==
+              nemf::status::ok;
+    });
+    std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra).c_str());
+
+    if (m.has_skeleton()) {
+        std::vector<glm::quat> q(std::size_t(batch) * a.num_joints);
+        std::vector<glm::vec3> p(std::size_t(batch) * a.num_joints);
+        std::vector<glm::mat3> root(batch);
+        nemf::frame_outputs out;
+        out.local_quaternions = q.data();
+        out.positions = p.data();
+        out.root_orientation = a.find_segment(nemf::channel_meaning::root_orientation_6d) ? root.data() : nullptr;
+        const bench::stats p1 = time_runs(runs, frames1, [&] {
+            for (int i = 0; i < frames1; ++i)
+                ok &= nemf::decode_frame(b, t[i], ws.data(), ws.size(), out) == nemf::status::ok;
+        });
+        std::printf("%s\n", bench::json_record("nemf", name, "poses", 1, p1, w.folded_bytes, w.folded_flops, extra).c_str());
+        const bench::stats pb = time_runs(runs, batch, [&] {
+            ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out) == nemf::status::ok;
+        });
+        std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra).c_str());
+    }
+    std::fprintf(stderr, "nemf %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
+                 nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);
+    if (!ok) {
+        std::fprintf(stderr, "a decode call failed\n");
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""Collects the JSON lines of benchmarks/run's parts into one JSON file and prints the table.
+
+    python3 benchmarks/report.py LINES_FILE [--json OUT]
+
+Every measurement record gets the probed limits of the same run (read_gbps, fma_gflops) and what it
+achieved: achieved_gbps (weight bytes per frame / time) and achieved_gflops, with the percentages.
+Bytes and FLOPs are each runtime's own work per frame: nemf folds z into per-clip constants
+(reference 1.6), the peers run the naive network. Ratios compare the median times of one run.
+Uses only the standard library (any python3).
+"""
+import json
+import sys
+
+
+def main(argv):
+    lines_file = argv[1]
+    out = None
+    if "--json" in argv:
+        out = argv[argv.index("--json") + 1]
+    limits = {}
+    records = []
+    with open(lines_file) as f:
+        for line in f:
+            line = line.strip()
+            if not line.startswith("{"):
+                continue
+            try:
+                r = json.loads(line)
+            except ValueError:
+                continue
+            if r.get("probe") == "limits":
+                limits = r
+            else:
+                records.append(r)
+    bw, fma = limits.get("read_gbps"), limits.get("fma_gflops")
+    for r in records:
+        r["read_gbps"] = bw
+        r["read_gbps_44mb"] = limits.get("read_gbps_44mb")
+        r["fma_gflops"] = fma
+        if r.get("skipped"):
+            continue
+        ms = r["ms_per_frame_median"]
+        if ms > 0:
+            r["achieved_gbps"] = r["bytes_per_frame"] / (ms * 1e6)
+            r["achieved_gflops"] = r["flops_per_frame"] / (ms * 1e6)
+            if bw:
+                r["percent_of_read_gbps"] = 100.0 * r["achieved_gbps"] / bw
+            if fma:
+                r["percent_of_fma_gflops"] = 100.0 * r["achieved_gflops"] / fma
+
+    # The fastest record per (runtime, model, batch, what): PyTorch may run under two OpenBLAS settings.
+    best = {}
+    for r in records:
+        if r.get("skipped"):
+            continue
+        key = (r["runtime"], r["model"], r["batch"], r.get("what", "heads"))
+        if key not in best or r["ms_per_frame_median"] < best[key]["ms_per_frame_median"]:
+            best[key] = r
+    for r in records:
+        if not r.get("skipped"):
+            key = (r["runtime"], r["model"], r["batch"], r.get("what", "heads"))
+            r["best_of_runtime"] = best[key] is r
+
+    print()
+    print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), FMA %.1f GFLOP/s (f32, one core), kernels %s"
+          % (bw or 0, limits.get("read_gbps_44mb") or 0, fma or 0, limits.get("kernels", "?")))
+    hdr = "%-7s %5s %-12s %-17s %10s %10s %10s %8s %6s %8s %6s %9s" % (
+        "model", "batch", "runtime", "what", "median ms", "min ms", "max ms", "GB/s", "%BW", "GFLOP/s", "%FMA", "nemf x")
+    print(hdr)
+    print("-" * len(hdr))
+    order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
+    keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3]))
+    for k in keys:
+        r = best[k]
+        nemf = best.get(("nemf", k[1], k[2], "heads"))
+        ratio = ""
+        if nemf and r["runtime"] != "nemf" and nemf["ms_per_frame_median"] > 0:
+            ratio = "%.2fx" % (r["ms_per_frame_median"] / nemf["ms_per_frame_median"])
+        print("%-7s %5d %-12s %-17s %10.4f %10.4f %10.4f %8.1f %6.1f %8.1f %6.1f %9s" % (
+            k[1], k[2], k[0], r.get("what", "heads") + ("" if not r.get("openblas_coretype") else " (OB=%s)" % r["openblas_coretype"]),
+            r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r.get("achieved_gbps", 0),
+            r.get("percent_of_read_gbps", 0), r.get("achieved_gflops", 0), r.get("percent_of_fma_gflops", 0), ratio))
+    for r in records:
+        if r.get("skipped"):
+            print("skipped: %s (%s): %s" % (r["runtime"], r.get("model", "-"), r.get("reason", "")))
+    print("nemf x = the runtime's median time / nemf's (heads, same model and batch, same run); > 1 means nemf is faster.")
+    print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
+    if out:
+        with open(out, "w") as f:
+            json.dump(records, f, indent=1)
+        print("wrote %d records to %s" % (len(records), out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

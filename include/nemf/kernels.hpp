@@ -1,0 +1,550 @@
+// nemf: the compute kernels of the field on raw float arrays (dense layers, fused LayerNorm + ReLU).
+//
+// One backend is chosen at compile time from the compiler's target macros:
+//   __AVX512F__             -> avx512 (16 lanes, masked tails)
+//   __AVX2__ and __FMA__    -> avx2   (8 lanes, masked tails)
+//   __ARM_NEON (aarch64)    -> neon   (4 lanes)
+//   otherwise               -> scalar (portable, 8 partial sums)
+// Define NEMF_FORCE_SCALAR to use the scalar backend whatever the flags. The library adds no compiler
+// flags: a consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native.
+// Each backend lives in its own inline namespace, so translation units built with different flags
+// do not share (and silently mix) kernel definitions.
+//
+// Summation order. Every dot product W[o,:] . x[f,:] is accumulated in one vector register, lane by
+// lane over the columns in steps of the vector width (the tail zero-padded), then reduced by a fixed
+// tree. The order depends only on n, never on which rows or frames share a register block, so the
+// batched kernel gives bit-identical results to the single-frame one.
+//
+// Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
+// given (tails use masked loads or a zero-padded copy).
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+
+#if !defined(NEMF_FORCE_SCALAR)
+#if defined(__AVX512F__)
+#define NEMF_KERNELS_AVX512 1
+#include <immintrin.h>
+#elif defined(__AVX2__) && defined(__FMA__)
+#define NEMF_KERNELS_AVX2 1
+#include <immintrin.h>
+#elif defined(__ARM_NEON) && defined(__aarch64__)
+#define NEMF_KERNELS_NEON 1
+#include <arm_neon.h>
+#endif
+#endif
+
+#if defined(NEMF_KERNELS_AVX512)
+#define NEMF_KERNELS_BACKEND_NS avx512
+#elif defined(NEMF_KERNELS_AVX2)
+#define NEMF_KERNELS_BACKEND_NS avx2
+#elif defined(NEMF_KERNELS_NEON)
+#define NEMF_KERNELS_BACKEND_NS neon
+#else
+#define NEMF_KERNELS_BACKEND_NS scalar
+#endif
+#if defined(NEMF_KERNELS_AVX512) || defined(NEMF_KERNELS_AVX2) || defined(NEMF_KERNELS_NEON)
+#define NEMF_KERNELS_HAVE_SIMD 1
+#endif
+
+#if defined(__GNUC__) || defined(__clang__)
+#define NEMF_KERNEL_UNROLL _Pragma("GCC unroll 16")
+#else
+#define NEMF_KERNEL_UNROLL
+#endif
+
+namespace nemf {
+namespace kernels {
+inline namespace NEMF_KERNELS_BACKEND_NS {
+namespace detail {
+
+// The portable "vector": 8 independent partial sums, which compilers may vectorise themselves.
+struct scalar_ops {
+    static constexpr std::uint32_t width = 8;
+    struct vec {
+        float v[8];
+    };
+    static vec zero() noexcept { return vec{{0, 0, 0, 0, 0, 0, 0, 0}}; }
+    static vec load(const float* p) noexcept {
+        vec r;
+        for (int i = 0; i < 8; ++i) r.v[i] = p[i];
+        return r;
+    }
+    static vec load_partial(const float* p, std::uint32_t n) noexcept {
+        vec r = zero();
+        for (std::uint32_t i = 0; i < n; ++i) r.v[i] = p[i];
+        return r;
+    }
+    // With a hardware FMA, the fused form explicitly: a compiler allowed to contract a * b + c would
+    // otherwise fuse some blocks and not others, and the batch == single guarantee would be lost.
+    static vec fma(const vec& a, const vec& b, vec c) noexcept {
+#if defined(__FP_FAST_FMAF) || defined(FP_FAST_FMAF)
+        for (int i = 0; i < 8; ++i) c.v[i] = std::fma(a.v[i], b.v[i], c.v[i]);
+#else
+        for (int i = 0; i < 8; ++i) c.v[i] += a.v[i] * b.v[i];
+#endif
+        return c;
+    }
+    static float sum(const vec& s) noexcept {
+        return ((s.v[0] + s.v[4]) + (s.v[1] + s.v[5])) + ((s.v[2] + s.v[6]) + (s.v[3] + s.v[7]));
+    }
+    static void store(float* p, const vec& a) noexcept {
+        for (int i = 0; i < 8; ++i) p[i] = a.v[i];
+    }
+    static vec set1(float x) noexcept { return vec{{x, x, x, x, x, x, x, x}}; }
+    static vec add(vec a, const vec& b) noexcept {
+        for (int i = 0; i < 8; ++i) a.v[i] += b.v[i];
+        return a;
+    }
+    static vec sub(vec a, const vec& b) noexcept {
+        for (int i = 0; i < 8; ++i) a.v[i] -= b.v[i];
+        return a;
+    }
+    static vec mul(vec a, const vec& b) noexcept {
+        for (int i = 0; i < 8; ++i) a.v[i] *= b.v[i];
+        return a;
+    }
+    static vec rsqrt_exact(vec a) noexcept {  // 1 / sqrt(a), correctly rounded steps
+        for (int i = 0; i < 8; ++i) a.v[i] = 1.0f / std::sqrt(a.v[i]);
+        return a;
+    }
+    static vec relu(vec a) noexcept {
+        for (int i = 0; i < 8; ++i) a.v[i] = a.v[i] < 0.0f ? 0.0f : a.v[i];
+        return a;
+    }
+};
+
+#if defined(NEMF_KERNELS_AVX512)
+struct simd_ops {
+    static constexpr std::uint32_t width = 16;
+    using vec = __m512;
+    static vec zero() noexcept { return _mm512_setzero_ps(); }
+    static vec load(const float* p) noexcept { return _mm512_loadu_ps(p); }
+    static __mmask16 mask(std::uint32_t n) noexcept { return static_cast<__mmask16>((1u << n) - 1u); }
+    static vec load_partial(const float* p, std::uint32_t n) noexcept { return _mm512_maskz_loadu_ps(mask(n), p); }
+    static void store(float* p, vec v) noexcept { _mm512_storeu_ps(p, v); }
+    static void store_partial(float* p, vec v, std::uint32_t n) noexcept { _mm512_mask_storeu_ps(p, mask(n), v); }
+    static vec fma(vec a, vec b, vec c) noexcept { return _mm512_fmadd_ps(a, b, c); }
+    static vec add(vec a, vec b) noexcept { return _mm512_add_ps(a, b); }
+    static vec sub(vec a, vec b) noexcept { return _mm512_sub_ps(a, b); }
+    static vec mul(vec a, vec b) noexcept { return _mm512_mul_ps(a, b); }
+    static vec set1(float x) noexcept { return _mm512_set1_ps(x); }
+    static vec rsqrt_exact(vec a) noexcept {
+        return _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_maskz_sqrt_ps(0xFFFF, a));  // maskz: see sum()
+    }
+    // max(0, x) with NaN passed through (the second operand is returned when either is NaN).
+    static vec relu(vec x) noexcept { return _mm512_maskz_max_ps(0xFFFF, _mm512_setzero_ps(), x); }
+    // A fixed tree of 512-bit adds. The zero-masked shuffles avoid GCC 12's false "used uninitialized"
+    // warnings from the intrinsics that take an undefined pass-through operand.
+    static float sum(vec v) noexcept {
+        __m512 s = _mm512_add_ps(v, _mm512_maskz_shuffle_f32x4(0xFFFF, v, v, 0xEE));
+        s = _mm512_add_ps(s, _mm512_maskz_shuffle_f32x4(0xFFFF, s, s, 0x55));
+        s = _mm512_add_ps(s, _mm512_maskz_permute_ps(0xFFFF, s, 0x4E));
+        s = _mm512_add_ps(s, _mm512_maskz_permute_ps(0xFFFF, s, 0xB1));
+        return _mm512_cvtss_f32(s);
+    }
+};
+#elif defined(NEMF_KERNELS_AVX2)
+struct simd_ops {
+    static constexpr std::uint32_t width = 8;
+    using vec = __m256;
+    static vec zero() noexcept { return _mm256_setzero_ps(); }
+    static vec load(const float* p) noexcept { return _mm256_loadu_ps(p); }
+    static __m256i mask(std::uint32_t n) noexcept {
+        return _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(n)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    }
+    static vec load_partial(const float* p, std::uint32_t n) noexcept { return _mm256_maskload_ps(p, mask(n)); }
+    static void store(float* p, vec v) noexcept { _mm256_storeu_ps(p, v); }
+    static void store_partial(float* p, vec v, std::uint32_t n) noexcept { _mm256_maskstore_ps(p, mask(n), v); }
+    static vec fma(vec a, vec b, vec c) noexcept { return _mm256_fmadd_ps(a, b, c); }
+    static vec add(vec a, vec b) noexcept { return _mm256_add_ps(a, b); }
+    static vec sub(vec a, vec b) noexcept { return _mm256_sub_ps(a, b); }
+    static vec mul(vec a, vec b) noexcept { return _mm256_mul_ps(a, b); }
+    static vec set1(float x) noexcept { return _mm256_set1_ps(x); }
+    static vec rsqrt_exact(vec a) noexcept { return _mm256_div_ps(_mm256_set1_ps(1.0f), _mm256_sqrt_ps(a)); }
+    static vec relu(vec x) noexcept { return _mm256_max_ps(_mm256_setzero_ps(), x); }
+    static float sum(vec v) noexcept {
+        __m128 q = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+        q = _mm_add_ps(q, _mm_movehl_ps(q, q));
+        q = _mm_add_ss(q, _mm_shuffle_ps(q, q, 1));
+        return _mm_cvtss_f32(q);
+    }
+};
+#elif defined(NEMF_KERNELS_NEON)
+struct simd_ops {
+    static constexpr std::uint32_t width = 4;
+    using vec = float32x4_t;
+    static vec zero() noexcept { return vdupq_n_f32(0.0f); }
+    static vec load(const float* p) noexcept { return vld1q_f32(p); }
+    static vec load_partial(const float* p, std::uint32_t n) noexcept {
+        float tmp[4] = {0, 0, 0, 0};
+        std::memcpy(tmp, p, n * sizeof(float));
+        return vld1q_f32(tmp);
+    }
+    static void store(float* p, vec v) noexcept { vst1q_f32(p, v); }
+    static void store_partial(float* p, vec v, std::uint32_t n) noexcept {
+        float tmp[4];
+        vst1q_f32(tmp, v);
+        std::memcpy(p, tmp, n * sizeof(float));
+    }
+    static vec fma(vec a, vec b, vec c) noexcept { return vfmaq_f32(c, a, b); }
+    static vec add(vec a, vec b) noexcept { return vaddq_f32(a, b); }
+    static vec sub(vec a, vec b) noexcept { return vsubq_f32(a, b); }
+    static vec mul(vec a, vec b) noexcept { return vmulq_f32(a, b); }
+    static vec set1(float x) noexcept { return vdupq_n_f32(x); }
+    static vec rsqrt_exact(vec a) noexcept { return vdivq_f32(vdupq_n_f32(1.0f), vsqrtq_f32(a)); }
+    static vec relu(vec x) noexcept { return vmaxq_f32(vdupq_n_f32(0.0f), x); }  // vmax propagates NaN
+    static float sum(vec v) noexcept {
+        const float32x2_t h = vadd_f32(vget_low_f32(v), vget_high_f32(v));
+        return vget_lane_f32(vpadd_f32(h, h), 0);
+    }
+};
+#endif
+
+}  // namespace detail
+
+#if defined(NEMF_KERNELS_AVX512)
+constexpr const char* backend_name = "avx512";
+#elif defined(NEMF_KERNELS_AVX2)
+constexpr const char* backend_name = "avx2";
+#elif defined(NEMF_KERNELS_NEON)
+constexpr const char* backend_name = "neon";
+#else
+constexpr const char* backend_name = "scalar";
+#endif
+
+namespace detail {
+#if defined(NEMF_KERNELS_HAVE_SIMD)
+using ops = simd_ops;
+#else
+using ops = scalar_ops;
+#endif
+
+// Register block: R weight rows times F frames. y[f * ldy + r] += W[r, 0:n] . x[f * ldx + 0:n].
+template <class S, int R, int F>
+inline void dense_block(const float* w, std::size_t w_stride, const float* x, std::size_t ldx, std::uint32_t n,
+                        float* y, std::size_t ldy) noexcept {
+    using vec = typename S::vec;
+    vec acc[R][F];
+    NEMF_KERNEL_UNROLL
+    for (int r = 0; r < R; ++r) {
+        NEMF_KERNEL_UNROLL
+        for (int f = 0; f < F; ++f) acc[r][f] = S::zero();
+    }
+    std::uint32_t k = 0;
+    for (; k + S::width <= n; k += S::width) {
+        vec wv[R];
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r) wv[r] = S::load(w + static_cast<std::size_t>(r) * w_stride + k);
+        NEMF_KERNEL_UNROLL
+        for (int f = 0; f < F; ++f) {
+            const vec xv = S::load(x + static_cast<std::size_t>(f) * ldx + k);
+            NEMF_KERNEL_UNROLL
+            for (int r = 0; r < R; ++r) acc[r][f] = S::fma(wv[r], xv, acc[r][f]);
+        }
+    }
+    if (k < n) {
+        const std::uint32_t rest = n - k;
+        vec wv[R];
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r) wv[r] = S::load_partial(w + static_cast<std::size_t>(r) * w_stride + k, rest);
+        NEMF_KERNEL_UNROLL
+        for (int f = 0; f < F; ++f) {
+            const vec xv = S::load_partial(x + static_cast<std::size_t>(f) * ldx + k, rest);
+            NEMF_KERNEL_UNROLL
+            for (int r = 0; r < R; ++r) acc[r][f] = S::fma(wv[r], xv, acc[r][f]);
+        }
+    }
+    NEMF_KERNEL_UNROLL
+    for (int f = 0; f < F; ++f) {
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r) y[static_cast<std::size_t>(f) * ldy + static_cast<std::size_t>(r)] += S::sum(acc[r][f]);
+    }
+}
+
+// Rows in blocks of R (then single rows), frames in blocks of F (then single frames).
+template <class S, int R, int F>
+inline void dense_rows(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
+                       std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept {
+    std::uint32_t o = 0;
+    for (; o + R <= rows; o += R) {
+        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
+        std::size_t f = 0;
+        for (; f + F <= batch; f += F) dense_block<S, R, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+        for (; f < batch; ++f) dense_block<S, R, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+    }
+    for (; o < rows; ++o) {
+        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
+        std::size_t f = 0;
+        for (; f + F <= batch; f += F) dense_block<S, 1, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+        for (; f < batch; ++f) dense_block<S, 1, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+    }
+}
+
+// Feature-major block: R weight rows times FV vectors of frames (frames in the lanes).
+// yt[r * ldy + lane] += sum_k W[r, k] * xt[k * ldx + lane] over one chunk of k: one broadcast weight
+// per row and k, no horizontal sums. The chunk's sum starts from zero and is added to yt at the end
+// (chunks of gemm_t_chunk columns keep the rounding error of the long sums down); each lane's order
+// depends only on n, whatever the blocking.
+template <class S, int R, int FV>
+inline void dense_t_block(const float* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
+                          float* yt, std::size_t ldy) noexcept {
+    using vec = typename S::vec;
+    constexpr std::uint32_t W = S::width;
+    vec acc[R][FV];
+    NEMF_KERNEL_UNROLL
+    for (int r = 0; r < R; ++r) {
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) acc[r][v] = S::zero();
+    }
+    for (std::uint32_t k = 0; k < n; ++k) {
+        vec xv[FV];
+        const float* xk = xt + static_cast<std::size_t>(k) * ldx;
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) xv[v] = S::load(xk + static_cast<std::size_t>(v) * W);
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r) {
+            const vec wb = S::set1(w[static_cast<std::size_t>(r) * w_stride + k]);
+            NEMF_KERNEL_UNROLL
+            for (int v = 0; v < FV; ++v) acc[r][v] = S::fma(wb, xv[v], acc[r][v]);
+        }
+    }
+    NEMF_KERNEL_UNROLL
+    for (int r = 0; r < R; ++r) {
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) {
+            float* y = yt + static_cast<std::size_t>(r) * ldy + static_cast<std::size_t>(v) * W;
+            S::store(y, S::add(S::load(y), acc[r][v]));
+        }
+    }
+}
+
+constexpr std::uint32_t gemm_t_chunk = 64;
+
+template <class S, int R, int FV>
+inline void dense_t_row_block(const float* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
+                              std::size_t vecs, float* yt, std::size_t ldy) noexcept {
+    constexpr std::uint32_t W = S::width;
+    for (std::uint32_t k = 0; k < n; k += gemm_t_chunk) {
+        const std::uint32_t kn = n - k < gemm_t_chunk ? n - k : gemm_t_chunk;
+        const float* xk = xt + static_cast<std::size_t>(k) * ldx;
+        std::size_t v = 0;
+        for (; v + FV <= vecs; v += FV) dense_t_block<S, R, FV>(w + k, w_stride, xk + v * W, ldx, kn, yt + v * W, ldy);
+        for (; v < vecs; ++v) dense_t_block<S, R, 1>(w + k, w_stride, xk + v * W, ldx, kn, yt + v * W, ldy);
+    }
+}
+
+template <class S, int R, int FV>
+inline void dense_t_rows(const float* w, std::size_t w_stride, std::uint32_t rows, const float* xt, std::size_t ldx,
+                         std::uint32_t n, std::size_t lanes, float* yt, std::size_t ldy) noexcept {
+    const std::size_t vecs = (lanes + S::width - 1) / S::width;
+    std::uint32_t o = 0;
+    for (; o + R <= rows; o += R)
+        dense_t_row_block<S, R, FV>(w + static_cast<std::size_t>(o) * w_stride, w_stride, xt, ldx, n, vecs,
+                                    yt + static_cast<std::size_t>(o) * ldy, ldy);
+    for (; o < rows; ++o)
+        dense_t_row_block<S, 1, FV>(w + static_cast<std::size_t>(o) * w_stride, w_stride, xt, ldx, n, vecs,
+                                    yt + static_cast<std::size_t>(o) * ldy, ldy);
+}
+
+#if defined(NEMF_KERNELS_AVX512)
+constexpr int gemv_rows = 8, gemm_rows = 4, gemm_frames = 6;  // 24 of 32 zmm hold accumulators
+constexpr int gemm_t_rows = 6, gemm_t_vecs = 4;                // 24 of 32 zmm, 64 frames
+#elif defined(NEMF_KERNELS_AVX2)
+constexpr int gemv_rows = 4, gemm_rows = 2, gemm_frames = 5;  // 10 of 16 ymm
+constexpr int gemm_t_rows = 4, gemm_t_vecs = 2;                // 8 of 16 ymm, 16 frames
+#elif defined(NEMF_KERNELS_NEON)
+constexpr int gemv_rows = 8, gemm_rows = 4, gemm_frames = 5;  // 20 of 32 q registers
+constexpr int gemm_t_rows = 6, gemm_t_vecs = 4;                // 24 of 32 q registers, 16 frames
+#else
+constexpr int gemv_rows = 4, gemm_rows = 2, gemm_frames = 2;
+constexpr int gemm_t_rows = 2, gemm_t_vecs = 1;
+#endif
+}  // namespace detail
+
+// sum_k a[k] b[k] over n elements.
+inline float dot(const float* a, const float* b, std::uint32_t n) noexcept {
+    float y = 0.0f;
+    detail::dense_block<detail::ops, 1, 1>(a, 0, b, 0, n, &y, 0);
+    return y;
+}
+
+// y[o] += W[o, 0:n] . x  for o in [0, rows); row o of W starts at w + o * w_stride.
+inline void gemv_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::uint32_t n,
+                            float* y) noexcept {
+    detail::dense_rows<detail::ops, detail::gemv_rows, 1>(w, w_stride, rows, x, 0, n, 1, y, 0);
+}
+
+// Batched: y[f * ldy + o] += W[o, 0:n] . x[f * ldx + 0:n]  for o < rows, f < batch. Each block of
+// weight rows is read once per batch (from L1) while the frames stream past it. Bit-identical to
+// gemv_accumulate frame by frame.
+inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
+                            std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept {
+    if (batch == 1) {
+        gemv_accumulate(w, w_stride, rows, x, n, y);
+        return;
+    }
+    detail::dense_rows<detail::ops, detail::gemm_rows, detail::gemm_frames>(w, w_stride, rows, x, ldx, n, batch, y, ldy);
+}
+
+// Lanes of the feature-major kernels are processed in whole vectors: rows of xt / yt must hold
+// round_up(lanes, lane_multiple) readable and writable floats (the padding lanes compute garbage
+// that the caller ignores; keep them finite).
+constexpr std::size_t lane_multiple = 16;
+
+// Feature-major ("transposed") batched dense, frames in the vector lanes:
+// yt[o * ldy + f] += sum_k W[o, k] * xt[k * ldx + f]  for o < rows, f < lanes. Every weight is read
+// once per call and broadcast over the frames; there are no horizontal sums, which makes this the
+// fast form from a few frames up. Each output accumulates over k in order (one FMA chain), so results
+// differ from gemv_accumulate in the last bits.
+inline void gemm_t_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* xt, std::size_t ldx,
+                              std::uint32_t n, std::size_t lanes, float* yt, std::size_t ldy) noexcept {
+    detail::dense_t_rows<detail::ops, detail::gemm_t_rows, detail::gemm_t_vecs>(w, w_stride, rows, xt, ldx, n, lanes, yt,
+                                                                                 ldy);
+}
+
+// Feature-major LayerNorm (+ ReLU) of `lanes` frames (padded as for gemm_t_accumulate): feature o of
+// frame f is xt[o * ldx + f]. Same maths as bias_layer_norm_relu without the bias (two passes).
+inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::size_t lanes, const float* gamma,
+                              const float* beta, float eps, bool relu) noexcept {
+    using S = detail::ops;
+    using vec = S::vec;
+    constexpr std::uint32_t W = S::width;
+    if (n == 0) return;
+    const vec inv_n = S::set1(1.0f / static_cast<float>(n));
+    for (std::size_t f = 0; f < lanes; f += W) {
+        float* x = xt + f;
+        vec mean = S::zero();
+        if (gamma != nullptr) {
+            // Eight partial sums per lane (features o, o + 8, ...), then a fixed tree.
+            vec p[8];
+            for (int q = 0; q < 8; ++q) p[q] = S::zero();
+            std::uint32_t o = 0;
+            for (; o + 8 <= n; o += 8)
+                for (std::uint32_t q = 0; q < 8; ++q) p[q] = S::add(p[q], S::load(x + static_cast<std::size_t>(o + q) * ldx));
+            for (int q = 0; o < n; ++o, ++q) p[q] = S::add(p[q], S::load(x + static_cast<std::size_t>(o) * ldx));
+            mean = S::mul(S::add(S::add(S::add(p[0], p[4]), S::add(p[1], p[5])), S::add(S::add(p[2], p[6]), S::add(p[3], p[7]))),
+                          inv_n);
+            for (int q = 0; q < 8; ++q) p[q] = S::zero();
+            for (o = 0; o + 8 <= n; o += 8)
+                for (std::uint32_t q = 0; q < 8; ++q) {
+                    const vec d = S::sub(S::load(x + static_cast<std::size_t>(o + q) * ldx), mean);
+                    p[q] = S::fma(d, d, p[q]);
+                }
+            for (int q = 0; o < n; ++o, ++q) {
+                const vec d = S::sub(S::load(x + static_cast<std::size_t>(o) * ldx), mean);
+                p[q] = S::fma(d, d, p[q]);
+            }
+            const vec s0 = S::add(S::add(p[0], p[4]), S::add(p[1], p[5]));
+            const vec s1 = S::add(S::add(p[2], p[6]), S::add(p[3], p[7]));
+            const vec inv_std = S::rsqrt_exact(S::add(S::mul(S::add(s0, s1), inv_n), S::set1(eps)));
+            for (o = 0; o < n; ++o) {
+                float* xo = x + static_cast<std::size_t>(o) * ldx;
+                vec y = S::fma(S::mul(S::sub(S::load(xo), mean), inv_std), S::set1(gamma[o]), S::set1(beta[o]));
+                if (relu) y = S::relu(y);
+                S::store(xo, y);
+            }
+        } else if (relu) {
+            for (std::uint32_t o = 0; o < n; ++o) {
+                float* xo = x + static_cast<std::size_t>(o) * ldx;
+                S::store(xo, S::relu(S::load(xo)));
+            }
+        }
+    }
+}
+
+// In place over n features, fused: x += bias (if bias is not null); then, if gamma is not null,
+// LayerNorm x = (x - mean) / sqrt(var + eps) * gamma + beta with the biased variance (two passes:
+// mean, then the squared deviations); then, if relu, max(0, x) with NaN passed through.
+inline void bias_layer_norm_relu(float* x, std::uint32_t n, const float* bias, const float* gamma, const float* beta,
+                                 float eps, bool relu) noexcept {
+#if defined(NEMF_KERNELS_HAVE_SIMD)
+    using S = detail::ops;
+    using vec = S::vec;
+    constexpr std::uint32_t W = S::width;
+    const std::uint32_t full = n / W * W;
+    if (bias != nullptr) {
+        for (std::uint32_t i = 0; i < full; i += W) S::store(x + i, S::add(S::load(x + i), S::load(bias + i)));
+        for (std::uint32_t i = full; i < n; ++i) x[i] += bias[i];
+    }
+    if (gamma != nullptr && n > 0) {
+        vec s0 = S::zero(), s1 = S::zero();
+        std::uint32_t i = 0;
+        for (; i + 2 * W <= n; i += 2 * W) {
+            s0 = S::add(s0, S::load(x + i));
+            s1 = S::add(s1, S::load(x + i + W));
+        }
+        if (i + W <= n) s0 = S::add(s0, S::load(x + i)), i += W;
+        float tail = 0.0f;
+        for (; i < n; ++i) tail += x[i];
+        const float mean = (S::sum(S::add(s0, s1)) + tail) / static_cast<float>(n);
+        const vec vm = S::set1(mean);
+        s0 = S::zero(), s1 = S::zero();
+        for (i = 0; i + 2 * W <= n; i += 2 * W) {
+            const vec d0 = S::sub(S::load(x + i), vm), d1 = S::sub(S::load(x + i + W), vm);
+            s0 = S::fma(d0, d0, s0);
+            s1 = S::fma(d1, d1, s1);
+        }
+        if (i + W <= n) {
+            const vec d0 = S::sub(S::load(x + i), vm);
+            s0 = S::fma(d0, d0, s0);
+            i += W;
+        }
+        tail = 0.0f;
+        for (; i < n; ++i) tail += (x[i] - mean) * (x[i] - mean);
+        const float var = (S::sum(S::add(s0, s1)) + tail) / static_cast<float>(n);
+        const float inv_std = 1.0f / std::sqrt(var + eps);
+        const vec vs = S::set1(inv_std);
+        for (i = 0; i < full; i += W) {
+            vec y = S::fma(S::mul(S::sub(S::load(x + i), vm), vs), S::load(gamma + i), S::load(beta + i));
+            if (relu) y = S::relu(y);
+            S::store(x + i, y);
+        }
+        for (; i < n; ++i) {
+            const float y = (x[i] - mean) * inv_std * gamma[i] + beta[i];
+            x[i] = (relu && y < 0.0f) ? 0.0f : y;
+        }
+    } else if (relu) {
+        std::uint32_t i = 0;
+        for (; i < full; i += W) S::store(x + i, S::relu(S::load(x + i)));
+        for (; i < n; ++i) x[i] = x[i] < 0.0f ? 0.0f : x[i];
+    }
+#else
+    if (bias != nullptr)
+        for (std::uint32_t i = 0; i < n; ++i) x[i] += bias[i];
+    if (gamma != nullptr && n > 0) {
+        float s[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        std::uint32_t i = 0;
+        for (; i + 8 <= n; i += 8)
+            for (std::uint32_t k = 0; k < 8; ++k) s[k] += x[i + k];
+        float tail = 0.0f;
+        for (; i < n; ++i) tail += x[i];
+        const float mean =
+            (((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7])) + tail) / static_cast<float>(n);
+        float v[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        for (i = 0; i + 8 <= n; i += 8)
+            for (std::uint32_t k = 0; k < 8; ++k) {
+                const float d = x[i + k] - mean;
+                v[k] += d * d;
+            }
+        tail = 0.0f;
+        for (; i < n; ++i) tail += (x[i] - mean) * (x[i] - mean);
+        const float var =
+            (((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7])) + tail) / static_cast<float>(n);
+        const float inv_std = 1.0f / std::sqrt(var + eps);
+        for (i = 0; i < n; ++i) {
+            const float y = (x[i] - mean) * inv_std * gamma[i] + beta[i];
+            x[i] = (relu && y < 0.0f) ? 0.0f : y;
+        }
+    } else if (relu) {
+        for (std::uint32_t i = 0; i < n; ++i) x[i] = x[i] < 0.0f ? 0.0f : x[i];
+    }
+#endif
+}
+
+}  // inline namespace NEMF_KERNELS_BACKEND_NS
+}  // namespace kernels
+}  // namespace nemf

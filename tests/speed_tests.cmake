@@ -1,0 +1,51 @@
+# Kernels and batched decode (issue 4). Included from tests/CMakeLists.txt.
+#
+# test_kernels runs with the kernels this build selects (SIMD when NEMF_NATIVE is on, the default for
+# the top-level build); the *_scalar targets are the same sources compiled with NEMF_FORCE_SCALAR, so
+# the portable path, golden comparisons included, is tested on every build.
+nemf_test(test_kernels)
+add_test(NAME kernels COMMAND test_kernels "--test-case-exclude=golden paper*")
+add_test(NAME kernels_golden_paper COMMAND test_kernels "--test-case=golden paper*")
+
+function(nemf_scalar_test name source)
+  add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
+  target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
+  target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
+                                             NEMF_ENABLE_ASSERTS NEMF_FORCE_SCALAR)
+  if(NEMF_NO_EXCEPTIONS)
+    target_compile_options(${name} PRIVATE -fno-exceptions -fno-rtti)
+    target_compile_definitions(${name} PRIVATE DOCTEST_CONFIG_NO_EXCEPTIONS_BUT_WITH_ALL_ASSERTS)
+  endif()
+endfunction()
+
+find_package(Threads REQUIRED)
+nemf_scalar_test(test_kernels_scalar test_kernels.cpp)
+target_link_libraries(test_kernels PRIVATE Threads::Threads)
+target_link_libraries(test_kernels_scalar PRIVATE Threads::Threads)
+add_test(NAME kernels_scalar COMMAND test_kernels_scalar "--test-case-exclude=golden paper*")
+add_test(NAME kernels_golden_paper_scalar COMMAND test_kernels_scalar "--test-case=golden paper*")
+set_tests_properties(kernels_golden_paper kernels_golden_paper_scalar PROPERTIES TIMEOUT 900)
+if(NEMF_GENERATE_GOLDEN)
+  set_tests_properties(kernels_golden_paper kernels_golden_paper_scalar PROPERTIES FIXTURES_REQUIRED golden_paper)
+endif()
+
+nemf_scalar_test(test_layers_scalar test_layers.cpp)
+add_test(NAME layers_scalar COMMAND test_layers_scalar)
+
+nemf_scalar_test(test_field_scalar test_field.cpp)
+target_link_libraries(test_field_scalar PRIVATE Threads::Threads)
+add_test(NAME field_scalar COMMAND test_field_scalar "--test-case-exclude=golden paper*,golden single*")
+add_test(NAME field_golden_paper_scalar COMMAND test_field_scalar "--test-case=golden paper*")
+set_tests_properties(field_golden_paper_scalar PROPERTIES TIMEOUT 900)
+if(NEMF_GENERATE_GOLDEN)
+  set_tests_properties(field_golden_paper_scalar PROPERTIES FIXTURES_REQUIRED golden_paper)
+endif()
+
+# The benchmark harness, seconds long, as a smoke test (it asserts no time; peers that are missing are
+# reported as skipped). Needs the benchmark targets of this build tree.
+option(NEMF_BENCH_SMOKE_TEST "Run benchmarks/run --smoke as a test" ON)
+if(TARGET nemf_bench AND NEMF_BENCH_SMOKE_TEST AND NOT NEMF_SANITIZE)
+  add_test(NAME bench_smoke COMMAND ${PROJECT_SOURCE_DIR}/benchmarks/run --smoke --build-dir ${PROJECT_BINARY_DIR}
+                                    --json ${CMAKE_CURRENT_BINARY_DIR}/bench_smoke.json)
+  set_tests_properties(bench_smoke PROPERTIES TIMEOUT 300)
+endif()

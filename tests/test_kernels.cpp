@@ -1,0 +1,514 @@
+// Tests of include/nemf/kernels.hpp and of the batched decode of field.hpp: the compile-time selected
+// kernels against the portable scalar ones and against double-precision closed forms (odd sizes,
+// every tail), and batched decode against single-frame decode: within float tolerance (the batched
+// passes use the feature-major kernels), bit-identical across pass sizes, thread splits and characters.
+// Built twice: with this machine's SIMD (NEMF_NATIVE) and with NEMF_FORCE_SCALAR.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+namespace k = nemf::kernels;
+using nemf_test::aligned_buffer;
+
+namespace {
+
+std::vector<float> random_floats(std::size_t n, std::uint32_t seed, float scale = 1.0f) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-scale, scale);
+    std::vector<float> v(n);
+    for (float& x : v) x = u(rng);
+    return v;
+}
+
+// Bound on |float dot - exact dot| for n terms: a few n * eps * sum |a_i b_i|.
+double dot_bound(const float* a, const float* b, std::uint32_t n) {
+    double s = 0;
+    for (std::uint32_t i = 0; i < n; ++i) s += std::fabs(double(a[i]) * b[i]);
+    return 2.0 * (n + 4) * std::numeric_limits<float>::epsilon() * s + 1e-30;
+}
+
+const std::uint32_t kSizes[] = {1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 31, 32, 33, 47, 63, 64, 65, 100, 1038};
+
+}  // namespace
+
+TEST_CASE("the selected backend is reported") {
+    MESSAGE("kernel backend: " << std::string(k::backend_name));
+#if defined(NEMF_FORCE_SCALAR)
+    CHECK(std::strcmp(k::backend_name, "scalar") == 0);
+#endif
+}
+
+TEST_CASE("dot matches the double-precision sum for every size and tail") {
+    for (std::uint32_t n : kSizes) {
+        // Odd offsets: the kernels must not assume alignment.
+        std::vector<float> a = random_floats(n + 3, n), b = random_floats(n + 3, n + 100);
+        const float* pa = a.data() + 1;
+        const float* pb = b.data() + 3;
+        double exact = 0;
+        for (std::uint32_t i = 0; i < n; ++i) exact += double(pa[i]) * pb[i];
+        CHECK(std::fabs(k::dot(pa, pb, n) - exact) <= dot_bound(pa, pb, n));
+        CHECK(std::fabs(nemf::layers::dot(pa, pb, n) - exact) <= dot_bound(pa, pb, n));
+    }
+}
+
+TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, batch == single") {
+    for (std::uint32_t rows : {1u, 3u, 4u, 5u, 8u, 9u, 13u, 32u}) {
+        for (std::uint32_t n : kSizes) {
+            for (std::size_t batch : {std::size_t{1}, std::size_t{2}, std::size_t{5}, std::size_t{6}, std::size_t{7},
+                                      std::size_t{13}}) {
+                const std::size_t stride = n + 5;  // a sub-block of wider rows, as in the model
+                const std::size_t ldx = n + 2, ldy = rows + 3;
+                const std::vector<float> w = random_floats(rows * stride, rows * 7 + n);
+                const std::vector<float> x = random_floats(batch * ldx, n * 3 + static_cast<std::uint32_t>(batch));
+                const std::vector<float> y0 = random_floats(batch * ldy, 11);
+                std::vector<float> y = y0, y_single = y0, y_scalar = y0;
+                k::gemm_accumulate(w.data() + 2, stride, rows, x.data(), ldx, n, batch, y.data(), ldy);
+                for (std::size_t f = 0; f < batch; ++f)
+                    k::gemv_accumulate(w.data() + 2, stride, rows, x.data() + f * ldx, n, y_single.data() + f * ldy);
+                k::detail::dense_rows<k::detail::scalar_ops, 2, 3>(w.data() + 2, stride, rows, x.data(), ldx, n, batch,
+                                                                    y_scalar.data(), ldy);
+                bool same = true, close = true, scalar_close = true, untouched = true;
+                for (std::size_t f = 0; f < batch; ++f) {
+                    for (std::uint32_t o = 0; o < rows; ++o) {
+                        const float* wr = w.data() + 2 + o * stride;
+                        const float* xf = x.data() + f * ldx;
+                        double exact = y0[f * ldy + o];
+                        for (std::uint32_t i = 0; i < n; ++i) exact += double(wr[i]) * xf[i];
+                        const double bound = dot_bound(wr, xf, n) + 2 * std::numeric_limits<float>::epsilon() *
+                                                                          (std::fabs(exact) + std::fabs(y0[f * ldy + o]));
+                        const std::size_t idx = f * ldy + o;
+                        same = same && y[idx] == y_single[idx];
+                        close = close && std::fabs(y[idx] - exact) <= bound;
+                        scalar_close = scalar_close && std::fabs(y_scalar[idx] - exact) <= bound;
+                    }
+                    for (std::size_t o = rows; o < ldy; ++o) untouched = untouched && y[f * ldy + o] == y0[f * ldy + o];
+                }
+                INFO("rows " << rows << " n " << n << " batch " << batch);
+                CHECK(same);
+                CHECK(close);
+                CHECK(scalar_close);
+                CHECK(untouched);
+            }
+        }
+    }
+}
+
+TEST_CASE("feature-major gemm_t and LayerNorm_t: closed form, scalar backend, independent lanes") {
+    for (std::uint32_t rows : {1u, 5u, 6u, 7u, 13u, 32u}) {
+        for (std::uint32_t n : {1u, 3u, 14u, 17u, 64u, 1038u}) {
+            for (std::size_t lanes : {std::size_t{1}, std::size_t{5}, std::size_t{16}, std::size_t{37}, std::size_t{128}}) {
+                const std::size_t ld = (lanes + k::lane_multiple - 1) / k::lane_multiple * k::lane_multiple + 16;
+                const std::size_t stride = n + 3;
+                const std::vector<float> w = random_floats(rows * stride, rows + 7 * n);
+                const std::vector<float> xt = random_floats(n * ld, n + 5 * static_cast<std::uint32_t>(lanes));
+                const std::vector<float> y0 = random_floats(rows * ld, 17);
+                std::vector<float> y = y0, y_scalar = y0, y_one(rows * ld);
+                k::gemm_t_accumulate(w.data() + 1, stride, rows, xt.data(), ld, n, lanes, y.data(), ld);
+                k::detail::dense_t_rows<k::detail::scalar_ops, 2, 1>(w.data() + 1, stride, rows, xt.data(), ld, n, lanes,
+                                                                       y_scalar.data(), ld);
+                bool close = true, scalar_close = true, padding_only = true;
+                for (std::uint32_t o = 0; o < rows; ++o)
+                    for (std::size_t f = 0; f < lanes; ++f) {
+                        double exact = y0[o * ld + f], mag = std::fabs(exact);
+                        for (std::uint32_t i = 0; i < n; ++i) {
+                            exact += double(w[1 + o * stride + i]) * xt[i * ld + f];
+                            mag += std::fabs(double(w[1 + o * stride + i]) * xt[i * ld + f]);
+                        }
+                        const double bound = 2.0 * (n + 4) * std::numeric_limits<float>::epsilon() * mag;
+                        close = close && std::fabs(y[o * ld + f] - exact) <= bound;
+                        scalar_close = scalar_close && std::fabs(y_scalar[o * ld + f] - exact) <= bound;
+                    }
+                // Nothing beyond the padded lanes is written.
+                const std::size_t padded = (lanes + k::lane_multiple - 1) / k::lane_multiple * k::lane_multiple;
+                for (std::uint32_t o = 0; o < rows; ++o)
+                    for (std::size_t f = padded; f < ld; ++f) padding_only = padding_only && y[o * ld + f] == y0[o * ld + f];
+                INFO("rows " << rows << " n " << n << " lanes " << lanes);
+                CHECK(close);
+                CHECK(scalar_close);
+                CHECK(padding_only);
+            }
+        }
+    }
+    // LayerNorm over features of each lane.
+    for (std::uint32_t n : {1u, 2u, 7u, 32u, 1024u}) {
+        const std::size_t lanes = 37, ld = 48;
+        const std::vector<float> x0 = random_floats(n * ld, n, 3.0f), g = random_floats(n, n + 2, 2.0f),
+                                 b = random_floats(n, n + 3);
+        for (bool relu : {false, true}) {
+            std::vector<float> x = x0;
+            k::layer_norm_relu_t(x.data(), ld, n, lanes, g.data(), b.data(), 1e-5f, relu);
+            bool ok = true;
+            for (std::size_t f = 0; f < lanes; ++f) {
+                double mean = 0, var = 0;
+                for (std::uint32_t o = 0; o < n; ++o) mean += x0[o * ld + f];
+                mean /= n;
+                for (std::uint32_t o = 0; o < n; ++o) var += (x0[o * ld + f] - mean) * (x0[o * ld + f] - mean);
+                var /= n;
+                for (std::uint32_t o = 0; o < n; ++o) {
+                    double e = (x0[o * ld + f] - mean) / std::sqrt(var + 1e-5) * g[o] + b[o];
+                    if (relu) e = std::max(e, 0.0);
+                    ok = ok && std::fabs(x[o * ld + f] - e) <= 2e-5 * (1.0 + std::fabs(e));
+                }
+            }
+            INFO("n " << n << " relu " << relu);
+            CHECK(ok);
+        }
+    }
+}
+
+TEST_CASE("fused bias + LayerNorm + ReLU matches the closed form; NaN passes through") {
+    for (std::uint32_t n : kSizes) {
+        const std::vector<float> x0 = random_floats(n, n, 3.0f), bias = random_floats(n, n + 1),
+                                 g = random_floats(n, n + 2, 2.0f), b = random_floats(n, n + 3);
+        for (int mode = 0; mode < 4; ++mode) {
+            const bool use_bias = mode & 1, relu = mode & 2;
+            std::vector<float> y = x0;
+            k::bias_layer_norm_relu(y.data(), n, use_bias ? bias.data() : nullptr, g.data(), b.data(), 1e-5f, relu);
+            std::vector<double> v(n);
+            double mean = 0, var = 0;
+            for (std::uint32_t i = 0; i < n; ++i) mean += v[i] = double(x0[i]) + (use_bias ? bias[i] : 0.0f);
+            mean /= n;
+            for (double e : v) var += (e - mean) * (e - mean);
+            var /= n;
+            bool ok = true;
+            for (std::uint32_t i = 0; i < n; ++i) {
+                double e = (v[i] - mean) / std::sqrt(var + 1e-5) * g[i] + b[i];
+                if (relu) e = std::max(e, 0.0);
+                ok = ok && std::fabs(y[i] - e) <= 1e-5 * (1.0 + std::fabs(e));
+            }
+            INFO("n " << n << " mode " << mode);
+            CHECK(ok);
+        }
+        // ReLU alone (no LayerNorm): exact, NaN kept, -0 kept as in the scalar rule x < 0 ? 0 : x.
+        std::vector<float> r = x0;
+        r[0] = std::numeric_limits<float>::quiet_NaN();
+        k::bias_layer_norm_relu(r.data(), n, nullptr, nullptr, nullptr, 0.0f, true);
+        CHECK(std::isnan(r[0]));
+        bool exact = true;
+        for (std::uint32_t i = 1; i < n; ++i) exact = exact && r[i] == (x0[i] < 0.0f ? 0.0f : x0[i]);
+        CHECK(exact);
+    }
+}
+
+namespace {
+struct small_model {
+    aligned_buffer bytes;
+    nemf::model m;
+    small_model() {
+        REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), bytes));
+        REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    }
+};
+
+struct bound_clip {
+    std::vector<float> mem;
+    nemf::latent_binding b;
+    bound_clip(const nemf::model& m, std::uint32_t seed) : mem(nemf::binding_size_bytes(m) / sizeof(float)) {
+        const auto& a = m.arch();
+        const std::vector<float> zl = random_floats(a.z_l_size, seed), zg = random_floats(a.z_g_size, seed + 1);
+        REQUIRE(nemf::bind(m, zl.data(), zl.size(), zg.data(), zg.size(), mem.data(), mem.size() * 4, b).ok());
+    }
+};
+
+struct frame_arrays {
+    std::vector<float> local, global;
+    std::vector<glm::mat3> rots, locals, root;
+    std::vector<glm::quat> quats;
+    std::vector<glm::vec3> pos;
+    nemf::frame_outputs out;
+    frame_arrays(const nemf::architecture& a, std::size_t frames)
+        : local(frames * a.local_out), global(frames * a.global_out), rots(frames * a.num_joints),
+          locals(frames * a.num_joints), root(frames), quats(frames * a.num_joints), pos(frames * a.num_joints) {
+        out.local_head = local.data();
+        out.global_head = global.data();
+        out.joint_rotations = rots.data();
+        out.local_rotations = locals.data();
+        out.local_quaternions = quats.data();
+        out.positions = pos.data();
+        out.root_orientation = root.data();
+    }
+    // Max |difference| over every output of frame f here and frame g of o (0 when bit-identical).
+    double diff(const frame_arrays& o, std::size_t f, std::size_t g, const nemf::architecture& a) const {
+        const std::size_t J = a.num_joints;
+        double d = 0;
+        auto upd = [&d](const float* x, const float* y, std::size_t count) {
+            for (std::size_t i = 0; i < count; ++i) d = std::max(d, std::fabs(double(x[i]) - double(y[i])));
+        };
+        upd(&local[f * a.local_out], &o.local[g * a.local_out], a.local_out);
+        upd(&global[f * a.global_out], &o.global[g * a.global_out], a.global_out);
+        upd(&rots[f * J][0][0], &o.rots[g * J][0][0], J * 9);
+        upd(&locals[f * J][0][0], &o.locals[g * J][0][0], J * 9);
+        upd(&quats[f * J][0], &o.quats[g * J][0], J * 4);
+        upd(&pos[f * J][0], &o.pos[g * J][0], J * 3);
+        upd(&root[f][0][0], &o.root[g][0][0], 9);
+        return d;
+    }
+    double head_diff(const frame_arrays& o, std::size_t f, std::size_t g, const nemf::architecture& a) const {
+        double d = 0;
+        for (std::size_t i = 0; i < a.local_out; ++i)
+            d = std::max(d, std::fabs(double(local[f * a.local_out + i]) - o.local[g * a.local_out + i]));
+        for (std::size_t i = 0; i < a.global_out; ++i)
+            d = std::max(d, std::fabs(double(global[f * a.global_out + i]) - o.global[g * a.global_out + i]));
+        return d;
+    }
+    bool same_frame(const frame_arrays& o, std::size_t f, std::size_t g, const nemf::architecture& a) const {
+        const std::size_t J = a.num_joints;
+        return std::memcmp(&local[f * a.local_out], &o.local[g * a.local_out], a.local_out * 4) == 0 &&
+               std::memcmp(&global[f * a.global_out], &o.global[g * a.global_out], a.global_out * 4) == 0 &&
+               std::memcmp(&rots[f * J], &o.rots[g * J], J * sizeof(glm::mat3)) == 0 &&
+               std::memcmp(&locals[f * J], &o.locals[g * J], J * sizeof(glm::mat3)) == 0 &&
+               std::memcmp(&quats[f * J], &o.quats[g * J], J * sizeof(glm::quat)) == 0 &&
+               std::memcmp(&pos[f * J], &o.pos[g * J], J * sizeof(glm::vec3)) == 0 &&
+               std::memcmp(&root[f], &o.root[g], sizeof(glm::mat3)) == 0;
+    }
+};
+}  // namespace
+
+// Float tolerance between the batched (feature-major) and the single-frame (dot-product) kernels:
+// the same sums in another order. The raw heads agree to about 5e-7; the post-processing (6D
+// Gram-Schmidt, general 3x3 inverses in global -> local, FK, quaternions) amplifies that up to a
+// few 1e-5 for this random small model at extrapolated t, hence two bounds.
+constexpr double kBatchHeadTolerance = 1e-5;
+constexpr double kBatchTolerance = 1e-4;
+
+TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_heads frame by frame") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    bound_clip clip(m, 5);
+    const std::size_t count = 300;  // more than two passes of 128
+    std::vector<float> t(count);
+    for (std::size_t i = 0; i < count; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.61 - 20.0);
+
+    frame_arrays single(a, count);
+    aligned_buffer ws1(nemf::workspace_size_bytes(m));
+    CHECK(nemf::workspace_size_bytes(m) == nemf::batch_workspace_size_bytes(m, 1));
+    for (std::size_t i = 0; i < count; ++i)
+        REQUIRE(nemf::decode_frame(clip.b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(single.out, a, i)) ==
+                nemf::status::ok);
+
+    // Passes of 1 frame are the single-frame path, bit for bit; passes of 16..128 frames agree with
+    // each other bit for bit (every lane accumulates alone) and with single frames within tolerance.
+    frame_arrays reference(a, count);
+    bool have_reference = false;
+    for (std::size_t frames_per_pass : {std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{64}, std::size_t{128},
+                                        std::size_t{1000}}) {
+        aligned_buffer ws(nemf::batch_workspace_size_bytes(m, frames_per_pass) + 3);
+        frame_arrays batch(a, count);
+        // An odd workspace address: the calls align it themselves.
+        REQUIRE(nemf::decode_frames(clip.b, t.data(), count, ws.data() + 3, ws.size() - 3, batch.out) == nemf::status::ok);
+        double d = 0, dh = 0;
+        bool same_as_single = true, same_as_reference = true;
+        for (std::size_t i = 0; i < count; ++i) {
+            d = std::max(d, batch.diff(single, i, i, a));
+            dh = std::max(dh, batch.head_diff(single, i, i, a));
+            same_as_single = same_as_single && batch.same_frame(single, i, i, a);
+        }
+        INFO("frames per pass " << frames_per_pass << ": max |batch - single| = " << d << " (heads " << dh << ")");
+        CHECK(dh <= kBatchHeadTolerance);
+        CHECK(d <= kBatchTolerance);
+        if (frames_per_pass == 1) CHECK(same_as_single);
+        if (frames_per_pass >= 3) {
+            // 300 = passes of 16 (18 and a 12) or of 128 (2 and a 44): no pass of one frame.
+            if (!have_reference) {
+                reference = batch;  // (its out pointers are not used)
+                have_reference = true;
+            }
+            for (std::size_t i = 0; i < count; ++i) same_as_reference = same_as_reference && batch.same_frame(reference, i, i, a);
+            CHECK(same_as_reference);
+        }
+
+        std::vector<float> local(count * a.local_out), global(count * a.global_out), local_only(count * a.local_out);
+        REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), count, ws.data(), ws.size(), local.data(), global.data()) ==
+                nemf::status::ok);
+        REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), count, ws.data(), ws.size(), local_only.data(), nullptr) ==
+                nemf::status::ok);
+        CHECK(local == batch.local);
+        CHECK(global == batch.global);
+        CHECK(local_only == batch.local);
+    }
+    // decode_heads is the batch of one.
+    std::vector<float> l1(a.local_out), g1(a.global_out);
+    REQUIRE(nemf::decode_heads(clip.b, t[17], ws1.data(), ws1.size(), l1.data(), g1.data()) == nemf::status::ok);
+    CHECK(std::memcmp(l1.data(), &single.local[17 * a.local_out], a.local_out * 4) == 0);
+    CHECK(std::memcmp(g1.data(), &single.global[17 * a.global_out], a.global_out * 4) == 0);
+}
+
+TEST_CASE("decode_frames_characters decodes many bindings of one model at once") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    std::vector<bound_clip> clips;
+    clips.reserve(7);
+    for (std::uint32_t c = 0; c < 7; ++c) clips.emplace_back(m, 100 + 3 * c);
+    const std::size_t count = 150;
+    std::vector<nemf::latent_binding> who(count);
+    std::vector<float> t(count);
+    for (std::size_t i = 0; i < count; ++i) {
+        who[i] = clips[(i * 5) % clips.size()].b;
+        t[i] = nemf::frame_to_t(m, double(i) * 0.37);
+    }
+    frame_arrays single(a, count), many(a, count);
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
+    for (std::size_t i = 0; i < count; ++i)
+        REQUIRE(nemf::decode_frame(who[i], t[i], ws.data(), ws.size(), nemf::frame_outputs_at(single.out, a, i)) ==
+                nemf::status::ok);
+    REQUIRE(nemf::decode_frames_characters(who.data(), t.data(), count, ws.data(), ws.size(), many.out) == nemf::status::ok);
+    double d = 0, dh = 0;
+    for (std::size_t i = 0; i < count; ++i) d = std::max(d, many.diff(single, i, i, a)), dh = std::max(dh, many.head_diff(single, i, i, a));
+    INFO("max |characters - single| = " << d << " (heads " << dh << ")");
+    CHECK(dh <= kBatchHeadTolerance);
+    CHECK(d <= kBatchTolerance);
+    // Each character alone through decode_frames gives the same bits as the mixed call.
+    bool same = true;
+    for (std::size_t c = 0; c < clips.size(); ++c) {
+        std::vector<float> tc;
+        std::vector<std::size_t> idx;
+        for (std::size_t i = 0; i < count; ++i)
+            if ((i * 5) % clips.size() == c) tc.push_back(t[i]), idx.push_back(i);
+        frame_arrays alone(a, tc.size());
+        REQUIRE(nemf::decode_frames(clips[c].b, tc.data(), tc.size(), ws.data(), ws.size(), alone.out) == nemf::status::ok);
+        for (std::size_t k = 0; k < idx.size(); ++k) same = same && alone.same_frame(many, k, idx[k], a);
+    }
+    CHECK(same);
+    std::vector<float> local(count * a.local_out), global(count * a.global_out);
+    REQUIRE(nemf::decode_heads_characters(who.data(), t.data(), count, ws.data(), ws.size(), local.data(),
+                                          global.data()) == nemf::status::ok);
+    CHECK(local == many.local);
+    CHECK(global == many.global);
+}
+
+TEST_CASE("a batch split into frame ranges over caller threads gives the same frames") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    bound_clip clip(m, 9);
+    const std::size_t count = 257;
+    std::vector<float> t(count);
+    for (std::size_t i = 0; i < count; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.5);
+    frame_arrays whole(a, count), split(a, count);
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
+    REQUIRE(nemf::decode_frames(clip.b, t.data(), count, ws.data(), ws.size(), whole.out) == nemf::status::ok);
+    const int threads = 3;
+    std::vector<aligned_buffer> wss(threads, aligned_buffer(nemf::batch_workspace_size_bytes(m, 32)));
+    std::vector<nemf::status> st(threads, nemf::status::bad_argument);
+    std::vector<std::thread> pool;
+    for (int i = 0; i < threads; ++i) {
+        const std::size_t first = count * i / threads, last = count * (i + 1) / threads;
+        pool.emplace_back([&, i, first, last] {
+            st[i] = nemf::decode_frames(clip.b, t.data() + first, last - first, wss[i].data(), wss[i].size(),
+                                        nemf::frame_outputs_at(split.out, a, first));
+        });
+    }
+    for (auto& th : pool) th.join();
+    for (int i = 0; i < threads; ++i) CHECK(st[i] == nemf::status::ok);
+    // 257 = 128 + 128 + 1 in one call: the last frame goes through the single-frame path.
+    bool same = true;
+    for (std::size_t i = 0; i + 1 < count; ++i) same = same && split.same_frame(whole, i, i, a);
+    CHECK(same);
+    CHECK(split.diff(whole, count - 1, count - 1, a) <= kBatchTolerance);
+}
+
+TEST_CASE("the batched calls check their arguments") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    bound_clip clip(m, 1);
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 8));
+    std::vector<float> t = {0.0f, 0.5f, -0.25f}, local(3 * a.local_out), global(3 * a.global_out);
+    using nemf::status;
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr) == status::null_argument);
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), nemf::workspace_size_bytes(m) - 65, local.data(),
+                                   nullptr) == status::buffer_too_small);
+    CHECK(nemf::decode_heads_batch(clip.b, nullptr, 3, ws.data(), ws.size(), local.data(), nullptr) == status::null_argument);
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 0, ws.data(), ws.size(), local.data(), nullptr) == status::ok);
+    nemf::latent_binding unbound;
+    CHECK(nemf::decode_heads_batch(unbound, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
+          status::binding_mismatch);
+    t[2] = std::numeric_limits<float>::infinity();
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
+          status::non_finite_input);
+    t[2] = 0.1f;
+    nemf::frame_outputs out;
+    out.local_head = local.data();
+    CHECK(nemf::decode_frames(clip.b, t.data(), 3, ws.data(), ws.size(), out) == status::ok);
+    // Bindings of two different models cannot share a call.
+    small_model other;
+    bound_clip foreign(other.m, 1);
+    const nemf::latent_binding mixed[3] = {clip.b, foreign.b, clip.b};
+    CHECK(nemf::decode_heads_characters(mixed, t.data(), 3, ws.data(), ws.size(), local.data(), global.data()) ==
+          status::binding_mismatch);
+    CHECK(nemf::decode_frames_characters(mixed, t.data(), 3, ws.data(), ws.size(), out) == status::binding_mismatch);
+    CHECK(nemf::decode_frames_characters(nullptr, t.data(), 3, ws.data(), ws.size(), out) == status::null_argument);
+    CHECK(nemf::decode_frames_characters(mixed, t.data(), 0, ws.data(), ws.size(), out) == status::ok);
+    CHECK(nemf::decode_heads_characters(mixed, nullptr, 0, nullptr, 0, nullptr, nullptr) == status::ok);
+    CHECK(nemf::batch_workspace_size_bytes(nemf::model{}, 4) == 0);
+    CHECK(nemf::batch_workspace_size_bytes(m, 1000) == nemf::batch_workspace_size_bytes(m, 128));
+}
+
+TEST_CASE("batched decode matches the committed golden outputs (small fixture)") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    nemf_test::golden g;
+    REQUIRE(nemf_test::read_golden(nemf_test::fixture_path("small_v1.golden"), g));
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
+    double max_head = 0, max_pos = 0;
+    for (const auto& c : g.cases) {
+        std::vector<float> mem(nemf::binding_size_bytes(m) / 4);
+        nemf::latent_binding b;
+        REQUIRE(nemf::bind(m, c.z_l.data(), c.z_l.size(), c.z_g.data(), c.z_g.size(), mem.data(), mem.size() * 4, b).ok());
+        frame_arrays fa(a, c.t.size());
+        REQUIRE(nemf::decode_frames(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
+        for (std::size_t i = 0; i < c.local.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.local[i]) - c.local[i]));
+        for (std::size_t i = 0; i < c.global.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.global[i]) - c.global[i]));
+        for (std::size_t i = 0; i < c.t.size() * a.num_joints; ++i)
+            for (int d = 0; d < 3; ++d) max_pos = std::max(max_pos, std::fabs(double(fa.pos[i][d]) - c.positions[i * 3 + d]));
+    }
+    MESSAGE("batched small golden (" << std::string(k::backend_name) << "): max |head error| = " << max_head
+                                      << ", max |position error| = " << max_pos << " m");
+    CHECK(max_head <= 1e-5);
+    CHECK(max_pos <= 1e-5);
+}
+
+TEST_CASE("golden paper, batched: decode_frames of the paper-size model matches the PyTorch reference") {
+    nemf_test::aligned_buffer bytes;
+    if (!nemf_test::read_file(nemf_test::generated_path("paper.nemf"), bytes)) {
+        MESSAGE("no generated paper.nemf in " << NEMF_GOLDEN_DIR << ": skipped");
+        return;
+    }
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const auto& a = m.arch();
+    nemf_test::golden g;
+    REQUIRE(nemf_test::read_golden(nemf_test::generated_path("paper.golden"), g));
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
+    double max_head = 0, max_pos = 0;
+    std::size_t frames = 0;
+    for (const auto& c : g.cases) {
+        std::vector<float> mem(nemf::binding_size_bytes(m) / 4);
+        nemf::latent_binding b;
+        REQUIRE(nemf::bind(m, c.z_l.data(), c.z_l.size(), c.z_g.data(), c.z_g.size(), mem.data(), mem.size() * 4, b).ok());
+        frame_arrays fa(a, c.t.size());
+        REQUIRE(nemf::decode_frames(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
+        for (std::size_t i = 0; i < c.local.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.local[i]) - c.local[i]));
+        for (std::size_t i = 0; i < c.global.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.global[i]) - c.global[i]));
+        for (std::size_t i = 0; i < c.t.size() * a.num_joints; ++i)
+            for (int d = 0; d < 3; ++d) max_pos = std::max(max_pos, std::fabs(double(fa.pos[i][d]) - c.positions[i * 3 + d]));
+        frames += c.t.size();
+    }
+    MESSAGE("batched paper golden (" << std::string(k::backend_name) << "): " << frames << " frames; max |head error| = "
+                                      << max_head << ", max |position error| = " << max_pos << " m");
+    CHECK(frames >= 200);
+    CHECK(max_head <= 1e-5);
+    CHECK(max_pos <= 1e-5);
+}
