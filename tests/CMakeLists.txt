@@ -143,6 +143,27 @@ endforeach()
 add_library(nemf_header_check OBJECT ${NEMF_HEADER_CHECKS})
 target_link_libraries(nemf_header_check PRIVATE nemf::nemf nemf_dev_flags)
 
+# The shipped model through the C++ pipeline, against its training report (needs the CMU clips).
+set(NEMF_DEFAULT_REPORT ${PROJECT_SOURCE_DIR}/models/default_train_report.json)
+if(TARGET nemf_motion AND EXISTS ${NEMF_DEFAULT_REPORT} AND EXISTS ${PROJECT_SOURCE_DIR}/../shared/data/mocap/cmu_mb)
+  file(READ ${NEMF_DEFAULT_REPORT} report)
+  string(JSON expected_mpe GET "${report}" best mpe_cm)
+  string(JSON clip_count LENGTH "${report}" validation_clips)
+  set(val_clips "")
+  math(EXPR last "${clip_count} - 1")
+  foreach(i RANGE ${last})
+    string(JSON clip GET "${report}" validation_clips ${i})
+    list(APPEND val_clips ${clip})
+  endforeach()
+  string(REPLACE ";" "\\;" val_clips_escaped "${val_clips}")
+  nemf_test(test_model_default)
+  target_link_libraries(test_model_default PRIVATE nemf_motion)
+  target_compile_definitions(test_model_default PRIVATE NEMF_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  add_test(NAME model_default COMMAND test_model_default)
+  set_tests_properties(model_default PROPERTIES TIMEOUT 900
+                       ENVIRONMENT "NEMF_EXPECTED_MPE_CM=${expected_mpe};NEMF_VALIDATION_CLIPS=${val_clips_escaped}")
+endif()
+
 # Test groups kept in their own files (motion I/O and preparation; kernels and precisions).
 include(${CMAKE_CURRENT_SOURCE_DIR}/motion_tests.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/speed_tests.cmake OPTIONAL)

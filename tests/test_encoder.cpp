@@ -77,11 +77,16 @@ TEST_CASE("golden encoders: mu matches the PyTorch reference") {
                              ws_l.size(), mu_l.data()) == nemf::status::ok);
         REQUIRE(nemf::encode(m, nemf::encoder_id::global, c.global_features.data(), c.global_features.size(),
                              ws_g.data(), ws_g.size(), mu_g.data()) == nemf::status::ok);
+        // Plain comparisons: aarch64 g++ 12 -O3 crashes vectorising a std::fmax reduction here.
         for (std::uint32_t i = 0; i < g.z_l; ++i) {
-            err_l = std::fmax(err_l, std::fabs(double(mu_l[i]) - c.mu_l[i]));
-            mag_l = std::fmax(mag_l, std::fabs(double(c.mu_l[i])));
+            const double d = std::fabs(double(mu_l[i]) - c.mu_l[i]), a = std::fabs(double(c.mu_l[i]));
+            if (d > err_l) err_l = d;
+            if (a > mag_l) mag_l = a;
         }
-        for (std::uint32_t i = 0; i < g.z_g; ++i) err_g = std::fmax(err_g, std::fabs(double(mu_g[i]) - c.mu_g[i]));
+        for (std::uint32_t i = 0; i < g.z_g; ++i) {
+            const double d = std::fabs(double(mu_g[i]) - c.mu_g[i]);
+            if (d > err_g) err_g = d;
+        }
     }
     MESSAGE("encoders: " << g.cases.size() << " windows of " << g.local_frames << " frames; max |mu_l error| = " << err_l
                          << " (values up to " << mag_l << "), max |mu_g error| = " << err_g);

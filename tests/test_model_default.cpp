@@ -1,0 +1,103 @@
+// The shipped model end to end in C++: BVH -> features (tools/motion) -> encode -> bind -> decode_frame,
+// on the validation clips the training tool held out. The mean position error must equal the one the
+// training tool measured in PyTorch for the saved checkpoint (models/default_train_report.json), which
+// ties the C++ encoders, decoder and FK to the trained network.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "motion/bvh.hpp"
+#include "motion/motion_prep.hpp"
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+#ifndef NEMF_SHARED_DIR
+#define NEMF_SHARED_DIR "../shared"
+#endif
+
+TEST_CASE("shipped model: C++ reconstruction error on the validation clips equals the training tool's") {
+    const char* expected_env = std::getenv("NEMF_EXPECTED_MPE_CM");
+    const char* clips_env = std::getenv("NEMF_VALIDATION_CLIPS");
+    REQUIRE_MESSAGE(expected_env != nullptr, "run through CTest (it passes the training report's numbers)");
+    REQUIRE(clips_env != nullptr);
+    const double expected = std::atof(expected_env);
+
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    const nemf::result r = nemf::model::create(bytes.data(), bytes.size(), m);
+    REQUIRE_MESSAGE(r.ok(), r.message);
+    const nemf::encoder_program& lp = m.encoder(nemf::encoder_id::local);
+    const nemf::encoder_program& gp = m.encoder(nemf::encoder_id::global);
+    REQUIRE(lp.present);
+    REQUIRE(gp.present);
+    const std::uint32_t J = m.arch().num_joints, W = lp.input_frames;
+    REQUIRE(lp.input_channels == 15 * J);
+
+    std::vector<float> xl(std::size_t{W} * lp.input_channels), xg(std::size_t{W} * gp.input_channels);
+    std::vector<float> z_l(lp.output_size), z_g(gp.output_size), binding(nemf::binding_size_bytes(m) / 4);
+    nemf_test::aligned_buffer wl(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::local));
+    nemf_test::aligned_buffer wg(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::global));
+    nemf_test::aligned_buffer ws(nemf::workspace_size_bytes(m));
+    std::vector<glm::vec3> pos(J);
+
+    double err = 0.0;
+    std::size_t count = 0, windows = 0;
+    std::stringstream names(clips_env);
+    std::string name;
+    while (std::getline(names, name, ';')) {
+        nemf::motion::bvh_clip clip;
+        const auto br = nemf::motion::read_bvh_file(std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/" + name + ".bvh", clip);
+        REQUIRE_MESSAGE(br.ok, br.message);
+        nemf::motion::prepared_clip prep;
+        const auto pr = nemf::motion::prepare_cmu(clip, prep, double(m.arch().fps));
+        REQUIRE_MESSAGE(pr.ok, pr.message);
+        const auto& f = prep.features;
+        const auto* p = f.find("pos");
+        const auto* v = f.find("velocity");
+        const auto* gx = f.find("global_xform");
+        const auto* an = f.find("angular");
+        const auto* ro = f.find("root_orient");
+        REQUIRE((p && v && gx && an && ro));
+        for (std::size_t s = 0; s + W <= f.frames; s += W / 2) {
+            for (std::uint32_t t = 0; t < W; ++t) {
+                const std::size_t fr = s + t;
+                for (std::uint32_t j = 0; j < J; ++j) {
+                    float* o = xl.data() + (std::size_t{t} * J + j) * 15;
+                    for (int k = 0; k < 3; ++k) o[k] = float(p->data[(fr * J + j) * 3 + k]);
+                    for (int k = 0; k < 3; ++k) o[3 + k] = float(v->data[(fr * J + j) * 3 + k]);
+                    for (int k = 0; k < 6; ++k) o[6 + k] = float(gx->data[(fr * J + j) * 6 + k]);
+                    for (int k = 0; k < 3; ++k) o[12 + k] = float(an->data[(fr * J + j) * 3 + k]);
+                }
+                for (int k = 0; k < 6; ++k) xg[std::size_t{t} * 6 + k] = float(ro->data[fr * 6 + k]);
+            }
+            REQUIRE(nemf::encode(m, nemf::encoder_id::local, xl.data(), xl.size(), wl.data(), wl.size(), z_l.data()) ==
+                    nemf::status::ok);
+            REQUIRE(nemf::encode(m, nemf::encoder_id::global, xg.data(), xg.size(), wg.data(), wg.size(), z_g.data()) ==
+                    nemf::status::ok);
+            nemf::latent_binding b;
+            REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * 4, b).ok());
+            nemf::frame_outputs out;
+            out.positions = pos.data();
+            for (std::uint32_t t = 0; t < W; ++t) {
+                REQUIRE(nemf::decode_frame(b, nemf::frame_to_t(m, t), ws.data(), ws.size(), out) == nemf::status::ok);
+                for (std::uint32_t j = 0; j < J; ++j) {
+                    const double* g = &p->data[((s + t) * J + j) * 3];
+                    const double dx = pos[j].x - g[0], dy = pos[j].y - g[1], dz = pos[j].z - g[2];
+                    err += std::sqrt(dx * dx + dy * dy + dz * dz);
+                    ++count;
+                }
+            }
+            ++windows;
+        }
+    }
+    const double mpe_cm = 100.0 * err / double(count);
+    MESSAGE("shipped model, " << windows << " validation windows: C++ MPE " << mpe_cm << " cm, training tool (PyTorch) "
+                              << expected << " cm");
+    CHECK(windows > 0);
+    CHECK(std::fabs(mpe_cm - expected) < 0.01);
+}
