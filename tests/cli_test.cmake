@@ -82,3 +82,77 @@ if(EXISTS ${SOURCE}/../shared/data/mocap/cmu_mb)
   endif()
   run(TRUE ${NEMF} decode ${WORK}/train/model.nemf --frames 4 -o ${WORK}/train/decoded.json)
 endif()
+
+# reconstruct / sample / interpolate with the shipped model on a validation clip (needs the CMU clips).
+set(default_model ${SOURCE}/models/default.nemf)
+set(cmu ${SOURCE}/../shared/data/mocap/cmu_mb)
+if(EXISTS ${default_model} AND EXISTS ${cmu}/05_01.bvh AND EXISTS ${cmu}/01_01.bvh)
+  run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/recon60.bvh --fps 60 --report ${WORK}/recon60.json)
+  if(NOT last_out MATCHES "299 frames at 60 fps" OR NOT last_out MATCHES "MPE")
+    message(FATAL_ERROR "reconstruct did not report 299 frames at 60 fps and its errors")
+  endif()
+  run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/recon30.bvh)
+  run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/02_01.bvh -o ${WORK}/short.bvh --fps 24)
+  if(NOT last_out MATCHES "padded")
+    message(FATAL_ERROR "a clip shorter than one window is not reported as padded")
+  endif()
+  run(TRUE ${NEMF} sample ${default_model} -o ${WORK}/sample.bvh --seed 7 --fps 60 --seconds 2)
+  run(TRUE ${NEMF} sample ${default_model} -o ${WORK}/sample_b.bvh --seed 7 --fps 60 --seconds 2)
+  run(TRUE ${NEMF} sample ${default_model} -o ${WORK}/sample_c.bvh --seed 8 --fps 60 --seconds 2)
+  run(TRUE ${NEMF} interpolate ${default_model} ${cmu}/05_01.bvh ${cmu}/01_01.bvh -o ${WORK}/interp.bvh --steps 3)
+  execute_process(COMMAND ${PYTHON} -c [=[
+import json, sys
+w = sys.argv[1]
+def load(p):
+    lines = open(p).read().split("\n")
+    names = [l.split()[1] for l in lines if l.strip().startswith(("ROOT", "JOINT"))]
+    chans = [l.split()[2:] for l in lines if l.strip().startswith("CHANNELS")]
+    i = next(k for k, l in enumerate(lines) if l.startswith("Frames:"))
+    n = int(lines[i].split()[1])
+    ft = float(lines[i + 1].split(":")[1])
+    rows = [l.split() for l in lines[i + 2:] if l.strip()]
+    assert len(rows) == n and all(len(r) == sum(len(c) for c in chans) for r in rows), p
+    return names, chans, n, ft, rows
+src = load(sys.argv[2])
+for name, fps, frames in (("recon60.bvh", 60, 299), ("recon30.bvh", 30, 150)):
+    names, chans, n, ft, rows = load(w + "/" + name)
+    assert names == src[0] and chans == src[1], name
+    assert n == frames and abs(ft - 1 / fps) < 1e-9, (name, n, ft)
+r = json.load(open(w + "/recon60.json"))
+for k in ("mpe_cm", "mre_deg", "moe_deg", "mte_cm", "fde_cm"):
+    assert r["errors"][k] > 0, k
+assert 0 < r["errors"]["mpe_cm"] < 15 and r["errors"]["frames"] == 150, r["errors"]
+assert r["decode"]["per_frame_ms"]["median"] > 0 and r["decode"]["total_ms"] > 0
+assert "reconstruction_cm" in r["foot_skating"] and "definition" in r["foot_skating"]
+a, b, c = (load(w + "/" + s) for s in ("sample.bvh", "sample_b.bvh", "sample_c.bvh"))
+assert len(a[0]) == 21 and a[2] == 120 and a[4] == b[4] and a[4] != c[4]
+i = load(w + "/interp.bvh")
+assert len(i[0]) == 21 and i[2] == 3 * 128, i[2]
+print("reconstruct / sample / interpolate outputs ok")
+]=] ${WORK} ${cmu}/05_01.bvh RESULT_VARIABLE rc)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "reconstruct / sample / interpolate output is wrong")
+  endif()
+
+  # Bad arguments and malformed input: a message and a non-zero exit.
+  run(FALSE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh)
+  run(FALSE ${NEMF} reconstruct ${default_model} -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/x.bvh --fps 0)
+  run(FALSE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/x.bvh --fps abc)
+  run(FALSE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/x.bvh --stride 100)
+  run(FALSE ${NEMF} reconstruct ${default_model} ${WORK}/missing.bvh -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} reconstruct ${small} ${cmu}/05_01.bvh -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/no/such/dir/x.bvh)
+  file(WRITE ${WORK}/broken.bvh "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.0083333\n1 2 3\n4 5\n")
+  run(FALSE ${NEMF} reconstruct ${default_model} ${WORK}/broken.bvh -o ${WORK}/x.bvh)
+  if(NOT last_err MATCHES "line 11")
+    message(FATAL_ERROR "malformed BVH not reported with its line")
+  endif()
+  file(WRITE ${WORK}/other.bvh "HIERARCHY\nROOT Pelvis\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0083333\n0 0 0 0 0 0\n0 0 0 0 0 0\n")
+  run(FALSE ${NEMF} reconstruct ${default_model} ${WORK}/other.bvh -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} sample ${default_model} -o ${WORK}/x.bvh --seconds 0.001)
+  run(FALSE ${NEMF} sample ${default_model})
+  run(FALSE ${NEMF} interpolate ${default_model} ${cmu}/05_01.bvh -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} interpolate ${default_model} ${cmu}/05_01.bvh ${WORK}/broken.bvh -o ${WORK}/x.bvh)
+  run(FALSE ${NEMF} interpolate ${default_model} ${cmu}/05_01.bvh ${cmu}/01_01.bvh -o ${WORK}/x.bvh --steps 0)
+endif()

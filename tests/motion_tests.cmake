@@ -14,6 +14,18 @@ if(TARGET nemf_motion)
   add_test(NAME motion_prep COMMAND test_motion_prep)
   set_tests_properties(bvh motion_prep PROPERTIES TIMEOUT 600)
 
+  # Clips of any length through the shipped model (tools/motion/reconstruct.hpp); skips without the clips.
+  nemf_test(test_reconstruct)
+  target_link_libraries(test_reconstruct PRIVATE nemf_motion)
+  target_compile_definitions(test_reconstruct PRIVATE NEMF_SHARED_DIR="${NEMF_SHARED_DIR}")
+  add_test(NAME reconstruct COMMAND test_reconstruct)
+  set_tests_properties(reconstruct PROPERTIES TIMEOUT 900)
+
+  # `nemf reconstruct` includes "motion/reconstruct.hpp": the tool needs the motion headers.
+  if(TARGET nemf_cli)
+    target_link_libraries(nemf_cli PRIVATE nemf_motion)
+  endif()
+
   # Cross-check: C++ writes the features of one clip, the Python twin computes and compares them.
   add_executable(motion_features_dump motion_features_dump.cpp)
   target_link_libraries(motion_features_dump PRIVATE nemf_motion nemf_dev_flags)

@@ -12,6 +12,7 @@
 
 #include "motion/bvh.hpp"
 #include "motion/motion_prep.hpp"
+#include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
 
@@ -38,10 +39,7 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
     const std::uint32_t J = m.arch().num_joints, W = lp.input_frames;
     REQUIRE(lp.input_channels == 15 * J);
 
-    std::vector<float> xl(std::size_t{W} * lp.input_channels), xg(std::size_t{W} * gp.input_channels);
     std::vector<float> z_l(lp.output_size), z_g(gp.output_size), binding(nemf::binding_size_bytes(m) / 4);
-    nemf_test::aligned_buffer wl(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::local));
-    nemf_test::aligned_buffer wg(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::global));
     nemf_test::aligned_buffer ws(nemf::workspace_size_bytes(m));
     std::vector<glm::vec3> pos(J);
 
@@ -58,27 +56,10 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
         REQUIRE_MESSAGE(pr.ok, pr.message);
         const auto& f = prep.features;
         const auto* p = f.find("pos");
-        const auto* v = f.find("velocity");
-        const auto* gx = f.find("global_xform");
-        const auto* an = f.find("angular");
-        const auto* ro = f.find("root_orient");
-        REQUIRE((p && v && gx && an && ro));
+        REQUIRE(p != nullptr);
         for (std::size_t s = 0; s + W <= f.frames; s += W / 2) {
-            for (std::uint32_t t = 0; t < W; ++t) {
-                const std::size_t fr = s + t;
-                for (std::uint32_t j = 0; j < J; ++j) {
-                    float* o = xl.data() + (std::size_t{t} * J + j) * 15;
-                    for (int k = 0; k < 3; ++k) o[k] = float(p->data[(fr * J + j) * 3 + k]);
-                    for (int k = 0; k < 3; ++k) o[3 + k] = float(v->data[(fr * J + j) * 3 + k]);
-                    for (int k = 0; k < 6; ++k) o[6 + k] = float(gx->data[(fr * J + j) * 6 + k]);
-                    for (int k = 0; k < 3; ++k) o[12 + k] = float(an->data[(fr * J + j) * 3 + k]);
-                }
-                for (int k = 0; k < 6; ++k) xg[std::size_t{t} * 6 + k] = float(ro->data[fr * 6 + k]);
-            }
-            REQUIRE(nemf::encode(m, nemf::encoder_id::local, xl.data(), xl.size(), wl.data(), wl.size(), z_l.data()) ==
-                    nemf::status::ok);
-            REQUIRE(nemf::encode(m, nemf::encoder_id::global, xg.data(), xg.size(), wg.data(), wg.size(), z_g.data()) ==
-                    nemf::status::ok);
+            const auto er = nemf::motion::encode_window(m, f, static_cast<long long>(s), z_l, z_g);
+            REQUIRE_MESSAGE(er.ok, er.message);
             nemf::latent_binding b;
             REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * 4, b).ok());
             nemf::frame_outputs out;

@@ -1,18 +1,26 @@
 // nemf: the command-line tool.
 //   nemf info MODEL
 //   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json
+//   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--report R.json]
+//   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
+//   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 // Tools may do file I/O and print; the library headers never do.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <random>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "motion/bvh.hpp"
+#include "motion/motion_prep.hpp"
+#include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
 
 namespace {
@@ -311,6 +319,312 @@ int run_decode(const decode_args& args) {
     return 0;
 }
 
+// ---------------------------------------------------------------------------------------------
+// reconstruct / sample / interpolate (tools/motion/reconstruct.hpp does the work).
+
+bool load_model(const char* cmd, const std::string& path, blob_file& f, nemf::model& m) {
+    std::string error;
+    if (!read_blob(path, f, error)) {
+        std::cerr << "nemf " << cmd << ": " << error << "\n";
+        return false;
+    }
+    const nemf::result r = nemf::model::create(f.data, f.size, m);
+    if (!r) {
+        std::cerr << "nemf " << cmd << ": '" << path << "' is not a valid model: " << nemf::status_name(r.code) << ": "
+                  << r.message << "\n";
+        return false;
+    }
+    if (!m.has_skeleton() || !m.encoder(nemf::encoder_id::local).present || !m.encoder(nemf::encoder_id::global).present ||
+        !m.arch().find_segment(nemf::channel_meaning::root_velocity)) {
+        std::cerr << "nemf " << cmd << ": '" << path
+                  << "' needs a skeleton, both encoders and root velocity/height outputs (a model from tools/nemf_train.py)\n";
+        return false;
+    }
+    return true;
+}
+
+bool load_clip(const char* cmd, const std::string& path, const nemf::model& m, nemf::motion::bvh_clip& clip,
+               nemf::motion::prepared_clip& prep) {
+    const nemf::motion::bvh_result br = nemf::motion::read_bvh_file(path, clip);
+    if (!br) {
+        // read_bvh_file's messages name the file where the failure is not on a line; lines get it here
+        std::cerr << "nemf " << cmd << ": " << (br.message.find(path) == std::string::npos ? path + ": " : std::string())
+                  << br.message << "\n";
+        return false;
+    }
+    const nemf::motion::prep_result pr = nemf::motion::prepare_cmu(clip, prep, double(m.arch().fps));
+    if (!pr) {
+        std::cerr << "nemf " << cmd << ": " << path << ": cannot prepare it as a CMU clip: " << pr.message << "\n";
+        return false;
+    }
+    return true;
+}
+
+bool write_clip(const char* cmd, const nemf::motion::bvh_clip& c, const std::string& path) {
+    const nemf::motion::bvh_result wr = nemf::motion::write_bvh_file(c, path);
+    if (!wr) {
+        std::cerr << "nemf " << cmd << ": cannot write '" << path << "': " << wr.message << "\n";
+        return false;
+    }
+    return true;
+}
+
+double median(std::vector<double> v) {
+    if (v.empty()) return 0.0;
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+struct reconstruct_args {
+    std::string model, input, output, report;
+    double fps = 0.0;
+    unsigned stride = 64;
+};
+
+int run_reconstruct(const reconstruct_args& args) {
+    using namespace nemf::motion;
+    blob_file f;
+    nemf::model m;
+    if (!load_model("reconstruct", args.model, f, m)) return 1;
+    bvh_clip clip;
+    prepared_clip prep;
+    if (!load_clip("reconstruct", args.input, m, clip, prep)) return 1;
+    const double model_fps = double(m.arch().fps);
+    const double fps = args.fps > 0.0 ? args.fps : model_fps;
+    if (!std::isfinite(fps) || fps > 10000.0) {
+        std::cerr << "nemf reconstruct: --fps must be a positive number up to 10000\n";
+        return 2;
+    }
+    const std::uint32_t W = m.encoder(nemf::encoder_id::local).input_frames;
+    if (args.stride < 1 || args.stride > W / 2) {  // windows overlap by at least half, so every seam blends
+        std::cerr << "nemf reconstruct: --stride must be between 1 and " << W / 2 << "\n";
+        return 2;
+    }
+    const double duration = cmu_duration_seconds(clip);
+    reconstruct_options opt;
+    opt.fps = fps;
+    opt.stride = args.stride;
+    reconstruction rec;
+    prep_result r = reconstruct(m, prep, duration, opt, rec);
+    if (!r) {
+        std::cerr << "nemf reconstruct: " << r.message << "\n";
+        return 1;
+    }
+    bvh_clip out;
+    r = reconstruction_to_bvh(clip, prep.poses.skel.names, rec, cmu_unit_to_metres, out);
+    if (!r) {
+        std::cerr << "nemf reconstruct: " << r.message << "\n";
+        return 1;
+    }
+    if (!write_clip("reconstruct", out, args.output)) return 1;
+    if (rec.padded_frames)
+        std::printf("note: the clip has %zu frames at %g fps, shorter than one %u-frame window: padded by repeating its "
+                    "last frame %zu times\n",
+                    prep.features.frames, model_fps, W, rec.padded_frames);
+    std::printf("reconstructed %s (%.3f s, %zu windows) into %s: %zu frames at %g fps\n", args.input.c_str(), duration,
+                rec.window_starts.size(), args.output.c_str(), rec.frames, fps);
+    std::printf("decode: %.4f ms per frame (median over windows), %.1f ms total for %zu decoded frames\n",
+                median(rec.decode_ms_per_frame), rec.decode_ms_total, rec.frames_decoded);
+
+    if (!args.report.empty()) {
+        reconstruction at_model = rec;
+        if (std::fabs(fps - model_fps) > 1e-9) {
+            reconstruct_options o2 = opt;
+            o2.fps = model_fps;
+            r = reconstruct(m, prep, duration, o2, at_model);
+            if (!r) {
+                std::cerr << "nemf reconstruct: " << r.message << "\n";
+                return 1;
+            }
+        }
+        recon_metrics met;
+        r = reconstruction_metrics(prep, at_model, met);
+        if (!r) {
+            std::cerr << "nemf reconstruct: metrics: " << r.message << "\n";
+            return 1;
+        }
+        nlohmann::json j;
+        j["model"] = args.model;
+        j["input"] = args.input;
+        j["output"] = args.output;
+        j["fps"] = fps;
+        j["model_fps"] = model_fps;
+        j["duration_s"] = duration;
+        j["frames"] = rec.frames;
+        j["input_frames_model_fps"] = prep.features.frames;
+        j["window_frames"] = W;
+        j["window_stride"] = args.stride;
+        j["window_starts"] = rec.window_starts;
+        j["padded_frames"] = rec.padded_frames;
+        nlohmann::json d;
+        d["per_frame_ms"] = {{"median", median(rec.decode_ms_per_frame)},
+                             {"max", rec.decode_ms_per_frame.empty()
+                                         ? 0.0
+                                         : *std::max_element(rec.decode_ms_per_frame.begin(), rec.decode_ms_per_frame.end())}};
+        d["total_ms"] = rec.decode_ms_total;
+        d["frames_decoded"] = rec.frames_decoded;
+        d["definition"] = "nemf::decode_frames (batched, one thread) per window: wall time / frames decoded in that window; "
+                          "median and max over the windows; overlapping windows decode the overlap twice";
+        j["decode"] = d;
+        nlohmann::json e;
+        e["frames"] = met.frames;
+        e["fps"] = model_fps;
+        e["mpe_cm"] = met.mpe_cm;
+        e["mre_deg"] = met.mre_deg;
+        e["moe_deg"] = met.moe_deg;
+        e["mte_cm"] = met.mte_cm;
+        e["fde_cm"] = met.fde_cm;
+        e["definition"] = "reference 8.1 against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
+                          "of root-relative, orientation-free FK positions (all joints); MRE mean geodesic of local rotations "
+                          "of joints 1..J-1; MOE geodesic of the world root orientation; MTE mean |root translation - gt| "
+                          "(decoded root velocity integrated from the input's first root position); FDE mean over joints of "
+                          "the world position error at the last frame";
+        j["errors"] = e;
+        nlohmann::json fs;
+        fs["reconstruction_cm"] = met.foot_skating_cm;
+        fs["input_cm"] = met.foot_skating_input_cm;
+        fs["floor_height_m"] = prep.features.floor_height;
+        fs["definition"] = "reference 8.2 with y up: feet LeftFoot, RightFoot, LeftToeBase, RightToeBase; v = horizontal (x, z) "
+                           "norm of estimate_linear_velocity(world position) * dt; h = y - floor (the input's 5th-percentile "
+                           "toe height); contact h < 0.08 m (ankles) / 0.04 m (toes); s = v * (2 - 2^clamp(h/thr, 0, 1)) * "
+                           "100 cm on contact, 0 elsewhere; mean over frames x feet; the mask in the feet's own order";
+        j["foot_skating"] = fs;
+        std::ofstream o(args.report);
+        if (!o) {
+            std::cerr << "nemf reconstruct: cannot write '" << args.report << "'\n";
+            return 1;
+        }
+        o << j.dump(2) << "\n";
+        std::printf("errors (%zu frames at %g fps): MPE %.2f cm, MRE %.2f deg, MOE %.2f deg, MTE %.2f cm, FDE %.2f cm, foot "
+                    "skating %.3f cm (input %.3f cm); report %s\n",
+                    met.frames, model_fps, met.mpe_cm, met.mre_deg, met.moe_deg, met.mte_cm, met.fde_cm, met.foot_skating_cm,
+                    met.foot_skating_input_cm, args.report.c_str());
+    }
+    return 0;
+}
+
+// A decoded latent as a BVH of the model's skeleton (metres).
+bool write_latent_bvh(const char* cmd, const nemf::model& m, const nemf::motion::reconstruction& rec, nemf::motion::bvh_clip& out) {
+    using namespace nemf::motion;
+    bvh_clip skel;
+    std::vector<std::string> names;
+    prep_result r = model_skeleton_bvh(m, skel, names);
+    if (r) r = reconstruction_to_bvh(skel, names, rec, 1.0, out);
+    if (!r) {
+        std::cerr << "nemf " << cmd << ": " << r.message << "\n";
+        return false;
+    }
+    return true;
+}
+
+struct sample_args {
+    std::string model, output;
+    unsigned long long seed = 0;
+    double fps = 0.0, seconds = -1.0;
+};
+
+int run_sample(const sample_args& args) {
+    using namespace nemf::motion;
+    blob_file f;
+    nemf::model m;
+    if (!load_model("sample", args.model, f, m)) return 1;
+    const nemf::architecture& a = m.arch();
+    const double fps = args.fps > 0.0 ? args.fps : double(a.fps);
+    const double seconds = args.seconds >= 0.0 ? args.seconds : double(a.clip_length) / double(a.fps);
+    if (!std::isfinite(fps) || !std::isfinite(seconds) || fps > 10000.0 || seconds > 3600.0) {
+        std::cerr << "nemf sample: --fps and --seconds must be finite (at most 10000 fps, 3600 s)\n";
+        return 2;
+    }
+    const std::size_t frames = static_cast<std::size_t>(std::floor(seconds * fps + 1e-9));
+    if (frames < 1) {
+        std::cerr << "nemf sample: --seconds * --fps gives no frame\n";
+        return 2;
+    }
+    // z ~ N(0, I): Box-Muller over a 64-bit Mersenne Twister (the same numbers on every platform).
+    std::mt19937_64 rng(args.seed);
+    auto uniform = [&rng]() { return (double(rng() >> 11) + 0.5) * (1.0 / 9007199254740992.0); };
+    auto normal = [&uniform]() { return std::sqrt(-2.0 * std::log(uniform())) * std::cos(6.283185307179586 * uniform()); };
+    std::vector<float> z_l(a.z_l_size), z_g(a.z_g_size);
+    for (float& v : z_l) v = float(normal());
+    for (float& v : z_g) v = float(normal());
+    const double origin[3] = {0, 0, 0};
+    reconstruction rec;
+    const prep_result r = decode_latent(m, z_l, z_g, fps, frames, origin, rec);
+    if (!r) {
+        std::cerr << "nemf sample: " << r.message << "\n";
+        return 1;
+    }
+    bvh_clip out;
+    if (!write_latent_bvh("sample", m, rec, out) || !write_clip("sample", out, args.output)) return 1;
+    std::printf("sampled z ~ N(0, I) (seed %llu) into %s: %zu frames at %g fps, %u joints (metres); decode %.4f ms per frame\n",
+                args.seed, args.output.c_str(), frames, fps, a.num_joints, rec.decode_ms_total / double(frames));
+    return 0;
+}
+
+struct interpolate_args {
+    std::string model, a, b, output;
+    unsigned steps = 10;
+    double fps = 0.0;
+};
+
+int run_interpolate(const interpolate_args& args) {
+    using namespace nemf::motion;
+    blob_file f;
+    nemf::model m;
+    if (!load_model("interpolate", args.model, f, m)) return 1;
+    const nemf::architecture& a = m.arch();
+    const double fps = args.fps > 0.0 ? args.fps : double(a.fps);
+    if (!std::isfinite(fps) || fps > 10000.0) {
+        std::cerr << "nemf interpolate: --fps must be a positive number up to 10000\n";
+        return 2;
+    }
+    if (args.steps < 1 || args.steps > 1000) {
+        std::cerr << "nemf interpolate: --steps must be between 1 and 1000\n";
+        return 2;
+    }
+    bvh_clip ca, cb;
+    prepared_clip pa, pb;
+    if (!load_clip("interpolate", args.a, m, ca, pa) || !load_clip("interpolate", args.b, m, cb, pb)) return 1;
+    std::vector<float> zla, zga, zlb, zgb;
+    prep_result r = encode_window(m, pa.features, 0, zla, zga);
+    if (r) r = encode_window(m, pb.features, 0, zlb, zgb);
+    if (!r) {
+        std::cerr << "nemf interpolate: " << r.message << "\n";
+        return 1;
+    }
+    const std::size_t seg = static_cast<std::size_t>(std::floor(double(a.clip_length) / double(a.fps) * fps + 1e-9));
+    const double* oa = pa.features.find("trans")->data.data();
+    const double* ob = pb.features.find("trans")->data.data();
+    bvh_clip all;
+    for (unsigned i = 1; i <= args.steps; ++i) {
+        const float u = float(i) / float(args.steps + 1);  // endpoints excluded (reference 7.4)
+        std::vector<float> zl(zla.size()), zg(zga.size());
+        for (std::size_t k = 0; k < zl.size(); ++k) zl[k] = (1.0f - u) * zla[k] + u * zlb[k];
+        for (std::size_t k = 0; k < zg.size(); ++k) zg[k] = (1.0f - u) * zga[k] + u * zgb[k];
+        const double origin[3] = {(1 - u) * oa[0] + u * ob[0], 0.0, (1 - u) * oa[2] + u * ob[2]};
+        reconstruction rec;
+        r = decode_latent(m, zl, zg, fps, seg, origin, rec);
+        if (!r) {
+            std::cerr << "nemf interpolate: " << r.message << "\n";
+            return 1;
+        }
+        bvh_clip part;
+        if (!write_latent_bvh("interpolate", m, rec, part)) return 1;
+        if (i == 1) {
+            all = part;
+        } else {
+            all.motion.insert(all.motion.end(), part.motion.begin(), part.motion.end());
+            all.num_frames += part.num_frames;
+        }
+    }
+    if (!write_clip("interpolate", all, args.output)) return 1;
+    std::printf("interpolated the first windows of %s and %s in %u steps (z = lerp(z_A, z_B, i/%u), i = 1..%u) into %s: "
+                "%zu frames per step, one step after another, at %g fps\n",
+                args.a.c_str(), args.b.c_str(), args.steps, args.steps + 1, args.steps, args.output.c_str(), seg, fps);
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -331,12 +645,41 @@ int main(int argc, char** argv) {
     frames_opt->excludes(seconds_opt);
     decode->add_option("-o,--output", d.output, "output JSON file")->required();
 
+    reconstruct_args ra;
+    CLI::App* recon = app.add_subcommand("reconstruct", "Encode a BVH clip window by window and decode it back as BVH");
+    recon->add_option("MODEL", ra.model, "model blob (.nemf) with encoders")->required();
+    recon->add_option("IN", ra.input, "input BVH (CMU skeleton)")->required();
+    recon->add_option("-o,--output", ra.output, "output BVH")->required();
+    recon->add_option("--fps", ra.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
+    recon->add_option("--stride", ra.stride, "window stride in model frames, at most half a window (default 64)")->check(CLI::PositiveNumber);
+    recon->add_option("--report", ra.report, "JSON report: decode time, errors, foot skating");
+
+    sample_args sa;
+    CLI::App* sample = app.add_subcommand("sample", "Decode z ~ N(0, I) as a BVH of the model's skeleton");
+    sample->add_option("MODEL", sa.model, "model blob (.nemf)")->required();
+    sample->add_option("-o,--output", sa.output, "output BVH")->required();
+    sample->add_option("--seed", sa.seed, "random seed (default 0)");
+    sample->add_option("--fps", sa.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
+    sample->add_option("--seconds", sa.seconds, "duration (default: one clip length)")->check(CLI::PositiveNumber);
+
+    interpolate_args ia;
+    CLI::App* interp = app.add_subcommand("interpolate", "Decode latent interpolations between two BVH clips (reference 7.4)");
+    interp->add_option("MODEL", ia.model, "model blob (.nemf) with encoders")->required();
+    interp->add_option("A", ia.a, "first BVH clip")->required();
+    interp->add_option("B", ia.b, "second BVH clip")->required();
+    interp->add_option("-o,--output", ia.output, "output BVH (the steps one after another)")->required();
+    interp->add_option("--steps", ia.steps, "interpolants, endpoints excluded (default 10)")->check(CLI::PositiveNumber);
+    interp->add_option("--fps", ia.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
         return app.exit(e) == 0 ? 0 : 2;
     }
     if (*info) return run_info(info_model);
+    if (*recon) return run_reconstruct(ra);
+    if (*sample) return run_sample(sa);
+    if (*interp) return run_interpolate(ia);
     if (frames_opt->count() == 0 && seconds_opt->count() == 0) {
         std::cerr << "nemf decode: give --frames N or --seconds S\n";
         return 2;

@@ -1,0 +1,352 @@
+// Clips of any length (issue 3, item 5): Euler extraction for all six orders, windowed encode/decode
+// with blended seams on a validation clip of the shipped model, the output BVH, seam smoothness and
+// frame-rate independence of the joint speed.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "motion/bvh.hpp"
+#include "motion/motion_prep.hpp"
+#include "motion/reconstruct.hpp"
+#include "nemf/nemf.hpp"
+#include "test_support.hpp"
+
+#ifndef NEMF_SHARED_DIR
+#define NEMF_SHARED_DIR "../shared"
+#endif
+
+using namespace nemf::motion;
+
+namespace {
+double mat_diff(const double* a, const double* b) {
+    double m = 0;
+    for (int k = 0; k < 9; ++k) m = std::fmax(m, std::fabs(a[k] - b[k]));
+    return m;
+}
+bool file_exists(const std::string& p) { return std::ifstream(p).good(); }
+
+// Mean joint speed (world, m/s) in the output frames within 2 model frames of the window boundaries
+// (each window's first and last frame and the middle of each overlap, where a hard cut switches),
+// against the clip's mean; returns near / all.
+double seam_ratio(const reconstruction& rec, double& near, double& all) {
+    const std::size_t J = rec.joints;
+    std::vector<double> w;
+    rec.world_positions(w);
+    all = mean_joint_speed(w, rec.frames, J, rec.fps);
+    double s = 0;
+    std::size_t n = 0;
+    std::vector<long long> bounds;
+    const std::size_t K = rec.window_starts.size();
+    for (std::size_t k = 0; k < K; ++k) {
+        if (k > 0) bounds.push_back(rec.window_starts[k]);
+        if (k + 1 < K) {
+            bounds.push_back(rec.window_starts[k] + rec.window_frames - 1);
+            bounds.push_back((rec.window_starts[k + 1] + rec.window_starts[k] + rec.window_frames - 1) / 2);
+        }
+    }
+    const double per_model_frame = rec.fps / 30.0;
+    for (long long b : bounds) {
+        const long long c = std::llround(double(b) * per_model_frame);
+        const long long r = std::llround(2.0 * per_model_frame);
+        for (long long i = c - r; i < c + r; ++i)
+            if (i >= 0 && i + 1 < static_cast<long long>(rec.frames)) {
+                s += mean_joint_speed(w, rec.frames, J, rec.fps, std::size_t(i), std::size_t(i + 1));
+                ++n;
+            }
+    }
+    near = n ? s / double(n) : 0.0;
+    return all > 0 ? near / all : 0.0;
+}
+
+// Mean joint acceleration (|p[i+1] - 2 p[i] + p[i-1]| fps^2) at the frames nearest the window
+// boundaries against the clip's mean: a pop is a spike here even when the speed barely moves.
+double seam_accel_ratio(const reconstruction& rec) {
+    const std::size_t J = rec.joints;
+    std::vector<double> w;
+    rec.world_positions(w);
+    auto acc = [&](std::size_t i) {
+        double s = 0;
+        for (std::size_t j = 0; j < J; ++j) {
+            double d2 = 0;
+            for (int c = 0; c < 3; ++c) {
+                const double d = w[((i + 1) * J + j) * 3 + c] - 2 * w[(i * J + j) * 3 + c] + w[((i - 1) * J + j) * 3 + c];
+                d2 += d * d;
+            }
+            s += std::sqrt(d2) * rec.fps * rec.fps;
+        }
+        return s / double(J);
+    };
+    double all = 0;
+    for (std::size_t i = 1; i + 1 < rec.frames; ++i) all += acc(i);
+    all /= double(rec.frames - 2);
+    double near = 0;
+    std::size_t n = 0;
+    const std::size_t K = rec.window_starts.size();
+    for (std::size_t k = 0; k + 1 < K; ++k) {
+        const double mid = 0.5 * double(rec.window_starts[k + 1] + rec.window_starts[k] + rec.window_frames - 1);
+        const long long c = std::llround(mid * rec.fps / 30.0);
+        for (long long i = c - 1; i <= c; ++i)
+            if (i >= 1 && i + 1 < static_cast<long long>(rec.frames)) {
+                near += acc(std::size_t(i));
+                ++n;
+            }
+    }
+    return n && all > 0 ? near / double(n) / all : 0.0;
+}
+
+// The ground truth in a reconstruction's shape (same frames, windows), for the same measurements.
+reconstruction ground_truth_like(const reconstruction& rec, const prepared_clip& prep) {
+    reconstruction gt = rec;
+    const std::size_t J = rec.joints;
+    const auto* pos = prep.features.find("pos");
+    const auto* tr = prep.features.find("trans");
+    for (std::size_t i = 0; i < gt.frames && i < prep.features.frames; ++i) {
+        for (std::size_t k = 0; k < J * 3; ++k) gt.pos[i * J * 3 + k] = pos->data[i * J * 3 + k];
+        for (int k = 0; k < 9; ++k) gt.root_rot[i * 9 + k] = prep.poses.rot(i, 0)[k];
+        for (int k = 0; k < 3; ++k) gt.trans[i * 3 + k] = tr->data[i * 3 + k];
+    }
+    return gt;
+}
+}  // namespace
+
+TEST_CASE("matrix_to_euler: Euler -> matrix -> Euler -> matrix for all six orders, gimbal lock included") {
+    const int orders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+    double worst = 0, worst_angle = 0;
+    unsigned seed = 12345;
+    auto rnd = [&seed]() {
+        seed = seed * 1103515245u + 12345u;
+        return double((seed >> 8) & 0xffff) / 65535.0;
+    };
+    for (const auto& o : orders) {
+        for (int n = 0; n < 2000; ++n) {
+            double e[3] = {360 * rnd() - 180, 180 * rnd() - 90, 360 * rnd() - 180};
+            if (n < 8) e[1] = (n % 2 ? 90.0 : -90.0) - (n / 2) * 1e-7;  // at and next to gimbal lock
+            double R[9], R2[9], e2[3];
+            euler_to_matrix(o, e, R);
+            matrix_to_euler(R, o, e2);
+            euler_to_matrix(o, e2, R2);
+            worst = std::fmax(worst, mat_diff(R, R2));
+            if (std::fabs(e[1]) < 89.0) {  // away from the lock the angles themselves come back
+                for (int k = 0; k < 3; ++k) {
+                    double d = std::fabs(e[k] - e2[k]);
+                    d = std::fmin(d, 360.0 - d);
+                    worst_angle = std::fmax(worst_angle, d);
+                }
+            }
+        }
+    }
+    MESSAGE("Euler round trips, 6 orders x 2000: max matrix difference " << worst << ", max angle difference "
+                                                                          << worst_angle << " deg (|a2| < 89)");
+    CHECK(worst < 1e-6);
+    CHECK(worst_angle < 1e-6);
+}
+
+TEST_CASE("window starts and weights") {
+    CHECK(window_starts(100, 128, 64) == std::vector<long long>{0});
+    CHECK(window_starts(128, 128, 64) == std::vector<long long>{0});
+    CHECK(window_starts(200, 128, 64) == std::vector<long long>{0, 64, 72});
+    CHECK(window_starts(256, 128, 64) == std::vector<long long>{0, 64, 128});
+    CHECK(window_weight(10, 128, 0, 3) == 1.0);
+    CHECK(window_weight(120, 128, 2, 3) == 1.0);
+    CHECK(window_weight(-1, 128, 1, 3) == 0.0);
+    CHECK(window_weight(64, 128, 1, 3) > 0.99);
+}
+
+TEST_CASE("reconstruct a validation clip of the shipped model: BVH, seams, frame rates") {
+    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/05_01.bvh";
+    if (!file_exists(clip_path)) {
+        MESSAGE("skipped: " << clip_path << " is absent");
+        return;
+    }
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    const nemf::result r = nemf::model::create(bytes.data(), bytes.size(), m);
+    REQUIRE_MESSAGE(r.ok(), r.message);
+
+    bvh_clip clip;
+    const bvh_result br = read_bvh_file(clip_path, clip);
+    REQUIRE_MESSAGE(br.ok, br.message);
+    prepared_clip prep;
+    const prep_result pr = prepare_cmu(clip, prep, double(m.arch().fps));
+    REQUIRE_MESSAGE(pr.ok, pr.message);
+    const double duration = cmu_duration_seconds(clip);
+    const std::size_t J = m.arch().num_joints;
+
+    // 30 fps (the model's): metrics, seams.
+    reconstruct_options opt;
+    reconstruction rec30;
+    prep_result rr = reconstruct(m, prep, duration, opt, rec30);
+    REQUIRE_MESSAGE(rr.ok, rr.message);
+    CHECK(rec30.frames == prep.features.frames);
+    CHECK(rec30.window_starts.size() >= 2);
+    recon_metrics met;
+    rr = reconstruction_metrics(prep, rec30, met);
+    REQUIRE_MESSAGE(rr.ok, rr.message);
+    MESSAGE("05_01: " << prep.features.frames << " frames at 30 fps, " << rec30.window_starts.size()
+                      << " windows; MPE " << met.mpe_cm << " cm, MRE " << met.mre_deg << " deg, MOE " << met.moe_deg
+                      << " deg, MTE " << met.mte_cm << " cm, FDE " << met.fde_cm << " cm, foot skating "
+                      << met.foot_skating_cm << " cm (input " << met.foot_skating_input_cm << " cm)");
+    CHECK(met.mpe_cm < 15.0);
+    CHECK(met.mre_deg < 30.0);
+    {  // The trajectory convention: the input's own root velocity through the same integration gives its path back.
+        reconstruction own = ground_truth_like(rec30, prep);
+        const auto* rv = prep.features.find("root_vel");
+        const auto* h = prep.features.find("height");
+        std::vector<float> v(own.frames * 3), hh(own.frames), traj(own.frames * 3);
+        for (std::size_t i = 0; i < own.frames; ++i) {
+            for (int k = 0; k < 3; ++k) v[i * 3 + k] = float(rv->data[i * 3 + k]);
+            hh[i] = float(h->data[i * J]);  // joint 0's height = the root's
+        }
+        const float o[3] = {float(own.trans[0]), float(own.trans[1]), float(own.trans[2])};
+        REQUIRE(nemf::integrate_root_trajectory(v.data(), hh.data(), std::uint32_t(own.frames), 1, 1.0f / 30.0f, o,
+                                                traj.data()) == nemf::status::ok);
+        double e = 0;
+        for (std::size_t i = 0; i < own.frames; ++i) {
+            double d2 = 0;
+            for (int k = 0; k < 3; ++k) d2 += (traj[i * 3 + k] - own.trans[i * 3 + k]) * (traj[i * 3 + k] - own.trans[i * 3 + k]);
+            e += std::sqrt(d2);
+        }
+        MESSAGE("the input's own root velocity integrated the same way: MTE " << 100.0 * e / double(own.frames)
+                                                                             << " cm (the decoder's: " << met.mte_cm << " cm)");
+        CHECK(100.0 * e / double(own.frames) < 2.0);
+    }
+
+    // The BVH: same hierarchy, frame count from the duration, parses back.
+    std::vector<std::string> names(prep.poses.skel.names);
+    for (double fps : {30.0, 60.0}) {
+        reconstruction rec;
+        reconstruct_options o;
+        o.fps = fps;
+        rr = reconstruct(m, prep, duration, o, rec);
+        REQUIRE_MESSAGE(rr.ok, rr.message);
+        bvh_clip outb;
+        rr = reconstruction_to_bvh(clip, names, rec, cmu_unit_to_metres, outb);
+        REQUIRE_MESSAGE(rr.ok, rr.message);
+        std::string text;
+        const bvh_result wr = write_bvh(outb, text);
+        REQUIRE_MESSAGE(wr.ok, wr.message);
+        bvh_clip back;
+        const bvh_result pb = parse_bvh(text, back);
+        REQUIRE_MESSAGE(pb.ok, pb.message);
+        const std::size_t expect = static_cast<std::size_t>(std::floor(duration * fps + 1e-9)) + 1;
+        MESSAGE(fps << " fps: " << back.num_frames << " frames (duration " << duration << " s -> " << expect << ")");
+        CHECK(back.num_frames == expect);
+        CHECK(std::fabs(back.frame_time - 1.0 / fps) < 1e-8);
+        REQUIRE(back.joints.size() == clip.joints.size());
+        for (std::size_t j = 0; j < clip.joints.size(); ++j) {
+            CHECK(back.joints[j].name == clip.joints[j].name);
+            CHECK(back.joints[j].parent == clip.joints[j].parent);
+            CHECK(back.joints[j].channels == clip.joints[j].channels);
+            for (int k = 0; k < 3; ++k) CHECK(back.joints[j].offset[k] == clip.joints[j].offset[k]);
+        }
+        // Re-preparing the written BVH (its frame 0 is a real pose, so frame f + 1 of the reconstruction
+        // is frame f of the re-prepared clip) gives the reconstruction's local rotations, root
+        // orientation and root path back: Euler order, folding of the helper joints and units agree.
+        if (fps == 30.0) {
+            prepared_clip p2;
+            const prep_result r2 = prepare_cmu(back, p2, 30.0);
+            REQUIRE_MESSAGE(r2.ok, r2.message);
+            const auto* rot2 = p2.features.find("rotmat");
+            const auto* tr2 = p2.features.find("trans");
+            double dr = 0, dt = 0;
+            for (std::size_t f = 0; f + 1 < rec.frames && f < p2.features.frames; ++f) {
+                for (std::size_t k = 9; k < J * 9; ++k)
+                    dr = std::fmax(dr, std::fabs(rot2->data[f * J * 9 + k] - rec.local_rot[(f + 1) * J * 9 + k]));
+                for (int k = 0; k < 9; ++k) dr = std::fmax(dr, std::fabs(p2.poses.rot(f, 0)[k] - rec.root_rot[(f + 1) * 9 + k]));
+                for (int k = 0; k < 3; ++k) dt = std::fmax(dt, std::fabs(tr2->data[f * 3 + k] - rec.trans[(f + 1) * 3 + k]));
+            }
+            MESSAGE("BVH written and re-prepared vs the reconstruction: max rotation matrix difference " << dr
+                                                                                                     << ", root path " << dt << " m");
+            CHECK(dr < 1e-6);  // 9 significant digits in the file
+            CHECK(dt < 1e-5);
+        }
+    }
+
+    // Frame-rate independence.
+    double speeds[3];
+    const double rates[3] = {30.0, 60.0, 120.0};
+    for (int k = 0; k < 3; ++k) {
+        reconstruction rec;
+        reconstruct_options o;
+        o.fps = rates[k];
+        REQUIRE(reconstruct(m, prep, duration, o, rec).ok);
+        std::vector<double> w;
+        rec.world_positions(w);
+        speeds[k] = mean_joint_speed(w, rec.frames, J, rec.fps);
+    }
+    MESSAGE("mean joint speed at 30 / 60 / 120 fps: " << speeds[0] << " / " << speeds[1] << " / " << speeds[2] << " m/s");
+    for (int k = 1; k < 3; ++k) CHECK(std::fabs(speeds[k] / speeds[0] - 1.0) < 0.05);
+}
+
+TEST_CASE("a clip shorter than one window is padded") {
+    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/02_01.bvh";
+    if (!file_exists(clip_path)) {
+        MESSAGE("skipped: " << clip_path << " is absent");
+        return;
+    }
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    bvh_clip clip;
+    REQUIRE(read_bvh_file(clip_path, clip).ok);
+    prepared_clip prep;
+    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    reconstruction rec;
+    reconstruct_options o;
+    o.fps = 60.0;
+    const prep_result rr = reconstruct(m, prep, cmu_duration_seconds(clip), o, rec);
+    REQUIRE_MESSAGE(rr.ok, rr.message);
+    MESSAGE("02_01: " << prep.features.frames << " frames at 30 fps, padded by " << rec.padded_frames << ", "
+                      << rec.frames << " frames at 60 fps");
+    if (prep.features.frames < 128) CHECK(rec.padded_frames == 128 - prep.features.frames);
+    CHECK(rec.window_starts.size() == 1);
+}
+
+TEST_CASE("seams: joint speed near window boundaries against the whole clip (05_01 and 01_01)") {
+    nemf_test::aligned_buffer bytes;
+    if (!file_exists(std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/01_01.bvh")) {
+        MESSAGE("skipped: the CMU clips are absent");
+        return;
+    }
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    for (const std::string name : {"05_01", "01_01"}) {
+        bvh_clip clip;
+        REQUIRE(read_bvh_file(std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/" + name + ".bvh", clip).ok);
+        prepared_clip prep;
+        REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+        const double duration = cmu_duration_seconds(clip);
+        for (double fps : {30.0, 60.0}) {
+            reconstruction rec, cut;
+            reconstruct_options o;
+            o.fps = fps;
+            REQUIRE(reconstruct(m, prep, duration, o, rec).ok);
+            o.blend = false;
+            const prep_result rcut = reconstruct(m, prep, duration, o, cut);
+            REQUIRE_MESSAGE(rcut.ok, rcut.message);
+            double nb, ab, nc, ac;
+            const double rb = seam_ratio(rec, nb, ab), rc = seam_ratio(cut, nc, ac);
+            std::string extra;
+            if (fps == 30.0) {
+                double ng, ag;
+                const double rg = seam_ratio(ground_truth_like(rec, prep), ng, ag);
+                MESSAGE(name << " ground truth at the same frames: near-seam " << ng << " m/s, mean " << ag << " m/s, ratio " << rg);
+            }
+            MESSAGE(name << " at " << fps << " fps, " << rec.window_starts.size() << " windows: blended near-seam mean joint speed "
+                         << nb << " m/s, clip mean " << ab << " m/s, ratio " << rb << " (hard cuts: " << nc << " / " << ac
+                         << " = " << rc << ")");
+            CHECK(rb < 1.5);
+            const double ab_acc = seam_accel_ratio(rec), ac_acc = seam_accel_ratio(cut);
+            MESSAGE(name << " at " << fps << " fps: mean joint acceleration at the overlap middles / clip mean: blended "
+                         << ab_acc << ", hard cuts " << ac_acc);
+            CHECK(ab_acc < 1.5);
+        }
+    }
+}
