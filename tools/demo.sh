@@ -1,28 +1,36 @@
 #!/usr/bin/env bash
-# The main job: build nemf, make a checkpoint, convert it with the tool, inspect and decode it.
-# Until a trained model ships in models/, the checkpoint is the paper-size generative decoder with
-# seeded random weights, written by our PyTorch reference (the authors' weights are not available).
+# The main job, from a fresh clone: build nemf, reconstruct a held-out CMU clip at 60 fps with the shipped
+# model, sample two new motions, interpolate between two clips, and draw them. Everything lands in demo_out/;
+# the errors and the per-frame decode cost are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/deps.sh
-nemf_install_deps "${NEMF_BASE_DEPS[@]}"
+nemf_install_deps "${NEMF_BASE_DEPS[@]}" python3-matplotlib
 
 out=demo_out
+data=../shared/data/mocap/cmu_mb
+model=models/default.nemf
 mkdir -p "$out"
+if [ ! -d "$data" ]; then
+  echo "demo: needs the CMU clips in $data (the shared folder beside the repository)" >&2
+  exit 1
+fi
 echo "== building the nemf tool"
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release > "$out/cmake.log"
-cmake --build build/release -j "$(nproc)" --target nemf_cli decode_bench >> "$out/cmake.log"
+cmake --build build/release -j "$(nproc)" --target nemf_cli >> "$out/cmake.log"
 nemf=build/release/tools/nemf
 
-echo "== writing a paper-size checkpoint (seeded random weights) with the PyTorch reference"
-/usr/bin/python3 tools/make_golden.py --config paper --seed 1 --out-dir "$out" --name paper
-echo "== converting it"
-/usr/bin/python3 tools/nemf_convert.py "$out/paper.pth" -o "$out/paper.nemf"
-echo "== nemf info"
-"$nemf" info "$out/paper.nemf"
-echo "== decoding 2 s at 60 fps"
-/usr/bin/python3 -c "import json, random; random.seed(3); json.dump({'z_l': [random.gauss(0, 1) for _ in range(1024)], 'z_g': [random.gauss(0, 1) for _ in range(256)]}, open('$out/z.json', 'w'))"
-"$nemf" decode "$out/paper.nemf" --z "$out/z.json" --fps 60 --seconds 2 -o "$out/decoded.json"
-echo "== per-frame decode cost (scalar reference kernels, one core)"
-build/release/benchmarks/decode_bench "$out/paper.nemf" 32 5
-echo "== results in $out/: paper.nemf, decoded.json"
+echo "== the shipped model"
+"$nemf" info "$model" | head -14
+echo "== reconstructing 05_01 (a walk the model never saw) at 60 fps"
+"$nemf" reconstruct "$model" "$data/05_01.bvh" -o "$out/05_01_reconstructed.bvh" --fps 60 --report "$out/05_01_report.json"
+echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02"
+"$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
+"$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
+"$nemf" interpolate "$model" "$data/05_01.bvh" "$data/06_02.bvh" -o "$out/interpolate_05_01_06_02.bvh" --steps 3
+echo "== pictures"
+/usr/bin/python3 tools/plot_motion.py "$data/05_01.bvh" "$out/05_01_reconstructed.bvh" -o "$out/05_01.png" \
+  --labels "05_01 input,reconstruction (60 fps)" --seconds 4.9
+/usr/bin/python3 tools/plot_motion.py "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
+echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, sample_1.bvh, sample_2.bvh,"
+echo "   interpolate_05_01_06_02.bvh, 05_01.png, samples.png"
