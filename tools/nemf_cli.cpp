@@ -88,20 +88,26 @@ std::string grouped(std::uint64_t v) {
     return s;
 }
 
-int run_info(const std::string& path) {
-    blob_file f;
+// Reads and validates a model; on failure prints "nemf CMD: ..." and returns false.
+bool open_model(const char* cmd, const std::string& path, blob_file& f, nemf::model& m) {
     std::string error;
     if (!read_blob(path, f, error)) {
-        std::cerr << "nemf info: " << error << "\n";
-        return 1;
+        std::cerr << "nemf " << cmd << ": " << error << "\n";
+        return false;
     }
-    nemf::model m;
     const nemf::result r = nemf::model::create(f.data, f.size, m);
     if (!r) {
-        std::cerr << "nemf info: '" << path << "' is not a valid model: " << nemf::status_name(r.code) << ": " << r.message
-                  << "\n";
-        return 1;
+        std::cerr << "nemf " << cmd << ": '" << path << "' is not a valid model: " << nemf::status_name(r.code) << ": "
+                  << r.message << "\n";
+        return false;
     }
+    return true;
+}
+
+int run_info(const std::string& path) {
+    blob_file f;
+    nemf::model m;
+    if (!open_model("info", path, f, m)) return 1;
     const nemf::architecture& a = m.arch();
     std::printf("model          %s\n", path.c_str());
     std::printf("format         nemf blob version %u, %s bytes\n", m.format(), grouped(m.size_bytes()).c_str());
@@ -182,18 +188,9 @@ struct decode_args {
 
 int run_decode(const decode_args& args) {
     blob_file f;
-    std::string error;
-    if (!read_blob(args.model, f, error)) {
-        std::cerr << "nemf decode: " << error << "\n";
-        return 1;
-    }
     nemf::model m;
-    const nemf::result r = nemf::model::create(f.data, f.size, m);
-    if (!r) {
-        std::cerr << "nemf decode: '" << args.model << "' is not a valid model: " << nemf::status_name(r.code) << ": "
-                  << r.message << "\n";
-        return 1;
-    }
+    if (!open_model("decode", args.model, f, m)) return 1;
+    std::string error;
     const nemf::architecture& a = m.arch();
     const double fps = args.fps > 0.0 ? args.fps : double(a.fps);
     if (!(std::isfinite(fps) && fps > 0.0)) {
@@ -322,18 +319,9 @@ int run_decode(const decode_args& args) {
 // ---------------------------------------------------------------------------------------------
 // reconstruct / sample / interpolate (tools/motion/reconstruct.hpp does the work).
 
+// A model that reconstruct / sample / interpolate can use (open_model plus the capabilities they need).
 bool load_model(const char* cmd, const std::string& path, blob_file& f, nemf::model& m) {
-    std::string error;
-    if (!read_blob(path, f, error)) {
-        std::cerr << "nemf " << cmd << ": " << error << "\n";
-        return false;
-    }
-    const nemf::result r = nemf::model::create(f.data, f.size, m);
-    if (!r) {
-        std::cerr << "nemf " << cmd << ": '" << path << "' is not a valid model: " << nemf::status_name(r.code) << ": "
-                  << r.message << "\n";
-        return false;
-    }
+    if (!open_model(cmd, path, f, m)) return false;
     if (!m.has_skeleton() || !m.encoder(nemf::encoder_id::local).present || !m.encoder(nemf::encoder_id::global).present ||
         !m.arch().find_segment(nemf::channel_meaning::root_velocity)) {
         std::cerr << "nemf " << cmd << ": '" << path

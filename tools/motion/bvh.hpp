@@ -440,6 +440,15 @@ inline bvh_result write_bvh(const bvh_clip& clip, std::string& out, const write_
     out += nl;
     std::vector<int> open;  // joints whose '{' is open
     auto indent = [&out](std::size_t d) { out.append(d, '\t'); };
+    auto offset_line = [&](std::size_t d, const double* v) {
+        indent(d);
+        out += "OFFSET";
+        for (int k = 0; k < 3; ++k) {
+            out += ' ';
+            detail::put_number(out, v[k], opt.precision);
+        }
+        out += nl;
+    };
     auto close_to = [&](int parent) {
         while (!open.empty() && open.back() != parent) {
             const int j = open.back();
@@ -451,13 +460,7 @@ inline bvh_result write_bvh(const bvh_clip& clip, std::string& out, const write_
                 indent(open.size());
                 out += "{";
                 out += nl;
-                indent(open.size() + 1);
-                out += "OFFSET";
-                for (double v : jt.end_site) {
-                    out += ' ';
-                    detail::put_number(out, v, opt.precision);
-                }
-                out += nl;
+                offset_line(open.size() + 1, jt.end_site);
                 indent(open.size());
                 out += "}";
                 out += nl;
@@ -479,13 +482,7 @@ inline bvh_result write_bvh(const bvh_clip& clip, std::string& out, const write_
         indent(open.size());
         out += "{";
         out += nl;
-        indent(open.size() + 1);
-        out += "OFFSET";
-        for (double v : jt.offset) {
-            out += ' ';
-            detail::put_number(out, v, opt.precision);
-        }
-        out += nl;
+        offset_line(open.size() + 1, jt.offset);
         if (!jt.channels.empty()) {
             indent(open.size() + 1);
             out += "CHANNELS " + std::to_string(jt.channels.size());
