@@ -167,3 +167,6 @@ endif()
 # Test groups kept in their own files (motion I/O and preparation; kernels and precisions).
 include(${CMAKE_CURRENT_SOURCE_DIR}/motion_tests.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/speed_tests.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/precision_tests.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/inbetween_tests.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/solver_tests.cmake OPTIONAL)

@@ -42,6 +42,58 @@ inline void matrix_from_6d(const float* d6, float* m) noexcept {
     m[8] = b1x * b2y - b1y * b2x;
 }
 
+// Reverse mode of matrix_from_6d: adds dE/dd6 (6 floats) to g6, given dE/dm (row-major 9) at d6.
+// Recomputes the forward Gram-Schmidt; the max(|v|, eps) floors pass the gradient as a constant scale.
+inline void matrix_from_6d_backward(const float* d6, const float* dm, float* g6) noexcept {
+    constexpr float eps = 1e-12f;
+    const float a1[3] = {d6[0], d6[1], d6[2]}, a2[3] = {d6[3], d6[4], d6[5]};
+    float n1 = std::sqrt(a1[0] * a1[0] + a1[1] * a1[1] + a1[2] * a1[2]);
+    const bool floor1 = !(n1 > eps);
+    n1 = floor1 ? eps : n1;
+    const float b1[3] = {a1[0] / n1, a1[1] / n1, a1[2] / n1};
+    const float d = b1[0] * a2[0] + b1[1] * a2[1] + b1[2] * a2[2];
+    const float u[3] = {a2[0] - d * b1[0], a2[1] - d * b1[1], a2[2] - d * b1[2]};
+    float n2 = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    const bool floor2 = !(n2 > eps);
+    n2 = floor2 ? eps : n2;
+    const float b2[3] = {u[0] / n2, u[1] / n2, u[2] / n2};
+    // b3 = b1 x b2: dE/db1 += b2 x g3, dE/db2 += g3 x b1.
+    const float* g3 = dm + 6;
+    float gb1[3] = {dm[0] + (b2[1] * g3[2] - b2[2] * g3[1]), dm[1] + (b2[2] * g3[0] - b2[0] * g3[2]),
+                    dm[2] + (b2[0] * g3[1] - b2[1] * g3[0])};
+    const float gb2[3] = {dm[3] + (g3[1] * b1[2] - g3[2] * b1[1]), dm[4] + (g3[2] * b1[0] - g3[0] * b1[2]),
+                          dm[5] + (g3[0] * b1[1] - g3[1] * b1[0])};
+    // b2 = u / max(|u|, eps).
+    float gu[3];
+    const float b2g = b2[0] * gb2[0] + b2[1] * gb2[1] + b2[2] * gb2[2];
+    for (int k = 0; k < 3; ++k) gu[k] = floor2 ? gb2[k] / n2 : (gb2[k] - b2[k] * b2g) / n2;
+    // u = a2 - (b1 . a2) b1.
+    const float b1gu = b1[0] * gu[0] + b1[1] * gu[1] + b1[2] * gu[2];
+    for (int k = 0; k < 3; ++k) {
+        g6[3 + k] += gu[k] - b1[k] * b1gu;
+        gb1[k] -= d * gu[k] + b1gu * a2[k];
+    }
+    // b1 = a1 / max(|a1|, eps).
+    const float b1g = b1[0] * gb1[0] + b1[1] * gb1[1] + b1[2] * gb1[2];
+    for (int k = 0; k < 3; ++k) g6[k] += floor1 ? gb1[k] / n1 : (gb1[k] - b1[k] * b1g) / n1;
+}
+
+// The reference's geodesic loss on row-major matrices (reference §6.2): theta = acos(c) with
+// c = (trace(A B^T) - 1) / 2 clamped to [-1 + 1e-7, 1 - 1e-7] (so identical rotations give 4.88e-4 rad).
+// When ga is non-null, adds scale * dtheta/dA to it (zero where the clamp is active, as in PyTorch).
+inline float geodesic_loss(const float* a, const float* b, float scale, float* ga) noexcept {
+    float tr = 0.0f;
+    for (int i = 0; i < 9; ++i) tr += a[i] * b[i];
+    const float c = (tr - 1.0f) * 0.5f;
+    constexpr float hi = 1.0f - 1e-7f, lo = -1.0f + 1e-7f;
+    const float cc = c > hi ? hi : (c < lo ? lo : c);
+    if (ga != nullptr && c < hi && c > lo) {
+        const float k = scale * -0.5f / std::sqrt(1.0f - cc * cc);  // dacos/dc * dc/dtr
+        for (int i = 0; i < 9; ++i) ga[i] += k * b[i];
+    }
+    return std::acos(cc);
+}
+
 inline void set_identity(float* m) noexcept {
     for (int i = 0; i < 9; ++i) m[i] = (i % 4 == 0) ? 1.0f : 0.0f;
 }

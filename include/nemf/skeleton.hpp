@@ -5,6 +5,7 @@
 // positions come out with the root at the origin, in the body frame of the skeleton's offsets.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include <glm/mat3x3.hpp>
@@ -42,6 +43,56 @@ inline void forward_kinematics(const std::int32_t* parents, const float* offsets
         rot::transform(global + 9 * p, offsets + 3 * j, step);
         for (int k = 0; k < 3; ++k) positions[3 * j + k] = positions[3 * p + k] + step[k];
     }
+}
+
+// Reverse mode of global_to_local: adds dE/dG to global_grad (J x 9) given dE/dL (local_grad, J x 9)
+// at `global`. L_j = inv(G_p) G_j: dG_j += inv(G_p)^T dL_j, dG_p -= inv(G_p)^T dL_j G_j^T inv(G_p)^T.
+inline void global_to_local_backward(const std::int32_t* parents, std::uint32_t num_joints, const float* global,
+                                     const float* local_grad, float* global_grad) noexcept {
+    for (int i = 0; i < 9; ++i) global_grad[i] += local_grad[i];
+    float inv[9], inv_t[9], a[9], b[9], g_t[9];
+    for (std::uint32_t j = 1; j < num_joints; ++j) {
+        const std::size_t p = static_cast<std::size_t>(parents[j]);
+        rot::inverse(global + 9 * p, inv);
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                inv_t[3 * r + c] = inv[3 * c + r];
+                g_t[3 * r + c] = global[9 * j + 3 * c + r];
+            }
+        rot::multiply(inv_t, local_grad + 9 * j, a);  // inv^T dL
+        for (int i = 0; i < 9; ++i) global_grad[9 * j + i] += a[i];
+        rot::multiply(a, g_t, b);  // inv^T dL G^T
+        rot::multiply(b, inv_t, a);
+        for (int i = 0; i < 9; ++i) global_grad[9 * p + i] -= a[i];
+    }
+}
+
+// Reverse mode of forward_kinematics: writes dE/dL (local_grad, J x 9) from dE/dpositions (J x 3) and
+// dE/dglobal (J x 9) at the forward pass's local and global rotations. position_grad and global_grad
+// are consumed as scratch (parents accumulate their children's terms in place).
+inline void forward_kinematics_backward(const std::int32_t* parents, const float* offsets, std::uint32_t num_joints,
+                                        const float* local, const float* global, float* position_grad,
+                                        float* global_grad, float* local_grad) noexcept {
+    for (std::uint32_t j = num_joints; j-- > 1;) {
+        const std::size_t p = static_cast<std::size_t>(parents[j]);
+        const float* dp = position_grad + 3 * j;
+        const float* o = offsets + 3 * j;
+        const float* dg = global_grad + 9 * j;
+        const float* l = local + 9 * j;
+        const float* gp = global + 9 * p;
+        float* dgp = global_grad + 9 * p;
+        // p_j = p_p + G_p o_j
+        for (int k = 0; k < 3; ++k) position_grad[3 * p + k] += dp[k];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) dgp[3 * r + c] += dp[r] * o[c];
+        // G_j = G_p L_j: dG_p += dG_j L_j^T, dL_j = G_p^T dG_j
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                dgp[3 * r + c] += dg[3 * r] * l[3 * c] + dg[3 * r + 1] * l[3 * c + 1] + dg[3 * r + 2] * l[3 * c + 2];
+                local_grad[9 * j + 3 * r + c] = gp[r] * dg[c] + gp[3 + r] * dg[3 + c] + gp[6 + r] * dg[6 + c];
+            }
+    }
+    for (int i = 0; i < 9; ++i) local_grad[i] = global_grad[i];  // G_0 = L_0
 }
 
 }  // namespace fk

@@ -1,0 +1,278 @@
+// nemf: reverse-mode gradients of the decoder f(t; z) with respect to the latents (for latent
+// optimisation, reference §7.1). Weights are constants here: only dE/dz_l and dE/dz_g are formed.
+//
+// A "tape" in caller memory holds one forward pass over `frames` times of one clip, feature-major
+// (frames in the vector lanes, as field.hpp's batched path): the positional encoding, every block's
+// output and, for LayerNorm blocks, the normalised pre-activation and 1/sigma per frame. The caller
+// then writes dE/d(local head) and dE/d(global head) into the tape's gradient rows and runs the
+// backward pass. Because z enters every block through the same columns for every frame, the z
+// gradient of block i is W_z,i^T (sum over frames of dE/dy_i): one transposed product per block,
+// not one per frame.
+//
+// Numbers agree with decode_frames to rounding (the [h | PE] product is split in two here).
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+
+#include "nemf/blob.hpp"
+#include "nemf/field.hpp"
+#include "nemf/kernels.hpp"
+#include "nemf/layers.hpp"
+
+namespace nemf {
+namespace tape {
+
+namespace detail {
+constexpr std::size_t round16(std::size_t n) noexcept { return (n + 15) / 16 * 16; }
+
+// dx[c * ldx + f] += sum_o W[o, col + c] * dy[o * ldy + f]  (c < cols, o < rows, f < lanes): the
+// transposed product, frames in the lanes; R columns by FV vectors of frames per register block.
+template <class S, int R, int FV>
+inline void dense_transposed_block(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
+                                   std::size_t ldy, float* dx, std::size_t ldx) noexcept {
+    using vec = typename S::vec;
+    constexpr std::uint32_t W = S::width;
+    vec acc[R][FV];
+    NEMF_KERNEL_UNROLL
+    for (int r = 0; r < R; ++r) {
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) acc[r][v] = S::zero();
+    }
+    for (std::uint32_t o = 0; o < rows; ++o) {
+        vec yv[FV];
+        const float* yo = dy + static_cast<std::size_t>(o) * ldy;
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) yv[v] = S::load(yo + static_cast<std::size_t>(v) * W);
+        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r) {
+            const vec wb = S::set1(wo[r]);
+            NEMF_KERNEL_UNROLL
+            for (int v = 0; v < FV; ++v) acc[r][v] = S::fma(wb, yv[v], acc[r][v]);
+        }
+    }
+    NEMF_KERNEL_UNROLL
+    for (int r = 0; r < R; ++r) {
+        NEMF_KERNEL_UNROLL
+        for (int v = 0; v < FV; ++v) {
+            float* x = dx + static_cast<std::size_t>(r) * ldx + static_cast<std::size_t>(v) * W;
+            S::store(x, S::add(S::load(x), acc[r][v]));
+        }
+    }
+}
+
+template <class S, int R, int FV>
+inline void dense_transposed_cols(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
+                                  std::size_t ldy, std::size_t vecs, float* dx, std::size_t ldx) noexcept {
+    constexpr std::uint32_t W = S::width;
+    std::size_t v = 0;
+    for (; v + FV <= vecs; v += FV) dense_transposed_block<S, R, FV>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx);
+    for (; v < vecs; ++v) dense_transposed_block<S, R, 1>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx);
+}
+}  // namespace detail
+
+// dx[c * ldx + f] += sum_{o < rows} W[o, c] * dy[o * ldy + f] for c < cols, f < lanes, W row-major with
+// w_stride columns (pass w + first column). lanes is a multiple of kernels::lane_multiple.
+inline void dense_transposed_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, std::uint32_t cols,
+                                        const float* dy, std::size_t ldy, std::size_t lanes, float* dx,
+                                        std::size_t ldx) noexcept {
+    using S = kernels::detail::ops;
+    constexpr int R = kernels::detail::gemm_t_rows, FV = kernels::detail::gemm_t_vecs;
+    const std::size_t vecs = (lanes + S::width - 1) / S::width;
+    std::uint32_t c = 0;
+    for (; c + R <= cols; c += R)
+        detail::dense_transposed_cols<S, R, FV>(w + c, w_stride, rows, dy, ldy, vecs, dx + static_cast<std::size_t>(c) * ldx,
+                                                ldx);
+    for (; c < cols; ++c)
+        detail::dense_transposed_cols<S, 1, FV>(w + c, w_stride, rows, dy, ldy, vecs, dx + static_cast<std::size_t>(c) * ldx,
+                                                ldx);
+}
+
+// Where each part of a tape lives (float offsets from its 64-byte aligned base).
+struct tape_layout {
+    std::size_t lanes = 0;  // frames rounded up to kernels::lane_multiple
+    std::uint32_t layers = 0;
+    std::size_t pe = 0, act = 0, xhat = 0, rstd = 0, local = 0, global = 0;
+    std::size_t d_local = 0, d_global = 0, d_a = 0, d_b = 0, lane_tmp = 0, row_sum = 0, total = 0;
+    std::size_t hidden_rows = 0;  // floats of one hidden x lanes block
+
+    tape_layout(const architecture& a, std::uint32_t frames) noexcept {
+        lanes = (std::size_t{frames} + kernels::lane_multiple - 1) / kernels::lane_multiple * kernels::lane_multiple;
+        layers = a.num_layers;
+        hidden_rows = std::size_t{a.hidden} * lanes;
+        std::size_t o = 0;
+        pe = o, o += detail::round16(std::size_t{a.pe_width()} * lanes);
+        act = o, o += hidden_rows * layers;
+        xhat = o, o += hidden_rows * layers;
+        rstd = o, o += lanes * layers;
+        local = o, o += detail::round16(std::size_t{a.local_out} * lanes);
+        global = o, o += detail::round16(std::size_t{a.global_out} * lanes);
+        d_local = o, o += detail::round16(std::size_t{a.local_out} * lanes);
+        d_global = o, o += detail::round16(std::size_t{a.global_out} * lanes);
+        d_a = o, o += hidden_rows;
+        d_b = o, o += hidden_rows;
+        lane_tmp = o, o += 2 * lanes;
+        row_sum = o, o += detail::round16(a.hidden);
+        total = o;
+    }
+};
+
+// Floats a tape over `frames` frames needs.
+inline std::size_t tape_floats(const architecture& a, std::uint32_t frames) noexcept {
+    return tape_layout(a, frames).total;
+}
+
+// Forward pass of the whole decoder (both heads) over t[0..frames) with binding b, recording the tape.
+// The local head lands in tape + local (local_out rows x lanes), the global head in tape + global.
+inline status forward(const model& m, const latent_binding& b, const float* t, std::uint32_t frames, float* tp) noexcept {
+    const architecture& a = m.arch();
+    const tape_layout lay(a, frames);
+    const std::size_t L = lay.lanes;
+    const std::uint32_t H = a.hidden, P = a.pe_width();
+    float pe[2 * blob_layout::max_pe_bandwidth + 1];
+    float* pe_rows = tp + lay.pe;
+    for (std::size_t f = 0; f < L; ++f) {
+        layers::positional_encoding(f < frames ? t[f] : 0.0f, a.pe_bandwidth, pe);
+        for (std::uint32_t k = 0; k < P; ++k) pe_rows[k * L + f] = pe[k];
+    }
+    const float inv_h = 1.0f / static_cast<float>(H);
+    for (std::uint32_t i = 0; i < a.num_layers; ++i) {
+        const layer_info& l = a.layers[i];
+        float* out = tp + lay.act + i * lay.hidden_rows;
+        const float* c = b.layer_constants(i);
+        for (std::uint32_t o = 0; o < H; ++o)
+            for (std::size_t f = 0; f < L; ++f) out[o * L + f] = c[o];
+        if (l.col_h != layer_info::no_column && i > 0)
+            kernels::gemm_t_accumulate(l.weight + l.col_h, l.in_features, H, out - lay.hidden_rows, L, H, L, out, L);
+        if (l.col_pe != layer_info::no_column)
+            kernels::gemm_t_accumulate(l.weight + l.col_pe, l.in_features, H, pe_rows, L, P, L, out, L);
+        if (l.layer_norm) {
+            float* mean = tp + lay.lane_tmp;
+            float* var = mean + L;
+            float* rstd = tp + lay.rstd + i * L;
+            float* xh = tp + lay.xhat + i * lay.hidden_rows;
+            for (std::size_t f = 0; f < L; ++f) mean[f] = var[f] = 0.0f;
+            for (std::uint32_t o = 0; o < H; ++o)
+                for (std::size_t f = 0; f < L; ++f) mean[f] += out[o * L + f];
+            for (std::size_t f = 0; f < L; ++f) mean[f] *= inv_h;
+            for (std::uint32_t o = 0; o < H; ++o)
+                for (std::size_t f = 0; f < L; ++f) {
+                    const float d = out[o * L + f] - mean[f];
+                    var[f] += d * d;
+                }
+            for (std::size_t f = 0; f < L; ++f) rstd[f] = 1.0f / std::sqrt(var[f] * inv_h + a.layer_norm_eps);
+            for (std::uint32_t o = 0; o < H; ++o) {
+                const float g = l.ln_weight[o], be = l.ln_bias[o];
+                for (std::size_t f = 0; f < L; ++f) {
+                    const float x = (out[o * L + f] - mean[f]) * rstd[f];
+                    xh[o * L + f] = x;
+                    out[o * L + f] = x * g + be;
+                }
+            }
+        }
+        if (l.relu)
+            for (std::size_t k = 0; k < lay.hidden_rows; ++k) out[k] = out[k] > 0.0f ? out[k] : (out[k] == out[k] ? 0.0f : out[k]);
+    }
+    float* local = tp + lay.local;
+    for (std::uint32_t o = 0; o < a.local_out; ++o)
+        for (std::size_t f = 0; f < L; ++f) local[o * L + f] = m.local_head_bias()[o];
+    kernels::gemm_t_accumulate(m.local_head_weight(), H, a.local_out, tp + lay.act + a.local_head_layer * lay.hidden_rows,
+                               L, H, L, local, L);
+    if (a.has_global_head()) {
+        float* global = tp + lay.global;
+        for (std::uint32_t o = 0; o < a.global_out; ++o)
+            for (std::size_t f = 0; f < L; ++f) global[o * L + f] = m.global_head_bias()[o];
+        kernels::gemm_t_accumulate(m.global_head_weight(), H, a.global_out,
+                                   tp + lay.act + a.global_head_layer * lay.hidden_rows, L, H, L, global, L);
+    }
+    for (std::size_t k = 0; k < std::size_t{a.local_out} * L; ++k)
+        if (!std::isfinite(local[k])) return status::non_finite_output;
+    if (a.has_global_head())
+        for (std::size_t k = 0; k < std::size_t{a.global_out} * L; ++k)
+            if (!std::isfinite(tp[lay.global + k])) return status::non_finite_output;
+    return status::ok;
+}
+
+// Zeroes the head gradient rows (call before writing dE/dheads for a new backward pass).
+inline void clear_head_gradients(const architecture& a, std::uint32_t frames, float* tp) noexcept {
+    const tape_layout lay(a, frames);
+    for (std::size_t k = lay.d_local; k < lay.d_a; ++k) tp[k] = 0.0f;
+}
+
+// Backward pass: from dE/d(local head) and dE/d(global head) in the tape (rows x lanes, padding lanes
+// zero) to dE/dz_l and dE/dz_g, ADDED to grad_z_l / grad_z_g (either may be null when its size is 0).
+inline void backward(const model& m, std::uint32_t frames, float* tp, float* grad_z_l, float* grad_z_g) noexcept {
+    const architecture& a = m.arch();
+    const tape_layout lay(a, frames);
+    const std::size_t L = lay.lanes;
+    const std::uint32_t H = a.hidden;
+    const float inv_h = 1.0f / static_cast<float>(H);
+    float* d_cur = tp + lay.d_a;   // dE/d(output of block i)
+    float* d_prev = tp + lay.d_b;  // dE/d(output of block i - 1)
+    const std::uint32_t last = a.has_global_head() ? a.global_head_layer : a.local_head_layer;
+    for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_cur[k] = 0.0f;
+    if (a.has_global_head())
+        dense_transposed_accumulate(m.global_head_weight(), H, a.global_out, H, tp + lay.d_global, L, L, d_cur, L);
+    for (std::uint32_t i = last + 1; i-- > 0;) {
+        const layer_info& l = a.layers[i];
+        const float* out = tp + lay.act + i * lay.hidden_rows;
+        if (i == a.local_head_layer)
+            dense_transposed_accumulate(m.local_head_weight(), H, a.local_out, H, tp + lay.d_local, L, L, d_cur, L);
+        float* dy = d_cur;  // becomes dE/d(pre-activation y_i) in place
+        if (l.relu)
+            for (std::size_t k = 0; k < lay.hidden_rows; ++k) dy[k] = out[k] > 0.0f ? dy[k] : 0.0f;
+        if (l.layer_norm) {
+            const float* xh = tp + lay.xhat + i * lay.hidden_rows;
+            const float* rstd = tp + lay.rstd + i * L;
+            float* mg = tp + lay.lane_tmp;
+            float* mgx = mg + L;
+            for (std::size_t f = 0; f < L; ++f) mg[f] = mgx[f] = 0.0f;
+            for (std::uint32_t o = 0; o < H; ++o) {
+                const float g = l.ln_weight[o];
+                for (std::size_t f = 0; f < L; ++f) {
+                    const float gx = dy[o * L + f] * g;  // dE/dxhat
+                    dy[o * L + f] = gx;
+                    mg[f] += gx;
+                    mgx[f] += gx * xh[o * L + f];
+                }
+            }
+            for (std::size_t f = 0; f < L; ++f) mg[f] *= inv_h, mgx[f] *= inv_h;
+            for (std::uint32_t o = 0; o < H; ++o)
+                for (std::size_t f = 0; f < L; ++f)
+                    dy[o * L + f] = rstd[f] * (dy[o * L + f] - mg[f] - xh[o * L + f] * mgx[f]);
+        }
+        // z enters through the same columns for every frame: sum dy over the frames first.
+        if (l.col_z_l != layer_info::no_column || l.col_z_g != layer_info::no_column) {
+            float* s = tp + lay.row_sum;
+            for (std::uint32_t o = 0; o < H; ++o) {
+                float acc = 0.0f;
+                for (std::uint32_t f = 0; f < frames; ++f) acc += dy[o * L + f];
+                s[o] = acc;
+            }
+            for (std::uint32_t o = 0; o < H; ++o) {
+                const float so = s[o];
+                const float* w = l.weight + static_cast<std::size_t>(o) * l.in_features;
+                if (l.col_z_l != layer_info::no_column && grad_z_l)
+                    for (std::uint32_t k = 0; k < a.z_l_size; ++k) grad_z_l[k] += w[l.col_z_l + k] * so;
+                if (l.col_z_g != layer_info::no_column && grad_z_g)
+                    for (std::uint32_t k = 0; k < a.z_g_size; ++k) grad_z_g[k] += w[l.col_z_g + k] * so;
+            }
+        }
+        if (i == 0 || l.col_h == layer_info::no_column) {
+            // Nothing flows further down (block 0 reads only PE and z).
+            if (i > 0)
+                for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
+        } else {
+            for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
+            dense_transposed_accumulate(l.weight + l.col_h, l.in_features, H, H, dy, L, L, d_prev, L);
+        }
+        float* tmp = d_cur;
+        d_cur = d_prev;
+        d_prev = tmp;
+    }
+}
+
+}  // namespace tape
+}  // namespace nemf

@@ -1,0 +1,17 @@
+# Latent solver (issue 5): gradients against PyTorch autograd and finite differences, the solve, bad
+# input. The PyTorch reference energy (float64) of the shipped model is generated during the run.
+# Included from tests/CMakeLists.txt.
+set(NEMF_DEFAULT_MODEL ${PROJECT_SOURCE_DIR}/models/default.nemf)
+if(EXISTS ${NEMF_DEFAULT_MODEL})
+  nemf_test(test_solver)
+  add_test(NAME solver COMMAND test_solver "--test-case-exclude=*PyTorch*")
+  add_test(NAME solver_gradient_pytorch COMMAND test_solver "--test-case=*PyTorch*")
+  set_tests_properties(solver solver_gradient_pytorch PROPERTIES TIMEOUT 600)
+  if(NEMF_GENERATE_GOLDEN)
+    add_test(NAME solver_golden_generate
+             COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/nemf_latent_reference.py golden
+                     --blob ${NEMF_DEFAULT_MODEL} --out ${NEMF_GOLDEN_DIR}/default.solvgolden)
+    set_tests_properties(solver_golden_generate PROPERTIES FIXTURES_SETUP golden_solver TIMEOUT 600)
+    set_tests_properties(solver_gradient_pytorch PROPERTIES FIXTURES_REQUIRED golden_solver)
+  endif()
+endif()
