@@ -17,3 +17,7 @@ if(TARGET Eigen3::Eigen)
   target_link_libraries(eigen_mlp PRIVATE nemf::nemf Eigen3::Eigen nemf_dev_flags)
   target_compile_options(eigen_mlp PRIVATE -Wno-conversion -Wno-shadow -Wno-maybe-uninitialized -Wno-uninitialized)  # GCC 12 false positives inside Eigen
 endif()
+
+# Latent-solver cost (issue 5); benchmarks/solver_speed runs it beside the PyTorch reference.
+add_executable(solver_bench solver_bench.cpp)
+target_link_libraries(solver_bench PRIVATE nemf::nemf nemf_dev_flags)

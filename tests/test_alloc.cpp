@@ -7,9 +7,11 @@
 #include <atomic>
 #include <cstdlib>
 #include <new>
+#include <string>
 #include <vector>
 
 #include "nemf/nemf.hpp"
+#include "nemf/solver.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -183,5 +185,41 @@ TEST_CASE("encode makes no heap allocation") {
     const long during = g_allocations.load() - before;
     CHECK(a == nemf::status::ok);
     CHECK(b == nemf::status::ok);
+    CHECK(during == 0);
+}
+
+TEST_CASE("the latent solver's hot path makes no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const nemf::architecture& a = m.arch();
+    const std::uint32_t F = 64, J = a.num_joints;
+    std::vector<float> zl(a.z_l_size, 0.3f), zg(a.z_g_size, -0.2f), gl(a.z_l_size), gg(a.z_g_size);
+    std::vector<float> lr(F * J * 9), ro(F * 9), tr(F * 3), pos(F * J * 3), log(64);
+    std::vector<std::uint8_t> observed(F, 1);
+    for (std::uint32_t f = 20; f < 40; ++f) observed[f] = 0;
+    nemf_test::aligned_buffer ws(nemf::solver_workspace_size_bytes(m, F));
+    nemf::motion_span s{F, J, lr.data(), ro.data(), tr.data(), pos.data()};
+    const float anchor[3] = {0, 0, 0};
+    nemf::solver_options opt;
+    opt.max_iterations = 20;
+    opt.energy_log = log.data();
+    opt.energy_log_capacity = 64;
+    nemf::solver_report rep;
+    float e = 0.0f;
+
+    const long before = g_allocations.load();
+    const bool decoded = nemf::decode_window(m, zl.data(), zg.data(), 0, anchor, ws.data(), ws.size(), s).ok();
+    for (float& x : zl) x = -x;  // start somewhere else
+    const bool energy = nemf::latent_energy(m, nemf::as_view(s), observed.data(), opt.weights, zl.data(), zg.data(), ws.data(),
+                                            ws.size(), e, gl.data(), gg.data()).ok();
+    const bool solved = nemf::solve_latents(m, nemf::as_view(s), observed.data(), opt, zl.data(), zg.data(), ws.data(),
+                                            ws.size(), rep).ok();
+    const long during = g_allocations.load() - before;
+    CHECK(decoded);
+    CHECK(energy);
+    CHECK(solved);
+    CHECK(rep.iterations == 20);
     CHECK(during == 0);
 }

@@ -27,11 +27,16 @@ namespace tape {
 namespace detail {
 constexpr std::size_t round16(std::size_t n) noexcept { return (n + 15) / 16 * 16; }
 
+// y[k] += a * x[k]; the arrays never overlap (restrict lets the compiler vectorise it).
+inline void axpy(std::uint32_t n, float a, const float* __restrict x, float* __restrict y) noexcept {
+    for (std::uint32_t k = 0; k < n; ++k) y[k] += a * x[k];
+}
+
 // dx[c * ldx + f] += sum_o W[o, col + c] * dy[o * ldy + f]  (c < cols, o < rows, f < lanes): the
 // transposed product, frames in the lanes; R columns by FV vectors of frames per register block.
 template <class S, int R, int FV>
 inline void dense_transposed_block(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
-                                   std::size_t ldy, float* dx, std::size_t ldx) noexcept {
+                                   std::size_t ldy, float* dx, std::size_t ldx, bool accumulate) noexcept {
     using vec = typename S::vec;
     constexpr std::uint32_t W = S::width;
     vec acc[R][FV];
@@ -58,36 +63,37 @@ inline void dense_transposed_block(const float* w, std::size_t w_stride, std::ui
         NEMF_KERNEL_UNROLL
         for (int v = 0; v < FV; ++v) {
             float* x = dx + static_cast<std::size_t>(r) * ldx + static_cast<std::size_t>(v) * W;
-            S::store(x, S::add(S::load(x), acc[r][v]));
+            S::store(x, accumulate ? S::add(S::load(x), acc[r][v]) : acc[r][v]);
         }
     }
 }
 
 template <class S, int R, int FV>
 inline void dense_transposed_cols(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
-                                  std::size_t ldy, std::size_t vecs, float* dx, std::size_t ldx) noexcept {
+                                  std::size_t ldy, std::size_t vecs, float* dx, std::size_t ldx, bool accumulate) noexcept {
     constexpr std::uint32_t W = S::width;
     std::size_t v = 0;
-    for (; v + FV <= vecs; v += FV) dense_transposed_block<S, R, FV>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx);
-    for (; v < vecs; ++v) dense_transposed_block<S, R, 1>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx);
+    for (; v + FV <= vecs; v += FV)
+        dense_transposed_block<S, R, FV>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx, accumulate);
+    for (; v < vecs; ++v) dense_transposed_block<S, R, 1>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx, accumulate);
 }
 }  // namespace detail
 
-// dx[c * ldx + f] += sum_{o < rows} W[o, c] * dy[o * ldy + f] for c < cols, f < lanes, W row-major with
-// w_stride columns (pass w + first column). lanes is a multiple of kernels::lane_multiple.
-inline void dense_transposed_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, std::uint32_t cols,
-                                        const float* dy, std::size_t ldy, std::size_t lanes, float* dx,
-                                        std::size_t ldx) noexcept {
+// dx[c * ldx + f] (+)= sum_{o < rows} W[o, c] * dy[o * ldy + f] for c < cols, f < lanes, W row-major
+// with w_stride columns (pass w + first column); accumulate false overwrites dx. lanes is a multiple of
+// kernels::lane_multiple.
+inline void dense_transposed(const float* w, std::size_t w_stride, std::uint32_t rows, std::uint32_t cols, const float* dy,
+                             std::size_t ldy, std::size_t lanes, float* dx, std::size_t ldx, bool accumulate) noexcept {
     using S = kernels::detail::ops;
     constexpr int R = kernels::detail::gemm_t_rows, FV = kernels::detail::gemm_t_vecs;
     const std::size_t vecs = (lanes + S::width - 1) / S::width;
     std::uint32_t c = 0;
     for (; c + R <= cols; c += R)
         detail::dense_transposed_cols<S, R, FV>(w + c, w_stride, rows, dy, ldy, vecs, dx + static_cast<std::size_t>(c) * ldx,
-                                                ldx);
+                                                ldx, accumulate);
     for (; c < cols; ++c)
         detail::dense_transposed_cols<S, 1, FV>(w + c, w_stride, rows, dy, ldy, vecs, dx + static_cast<std::size_t>(c) * ldx,
-                                                ldx);
+                                                ldx, accumulate);
 }
 
 // Where each part of a tape lives (float offsets from its 64-byte aligned base).
@@ -165,14 +171,24 @@ inline status forward(const model& m, const latent_binding& b, const float* t, s
             for (std::size_t f = 0; f < L; ++f) rstd[f] = 1.0f / std::sqrt(var[f] * inv_h + a.layer_norm_eps);
             for (std::uint32_t o = 0; o < H; ++o) {
                 const float g = l.ln_weight[o], be = l.ln_bias[o];
-                for (std::size_t f = 0; f < L; ++f) {
-                    const float x = (out[o * L + f] - mean[f]) * rstd[f];
-                    xh[o * L + f] = x;
-                    out[o * L + f] = x * g + be;
+                float* row = out + o * L;
+                float* xrow = xh + o * L;
+                if (l.relu) {
+                    for (std::size_t f = 0; f < L; ++f) {
+                        const float x = (row[f] - mean[f]) * rstd[f];
+                        xrow[f] = x;
+                        const float y = x * g + be;
+                        row[f] = y > 0.0f ? y : (y == y ? 0.0f : y);
+                    }
+                } else {
+                    for (std::size_t f = 0; f < L; ++f) {
+                        const float x = (row[f] - mean[f]) * rstd[f];
+                        xrow[f] = x;
+                        row[f] = x * g + be;
+                    }
                 }
             }
-        }
-        if (l.relu)
+        } else if (l.relu)
             for (std::size_t k = 0; k < lay.hidden_rows; ++k) out[k] = out[k] > 0.0f ? out[k] : (out[k] == out[k] ? 0.0f : out[k]);
     }
     float* local = tp + lay.local;
@@ -212,17 +228,26 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
     float* d_cur = tp + lay.d_a;   // dE/d(output of block i)
     float* d_prev = tp + lay.d_b;  // dE/d(output of block i - 1)
     const std::uint32_t last = a.has_global_head() ? a.global_head_layer : a.local_head_layer;
-    for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_cur[k] = 0.0f;
     if (a.has_global_head())
-        dense_transposed_accumulate(m.global_head_weight(), H, a.global_out, H, tp + lay.d_global, L, L, d_cur, L);
+        dense_transposed(m.global_head_weight(), H, a.global_out, H, tp + lay.d_global, L, L, d_cur, L, false);
+    else
+        for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_cur[k] = 0.0f;
+    float* s = tp + lay.row_sum;
     for (std::uint32_t i = last + 1; i-- > 0;) {
         const layer_info& l = a.layers[i];
         const float* out = tp + lay.act + i * lay.hidden_rows;
         if (i == a.local_head_layer)
-            dense_transposed_accumulate(m.local_head_weight(), H, a.local_out, H, tp + lay.d_local, L, L, d_cur, L);
+            dense_transposed(m.local_head_weight(), H, a.local_out, H, tp + lay.d_local, L, L, d_cur, L, true);
         float* dy = d_cur;  // becomes dE/d(pre-activation y_i) in place
-        if (l.relu)
-            for (std::size_t k = 0; k < lay.hidden_rows; ++k) dy[k] = out[k] > 0.0f ? dy[k] : 0.0f;
+        // Per-row sums over the frames (padding lanes carry zero gradient), in 16 partial sums.
+        auto row_sum = [L](const float* row) {
+            float part[16] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+            for (std::size_t f0 = 0; f0 < L; f0 += 16)
+                for (std::size_t q = 0; q < 16; ++q) part[q] += row[f0 + q];
+            float acc = 0.0f;
+            for (float p : part) acc += p;
+            return acc;
+        };
         if (l.layer_norm) {
             const float* xh = tp + lay.xhat + i * lay.hidden_rows;
             const float* rstd = tp + lay.rstd + i * L;
@@ -231,43 +256,44 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
             for (std::size_t f = 0; f < L; ++f) mg[f] = mgx[f] = 0.0f;
             for (std::uint32_t o = 0; o < H; ++o) {
                 const float g = l.ln_weight[o];
+                float* row = dy + o * L;
+                const float* orow = out + o * L;
+                const float* xrow = xh + o * L;
                 for (std::size_t f = 0; f < L; ++f) {
-                    const float gx = dy[o * L + f] * g;  // dE/dxhat
-                    dy[o * L + f] = gx;
+                    const float gx = (l.relu && !(orow[f] > 0.0f) ? 0.0f : row[f]) * g;  // dE/dxhat
+                    row[f] = gx;
                     mg[f] += gx;
-                    mgx[f] += gx * xh[o * L + f];
+                    mgx[f] += gx * xrow[f];
                 }
             }
             for (std::size_t f = 0; f < L; ++f) mg[f] *= inv_h, mgx[f] *= inv_h;
-            for (std::uint32_t o = 0; o < H; ++o)
-                for (std::size_t f = 0; f < L; ++f)
-                    dy[o * L + f] = rstd[f] * (dy[o * L + f] - mg[f] - xh[o * L + f] * mgx[f]);
-        }
-        // z enters through the same columns for every frame: sum dy over the frames first.
-        if (l.col_z_l != layer_info::no_column || l.col_z_g != layer_info::no_column) {
-            float* s = tp + lay.row_sum;
             for (std::uint32_t o = 0; o < H; ++o) {
-                float acc = 0.0f;
-                for (std::uint32_t f = 0; f < frames; ++f) acc += dy[o * L + f];
-                s[o] = acc;
+                float* row = dy + o * L;
+                const float* xrow = xh + o * L;
+                for (std::size_t f = 0; f < L; ++f) row[f] = rstd[f] * (row[f] - mg[f] - xrow[f] * mgx[f]);
+                s[o] = row_sum(row);
             }
-            for (std::uint32_t o = 0; o < H; ++o) {
-                const float so = s[o];
-                const float* w = l.weight + static_cast<std::size_t>(o) * l.in_features;
-                if (l.col_z_l != layer_info::no_column && grad_z_l)
-                    for (std::uint32_t k = 0; k < a.z_l_size; ++k) grad_z_l[k] += w[l.col_z_l + k] * so;
-                if (l.col_z_g != layer_info::no_column && grad_z_g)
-                    for (std::uint32_t k = 0; k < a.z_g_size; ++k) grad_z_g[k] += w[l.col_z_g + k] * so;
-            }
-        }
-        if (i == 0 || l.col_h == layer_info::no_column) {
-            // Nothing flows further down (block 0 reads only PE and z).
-            if (i > 0)
-                for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
         } else {
-            for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
-            dense_transposed_accumulate(l.weight + l.col_h, l.in_features, H, H, dy, L, L, d_prev, L);
+            for (std::uint32_t o = 0; o < H; ++o) {
+                float* row = dy + o * L;
+                const float* orow = out + o * L;
+                if (l.relu)
+                    for (std::size_t f = 0; f < L; ++f) row[f] = orow[f] > 0.0f ? row[f] : 0.0f;
+                s[o] = row_sum(row);
+            }
         }
+        // z enters through the same columns for every frame: one transposed product of the frame sum.
+        for (std::uint32_t o = 0; o < H; ++o) {
+            const float so = s[o];
+            const float* w = l.weight + static_cast<std::size_t>(o) * l.in_features;
+            if (l.col_z_l != layer_info::no_column && grad_z_l) detail::axpy(a.z_l_size, so, w + l.col_z_l, grad_z_l);
+            if (l.col_z_g != layer_info::no_column && grad_z_g) detail::axpy(a.z_g_size, so, w + l.col_z_g, grad_z_g);
+        }
+        if (i == 0) break;  // block 0 reads only PE and z
+        if (l.col_h == layer_info::no_column)
+            for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
+        else
+            dense_transposed(l.weight + l.col_h, l.in_features, H, H, dy, L, L, d_prev, L, false);
         float* tmp = d_cur;
         d_cur = d_prev;
         d_prev = tmp;
