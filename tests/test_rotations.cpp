@@ -94,3 +94,57 @@ TEST_CASE("inverse is a general inverse and geodesic angle measures rotations") 
     const float d6[6] = {1, 0, 0, 0, std::cos(0.5f), -std::sin(0.5f)};  // 0.5 rad about x
     CHECK(nemf::geodesic_angle(nemf::rotation_6d_to_matrix(d6), glm::mat3(1.0f)) == doctest::Approx(0.5f).epsilon(1e-4));
 }
+
+// Reverse mode (used by the latent solver): each against central differences in double of a random
+// linear functional E = <C, f(x)>.
+namespace {
+double loss_6d(const double* d6, const float* C) {
+    float in[6], m[9];
+    for (int k = 0; k < 6; ++k) in[k] = static_cast<float>(d6[k]);
+    nemf::rot::matrix_from_6d(in, m);
+    double e = 0.0;
+    for (int i = 0; i < 9; ++i) e += double(C[i]) * m[i];
+    return e;
+}
+}  // namespace
+
+TEST_CASE("matrix_from_6d_backward matches finite differences") {
+    std::mt19937 rng(4);
+    std::normal_distribution<float> n;
+    for (int trial = 0; trial < 50; ++trial) {
+        float d6[6], C[9], g[6] = {0, 0, 0, 0, 0, 0};
+        for (float& x : d6) x = n(rng);
+        for (float& x : C) x = n(rng);
+        nemf::rot::matrix_from_6d_backward(d6, C, g);
+        for (int k = 0; k < 6; ++k) {
+            double p[6], q[6];
+            for (int i = 0; i < 6; ++i) p[i] = q[i] = d6[i];
+            const double h = 1e-2;
+            p[k] += h, q[k] -= h;
+            const double fd = (loss_6d(p, C) - loss_6d(q, C)) / (2 * h);
+            CHECK(g[k] == doctest::Approx(fd).epsilon(2e-2).scale(1.0));
+        }
+    }
+}
+
+TEST_CASE("geodesic_loss: the reference's clamp and its gradient") {
+    float I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, g[9] = {};
+    CHECK(nemf::rot::geodesic_loss(I, I, 1.0f, g) == doctest::Approx(4.8828e-4).epsilon(1e-3));
+    for (float x : g) CHECK(x == 0.0f);  // clamped: no gradient, as torch.clamp
+    std::mt19937 rng(8);
+    for (int trial = 0; trial < 20; ++trial) {
+        const glm::mat3 a = random_rotation(rng), b = random_rotation(rng);
+        float A[9], B[9], gA[9] = {};
+        nemf::rot::from_glm(a, A);
+        nemf::rot::from_glm(b, B);
+        const float theta = nemf::rot::geodesic_loss(A, B, 2.0f, gA);
+        CHECK(theta == doctest::Approx(nemf::geodesic_angle(a, b)).epsilon(1e-4));
+        for (int i = 0; i < 9; ++i) {
+            float P[9], M[9];
+            for (int k = 0; k < 9; ++k) P[k] = M[k] = A[k];
+            P[i] += 1e-3f, M[i] -= 1e-3f;
+            const double fd = 2.0 * (nemf::rot::geodesic_loss(P, B, 0.0f, nullptr) - nemf::rot::geodesic_loss(M, B, 0.0f, nullptr)) / 2e-3;
+            CHECK(gA[i] == doctest::Approx(fd).epsilon(2e-2).scale(1.0));
+        }
+    }
+}

@@ -75,3 +75,63 @@ TEST_CASE("root trajectory: forward Euler with the previous velocity, up axis fr
     CHECK(p[11] == -2.0f);
     CHECK(nemf::integrate_root_trajectory(v, h, 4, 3, 0.5f, origin, p) == nemf::status::bad_argument);
 }
+
+// Reverse mode (used by the latent solver) against central differences: E = <Cp, positions> + <Cg,
+// global> of forward kinematics, and E = <C, local> of global_to_local, at random rotations.
+TEST_CASE("forward_kinematics_backward and global_to_local_backward match finite differences") {
+    std::mt19937 rng(12);
+    std::normal_distribution<float> n;
+    auto random_rot = [&](float* m) {
+        float q[4], len = 0.0f;
+        for (float& x : q) x = n(rng), len += x * x;
+        len = std::sqrt(len);
+        for (float& x : q) x /= len;
+        const float w = q[0], x = q[1], y = q[2], z = q[3];
+        const float r[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+        for (int i = 0; i < 9; ++i) m[i] = r[i];
+    };
+    float L[36], Cp[12], Cg[36];
+    for (int j = 0; j < 4; ++j) random_rot(L + 9 * j);
+    for (float& x : Cp) x = n(rng);
+    for (float& x : Cg) x = n(rng);
+    auto fk_loss = [&](const float* loc) {
+        float G[36], P[12];
+        nemf::fk::forward_kinematics(parents, offsets, 4, loc, G, P);
+        double e = 0.0;
+        for (int i = 0; i < 12; ++i) e += double(Cp[i]) * P[i];
+        for (int i = 0; i < 36; ++i) e += double(Cg[i]) * G[i];
+        return e;
+    };
+    float G[36], P[12], dP[12], dG[36], dL[36];
+    nemf::fk::forward_kinematics(parents, offsets, 4, L, G, P);
+    for (int i = 0; i < 12; ++i) dP[i] = Cp[i];
+    for (int i = 0; i < 36; ++i) dG[i] = Cg[i];
+    nemf::fk::forward_kinematics_backward(parents, offsets, 4, L, G, dP, dG, dL);
+    for (int i = 0; i < 36; ++i) {
+        float p[36], m[36];
+        for (int k = 0; k < 36; ++k) p[k] = m[k] = L[k];
+        p[i] += 1e-3f, m[i] -= 1e-3f;
+        const double fd = (fk_loss(p) - fk_loss(m)) / 2e-3;
+        CHECK(dL[i] == doctest::Approx(fd).epsilon(1e-2).scale(1.0));
+    }
+    // global_to_local uses a general inverse: perturb freely (off the rotation manifold too).
+    float C[36], dGl[36] = {};
+    for (float& x : C) x = n(rng);
+    auto g2l_loss = [&](const float* glob) {
+        float loc[36];
+        nemf::fk::global_to_local(parents, 4, glob, loc);
+        double e = 0.0;
+        for (int i = 0; i < 36; ++i) e += double(C[i]) * loc[i];
+        return e;
+    };
+    nemf::fk::global_to_local_backward(parents, 4, G, C, dGl);
+    for (int i = 0; i < 36; ++i) {
+        float p[36], m[36];
+        for (int k = 0; k < 36; ++k) p[k] = m[k] = G[k];
+        p[i] += 1e-3f, m[i] -= 1e-3f;
+        const double fd = (g2l_loss(p) - g2l_loss(m)) / 2e-3;
+        CHECK(dGl[i] == doctest::Approx(fd).epsilon(1e-2).scale(1.0));
+    }
+}
