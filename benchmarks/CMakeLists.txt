@@ -21,3 +21,12 @@ endif()
 # Latent-solver cost (issue 5); benchmarks/solver_speed runs it beside the PyTorch reference.
 add_executable(solver_bench solver_bench.cpp)
 target_link_libraries(solver_bench PRIVATE nemf::nemf nemf_dev_flags)
+
+# In-betweening evaluation on the shipped model's validation clips (issue 5, item 6): SLERP,
+# inertialization and NeMF; needs the motion tools and nlohmann/json. Run by hand (see its header).
+find_package(nlohmann_json 3 CONFIG QUIET)
+find_package(CLI11 CONFIG QUIET)
+if(TARGET nemf_motion AND nlohmann_json_FOUND AND CLI11_FOUND)
+  add_executable(inbetween_eval inbetween_eval.cpp)
+  target_link_libraries(inbetween_eval PRIVATE nemf_motion nlohmann_json::nlohmann_json CLI11::CLI11 nemf_dev_flags)
+endif()

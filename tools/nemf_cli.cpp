@@ -1,9 +1,11 @@
 // nemf: the command-line tool.
 //   nemf info MODEL
 //   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json
-//   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--report R.json]
+//   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--report R.json]
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
+//   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
+//                  [--iters N] [--start SECONDS] [--frames W] [--report R.json]
 // Tools may do file I/O and print; the library headers never do.
 #include <algorithm>
 #include <cmath>
@@ -19,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "motion/bvh.hpp"
+#include "motion/inbetween_tool.hpp"
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
@@ -368,6 +371,7 @@ struct reconstruct_args {
     std::string model, input, output, report;
     double fps = 0.0;
     unsigned stride = 64;
+    unsigned refine = 0;  // latent optimisation iterations after encoding (reference 7.2)
 };
 
 int run_reconstruct(const reconstruct_args& args) {
@@ -393,6 +397,7 @@ int run_reconstruct(const reconstruct_args& args) {
     reconstruct_options opt;
     opt.fps = fps;
     opt.stride = args.stride;
+    opt.refine_iterations = args.refine;
     reconstruction rec;
     prep_result r = reconstruct(m, prep, duration, opt, rec);
     if (!r) {
@@ -443,6 +448,7 @@ int run_reconstruct(const reconstruct_args& args) {
         j["input_frames_model_fps"] = prep.features.frames;
         j["window_frames"] = W;
         j["window_stride"] = args.stride;
+        j["refine_iterations"] = args.refine;
         j["window_starts"] = rec.window_starts;
         j["padded_frames"] = rec.padded_frames;
         nlohmann::json d;
@@ -613,6 +619,188 @@ int run_interpolate(const interpolate_args& args) {
     return 0;
 }
 
+// ---------------------------------------------------------------------------------------------
+// inbetween (tools/motion/inbetween_tool.hpp does the work).
+
+struct inbetween_args {
+    std::string model, input, output, report, method = "nemf";
+    unsigned gap = 0, every = 0;
+    unsigned iters = 600;
+    double start = 0.0;
+    unsigned frames = 0;  // 0: the model's clip length
+};
+
+int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_given) {
+    using namespace nemf::motion;
+    if (gap_given == every_given) {
+        std::cerr << "nemf inbetween: give exactly one of --gap N (hide N frames in the middle) or --every K (keyframes)\n";
+        return 2;
+    }
+    inbetween_method method;
+    if (!parse_method(args.method, method)) {
+        std::cerr << "nemf inbetween: --method must be nemf, slerp or inertialization (got '" << args.method << "')\n";
+        return 2;
+    }
+    if (!std::isfinite(args.start) || args.start < 0.0) {
+        std::cerr << "nemf inbetween: --start must be a non-negative number of seconds\n";
+        return 2;
+    }
+    blob_file f;
+    nemf::model m;
+    if (!load_model("inbetween", args.model, f, m)) return 1;
+    const nemf::architecture& a = m.arch();
+    const std::uint32_t L = a.clip_length;
+    const std::uint32_t W = args.frames ? args.frames : L;
+    if (W < 2 || W > L) {
+        std::cerr << "nemf inbetween: --frames must be between 2 and the model's clip length " << L << "\n";
+        return 2;
+    }
+    std::vector<std::uint8_t> observed(W);
+    const nemf::result mr = gap_given ? nemf::gap_mask(W, args.gap, observed.data()) : nemf::keyframe_mask(W, args.every, observed.data());
+    if (!mr) {
+        std::cerr << "nemf inbetween: " << (gap_given ? "--gap: " : "--every: ") << mr.message << "\n";
+        return 2;
+    }
+    bvh_clip clip;
+    prepared_clip prep;
+    if (!load_clip("inbetween", args.input, m, clip, prep)) return 1;
+    const double fps = double(a.fps);
+    const long long first = std::llround(args.start * fps);
+    const std::size_t T = prep.features.frames;
+    if (static_cast<unsigned long long>(first) + W > T) {
+        std::cerr << "nemf inbetween: " << args.input << " is too short: it has " << T << " frames at " << fps << " fps ("
+                  << double(T - 1) / fps << " s after its T-pose frame); a " << W << "-frame window from --start "
+                  << args.start << " s (frame " << first << ") needs " << first + W << "\n";
+        return 1;
+    }
+    motion_window target;
+    prep_result r = cut_window(prep, first, W, target);
+    if (!r) {
+        std::cerr << "nemf inbetween: " << r.message << "\n";
+        return 1;
+    }
+    inbetween_settings settings;
+    settings.method = method;
+    settings.solver.max_iterations = args.iters;
+    inbetween_outcome res;
+    r = run_inbetween(m, prep.poses.skel, target, observed, settings, res);
+    if (!r) {
+        std::cerr << "nemf inbetween: " << r.message << "\n";
+        return 1;
+    }
+    bvh_clip out;
+    r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(res.motion), cmu_unit_to_metres, out);
+    if (!r) {
+        std::cerr << "nemf inbetween: " << r.message << "\n";
+        return 1;
+    }
+    if (!write_clip("inbetween", out, args.output)) return 1;
+    const std::uint32_t n_obs = nemf::count_observed(observed.data(), W);
+    std::printf("in-betweened %s (%s, frames %lld..%lld at %g fps, %u observed, %u generated) with %s into %s: %u frames; "
+                "%.2f ms\n",
+                args.input.c_str(), gap_given ? ("gap " + std::to_string(args.gap)).c_str() : ("every " + std::to_string(args.every)).c_str(),
+                first, first + W - 1, fps, n_obs, W - n_obs, method_name(method), args.output.c_str(), W, res.total_ms);
+
+    // Errors on the hidden frames against the input (which has them). L2P's std: the input clip's own
+    // W-frame windows (stride W/2), canonicalised like the metrics.
+    std::vector<motion_window> stats_windows;
+    for (long long s0 : evaluation_window_starts(T, W, std::max<std::uint32_t>(1, W / 2))) {
+        stats_windows.emplace_back();
+        r = cut_window(prep, s0, W, stats_windows.back());
+        if (!r) break;
+    }
+    std::vector<const motion_window*> ptrs;
+    for (const motion_window& w : stats_windows) ptrs.push_back(&w);
+    position_normaliser norm;
+    inbetween_metrics met;
+    if (r) r = normaliser_from_windows(ptrs, reference_frame(observed), norm);
+    if (r) r = inbetween_metrics_of(target, res.motion, observed, gap_given, norm, prep.poses.skel, prep.features.floor_height, met);
+    if (!r) {
+        std::cerr << "nemf inbetween: metrics: " << r.message << "\n";
+        return 1;
+    }
+    std::printf("hidden frames: L2P %.4f, L2Q %.4f, NPSS %.5f, world position error %.2f cm, foot skating %.3f cm (input "
+                "%.3f cm); observed frames: max %.2g deg, %.2g mm from the input\n",
+                met.l2p, met.l2q, met.npss, met.global_position_cm, met.foot_skating_cm, met.foot_skating_gt_cm,
+                met.observed_max_rotation_deg, met.observed_max_position_mm);
+    if (method == inbetween_method::nemf && args.iters > 0)
+        std::printf("solve: %u iterations in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
+                    res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
+
+    if (!args.report.empty()) {
+        nlohmann::json j;
+        j["model"] = args.model;
+        j["input"] = args.input;
+        j["output"] = args.output;
+        j["method"] = method_name(method);
+        j["fps"] = fps;
+        j["frames"] = W;
+        j["start_s"] = args.start;
+        j["start_frame"] = first;
+        nlohmann::json mask;
+        mask["kind"] = gap_given ? "gap" : "every";
+        mask["value"] = gap_given ? args.gap : args.every;
+        std::vector<std::uint32_t> obs_list;
+        for (std::uint32_t i = 0; i < W; ++i)
+            if (observed[i]) obs_list.push_back(i);
+        mask["observed"] = obs_list;
+        mask["observed_count"] = n_obs;
+        mask["hidden_count"] = W - n_obs;
+        j["mask"] = mask;
+        nlohmann::json solve;
+        solve["total_ms"] = res.total_ms;
+        solve["definition"] = "wall time of the whole method on one thread: the baseline call, or for nemf SLERP + features "
+                              "+ encoders + solve_latents + decode_window + honour_constraints";
+        if (method == inbetween_method::nemf) {
+            solve["iterations_requested"] = args.iters;
+            solve["iterations"] = res.report.iterations;
+            solve["solve_latents_ms"] = res.solve_ms;
+            solve["initial_energy"] = res.report.initial_energy;
+            solve["best_energy"] = res.report.best_energy;
+            solve["best_iteration"] = res.report.best_iteration;
+            const char* reasons[] = {"iterations", "time_budget", "converged", "error"};
+            solve["stop_reason"] = reasons[static_cast<int>(res.report.reason) & 3];
+            solve["energy_per_iteration"] = res.energy;
+        } else {
+            solve["energy_per_iteration"] = nlohmann::json::array();
+        }
+        j["solve"] = solve;
+        nlohmann::json e;
+        e["hidden_frames"] = met.hidden_frames;
+        e["l2p"] = met.l2p;
+        e["l2q"] = met.l2q;
+        e["npss"] = met.npss;
+        e["global_position_cm"] = met.global_position_cm;
+        e["local_position_cm"] = met.local_position_cm;
+        e["foot_skating_cm"] = met.foot_skating_cm;
+        e["foot_skating_input_cm"] = met.foot_skating_gt_cm;
+        e["foot_skating_frames"] = met.foot_skating_frames;
+        e["observed_max_rotation_deg"] = met.observed_max_rotation_deg;
+        e["observed_max_position_mm"] = met.observed_max_position_mm;
+        e["definition"] =
+            "LaFAN1 (Harvey et al. 2020) on the hidden frames: L2P = mean over hidden frames of the L2 norm over joints and "
+            "coordinates of the world-position error divided per joint coordinate by the std of the input clip's own " +
+            std::to_string(W) + "-frame windows (stride " + std::to_string(std::max<std::uint32_t>(1, W / 2)) +
+            "), positions canonicalised as LaFAN1 (root mean horizontal position to 0, root facing at the last observed frame "
+            "before the first hidden one turned to +z); L2Q = the same norm over joints of global w-first quaternions (ground "
+            "truth continuous in time, prediction signed nearest it); NPSS on the global quaternions of the hidden frames (gap) "
+            "or the whole window (every); foot skating reference 8.2 with y up on hidden frames (gap) or all frames (every); "
+            "global/local position errors: mean |error| over hidden frames and joints of world / root-relative positions";
+        j["errors"] = e;
+        std::ofstream o(args.report);
+        if (!o) {
+            std::cerr << "nemf inbetween: cannot write '" << args.report << "'\n";
+            return 1;
+        }
+        o << j.dump(2) << "\n";
+        if (!o) {
+            std::cerr << "nemf inbetween: write to '" << args.report << "' failed\n";
+            return 1;
+        }
+    }
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -640,6 +828,8 @@ int main(int argc, char** argv) {
     recon->add_option("-o,--output", ra.output, "output BVH")->required();
     recon->add_option("--fps", ra.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
     recon->add_option("--stride", ra.stride, "window stride in model frames, at most half a window (default 64)")->check(CLI::PositiveNumber);
+    recon->add_option("--refine", ra.refine, "latent optimisation iterations on all frames after encoding (default 0)")
+        ->check(CLI::Range(0u, 100000u));
     recon->add_option("--report", ra.report, "JSON report: decode time, errors, foot skating");
 
     sample_args sa;
@@ -659,6 +849,21 @@ int main(int argc, char** argv) {
     interp->add_option("--steps", ia.steps, "interpolants, endpoints excluded (default 10)")->check(CLI::PositiveNumber);
     interp->add_option("--fps", ia.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
 
+    inbetween_args ba;
+    CLI::App* inb = app.add_subcommand("inbetween", "Fill hidden frames of a BVH window: NeMF latent optimisation or a baseline");
+    inb->add_option("MODEL", ba.model, "model blob (.nemf) with encoders")->required();
+    inb->add_option("IN", ba.input, "input BVH (CMU skeleton)")->required();
+    inb->add_option("-o,--output", ba.output, "output BVH: the window's frames at the model's fps")->required();
+    auto* gap_opt = inb->add_option("--gap", ba.gap, "hide N frames e..e+N-1, e = (W - N) // 2")->check(CLI::PositiveNumber);
+    auto* every_opt = inb->add_option("--every", ba.every, "observe frames 0, K, 2K, ... and the last")->check(CLI::PositiveNumber);
+    gap_opt->excludes(every_opt);
+    inb->add_option("--method", ba.method, "nemf (default), slerp or inertialization");
+    inb->add_option("--iters", ba.iters, "Adam iterations for nemf (default 600; 0: encoder initialisation only)")
+        ->check(CLI::Range(0u, 100000u));
+    inb->add_option("--start", ba.start, "window start in seconds after the T-pose frame (default 0)")->check(CLI::NonNegativeNumber);
+    inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
+    inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -668,6 +873,7 @@ int main(int argc, char** argv) {
     if (*recon) return run_reconstruct(ra);
     if (*sample) return run_sample(sa);
     if (*interp) return run_interpolate(ia);
+    if (*inb) return run_inbetween_cmd(ba, gap_opt->count() > 0, every_opt->count() > 0);
     if (frames_opt->count() == 0 && seconds_opt->count() == 0) {
         std::cerr << "nemf decode: give --frames N or --seconds S\n";
         return 2;

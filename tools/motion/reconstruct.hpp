@@ -27,6 +27,7 @@
 #include "motion/bvh.hpp"
 #include "motion/motion_prep.hpp"
 #include "nemf/nemf.hpp"
+#include "nemf/solver.hpp"
 
 namespace nemf {
 namespace motion {
@@ -110,6 +111,7 @@ struct reconstruct_options {
     double fps = 0.0;         // output frame rate (0: the model's)
     std::uint32_t stride = 64;  // window stride in model frames
     bool blend = true;        // false: hard cuts at the middle of each overlap (for tests)
+    std::uint32_t refine_iterations = 0;  // > 0: latent optimisation on all frames after encoding (reference §7.2)
 };
 
 struct reconstruction {
@@ -164,6 +166,76 @@ inline void mat3_to_rowmajor(const glm::mat3& g, double* m) noexcept {  // glm i
 // input's duration (`duration_s`: the time of the input's last frame after its first; output frames
 // i = 0 .. floor(duration_s * fps + 1e-9)). Needs a model with both encoders, a skeleton and a global
 // head with root orientation, root velocity and root height.
+// The W frames of a prepared clip starting at `start` as a solver target (nemf::motion_view
+// conventions: row-major float[9], joint 0's local rotation the identity, the root's world rotation in
+// root_orientation, root-relative positions from the clip's own skeleton). Frames past the clip's end
+// are not observed.
+struct window_target {
+    std::uint32_t frames = 0, joints = 0;
+    std::vector<float> local, orient, trans, pos;
+    std::vector<std::uint8_t> observed;
+    motion_view view() const {
+        motion_view v;
+        v.frames = frames;
+        v.joints = joints;
+        v.local_rotations = local.data();
+        v.root_orientation = orient.data();
+        v.root_translation = trans.data();
+        v.positions = pos.data();
+        return v;
+    }
+};
+
+inline prep_result make_window_target(const prepared_clip& in, long long start, std::uint32_t W, window_target& t) {
+    const pose_sequence& s = in.poses;
+    const feature_array* p = in.features.find("pos");
+    const std::size_t J = s.joints();
+    if (!p || p->per_frame() != J * 3) return prep_fail("features lack root-relative positions");
+    if (start < 0 || s.frames == 0) return prep_fail("bad window start");
+    t = window_target();
+    t.frames = W;
+    t.joints = static_cast<std::uint32_t>(J);
+    t.local.assign(std::size_t{W} * J * 9, 0.0f);
+    t.orient.assign(std::size_t{W} * 9, 0.0f);
+    t.trans.assign(std::size_t{W} * 3, 0.0f);
+    t.pos.assign(std::size_t{W} * J * 3, 0.0f);
+    t.observed.assign(W, 0);
+    for (std::uint32_t u = 0; u < W; ++u) {
+        const std::size_t f = static_cast<std::size_t>(start) + u;
+        if (f >= s.frames) {  // unobserved padding: identity rotations keep the buffers finite
+            for (std::size_t j = 0; j < J; ++j)
+                for (int c = 0; c < 9; c += 4) t.local[(std::size_t{u} * J + j) * 9 + c] = 1.0f;
+            for (int c = 0; c < 9; c += 4) t.orient[std::size_t{u} * 9 + c] = 1.0f;
+            continue;
+        }
+        t.observed[u] = 1;
+        for (std::size_t j = 0; j < J; ++j)
+            for (int c = 0; c < 9; ++c)
+                t.local[(std::size_t{u} * J + j) * 9 + c] = j == 0 ? (c % 4 == 0 ? 1.0f : 0.0f) : float(s.rot(f, j)[c]);
+        for (int c = 0; c < 9; ++c) t.orient[std::size_t{u} * 9 + c] = float(s.rot(f, 0)[c]);
+        for (int c = 0; c < 3; ++c) t.trans[std::size_t{u} * 3 + c] = float(s.trans(f, 0)[c]);
+        for (std::size_t k = 0; k < J * 3; ++k) t.pos[std::size_t{u} * J * 3 + k] = float(p->data[f * J * 3 + k]);
+    }
+    return prep_result();
+}
+
+// Latent optimisation of one window on all its (observed) frames, reference §7.2: Adam from the
+// encoders' z with the energy of §7.1 (include/nemf/solver.hpp).
+inline prep_result refine_window(const model& m, const prepared_clip& in, long long start, std::uint32_t iterations,
+                                 std::vector<float>& z_l, std::vector<float>& z_g, solver_report* report = nullptr) {
+    window_target t;
+    prep_result pr = make_window_target(in, start, m.arch().clip_length, t);
+    if (!pr) return pr;
+    std::vector<unsigned char> ws(solver_workspace_size_bytes(m, t.frames));
+    solver_options so;
+    so.max_iterations = iterations;
+    solver_report rep;
+    const result r = solve_latents(m, t.view(), t.observed.data(), so, z_l.data(), z_g.data(), ws.data(), ws.size(), rep);
+    if (!r) return prep_fail(std::string("latent optimisation: ") + r.message);
+    if (report) *report = rep;
+    return prep_result();
+}
+
 inline prep_result reconstruct(const model& m, const prepared_clip& in, double duration_s, const reconstruct_options& opt,
                                reconstruction& out) {
     out = reconstruction();
@@ -231,6 +303,10 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
         if (times.empty()) continue;
         prep_result r = encode_window(m, f, s0, z_l, z_g);
         if (!r) return r;
+        if (opt.refine_iterations > 0) {
+            r = refine_window(m, in, s0, opt.refine_iterations, z_l, z_g);
+            if (!r) return r;
+        }
         latent_binding b;
         const result rb = bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(),
                                binding.size() * sizeof(float), b);

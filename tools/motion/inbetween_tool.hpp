@@ -1,0 +1,570 @@
+// nemf tools: the tool side of in-betweening (issue 5) — a W-frame window cut from a prepared CMU
+// clip, the three methods (slerp, inertialization, nemf) behind one call, the window as a BVH, and the
+// LaFAN1 benchmark metrics (Harvey et al. 2020) plus foot skating (reference §8.2) on hidden frames.
+// Tool code: it allocates, never throws, does no file I/O.
+//
+// Conventions: a motion_window is frame-major float memory at the model's fps, in the layout of
+// nemf::motion_view (include/nemf/inbetween.hpp): local rotations row-major 3x3, parent-relative, joint 0
+// the identity; root orientation world; root translation world metres; positions root-relative FK over
+// the clip's own skeleton (prepare_cmu's subset, metres). World positions are R_root pos + trans, y up.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "motion/motion_prep.hpp"
+#include "motion/reconstruct.hpp"
+#include "nemf/inbetween.hpp"
+#include "nemf/nemf.hpp"
+#include "nemf/solver.hpp"
+
+namespace nemf {
+namespace motion {
+
+struct motion_window {
+    double fps = 0.0;
+    std::uint32_t frames = 0, joints = 0;
+    long long first_frame = 0;  // in the prepared clip
+    std::vector<float> local_rot, root_rot, trans, pos;
+
+    void resize(std::uint32_t f, std::uint32_t j) {
+        frames = f, joints = j;
+        local_rot.assign(std::size_t{f} * j * 9, 0.0f);
+        root_rot.assign(std::size_t{f} * 9, 0.0f);
+        trans.assign(std::size_t{f} * 3, 0.0f);
+        pos.assign(std::size_t{f} * j * 3, 0.0f);
+    }
+    motion_view view(bool with_positions = true) const {
+        motion_view v;
+        v.frames = frames, v.joints = joints;
+        v.local_rotations = local_rot.data(), v.root_orientation = root_rot.data(), v.root_translation = trans.data();
+        v.positions = with_positions ? pos.data() : nullptr;
+        return v;
+    }
+    motion_span span(bool with_positions = true) {
+        motion_span s;
+        s.frames = frames, s.joints = joints;
+        s.local_rotations = local_rot.data(), s.root_orientation = root_rot.data(), s.root_translation = trans.data();
+        s.positions = with_positions ? pos.data() : nullptr;
+        return s;
+    }
+};
+
+// The clip's skeleton as the core functions take it (parents int32, offsets float metres).
+struct fk_skeleton {
+    std::vector<std::int32_t> parents;
+    std::vector<float> offsets;
+};
+inline fk_skeleton fk_skeleton_of(const skeleton& s) {
+    fk_skeleton k;
+    for (int p : s.parents) k.parents.push_back(p);
+    for (double o : s.offsets) k.offsets.push_back(static_cast<float>(o));
+    for (int c = 0; c < 3 && !k.offsets.empty(); ++c) k.offsets[static_cast<std::size_t>(c)] = 0.0f;
+    return k;
+}
+
+// Frames [first, first + W) of a prepared clip (features rotmat / pos / trans, poses' root rotation).
+inline prep_result cut_window(const prepared_clip& in, long long first, std::uint32_t W, motion_window& out) {
+    const motion_features& f = in.features;
+    const feature_array* rot = f.find("rotmat");
+    const feature_array* pos = f.find("pos");
+    const feature_array* tr = f.find("trans");
+    if (!rot || !pos || !tr) return prep_fail("features lack rotmat/pos/trans");
+    if (W < 2) return prep_fail("a window needs at least 2 frames");
+    if (first < 0 || static_cast<unsigned long long>(first) + W > f.frames)
+        return prep_fail("the clip has " + std::to_string(f.frames) + " frames at " + std::to_string(int(f.fps)) +
+                         " fps; a " + std::to_string(W) + "-frame window from frame " + std::to_string(first) +
+                         " needs " + std::to_string(first + W));
+    const std::uint32_t J = static_cast<std::uint32_t>(in.poses.joints());
+    out.resize(W, J);
+    out.fps = f.fps;
+    out.first_frame = first;
+    for (std::uint32_t t = 0; t < W; ++t) {
+        const std::size_t r = static_cast<std::size_t>(first) + t;
+        for (std::size_t i = 0; i < std::size_t{J} * 9; ++i) out.local_rot[t * J * 9 + i] = float(rot->data[r * J * 9 + i]);
+        for (std::size_t i = 0; i < std::size_t{J} * 3; ++i) out.pos[t * J * 3 + i] = float(pos->data[r * J * 3 + i]);
+        for (int i = 0; i < 9; ++i) out.root_rot[t * 9 + i] = float(in.poses.rot(r, 0)[i]);
+        for (int i = 0; i < 3; ++i) out.trans[t * 3 + i] = float(tr->data[r * 3 + i]);
+    }
+    return prep_result();
+}
+
+// Reference §5.3 features of a window (as prepare_cmu computes them for a clip): the window becomes a
+// pose sequence over `skel` (root: its world rotation and translation; other joints: their local
+// rotation and OFFSET) and goes through compute_features. Used to encode a SLERP in-between (§7.3 step 4).
+inline prep_result features_of_window(const skeleton& skel, const motion_window& w, motion_features& out) {
+    if (skel.size() != w.joints) return prep_fail("skeleton and window joint counts differ");
+    pose_sequence s;
+    s.skel = skel;
+    s.fps = w.fps;
+    s.frames = w.frames;
+    const std::size_t J = w.joints;
+    s.rotations.assign(w.frames * J * 9, 0.0);
+    s.translations.assign(w.frames * J * 3, 0.0);
+    for (std::size_t f = 0; f < w.frames; ++f)
+        for (std::size_t j = 0; j < J; ++j) {
+            const float* R = j == 0 ? &w.root_rot[f * 9] : &w.local_rot[(f * J + j) * 9];
+            for (int c = 0; c < 9; ++c) s.rot(f, j)[c] = R[c];
+            for (int c = 0; c < 3; ++c) s.trans(f, j)[c] = j == 0 ? double(w.trans[f * 3 + c]) : skel.offsets[3 * j + c];
+        }
+    return compute_features(s, out);
+}
+
+enum class inbetween_method { slerp, inertialization, nemf };
+inline const char* method_name(inbetween_method m) {
+    return m == inbetween_method::slerp ? "slerp" : (m == inbetween_method::inertialization ? "inertialization" : "nemf");
+}
+inline bool parse_method(const std::string& s, inbetween_method& m) {
+    if (s == "slerp") m = inbetween_method::slerp;
+    else if (s == "inertialization") m = inbetween_method::inertialization;
+    else if (s == "nemf") m = inbetween_method::nemf;
+    else return false;
+    return true;
+}
+
+struct inbetween_settings {
+    inbetween_method method = inbetween_method::nemf;
+    solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
+};
+
+struct inbetween_outcome {
+    motion_window motion;       // the in-betweened window (observed frames = the target)
+    double total_ms = 0.0;      // the whole method (nemf: SLERP + features + encode + solve + decode + constraints)
+    double solve_ms = 0.0;      // solve_latents alone (nemf)
+    solver_report report;       // nemf
+    std::vector<float> energy;  // per iteration (nemf)
+    std::vector<float> z_l, z_g;
+};
+
+namespace detail {
+struct aligned_bytes {
+    std::vector<unsigned char> storage;
+    unsigned char* data = nullptr;
+    std::size_t size = 0;
+    void resize(std::size_t n) {
+        storage.assign(n + 64, 0);
+        const auto a = reinterpret_cast<std::uintptr_t>(storage.data());
+        data = storage.data() + (64 - a % 64) % 64;
+        size = n;
+    }
+};
+inline double ms_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace detail
+
+// Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
+// nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
+// (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
+// the clip and the model do not pull on the rotations) -> decode_window (horizontal root anchored at the
+// first observed frame's target) -> honour_constraints. Output positions are FK over `skel`.
+inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
+                                 const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                 inbetween_outcome& out) {
+    out = inbetween_outcome();
+    if (observed.size() != target.frames) return prep_fail("the mask has a different length than the window");
+    const fk_skeleton k = fk_skeleton_of(skel);
+    if (k.parents.size() != target.joints) return prep_fail("the skeleton has a different joint count than the window");
+    out.motion.resize(target.frames, target.joints);
+    out.motion.fps = target.fps;
+    out.motion.first_frame = target.first_frame;
+    motion_span span = out.motion.span();
+    const auto t0 = std::chrono::steady_clock::now();
+    if (settings.method == inbetween_method::slerp || settings.method == inbetween_method::inertialization) {
+        const result r = settings.method == inbetween_method::slerp
+                             ? slerp_inbetween(target.view(), observed.data(), span, k.parents.data(), k.offsets.data())
+                             : inertialize_inbetween(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
+        out.total_ms = detail::ms_since(t0);
+        if (!r) return prep_fail(std::string(method_name(settings.method)) + ": " + r.message);
+        return prep_result();
+    }
+    // nemf
+    const architecture& a = m.arch();
+    if (!m.has_skeleton() || m.skeleton().num_joints != target.joints)
+        return prep_fail("the model's skeleton does not have the window's " + std::to_string(target.joints) + " joints");
+    for (std::uint32_t j = 0; j < target.joints; ++j)
+        if (skel.names[j] != m.skeleton().joint_name(j))
+            return prep_fail("joint " + std::to_string(j) + " is '" + skel.names[j] + "' in the clip, '" +
+                             m.skeleton().joint_name(j) + "' in the model");
+    if (target.frames > a.clip_length) return prep_fail("the window is longer than the model's clip length");
+    motion_window init;
+    init.resize(target.frames, target.joints);
+    init.fps = target.fps;
+    motion_span is = init.span();
+    result r = slerp_inbetween(target.view(), observed.data(), is, k.parents.data(), k.offsets.data());
+    if (!r) return prep_fail(std::string("slerp initialisation: ") + r.message);
+    motion_features f;
+    prep_result pr = features_of_window(skel, init, f);
+    if (!pr) return pr;
+    pr = encode_window(m, f, 0, out.z_l, out.z_g);
+    if (!pr) return pr;
+    solver_options opt = settings.solver;
+    out.energy.assign(opt.max_iterations, 0.0f);
+    opt.energy_log = out.energy.empty() ? nullptr : out.energy.data();
+    opt.energy_log_capacity = static_cast<std::uint32_t>(out.energy.size());
+    detail::aligned_bytes ws;
+    if (opt.max_iterations > 0) {
+        ws.resize(solver_workspace_size_bytes(m, target.frames));
+        if (ws.size == 0) return prep_fail("the model cannot be solved over this window (solver_workspace_size_bytes is 0)");
+        const auto ts = std::chrono::steady_clock::now();
+        r = solve_latents(m, target.view(false), observed.data(), opt, out.z_l.data(), out.z_g.data(), ws.data, ws.size,
+                          out.report);
+        out.solve_ms = detail::ms_since(ts);
+        if (!r) return prep_fail(std::string("solve_latents: ") + r.message);
+        out.energy.resize(std::min<std::size_t>(out.energy.size(), out.report.iterations));
+    }
+    std::uint32_t anchor_frame = 0;
+    while (anchor_frame < target.frames && !observed[anchor_frame]) ++anchor_frame;
+    if (anchor_frame == target.frames) return prep_fail("no frame is observed");
+    const float* anchor = &target.trans[std::size_t{anchor_frame} * 3];
+    detail::aligned_bytes dw;
+    dw.resize(decode_window_size_bytes(m, target.frames));
+    if (dw.size == 0) return prep_fail("decode_window_size_bytes is 0 for this model and window");
+    r = decode_window(m, out.z_l.data(), out.z_g.data(), anchor_frame, anchor, dw.data, dw.size, span);
+    if (!r) return prep_fail(std::string("decode_window: ") + r.message);
+    r = honour_constraints(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
+    out.total_ms = detail::ms_since(t0);
+    if (!r) return prep_fail(std::string("honour_constraints: ") + r.message);
+    return prep_result();
+}
+
+// The window as a reconstruction (for reconstruction_to_bvh): frames at w.fps.
+inline reconstruction window_as_reconstruction(const motion_window& w) {
+    reconstruction rec;
+    rec.fps = w.fps;
+    rec.frames = w.frames;
+    rec.joints = w.joints;
+    rec.window_starts = {w.first_frame};
+    rec.window_frames = w.frames;
+    rec.local_rot.assign(w.local_rot.begin(), w.local_rot.end());
+    rec.root_rot.assign(w.root_rot.begin(), w.root_rot.end());
+    rec.pos.assign(w.pos.begin(), w.pos.end());
+    rec.trans.assign(w.trans.begin(), w.trans.end());
+    rec.root_vel.assign(std::size_t{w.frames} * 3, 0.0);
+    return rec;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Metrics. LaFAN1 (Harvey et al. 2020, the benchmark code released with the dataset):
+// * L2P: per frame, the L2 norm over all joints and coordinates of the difference of global (world)
+//   positions, each coordinate divided by the per-joint-coordinate std of a reference set; mean over
+//   the evaluated frames. Positions are first canonicalised as LaFAN1 prepares its windows: the root's
+//   mean horizontal position over the window moved to 0, then a rotation about the up axis (y) that
+//   turns the root's forward (body z axis, projected) at the reference frame to +z; the ground truth's
+//   transform is applied to both motions. Reference frame = the last observed frame before the first
+//   hidden one (LaFAN1's last seed frame), 0 when frame 0 is hidden.
+// * L2Q: per frame, the L2 norm over all joints of the difference of global quaternions (w-first:
+//   world root orientation times the root-frame FK rotation); the ground truth's quaternions are made
+//   continuous in time (w >= 0 at the first frame, then each frame's sign chosen nearest the previous)
+//   and every predicted quaternion takes the sign nearest the ground truth's (sign-invariant distance).
+// * NPSS: over the global quaternion channels (J x 4) of the evaluated sequence, the real part of the
+//   DFT (numpy's fft, all N bins), squared, normalised per channel to sum 1; the L1 distance of the
+//   cumulative sums (EMD) per channel, averaged with the ground truth's total power as weights
+//   (npss_sums accumulates over windows for a power-weighted pooled value, as the batch in LaFAN1).
+// * Evaluated frames: L2P, L2Q, position errors on the hidden frames; NPSS on the hidden frames in
+//   order (gap mode) or on the whole window (keyframe mode); foot skating as reference §8.4: hidden
+//   frames for gaps, all frames for keyframes.
+struct position_normaliser {
+    std::vector<double> mean, std;  // J x 3
+};
+
+struct npss_sums {
+    double weighted_emd = 0.0, power = 0.0;
+    void add(const npss_sums& o) { weighted_emd += o.weighted_emd, power += o.power; }
+    double value() const { return power > 0.0 ? weighted_emd / power : 0.0; }
+};
+
+struct inbetween_metrics {
+    std::size_t hidden_frames = 0;
+    double l2p = 0.0, l2q = 0.0, npss = 0.0;
+    npss_sums npss_parts;
+    double global_position_cm = 0.0;   // mean over hidden frames and joints of |world position error|
+    double local_position_cm = 0.0;    // the same on root-relative FK positions (reference 8.1's MPE)
+    double foot_skating_cm = 0.0, foot_skating_gt_cm = 0.0;
+    std::size_t foot_skating_frames = 0;
+    double observed_max_rotation_deg = 0.0, observed_max_position_mm = 0.0;  // observed frames vs target
+};
+
+// Reference frame of a mask (see above).
+inline std::uint32_t reference_frame(const std::vector<std::uint8_t>& observed) {
+    std::uint32_t f = 0;
+    while (f < observed.size() && observed[f]) ++f;  // first hidden frame
+    return f == 0 ? 0u : f - 1;
+}
+
+namespace detail {
+inline void mat_mul(const double* a, const double* b, double* out) { m3::mul(a, b, out); }
+
+// Angle between two rotations in degrees, accurate for small angles (acos of the trace is not):
+// M = A^T B, atan2(|vee(M - M^T)| / 2, (trace M - 1) / 2).
+inline double angle_deg(const double* A, const double* B) {
+    double M[9];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) M[3 * r + c] = A[r] * B[c] + A[3 + r] * B[3 + c] + A[6 + r] * B[6 + c];
+    const double vx = M[7] - M[5], vy = M[2] - M[6], vz = M[3] - M[1];
+    return std::atan2(0.5 * std::sqrt(vx * vx + vy * vy + vz * vz), 0.5 * (M[0] + M[4] + M[8] - 1.0)) * 180.0 /
+           3.14159265358979323846;
+}
+
+// World rotation matrices (J x 9 per frame) of a window: R_root * root-frame FK rotation.
+inline void world_rotations(const motion_window& w, const std::vector<int>& parents, std::vector<double>& out) {
+    const std::size_t J = w.joints;
+    out.assign(w.frames * J * 9, 0.0);
+    std::vector<double> G(J * 9);
+    double L[9], R[9];
+    for (std::size_t f = 0; f < w.frames; ++f) {
+        for (std::size_t j = 0; j < J; ++j) {
+            for (int c = 0; c < 9; ++c) L[c] = w.local_rot[(f * J + j) * 9 + c];
+            if (j == 0)
+                for (int c = 0; c < 9; ++c) G[c] = L[c];
+            else
+                mat_mul(&G[9 * static_cast<std::size_t>(parents[j])], L, &G[9 * j]);
+        }
+        for (int c = 0; c < 9; ++c) R[c] = w.root_rot[f * 9 + c];
+        for (std::size_t j = 0; j < J; ++j) mat_mul(R, &G[9 * j], &out[(f * J + j) * 9]);
+    }
+}
+inline void world_positions(const motion_window& w, std::vector<double>& out) {
+    const std::size_t J = w.joints;
+    out.assign(w.frames * J * 3, 0.0);
+    for (std::size_t f = 0; f < w.frames; ++f)
+        for (std::size_t j = 0; j < J; ++j)
+            for (int r = 0; r < 3; ++r) {
+                double s = w.trans[f * 3 + r];
+                for (int c = 0; c < 3; ++c) s += double(w.root_rot[f * 9 + 3 * r + c]) * double(w.pos[(f * J + j) * 3 + c]);
+                out[(f * J + j) * 3 + r] = s;
+            }
+}
+// LaFAN1-style canonical transform from the ground truth: x' = Y (x - c), c the root's mean
+// horizontal position (y component 0), Y the rotation about y that turns the root's forward at `ref` to +z.
+struct canonical_transform {
+    double c[3] = {0, 0, 0};
+    double Y[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    void apply(const double* x, double* out) const {
+        const double d[3] = {x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+        m3::apply(Y, d, out);
+    }
+};
+inline canonical_transform canonical_of(const motion_window& gt, std::uint32_t ref) {
+    canonical_transform t;
+    for (std::size_t f = 0; f < gt.frames; ++f) {
+        t.c[0] += gt.trans[f * 3] / double(gt.frames);
+        t.c[2] += gt.trans[f * 3 + 2] / double(gt.frames);
+    }
+    const float* R = &gt.root_rot[std::size_t{ref} * 9];
+    const double fx = R[2], fz = R[8];  // body z axis in the world, horizontal part
+    const double yaw = std::atan2(fx, fz);  // rotate by -yaw about y
+    const double cy = std::cos(-yaw), sy = std::sin(-yaw);
+    const double Y[9] = {cy, 0, sy, 0, 1, 0, -sy, 0, cy};
+    for (int k = 0; k < 9; ++k) t.Y[k] = Y[k];
+    return t;
+}
+inline void canonical_positions(const motion_window& w, const canonical_transform& t, std::vector<double>& out) {
+    std::vector<double> wp;
+    world_positions(w, wp);
+    out.assign(wp.size(), 0.0);
+    for (std::size_t i = 0; i < wp.size() / 3; ++i) t.apply(&wp[3 * i], &out[3 * i]);
+}
+}  // namespace detail
+
+// Per-joint-coordinate mean and std (population) of canonicalised world positions over windows.
+inline prep_result normaliser_from_windows(const std::vector<const motion_window*>& windows, std::uint32_t ref,
+                                           position_normaliser& out) {
+    out = position_normaliser();
+    if (windows.empty()) return prep_fail("no windows for the position statistics");
+    const std::size_t n = std::size_t{windows[0]->joints} * 3;
+    std::vector<double> sum(n, 0.0), sq(n, 0.0);
+    double count = 0.0;
+    std::vector<double> p;
+    for (const motion_window* w : windows) {
+        if (std::size_t{w->joints} * 3 != n) return prep_fail("windows with different joint counts");
+        detail::canonical_positions(*w, detail::canonical_of(*w, std::min(ref, w->frames - 1)), p);
+        for (std::size_t i = 0; i < p.size(); ++i) {
+            sum[i % n] += p[i];
+            sq[i % n] += p[i] * p[i];
+        }
+        count += double(w->frames);
+    }
+    out.mean.resize(n);
+    out.std.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        out.mean[i] = sum[i] / count;
+        const double var = sq[i] / count - out.mean[i] * out.mean[i];
+        out.std[i] = var > 1e-12 ? std::sqrt(var) : 1.0;
+    }
+    return prep_result();
+}
+
+// NPSS parts of one sequence pair: T frames x D channels, frame-major.
+inline npss_sums npss_of(const std::vector<double>& gt, const std::vector<double>& pred, std::size_t T, std::size_t D) {
+    npss_sums s;
+    if (T == 0 || D == 0) return s;
+    std::vector<double> pg(T), pp(T), cosines(T * T);
+    for (std::size_t k = 0; k < T; ++k)
+        for (std::size_t t = 0; t < T; ++t)
+            cosines[k * T + t] = std::cos(2.0 * 3.14159265358979323846 * double((k * t) % T) / double(T));
+    for (std::size_t d = 0; d < D; ++d) {
+        double tg = 0, tp = 0;
+        for (std::size_t k = 0; k < T; ++k) {
+            double cg = 0, cp = 0;
+            for (std::size_t t = 0; t < T; ++t) {
+                cg += gt[t * D + d] * cosines[k * T + t];
+                cp += pred[t * D + d] * cosines[k * T + t];
+            }
+            pg[k] = cg * cg, pp[k] = cp * cp;
+            tg += pg[k], tp += pp[k];
+        }
+        if (!(tg > 0.0)) continue;  // weight 0
+        double cdf_g = 0, cdf_p = 0, emd = 0;
+        for (std::size_t k = 0; k < T; ++k) {
+            cdf_g += pg[k] / tg;
+            cdf_p += tp > 0.0 ? pp[k] / tp : 0.0;
+            emd += std::fabs(cdf_p - cdf_g);
+        }
+        s.weighted_emd += tg * emd;
+        s.power += tg;
+    }
+    return s;
+}
+
+// Foot skating (reference §8.2, y up, the recon_metrics definition) of world positions over the frames
+// flagged in `use`, velocities by estimate_linear_velocity over the whole window.
+inline double foot_skating_on(const std::vector<double>& world, std::size_t frames, std::size_t J, const std::vector<int>& feet,
+                              double floor, double fps, const std::vector<std::uint8_t>& use, std::size_t& used) {
+    const double thr[4] = {0.08, 0.08, 0.04, 0.04};
+    std::vector<double> v;
+    linear_velocity(world, frames, J * 3, 1.0 / fps, v);
+    double sum = 0.0;
+    used = 0;
+    for (std::size_t f = 0; f < frames; ++f) {
+        if (!use[f]) continue;
+        ++used;
+        for (std::size_t k = 0; k < feet.size(); ++k) {
+            const std::size_t j = static_cast<std::size_t>(feet[k]);
+            const double* vv = &v[(f * J + j) * 3];
+            const double disp = std::sqrt(vv[0] * vv[0] + vv[2] * vv[2]) / fps;
+            const double h = world[(f * J + j) * 3 + 1] - floor;
+            if (h < thr[k]) sum += disp * (2.0 - std::pow(2.0, std::min(std::max(h / thr[k], 0.0), 1.0))) * 100.0;
+        }
+    }
+    return used ? sum / double(used * feet.size()) : 0.0;
+}
+
+// Metrics of `pred` against the ground truth `gt` (same window) under `observed`; `gap_mode` selects
+// the frames of NPSS and foot skating (see above). `skel` names the feet and gives the parents.
+inline prep_result inbetween_metrics_of(const motion_window& gt, const motion_window& pred,
+                                        const std::vector<std::uint8_t>& observed, bool gap_mode,
+                                        const position_normaliser& norm, const skeleton& skel, double floor_height,
+                                        inbetween_metrics& out) {
+    out = inbetween_metrics();
+    const std::size_t T = gt.frames, J = gt.joints;
+    if (pred.frames != T || pred.joints != J || observed.size() != T || skel.size() != J)
+        return prep_fail("metrics: window, prediction, mask and skeleton sizes differ");
+    if (norm.std.size() != J * 3) return prep_fail("metrics: the position statistics have another joint count");
+    std::vector<std::uint8_t> hidden(T);
+    for (std::size_t f = 0; f < T; ++f) hidden[f] = observed[f] ? 0 : 1;
+    const std::uint32_t ref = reference_frame(observed);
+    const detail::canonical_transform ct = detail::canonical_of(gt, ref);
+    std::vector<double> pg, pp, wg, wp, rg, rp;
+    detail::canonical_positions(gt, ct, pg);
+    detail::canonical_positions(pred, ct, pp);
+    detail::world_positions(gt, wg);
+    detail::world_positions(pred, wp);
+    detail::world_rotations(gt, skel.parents, rg);
+    detail::world_rotations(pred, skel.parents, rp);
+    // Quaternions: gt continuous in time, pred signed nearest gt.
+    std::vector<double> qg(T * J * 4), qp(T * J * 4);
+    for (std::size_t f = 0; f < T; ++f)
+        for (std::size_t j = 0; j < J; ++j) {
+            double* a = &qg[(f * J + j) * 4];
+            double* b = &qp[(f * J + j) * 4];
+            m3::to_quat(&rg[(f * J + j) * 9], a);
+            m3::to_quat(&rp[(f * J + j) * 9], b);
+            if (f > 0) {
+                const double* prev = &qg[((f - 1) * J + j) * 4];
+                if (a[0] * prev[0] + a[1] * prev[1] + a[2] * prev[2] + a[3] * prev[3] < 0.0)
+                    for (int c = 0; c < 4; ++c) a[c] = -a[c];
+            }
+            if (a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0.0)
+                for (int c = 0; c < 4; ++c) b[c] = -b[c];
+        }
+    double l2p = 0, l2q = 0, gpe = 0, lpe = 0;
+    std::size_t nh = 0;
+    for (std::size_t f = 0; f < T; ++f) {
+        if (!hidden[f]) {
+            for (std::size_t j = 0; j < J; ++j) {
+                out.observed_max_rotation_deg = std::max(
+                    out.observed_max_rotation_deg, detail::angle_deg(&rg[(f * J + j) * 9], &rp[(f * J + j) * 9]));
+                for (int c = 0; c < 3; ++c)
+                    out.observed_max_position_mm =
+                        std::max(out.observed_max_position_mm, 1000.0 * std::fabs(wg[(f * J + j) * 3 + c] - wp[(f * J + j) * 3 + c]));
+            }
+            continue;
+        }
+        ++nh;
+        double sp = 0, sq = 0;
+        for (std::size_t j = 0; j < J; ++j) {
+            double dg = 0, dl = 0;
+            for (int c = 0; c < 3; ++c) {
+                const std::size_t i = (f * J + j) * 3 + static_cast<std::size_t>(c);
+                const double d = (pp[i] - pg[i]) / norm.std[j * 3 + static_cast<std::size_t>(c)];
+                sp += d * d;
+                dg += (wp[i] - wg[i]) * (wp[i] - wg[i]);
+                const double e = double(pred.pos[i]) - double(gt.pos[i]);
+                dl += e * e;
+            }
+            gpe += std::sqrt(dg);
+            lpe += std::sqrt(dl);
+            for (int c = 0; c < 4; ++c) {
+                const double d = qp[(f * J + j) * 4 + static_cast<std::size_t>(c)] - qg[(f * J + j) * 4 + static_cast<std::size_t>(c)];
+                sq += d * d;
+            }
+        }
+        l2p += std::sqrt(sp);
+        l2q += std::sqrt(sq);
+    }
+    out.hidden_frames = nh;
+    if (nh) {
+        out.l2p = l2p / double(nh);
+        out.l2q = l2q / double(nh);
+        out.global_position_cm = 100.0 * gpe / double(nh * J);
+        out.local_position_cm = 100.0 * lpe / double(nh * J);
+    }
+    // NPSS sequence.
+    std::vector<double> sg, sp;
+    std::size_t n = 0;
+    for (std::size_t f = 0; f < T; ++f) {
+        if (gap_mode && !hidden[f]) continue;
+        sg.insert(sg.end(), qg.begin() + long(f * J * 4), qg.begin() + long((f + 1) * J * 4));
+        sp.insert(sp.end(), qp.begin() + long(f * J * 4), qp.begin() + long((f + 1) * J * 4));
+        ++n;
+    }
+    out.npss_parts = npss_of(sg, sp, n, J * 4);
+    out.npss = out.npss_parts.value();
+    // Foot skating.
+    std::vector<int> feet;
+    for (const char* name : {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"}) {
+        const int j = skel.find(name);
+        if (j < 0) return prep_fail(std::string("no foot joint '") + name + "'");
+        feet.push_back(j);
+    }
+    std::vector<std::uint8_t> use = gap_mode ? hidden : std::vector<std::uint8_t>(T, 1);
+    out.foot_skating_cm = foot_skating_on(wp, T, J, feet, floor_height, gt.fps, use, out.foot_skating_frames);
+    std::size_t dummy = 0;
+    out.foot_skating_gt_cm = foot_skating_on(wg, T, J, feet, floor_height, gt.fps, use, dummy);
+    return prep_result();
+}
+
+// Windows of W frames over a prepared clip at stride `stride` (the last one aligned to the end;
+// none when the clip is shorter than W).
+inline std::vector<long long> evaluation_window_starts(std::size_t T, std::uint32_t W, std::uint32_t stride) {
+    if (T < W) return {};
+    return window_starts(T, W, stride);
+}
+
+}  // namespace motion
+}  // namespace nemf
