@@ -60,8 +60,10 @@ struct loaded_model {
     }
 };
 
-// Work of one frame of the naive network (z concatenated every layer, what generic runtimes run)
-// and of nemf's z-folded one (reference §1.6, §2.1): weights read (bytes, f32) and FLOPs (2 per MAC).
+// Work of one frame of the naive network (z concatenated every layer, what generic runtimes run, f32)
+// and of nemf's z-folded one (reference §1.6, §2.1) in the blob's storage precision (element size of
+// each weight matrix, plus 4 bytes per row scale for int8 / int16): weights read (bytes) and FLOPs
+// (2 per MAC; f32 FMAs in every precision).
 struct frame_work {
     double naive_bytes = 0, naive_flops = 0, folded_bytes = 0, folded_flops = 0;
 };
@@ -70,7 +72,10 @@ inline frame_work work_of(const nemf::model& m, bool with_global) {
     const nemf::architecture& a = m.arch();
     frame_work w;
     const std::uint32_t last = with_global && a.has_global_head() ? a.num_layers - 1 : a.local_head_layer;
-    double naive = 0, folded = 0;
+    double naive = 0, folded = 0, folded_bytes = 0;
+    auto stored = [](const nemf::weight_view& v, double rows, double cols) {
+        return rows * cols * double(nemf::dtype_size(v.type)) + (nemf::dtype_has_scales(v.type) ? 4.0 * rows : 0.0);
+    };
     for (std::uint32_t i = 0; i <= last; ++i) {
         const nemf::layer_info& l = a.layers[i];
         naive += double(a.hidden) * l.in_features;
@@ -78,24 +83,30 @@ inline frame_work work_of(const nemf::model& m, bool with_global) {
         if (l.col_h != nemf::layer_info::no_column) cols += a.hidden;
         if (l.col_pe != nemf::layer_info::no_column) cols += a.pe_width();
         folded += double(a.hidden) * cols;
+        folded_bytes += stored(l.weights, a.hidden, cols);
     }
     double heads = double(a.local_out) * a.hidden;
-    if (with_global && a.has_global_head()) heads += double(a.global_out) * a.hidden;
+    folded_bytes += stored(m.local_head_weights(), a.local_out, a.hidden);
+    if (with_global && a.has_global_head()) {
+        heads += double(a.global_out) * a.hidden;
+        folded_bytes += stored(m.global_head_weights(), a.global_out, a.hidden);
+    }
     w.naive_bytes = 4 * (naive + heads);
     w.naive_flops = 2 * (naive + heads);
-    w.folded_bytes = 4 * (folded + heads);
+    w.folded_bytes = folded_bytes;
     w.folded_flops = 2 * (folded + heads);
     return w;
 }
 
 inline std::string json_record(const char* runtime, const char* model, const char* what, int batch, const stats& s,
-                               double bytes_per_frame, double flops_per_frame, const std::string& extra = "") {
+                               double bytes_per_frame, double flops_per_frame, const std::string& extra = "",
+                               const char* precision = "f32") {
     char buf[1024];
     std::snprintf(buf, sizeof buf,
-                  "{\"runtime\": \"%s\", \"model\": \"%s\", \"precision\": \"f32\", \"what\": \"%s\", \"batch\": %d, "
+                  "{\"runtime\": \"%s\", \"model\": \"%s\", \"precision\": \"%s\", \"what\": \"%s\", \"batch\": %d, "
                   "\"threads\": 1, \"ms_per_frame_median\": %.6f, \"ms_per_frame_min\": %.6f, \"ms_per_frame_max\": %.6f, "
                   "\"runs\": %d, \"bytes_per_frame\": %.0f, \"flops_per_frame\": %.0f%s}",
-                  runtime, model, what, batch, s.median, s.min, s.max, s.runs, bytes_per_frame / batch, flops_per_frame,
+                  runtime, model, precision, what, batch, s.median, s.min, s.max, s.runs, bytes_per_frame / batch, flops_per_frame,
                   extra.c_str());
     return buf;
 }

@@ -1,5 +1,5 @@
 // nemf's side of benchmarks/run: machine limits probed in this run, then per-frame decode cost of a
-// model at batch 1 and batch 128 (one thread, f32), as JSON lines on stdout (text on stderr).
+// model at batch 1 and batch 128 (one thread, in the blob's weight precision), as JSON lines on stdout (text on stderr).
 //   nemf_bench --probe [--smoke]
 //   nemf_bench --model FILE --name NAME [--smoke] [--runs N]
 //   nemf_bench --model FILE --sizes      (latent sizes and naive per-frame work, for the ORT driver)
@@ -106,6 +106,8 @@ int main(int argc, char** argv) {
     const int batch = 128;
     const bool global = a.has_global_head();
     const bench::frame_work w = bench::work_of(m, global);
+    // The storage precision of the weight matrices (weights_format.md §5.2), as the converter names it.
+    const char* prec = m.mixed_weight_precision() ? "mixed" : nemf::dtype_name(m.weight_precision());
     if (bench::has_flag(argc, argv, "--sizes")) {  // for the ONNX Runtime driver: latents and naive work
         std::printf("--zl %u --zg %u --bytes %.0f --flops %.0f\n", a.z_l_size, a.z_g_size, w.naive_bytes, w.naive_flops);
         return 0;
@@ -137,11 +139,11 @@ int main(int argc, char** argv) {
         for (int i = 0; i < frames1; ++i)
             ok &= nemf::decode_heads(b, t[i], ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
     });
-    std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, s1, w.folded_bytes, w.folded_flops, extra).c_str());
+    std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, s1, w.folded_bytes, w.folded_flops, extra, prec).c_str());
     const bench::stats sb = time_runs(runs, batch, [&] {
         ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
     });
-    std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sb, w.folded_bytes, w.folded_flops, extra).c_str());
+    std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
     // Many characters in one call: frame f belongs to character f % 8.
     std::vector<nemf::latent_binding> who(batch);
@@ -150,7 +152,7 @@ int main(int argc, char** argv) {
         ok &= nemf::decode_heads_characters(who.data(), t.data(), batch, ws.data(), ws.size(), local.data(), gp) ==
               nemf::status::ok;
     });
-    std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra).c_str());
+    std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
     if (m.has_skeleton()) {
         std::vector<glm::quat> q(std::size_t(batch) * a.num_joints);
@@ -164,14 +166,14 @@ int main(int argc, char** argv) {
             for (int i = 0; i < frames1; ++i)
                 ok &= nemf::decode_frame(b, t[i], ws.data(), ws.size(), out) == nemf::status::ok;
         });
-        std::printf("%s\n", bench::json_record("nemf", name, "poses", 1, p1, w.folded_bytes, w.folded_flops, extra).c_str());
+        std::printf("%s\n", bench::json_record("nemf", name, "poses", 1, p1, w.folded_bytes, w.folded_flops, extra, prec).c_str());
         const bench::stats pb = time_runs(runs, batch, [&] {
             ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out) == nemf::status::ok;
         });
-        std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra).c_str());
+        std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
     }
-    std::fprintf(stderr, "nemf %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
-                 nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);
+    std::fprintf(stderr, "nemf %s %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
+                 prec, nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);
     if (!ok) {
         std::fprintf(stderr, "a decode call failed\n");
         return 1;

@@ -6,7 +6,9 @@
 Every measurement record gets the probed limits of the same run (read_gbps, fma_gflops) and what it
 achieved: achieved_gbps (weight bytes per frame / time) and achieved_gflops, with the percentages.
 Bytes and FLOPs are each runtime's own work per frame: nemf folds z into per-clip constants
-(reference 1.6), the peers run the naive network. Ratios compare the median times of one run.
+(reference 1.6) and reads its weights in their storage precision, the peers run the naive f32 network.
+Ratios compare the median times of one run: "nemf x" (a peer's time / nemf f32's) and "x ORT" (ONNX
+Runtime's f32 time / this record's, same model and batch); each record gets ratio_to_onnxruntime.
 Uses only the standard library (any python3).
 """
 import json
@@ -49,42 +51,53 @@ def main(argv):
             if fma:
                 r["percent_of_fma_gflops"] = 100.0 * r["achieved_gflops"] / fma
 
-    # The fastest record per (runtime, model, batch, what): PyTorch may run under two OpenBLAS settings.
+    # The fastest record per (runtime, model, batch, what, precision): PyTorch may run under two
+    # OpenBLAS settings.
+    def key_of(r):
+        return (r["runtime"], r["model"], r["batch"], r.get("what", "heads"), r.get("precision", "f32"))
     best = {}
     for r in records:
         if r.get("skipped"):
             continue
-        key = (r["runtime"], r["model"], r["batch"], r.get("what", "heads"))
+        key = key_of(r)
         if key not in best or r["ms_per_frame_median"] < best[key]["ms_per_frame_median"]:
             best[key] = r
     for r in records:
         if not r.get("skipped"):
-            key = (r["runtime"], r["model"], r["batch"], r.get("what", "heads"))
-            r["best_of_runtime"] = best[key] is r
+            r["best_of_runtime"] = best[key_of(r)] is r
+            ort = best.get(("onnxruntime", r["model"], r["batch"], "heads", "f32"))
+            if ort and r["ms_per_frame_median"] > 0:
+                r["ratio_to_onnxruntime"] = ort["ms_per_frame_median"] / r["ms_per_frame_median"]
 
     print()
     print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), FMA %.1f GFLOP/s (f32, one core), kernels %s"
           % (bw or 0, limits.get("read_gbps_44mb") or 0, fma or 0, limits.get("kernels", "?")))
-    hdr = "%-7s %5s %-12s %-17s %10s %10s %10s %8s %6s %8s %6s %9s" % (
-        "model", "batch", "runtime", "what", "median ms", "min ms", "max ms", "GB/s", "%BW", "GFLOP/s", "%FMA", "nemf x")
+    hdr = "%-7s %5s %-12s %-5s %-17s %10s %10s %10s %11s %8s %6s %8s %6s %8s %7s" % (
+        "model", "batch", "runtime", "prec", "what", "median ms", "min ms", "max ms", "bytes/frame", "GB/s", "%BW",
+        "GFLOP/s", "%FMA", "nemf x", "x ORT")
     print(hdr)
     print("-" * len(hdr))
     order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
-    keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3]))
+    porder = {"f32": 0, "f16": 1, "bf16": 2, "int16": 3, "int8": 4}
+    keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3], porder.get(k[4], 9)))
     for k in keys:
         r = best[k]
-        nemf = best.get(("nemf", k[1], k[2], "heads"))
+        nemf = best.get(("nemf", k[1], k[2], "heads", "f32"))
         ratio = ""
         if nemf and r["runtime"] != "nemf" and nemf["ms_per_frame_median"] > 0:
             ratio = "%.2fx" % (r["ms_per_frame_median"] / nemf["ms_per_frame_median"])
-        print("%-7s %5d %-12s %-17s %10.4f %10.4f %10.4f %8.1f %6.1f %8.1f %6.1f %9s" % (
-            k[1], k[2], k[0], r.get("what", "heads") + ("" if not r.get("openblas_coretype") else " (OB=%s)" % r["openblas_coretype"]),
-            r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r.get("achieved_gbps", 0),
-            r.get("percent_of_read_gbps", 0), r.get("achieved_gflops", 0), r.get("percent_of_fma_gflops", 0), ratio))
+        xort = "%.2fx" % r["ratio_to_onnxruntime"] if "ratio_to_onnxruntime" in r and r["runtime"] != "onnxruntime" else ""
+        print("%-7s %5d %-12s %-5s %-17s %10.4f %10.4f %10.4f %11.0f %8.1f %6.1f %8.1f %6.1f %8s %7s" % (
+            k[1], k[2], k[0], k[4], r.get("what", "heads") + ("" if not r.get("openblas_coretype") else " (OB=%s)" % r["openblas_coretype"]),
+            r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r["bytes_per_frame"],
+            r.get("achieved_gbps", 0), r.get("percent_of_read_gbps", 0), r.get("achieved_gflops", 0),
+            r.get("percent_of_fma_gflops", 0), ratio, xort))
     for r in records:
         if r.get("skipped"):
             print("skipped: %s (%s): %s" % (r["runtime"], r.get("model", "-"), r.get("reason", "")))
-    print("nemf x = the runtime's median time / nemf's (heads, same model and batch, same run); > 1 means nemf is faster.")
+    print("nemf x = the runtime's median time / nemf f32's (heads, same model and batch, same run); > 1 means nemf is faster.")
+    print("x ORT = ONNX Runtime's f32 median time / this record's (same model and batch, same run); > 1 means faster than ORT.")
+    print("bytes/frame = weight bytes read per frame (divided by the batch: one pass reads each weight once).")
     print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
     if out:
         with open(out, "w") as f:

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -159,9 +160,9 @@ TEST_CASE("each kind of bad blob gets its own code and a message") {
     r = edit([](aligned_buffer& b) { put_u32(b.data() + 4, 0x04030201u); });
     CHECK(r.code == nemf::status::unsupported_endianness);
     CHECK(contains(r, "big-endian"));
-    r = edit([](aligned_buffer& b) { put_u32(b.data() + 8, 2); });
+    r = edit([](aligned_buffer& b) { put_u32(b.data() + 8, 3); });  // 2 exists (f16/bf16/int8/int16 tensors)
     CHECK(r.code == nemf::status::unsupported_version);
-    CHECK(contains(r, "format_version 2"));
+    CHECK(contains(r, "format_version 3"));
     r = edit([](aligned_buffer& b) { b.data()[50] = 1; });
     CHECK(r.code == nemf::status::bad_header);
     r = edit([](aligned_buffer& b) { b.data()[b.size() - 1] ^= 0x40; }, false);
@@ -268,5 +269,141 @@ TEST_CASE("10,000 random corruptions: rejected, or decoded to finite numbers") {
     MESSAGE("corruptions: " << trials << "; rejected with checksum " << checksum_rejected << "; without checksum: rejected "
                             << structure_rejected << ", accepted " << accepted << " (decoding non-finite: " << bad_decodes << ")");
     CHECK(checksum_rejected == trials);
+    CHECK(bad_decodes == 0);
+}
+
+// ---- Format version 2: weights in f16 / bf16 / int8 / int16 (weights_format.md §5.2) -------------------
+
+namespace {
+aligned_buffer load_small_v2() {
+    aligned_buffer b;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v2_int8.nemf"), b));
+    return b;
+}
+}  // namespace
+
+TEST_CASE("the committed v2 fixture (int8 weights) validates; its scales and dtypes are described") {
+    aligned_buffer b = load_small_v2();
+    nemf::model m;
+    const nemf::result r = nemf::model::create(b.data(), b.size(), m);
+    REQUIRE_MESSAGE(r.ok(), r.message);
+    CHECK(m.format() == 2);
+    CHECK(m.weight_precision() == nemf::dtype::i8);
+    CHECK_FALSE(m.mixed_weight_precision());
+    nemf::tensor_info t;
+    REQUIRE(m.find_tensor("mlp.0.fc.weight", t));
+    CHECK(t.type == nemf::dtype::i8);
+    CHECK(t.data_size == std::uint64_t{32} * 30);
+    REQUIRE(t.scales != nullptr);
+    CHECK(reinterpret_cast<std::uintptr_t>(t.scales) % 64 == 0);
+    REQUIRE(m.find_tensor("mlp.0.fc.bias", t));
+    CHECK(t.type == nemf::dtype::f32);
+    CHECK(t.scales == nullptr);
+    CHECK(m.layer(0).weight == nullptr);
+    CHECK(m.layer(0).weights.type == nemf::dtype::i8);
+    CHECK(m.layer(0).bias != nullptr);
+    CHECK(m.local_head_weights().rows == m.arch().local_out);
+    CHECK(m.global_head_weights().scales != nullptr);
+    CHECK(m.parameter_count() == 27574);
+    // The v1 fixture: f32 weights, the float pointers are the views' data.
+    aligned_buffer b1 = load_small();
+    nemf::model m1;
+    REQUIRE(nemf::model::create(b1.data(), b1.size(), m1).ok());
+    CHECK(m1.weight_precision() == nemf::dtype::f32);
+    CHECK(m1.layer(4).weight == m1.layer(4).weights.f32());
+    CHECK(m1.local_head_weight() == m1.local_head_weights().data);
+}
+
+TEST_CASE("v2 blobs: bad scales, dtypes and sizes get their own code and message") {
+    aligned_buffer good = load_small_v2();
+    auto edit = [&](auto&& change) {
+        aligned_buffer b = good;
+        change(b);
+        reseal(b);
+        return create(b);
+    };
+    const std::uint64_t w = tensor_entry(good, "mlp.2.fc.weight");
+    const std::uint64_t scales = get_u64(good.data() + w + 88);
+    REQUIRE(scales != 0);
+    nemf::result r;
+    for (float bad : {0.0f, -1.0f, std::nanf(""), std::numeric_limits<float>::infinity()}) {
+        r = edit([&](aligned_buffer& b) { std::memcpy(b.data() + scales + 4 * 7, &bad, 4); });
+        CHECK(r.code == nemf::status::bad_tensor);
+        CHECK(contains(r, "row scale 7"));
+        CHECK(contains(r, "mlp.2.fc.weight"));
+    }
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + w + 88, 0); });  // int8 without scales
+    CHECK(r.code == nemf::status::bad_tensor);
+    CHECK(contains(r, "row scales"));
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + w + 88, scales + 4); });  // misaligned
+    CHECK(r.code == nemf::status::bad_tensor);
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + w + 88, b.size() - 64); });  // runs past the end
+    CHECK(r.code == nemf::status::bad_tensor);
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + w + 88, get_u64(b.data() + w + 72)); });  // onto its data
+    CHECK(r.code == nemf::status::bad_tensor);
+    CHECK(contains(r, "overlap"));
+    const std::uint64_t other = tensor_entry(good, "mlp.5.fc.weight");
+    r = edit([&](aligned_buffer& b) { std::memcpy(b.data() + w + 88, b.data() + other + 88, 8); });  // shared scales
+    CHECK(r.code == nemf::status::bad_tensor);
+    CHECK(contains(r, "overlaps another tensor"));
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + w + 48, 5); });  // int16: data_size now wrong
+    CHECK(r.code == nemf::status::bad_tensor);
+    CHECK(contains(r, "data_size"));
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + w + 48, 2); });  // f16 with a scale offset
+    CHECK(r.code == nemf::status::bad_tensor_table);
+    CHECK(contains(r, "scale_offset must be 0 for f16"));
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + 8, 1); });  // the same bytes claimed as version 1
+    CHECK(r.code == nemf::status::unsupported_dtype);
+    CHECK(contains(r, "needs format version 2"));
+    // Biases stay f32: an f16 bias (a valid tensor on its own) is refused by name.
+    const std::uint64_t bias = tensor_entry(good, "mlp.2.fc.bias");
+    r = edit([&](aligned_buffer& b) {
+        put_u32(b.data() + bias + 48, 2);
+        put_u64(b.data() + bias + 80, 64);
+    });
+    CHECK(r.code == nemf::status::unsupported_dtype);
+    CHECK(contains(r, "mlp.2.fc.bias"));
+    CHECK(contains(r, "must be f32"));
+    // An f16 weight holding NaN: mlp.2.fc.weight's int8 bytes re-typed as f16 of half the columns.
+    r = edit([&](aligned_buffer& b) {
+        // mlp.2.fc.weight is (32, 62) int8 = 1984 bytes; as f16 (32, 31) it needs 1984 bytes too.
+        put_u32(b.data() + w + 48, 2);
+        put_u32(b.data() + w + 60, 31);
+        put_u64(b.data() + w + 88, 0);
+        const std::uint16_t nan16 = 0x7E00;
+        std::memcpy(b.data() + get_u64(b.data() + w + 72), &nan16, 2);
+    });
+    CHECK(r.code == nemf::status::non_finite_weights);
+}
+
+TEST_CASE("10,000 random corruptions of the v2 fixture: rejected, or decoded to finite numbers") {
+    aligned_buffer good = load_small_v2();
+    std::mt19937 rng(54321);
+    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
+    std::uniform_int_distribution<int> byte(0, 255), len(1, 16), kind(0, 3);
+    int accepted = 0, rejected = 0, bad_decodes = 0;
+    for (int i = 0; i < 10000; ++i) {
+        aligned_buffer b = good;
+        const int k = kind(rng);
+        std::size_t at = pos(rng);
+        if (k == 0) {
+            b.data()[at] = static_cast<unsigned char>(b.data()[at] ^ (1u << (byte(rng) % 8)));
+        } else {
+            if (k == 3) at %= 8192;  // the tables, the first tensors and their scales
+            const int n = k == 1 ? 1 : len(rng);
+            for (int j = 0; j < n && at + std::size_t(j) < b.size(); ++j) b.data()[at + j] = static_cast<unsigned char>(byte(rng));
+        }
+        nemf::model m;
+        nemf::validate_options o;
+        o.verify_checksum = false;
+        if (!nemf::model::create(b.data(), b.size(), m, o).ok()) {
+            ++rejected;
+            continue;
+        }
+        ++accepted;
+        if (!decodes_finite_or_refuses(m, rng)) ++bad_decodes;
+    }
+    MESSAGE("v2 corruptions without checksum: rejected " << rejected << ", accepted " << accepted << " (decoding non-finite: "
+                                                         << bad_decodes << ")");
     CHECK(bad_decodes == 0);
 }

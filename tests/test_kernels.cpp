@@ -165,6 +165,171 @@ TEST_CASE("feature-major gemm_t and LayerNorm_t: closed form, scalar backend, in
     }
 }
 
+// ---- Storage precisions (precision.hpp): weight_view kernels ---------------------------------------
+
+namespace {
+// A random rows x stride matrix stored in `type` (values of a few units, f16 subnormals included), with
+// positive per-row scales for int8 / int16.
+struct stored_matrix {
+    nemf::dtype type;
+    std::vector<unsigned char> bytes;
+    std::vector<float> scales;
+    std::uint32_t rows, stride;
+    stored_matrix(nemf::dtype t, std::uint32_t r, std::uint32_t s, std::uint32_t seed)
+        : type(t), bytes(std::size_t{r} * s * nemf::dtype_size(t) + 64), rows(r), stride(s) {
+        std::mt19937 rng(seed);
+        std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+        std::uniform_int_distribution<int> i8(-128, 127), i16(-32768, 32767);
+        for (std::size_t i = 0; i < std::size_t{r} * s; ++i) {
+            unsigned char* p = bytes.data() + i * nemf::dtype_size(t);
+            if (t == nemf::dtype::f32) {
+                const float v = u(rng) * 2.0f;
+                std::memcpy(p, &v, 4);
+            } else if (t == nemf::dtype::f16) {
+                // sign, exponent 0..16 (0 = subnormal), any mantissa: |v| < 2
+                const std::uint16_t h = static_cast<std::uint16_t>(((rng() & 1u) << 15) | ((rng() % 17u) << 10) | (rng() & 0x3FFu));
+                std::memcpy(p, &h, 2);
+            } else if (t == nemf::dtype::bf16) {
+                const float v = u(rng) * 2.0f;
+                std::uint32_t bits;
+                std::memcpy(&bits, &v, 4);
+                const std::uint16_t h = static_cast<std::uint16_t>(bits >> 16);
+                std::memcpy(p, &h, 2);
+            } else if (t == nemf::dtype::i8) {
+                *reinterpret_cast<std::int8_t*>(p) = static_cast<std::int8_t>(i8(rng));
+            } else {
+                const std::int16_t v = static_cast<std::int16_t>(i16(rng));
+                std::memcpy(p, &v, 2);
+            }
+        }
+        if (nemf::dtype_has_scales(t)) {
+            const float q = t == nemf::dtype::i8 ? 127.0f : 32767.0f;
+            for (std::uint32_t k = 0; k < r; ++k) scales.push_back((0.5f + std::fabs(u(rng))) / q);
+        }
+    }
+    // A view of columns [c0, c0 + n) of all rows; data starts at an odd element offset `skew`.
+    nemf::weight_view view(std::uint32_t c0, std::uint32_t n) const {
+        nemf::weight_view v;
+        v.type = type;
+        v.data = bytes.data();
+        v.scales = scales.empty() ? nullptr : scales.data();
+        v.rows = rows;
+        v.cols = stride;
+        v.stride = stride;
+        return v.columns(c0, n);
+    }
+};
+
+const nemf::dtype kTypes[] = {nemf::dtype::f32, nemf::dtype::f16, nemf::dtype::bf16, nemf::dtype::i8, nemf::dtype::i16};
+}  // namespace
+
+TEST_CASE("f16 and bf16 convert exactly: every finite f16, the bf16 bit rule, SIMD == scalar") {
+    // Every finite f16 bit pattern against the closed form (-1)^s (e == 0 ? m 2^-24 : (1024 + m) 2^(e - 25)).
+    std::vector<std::uint16_t> all;
+    for (std::uint32_t h = 0; h < 65536; ++h)
+        if (nemf::is_finite_f16(static_cast<std::uint16_t>(h))) all.push_back(static_cast<std::uint16_t>(h));
+    CHECK(all.size() == 63488u);
+    bool scalar_ok = true, kernel_ok = true;
+    std::vector<float> out(all.size() + 1, -7.0f);
+    nemf::weight_view v;
+    v.type = nemf::dtype::f16;
+    v.data = all.data();
+    v.rows = 1;
+    v.cols = static_cast<std::uint32_t>(all.size());
+    v.stride = all.size();
+    k::dequantize(v, out.data(), out.size());
+    for (std::size_t i = 0; i < all.size(); ++i) {
+        const std::uint32_t h = all[i], e = (h >> 10) & 0x1F, m = h & 0x3FF;
+        const double mag = e == 0 ? std::ldexp(double(m), -24) : std::ldexp(double(1024 + m), int(e) - 25);
+        const double expect = (h & 0x8000) ? -mag : mag;
+        const float f = nemf::to_float(nemf::f16_t{all[i]});
+        scalar_ok = scalar_ok && double(f) == expect && std::signbit(f) == bool(h & 0x8000);
+        kernel_ok = kernel_ok && std::memcmp(&out[i], &f, 4) == 0;
+    }
+    CHECK(scalar_ok);
+    CHECK(kernel_ok);
+    CHECK(out[all.size()] == -7.0f);  // nothing written past the row
+    CHECK(nemf::to_float(nemf::f16_t{0x3C00}) == 1.0f);
+    CHECK(nemf::to_float(nemf::f16_t{0x7BFF}) == 65504.0f);
+    CHECK(std::isinf(nemf::to_float(nemf::f16_t{0x7C00})));
+    CHECK_FALSE(nemf::is_finite_f16(0xFC00));
+    CHECK(nemf::to_float(nemf::bf16_t{0x3F80}) == 1.0f);
+    CHECK(nemf::to_float(nemf::bf16_t{0xC040}) == -3.0f);
+    CHECK_FALSE(nemf::is_finite_bf16(0x7F80));
+    CHECK(nemf::is_finite_bf16(0x7F7F));
+}
+
+TEST_CASE("weight views of every precision: dequantize, gemv, gemv_t and gemm_t against double sums") {
+    for (nemf::dtype type : kTypes) {
+        for (std::uint32_t rows : {1u, 3u, 8u, 13u}) {
+            for (std::uint32_t n : {1u, 5u, 15u, 16u, 17u, 33u, 100u, 1038u}) {
+                const std::uint32_t c0 = 3, stride = n + 7;
+                const stored_matrix sm(type, rows, stride, rows * 131 + n);
+                const nemf::weight_view w = sm.view(c0, n);
+                INFO("dtype " << nemf::dtype_name(type) << " rows " << rows << " n " << n);
+                // dequantize == at(), exactly, and nothing outside the block is written.
+                std::vector<float> deq(std::size_t{rows} * (n + 1), 99.0f);
+                k::dequantize(w, deq.data(), n + 1);
+                bool exact = true, untouched = true;
+                for (std::uint32_t r = 0; r < rows; ++r) {
+                    for (std::uint32_t c = 0; c < n; ++c) exact = exact && deq[r * (n + 1) + c] == w.at(r, c);
+                    untouched = untouched && deq[r * (n + 1) + n] == 99.0f;
+                }
+                CHECK(exact);
+                CHECK(untouched);
+                // Exact values in double: q * scale (int) or the stored float.
+                auto exact_w = [&](std::uint32_t r, std::uint32_t c) {
+                    return sm.scales.empty() ? double(w.at(r, c))
+                                             : std::nearbyint(double(w.at(r, c)) / sm.scales[r]) * double(sm.scales[r]);
+                };
+                const std::vector<float> x = random_floats(n, n + 5), y0 = random_floats(rows, rows + 9);
+                std::vector<float> y = y0;
+                k::gemv_accumulate(w, x.data(), y.data());
+                bool gemv_ok = true;
+                for (std::uint32_t r = 0; r < rows; ++r) {
+                    double e = y0[r], mag = std::fabs(y0[r]);
+                    for (std::uint32_t c = 0; c < n; ++c) e += exact_w(r, c) * x[c], mag += std::fabs(exact_w(r, c) * x[c]);
+                    gemv_ok = gemv_ok && std::fabs(y[r] - e) <= 2.0 * (n + 6) * std::numeric_limits<float>::epsilon() * mag;
+                }
+                CHECK(gemv_ok);
+                // x += W^T y
+                const std::vector<float> yy = random_floats(rows, rows * 3 + 1), x0 = random_floats(n, 77);
+                std::vector<float> xt = x0;
+                k::gemv_t_accumulate(w, yy.data(), xt.data());
+                bool gemv_t_ok = true;
+                for (std::uint32_t c = 0; c < n; ++c) {
+                    double e = x0[c], mag = std::fabs(x0[c]);
+                    for (std::uint32_t r = 0; r < rows; ++r) e += exact_w(r, c) * yy[r], mag += std::fabs(exact_w(r, c) * yy[r]);
+                    gemv_t_ok = gemv_t_ok && std::fabs(xt[c] - e) <= 2.0 * (rows + 6) * std::numeric_limits<float>::epsilon() * mag;
+                }
+                CHECK(gemv_t_ok);
+                // Feature-major batched: every lane against its own double sum.
+                for (std::size_t lanes : {std::size_t{16}, std::size_t{48}}) {
+                    const std::size_t ld = lanes + 16;
+                    const std::vector<float> xs = random_floats(n * ld, n + 1000), ys0 = random_floats(rows * ld, 3);
+                    std::vector<float> ys = ys0;
+                    k::gemm_t_accumulate(w, xs.data(), ld, lanes, ys.data(), ld);
+                    bool gemm_ok = true;
+                    for (std::uint32_t r = 0; r < rows; ++r)
+                        for (std::size_t f = 0; f < lanes; ++f) {
+                            double e = ys0[r * ld + f], mag = std::fabs(ys0[r * ld + f]);
+                            for (std::uint32_t c = 0; c < n; ++c)
+                                e += double(w.at(r, c)) * xs[c * ld + f], mag += std::fabs(double(w.at(r, c)) * xs[c * ld + f]);
+                            gemm_ok = gemm_ok && std::fabs(ys[r * ld + f] - e) <= 2.0 * (n + 6) * std::numeric_limits<float>::epsilon() * mag;
+                        }
+                    CHECK(gemm_ok);
+                }
+                // f32 views run the f32 kernels: bit-identical to the pointer interface.
+                if (type == nemf::dtype::f32) {
+                    std::vector<float> yp = y0;
+                    k::gemv_accumulate(static_cast<const float*>(w.data), w.stride, rows, x.data(), n, yp.data());
+                    CHECK(std::memcmp(yp.data(), y.data(), rows * sizeof(float)) == 0);
+                }
+            }
+        }
+    }
+}
+
 TEST_CASE("fused bias + LayerNorm + ReLU matches the closed form; NaN passes through") {
     for (std::uint32_t n : kSizes) {
         const std::vector<float> x0 = random_floats(n, n, 3.0f), bias = random_floats(n, n + 1),

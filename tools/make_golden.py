@@ -3,7 +3,9 @@
 
     /usr/bin/python3 tools/make_golden.py --config {paper,basic,small} --seed S --out-dir DIR [--name NAME]
                                           [--no-checkpoint] [--norm-init {default,random}] [--precision {f64,f32}]
-                                          [--report-f64]
+                                          [--report-f64] [--weights P] [--dense-grid N] [--cases C]
+                                          [--all-precisions]
+    /usr/bin/python3 tools/make_golden.py --from-blob MODEL.nemf --seed S --out-dir DIR --name NAME ...
 
 Writes DIR/NAME.pth (torch.save of the state_dict; skipped with --no-checkpoint), DIR/NAME.nemf (through
 nemf_convert.convert_state_dict, skeleton smpl-male, clip_length 128, fps 30) and DIR/NAME.golden.
@@ -27,6 +29,20 @@ local/global are the raw head outputs of the reference (eval, no_grad, one batch
 default in float64 from the float32 weights, t and z (--precision f64), i.e. the network's exact values;
 positions come from decode_pose (rows-6D, root := I, hands := wrists, global_to_local, FK) on the SMPL male
 skeleton, root at the origin, body frame.
+
+Storage precisions (weights_format.md §5.2):
+    --weights P        write NAME.nemf with the decoder weight matrices stored in P (f16, bf16, int16, int8;
+                       nemf_convert --precision) and make the golden outputs from THOSE stored weights
+                       (dequantized into the reference), i.e. the exact values of the quantized network.
+    --all-precisions   also write NAME.f16.nemf, NAME.bf16.nemf, NAME.int16.nemf and NAME.int8.nemf
+                       (nemf_quantize.requantize of NAME.nemf); the golden stays the f32 network's, so the
+                       accuracy of each precision against f32 can be measured on it.
+    --dense-grid N     every case is the dense grid t = k / N * 2 - 1, k = 0..N-1 (the training window at
+                       N / 128 times the training frame rate) instead of the mixed t values; --cases C sets
+                       the number of latents (z ~ N(0, I), seeded).
+    --from-blob FILE   the reference is an f32 blob's own network (architecture, tensors, skeleton, joint
+                       copies from the blob; e.g. the shipped models/default.nemf, whose checkpoint is not in
+                       the repository) instead of a seeded configuration; NAME.nemf is a copy of FILE.
 """
 
 import argparse
@@ -44,7 +60,9 @@ if _HERE not in sys.path:
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+import nemf_blob as nb  # noqa: E402
 import nemf_convert  # noqa: E402
+import nemf_quantize  # noqa: E402
 import nemf_reference as ref  # noqa: E402
 
 GOLDEN_MAGIC = b"NMFG"
@@ -132,13 +150,58 @@ def make_t_cases(num_cases, num_t, seed):
     return cases
 
 
-def compute_cases(model, config, seed, dtype=torch.float32):
+def model_from_blob(info):
+    """The reference field holding an f32 blob's decoder (read_blob dict); also returns the config dict
+    (as in CONFIGS) and the pose post-processing arguments of decode_pose."""
+    a = info["arch"]
+    if a["model_kind"] != nb.MODEL_GENERATIVE or a["global_head_layer"] == nb.NO_HEAD:
+        raise ValueError("--from-blob takes a generative model with a global head")
+    norm = bool(a["layers"][0]["flags"] & nb.LAYER_NORM)
+    model = ref.NeuralMotionField(hidden=a["hidden"], local_z=a["z_l_size"], global_z=a["z_g_size"],
+                                  bandwidth=a["pe_bandwidth"], local_output=a["local_out"],
+                                  global_output=a["global_out"], norm_layer=norm, num_layers=a["num_layers"],
+                                  local_layer=a["local_head_layer"])
+    sd = model.state_dict()
+    for k in sd:
+        if k != "positional_encoding.frequencies":
+            sd[k] = torch.from_numpy(np.array(info["tensors"][k], dtype=np.float32))
+    model.load_state_dict(sd)
+    c = dict(hidden=a["hidden"], local_z=a["z_l_size"], global_z=a["z_g_size"], local_output=a["local_out"],
+             global_output=a["global_out"], cases=3, num_t=200)
+    skel = info["skeleton"]
+    if skel is None:
+        raise ValueError("--from-blob needs a blob with a skeleton")
+    pose = dict(num_joints=a["num_joints"], root_transform=bool(a["flags"] & nb.ARCH_FLAG_ROOT_TRANSFORM),
+                copies=[tuple(cp) for cp in a["joint_copies"]], parents=list(skel["parents"]),
+                offsets=np.asarray(skel["offsets"], dtype=np.float64).tolist())
+    return model.eval(), c, pose
+
+
+def load_stored_weights(model, blob):
+    """Replace the reference's decoder tensors by the values a blob stores (dequantized: the exact
+    weights the runtime computes with)."""
+    info = nb.read_blob(blob)
+    sd = model.state_dict()
+    for k in sd:
+        if k != "positional_encoding.frequencies":
+            sd[k] = torch.from_numpy(np.array(info["tensors"][k], dtype=np.float32))
+    model.load_state_dict(sd)
+    return model
+
+
+def compute_cases(model, config, seed, dtype=torch.float32, dense_grid=0, num_cases=None, pose=None):
     """Run the reference on every case. Returns a list of dicts z_l, z_g, t, local, global, positions
-    (numpy float32 unless dtype is float64)."""
-    c = CONFIGS[config]
+    (numpy float32 unless dtype is float64). config: a CONFIGS name or a config dict; dense_grid N > 0:
+    every case is t = k / N * 2 - 1, k < N; pose: decode_pose keyword arguments (default SMPL, 24 joints)."""
+    c = CONFIGS[config] if isinstance(config, str) else config
     g = torch.Generator().manual_seed(seed * 2 + 2)
-    t_cases = make_t_cases(c["cases"], c["num_t"], seed)
-    J = 24
+    cases_n = num_cases or c["cases"]
+    if dense_grid:
+        t_cases = [[float(np.float32(k / dense_grid * 2.0 - 1.0)) for k in range(dense_grid)] for _ in range(cases_n)]
+    else:
+        t_cases = make_t_cases(cases_n, c["num_t"], seed)
+    pose = dict(pose or {"num_joints": 24})
+    J = pose.pop("num_joints")
     out = []
     with torch.no_grad():
         for ts in t_cases:
@@ -147,7 +210,7 @@ def compute_cases(model, config, seed, dtype=torch.float32):
             t = torch.tensor(ts, dtype=torch.float32).reshape(1, -1, 1)
             local, glob = model(t.to(dtype), z_l[None].to(dtype) if c["local_z"] else None,
                                 z_g[None].to(dtype) if c["global_z"] else None)
-            pos = ref.decode_pose(local, J)
+            pos = ref.decode_pose(local, J, **pose)
             out.append({
                 "z_l": z_l.numpy().astype(np.float32), "z_g": z_g.numpy().astype(np.float32),
                 "t": t.reshape(-1).numpy(), "local": local[0].numpy(),
@@ -213,7 +276,14 @@ def read_golden(path_or_bytes):
 def main(argv=None):
     p = argparse.ArgumentParser(prog="make_golden.py", description=__doc__.split("\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", required=True, choices=sorted(CONFIGS))
+    p.add_argument("--config", choices=sorted(CONFIGS), help="a seeded configuration (or --from-blob)")
+    p.add_argument("--from-blob", default=None, help="reference = this f32 blob's network (no checkpoint written)")
+    p.add_argument("--weights", choices=sorted(nb.PRECISIONS), default="f32",
+                   help="storage precision of NAME.nemf's weight matrices; the golden is that stored network's")
+    p.add_argument("--all-precisions", action="store_true",
+                   help="also write NAME.{f16,bf16,int16,int8}.nemf (the golden stays the f32 network's)")
+    p.add_argument("--dense-grid", type=int, default=0, help="cases are the dense grid of N t values in [-1, 1)")
+    p.add_argument("--cases", type=int, default=None, help="number of latents (default: the config's)")
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out-dir", required=True)
     p.add_argument("--name", default=None, help="file stem (default: the config name)")
@@ -225,47 +295,78 @@ def main(argv=None):
     p.add_argument("--report-f64", action="store_true",
                    help="also run the reference in float64 and print the largest float32 deviation")
     args = p.parse_args(argv)
-    c = CONFIGS[args.config]
-    name = args.name or args.config
+    if (args.config is None) == (args.from_blob is None):
+        p.error("give exactly one of --config and --from-blob")
+    name = args.name or args.config or "model"
     os.makedirs(args.out_dir, exist_ok=True)
     t0 = time.time()
-
-    model = build_model(args.config, args.seed, args.norm_init)
-    sd = model.state_dict()
-    if not args.no_checkpoint:
-        pth = os.path.join(args.out_dir, name + ".pth")
-        torch.save(sd, pth)
-        print("wrote %s (%d bytes)" % (pth, os.path.getsize(pth)))
-
-    try:
-        conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male")
-    except nemf_convert.ConversionError as e:
-        print("make_golden: conversion failed: %s" % e, file=sys.stderr)
-        return 2
+    pose = None
     blob_path = os.path.join(args.out_dir, name + ".nemf")
-    with open(blob_path, "wb") as f:
-        f.write(conv.blob)
-    print("wrote %s (%d bytes, %s parameters)" % (blob_path, len(conv.blob), format(conv.parameter_count, ",")))
+
+    if args.from_blob:
+        with open(args.from_blob, "rb") as f:
+            src = f.read()
+        info = nb.read_blob(src)
+        if any(e["dtype"] != nb.DTYPE_F32 for e in info["tensor_entries"]):
+            print("make_golden: --from-blob needs an f32 blob", file=sys.stderr)
+            return 2
+        model, c, pose = model_from_blob(info)
+        blob = src if args.weights == "f32" else nemf_quantize.requantize(src, args.weights)
+        with open(blob_path, "wb") as f:
+            f.write(blob)
+        print("wrote %s (%d bytes, from %s)" % (blob_path, len(blob), args.from_blob))
+    else:
+        c = CONFIGS[args.config]
+        model = build_model(args.config, args.seed, args.norm_init)
+        sd = model.state_dict()
+        if not args.no_checkpoint:
+            pth = os.path.join(args.out_dir, name + ".pth")
+            torch.save(sd, pth)
+            print("wrote %s (%d bytes)" % (pth, os.path.getsize(pth)))
+
+        try:
+            conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights)
+        except nemf_convert.ConversionError as e:
+            print("make_golden: conversion failed: %s" % e, file=sys.stderr)
+            return 2
+        blob = conv.blob
+        with open(blob_path, "wb") as f:
+            f.write(blob)
+        print("wrote %s (%d bytes, %s parameters, weights %s)" % (blob_path, len(blob),
+                                                                  format(conv.parameter_count, ","), args.weights))
+    if args.weights != "f32":
+        load_stored_weights(model, blob)  # the golden is the stored (quantized) network's exact output
+    if args.all_precisions:
+        if args.weights != "f32":
+            p.error("--all-precisions needs --weights f32")
+        for prec in ("f16", "bf16", "int16", "int8"):
+            qpath = os.path.join(args.out_dir, "%s.%s.nemf" % (name, prec))
+            q = nemf_quantize.requantize(blob, prec)
+            with open(qpath, "wb") as f:
+                f.write(q)
+            print("wrote %s (%d bytes)" % (qpath, len(q)))
+    grid = dict(dense_grid=args.dense_grid, num_cases=args.cases, pose=pose)
 
     # The golden outputs are the reference network's exact values: the same float32 weights, t and z
     # evaluated in float64 (then stored as float32). A float32 PyTorch run is itself off by up to
     # ~9e-6 m on positions of the paper model (--report-f64), so it is a poor yardstick for 1e-5.
     if args.precision == "f64":
-        cases = compute_cases(copy.deepcopy(model).double(), args.config, args.seed, dtype=torch.float64)
+        cases = compute_cases(copy.deepcopy(model).double(), c, args.seed, dtype=torch.float64, **grid)
         for case in cases:
             for k in ("local", "global", "positions"):
                 case[k] = case[k].astype(np.float32)
     else:
-        cases = compute_cases(model, args.config, args.seed)
+        cases = compute_cases(model, c, args.seed, **grid)
     global_out = c["global_output"] if c["global_z"] else 0
+    J = pose["num_joints"] if pose else 24
     gpath = os.path.join(args.out_dir, name + ".golden")
-    size = write_golden(gpath, cases, c["local_z"], c["global_z"], c["local_output"], global_out, 24)
-    print("wrote %s (%d bytes: %d cases x %d t, z_l %d, z_g %d, local %d, global %d, J 24)"
-          % (gpath, size, len(cases), c["num_t"], c["local_z"], c["global_z"], c["local_output"], global_out))
+    size = write_golden(gpath, cases, c["local_z"], c["global_z"], c["local_output"], global_out, J)
+    print("wrote %s (%d bytes: %d cases x %d t, z_l %d, z_g %d, local %d, global %d, J %d)"
+          % (gpath, size, len(cases), len(cases[0]["t"]), c["local_z"], c["global_z"], c["local_output"], global_out, J))
 
     if args.report_f64:
-        c32 = compute_cases(model, args.config, args.seed)
-        c64 = compute_cases(copy.deepcopy(model).double(), args.config, args.seed, dtype=torch.float64)
+        c32 = compute_cases(model, c, args.seed, **grid)
+        c64 = compute_cases(copy.deepcopy(model).double(), c, args.seed, dtype=torch.float64, **grid)
         for k in ("local", "global", "positions"):
             d = max((float(np.abs(a[k].astype(np.float64) - b[k]).max()) if a[k].size else 0.0)
                     for a, b in zip(c32, c64))

@@ -1,5 +1,5 @@
 #!/usr/bin/env -S /usr/bin/python3
-"""Writer and strict reader of the nemf weight blob (``.nemf``), format version 1 (weights_format.md).
+"""Writer and strict reader of the nemf weight blob (``.nemf``), format versions 1 and 2 (weights_format.md).
 
 Stdlib + numpy only (no torch), so it can be imported anywhere.
 
@@ -10,7 +10,9 @@ Stdlib + numpy only (no torch), so it can be imported anywhere.
     layers        list of {"inputs": [codes], "flags": int}   (codes INPUT_H/PE/ZL/ZG)
     segments      list of {"head": 0|1, "meaning": int, "first": int, "count": int}
     joint_copies  list of (dst, src)
-``tensors`` is a list of (name, numpy array); they are written as little-endian f32 in that order.
+``tensors`` is a list of (name, numpy array) written as little-endian f32 in that order, or (name, StoredTensor)
+for a tensor in another storage precision (``quantize(array, "f16" | "bf16" | "int8" | "int16")``; format
+version 2, §5.2). A blob whose tensors are all f32 is written as version 1, byte for byte as before.
 ``skeleton`` is None or {"names": [...], "parents": [...], "offsets": [[x, y, z], ...], "up": "x"|"y"|"z"}.
 
 Layout written: header (64) | section table (padded to 64) | ARCH | TENS | SKEL | tensor data, every
@@ -29,7 +31,9 @@ import numpy as np
 
 MAGIC = b"NEMF"
 ENDIAN_TAG = 0x01020304
-FORMAT_VERSION = 1
+FORMAT_VERSION = 1            # what an all-f32 blob is written as
+FORMAT_VERSION_PRECISIONS = 2  # the first version with f16 / bf16 / int8 / int16 tensors (§5.2)
+KNOWN_VERSIONS = (1, 2)
 HEADER_SIZE = 64
 SECTION_ENTRY_SIZE = 32
 MAX_SECTIONS = 64
@@ -73,7 +77,12 @@ MEANING_CONTACT_LOGITS = 5
 MEANING_NAMES = {0: "unused", 1: "joint_rotations_6d", 2: "root_orientation_6d", 3: "root_velocity",
                  4: "root_height", 5: "contact_logits"}
 
-DTYPE_F32 = 1
+DTYPE_F32, DTYPE_F16, DTYPE_BF16, DTYPE_I8, DTYPE_I16 = 1, 2, 3, 4, 5
+PRECISIONS = {"f32": DTYPE_F32, "f16": DTYPE_F16, "bf16": DTYPE_BF16, "int8": DTYPE_I8, "int16": DTYPE_I16}
+DTYPE_NAMES = {v: k for k, v in PRECISIONS.items()}
+DTYPE_SIZES = {DTYPE_F32: 4, DTYPE_F16: 2, DTYPE_BF16: 2, DTYPE_I8: 1, DTYPE_I16: 2}
+_STORAGE = {DTYPE_F32: "<f4", DTYPE_F16: "<f2", DTYPE_BF16: "<u2", DTYPE_I8: "i1", DTYPE_I16: "<i2"}
+_INT_MAX = {DTYPE_I8: 127, DTYPE_I16: 32767}
 UP_AXES = {"x": 0, "y": 1, "z": 2}
 
 # The fixed part of ARCH (offsets 0..71), in order.
@@ -147,7 +156,100 @@ def unpack_encoder(raw):
 
 
 class BlobError(ValueError):
-    """The bytes are not a valid version-1 nemf blob (or the writer was given an invalid description)."""
+    """The bytes are not a valid nemf blob (or the writer was given an invalid description)."""
+
+
+class StoredTensor:
+    """A tensor in its storage precision (weights_format.md §5.2): ``dtype`` (DTYPE_*), ``raw`` (numpy
+    array of the storage type: <f4, <f2, <u2 holding bf16 bits, i1, <i2) and, for int8 / int16, ``scales``
+    (float32, one per row = per output channel, shape[0] of them)."""
+
+    def __init__(self, dtype, raw, scales=None):
+        self.dtype = int(dtype)
+        self.raw = np.ascontiguousarray(raw, dtype=_STORAGE[self.dtype])
+        self.scales = None if scales is None else np.ascontiguousarray(scales, dtype="<f4")
+        if (self.scales is not None) != (self.dtype in _INT_MAX):
+            raise BlobError("int8 / int16 tensors need row scales, the float types none")
+        if self.scales is not None and self.scales.shape != (self.raw.shape[0],):
+            raise BlobError("need %d row scales, got %s" % (self.raw.shape[0], self.scales.shape))
+
+    @property
+    def shape(self):
+        return self.raw.shape
+
+    @property
+    def precision(self):
+        return DTYPE_NAMES[self.dtype]
+
+    def dequantize(self):
+        """The float32 values the runtime computes with (kernels::dequantize): exact for f16 / bf16,
+        q * scale rounded to float32 for int8 / int16."""
+        if self.dtype == DTYPE_F32:
+            return self.raw.astype(np.float32)
+        if self.dtype == DTYPE_F16:
+            return self.raw.astype(np.float32)
+        if self.dtype == DTYPE_BF16:
+            return (self.raw.astype(np.uint32) << 16).view(np.float32).reshape(self.raw.shape)
+        rows = self.raw.shape[0]
+        q = self.raw.reshape(rows, -1).astype(np.float32)
+        return (q * self.scales[:, None]).astype(np.float32).reshape(self.raw.shape)
+
+
+def quantize(array, precision):
+    """float array -> StoredTensor of ``precision`` (f32, f16, bf16, int8, int16).
+
+    f16: round to nearest even (numpy); values beyond the f16 range are refused. bf16: round to nearest
+    even of the f32 bits. int8 / int16: per row (output channel) r, scale_r = max|W[r, :]| / Q with
+    Q = 127 or 32767 (symmetric, no zero point), q = round-half-even(W / scale_r) in [-Q, Q]; an all-zero
+    row gets scale 1."""
+    if precision not in PRECISIONS:
+        raise BlobError("unknown precision %r (choose %s)" % (precision, ", ".join(PRECISIONS)))
+    dt = PRECISIONS[precision]
+    a = np.ascontiguousarray(np.asarray(array, dtype=np.float32))
+    if not np.all(np.isfinite(a)):
+        raise BlobError("cannot quantize non-finite values")
+    if dt == DTYPE_F32:
+        return StoredTensor(dt, a)
+    if dt == DTYPE_F16:
+        if np.abs(a).max(initial=0.0) > 65504.0:
+            raise BlobError("a value exceeds the f16 range (65504)")
+        h = a.astype("<f2")
+        if not np.all(np.isfinite(h)):
+            raise BlobError("a value rounds to infinity in f16")
+        return StoredTensor(dt, h)
+    if dt == DTYPE_BF16:
+        bits = a.view(np.uint32).astype(np.uint64)
+        r = ((bits + 0x7FFF + ((bits >> 16) & 1)) >> 16).astype(np.uint16)
+        if np.any(((r >> 7) & 0xFF) == 0xFF):
+            raise BlobError("a value rounds to infinity in bf16")
+        return StoredTensor(dt, r.reshape(a.shape))
+    qmax = _INT_MAX[dt]
+    if a.ndim < 1 or a.size == 0:
+        raise BlobError("int tensors need at least one row")
+    rows = a.shape[0]
+    a2 = a.reshape(rows, -1).astype(np.float64)
+    amax = np.abs(a2).max(axis=1)
+    scales = (amax / qmax).astype(np.float32)
+    tiny = ~(scales >= np.finfo(np.float32).tiny)          # zero rows (or rows below 1e-38 * Q)
+    scales[tiny] = 1.0
+    q = np.rint(a2 / scales.astype(np.float64)[:, None])
+    q = np.clip(q, -qmax, qmax).astype(_STORAGE[dt])
+    return StoredTensor(dt, q.reshape(a.shape), scales)
+
+
+def weight_tensor_names(arch):
+    """The tensors a --precision other than f32 stores quantized: the decoder's dense weight matrices
+    (mlp.{i}.fc.weight, local_linear.0.weight, global_linear.0.weight). Biases, LayerNorm parameters,
+    encoder tensors and everything else stay f32."""
+    return [name for name, shape in decoder_tensor_shapes(arch) if len(shape) == 2]
+
+
+def quantize_tensors(arch, tensors, precision):
+    """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``."""
+    if precision == "f32":
+        return list(tensors)
+    names = set(weight_tensor_names(arch))
+    return [(n, quantize(a, precision) if n in names else a) for n, a in tensors]
 
 
 def align(n, a=ALIGN):
@@ -389,9 +491,10 @@ def _check_tensor_name(name):
 
 
 def write_blob(arch, tensors, skeleton=None, encoders=None):
-    """Return the bytes of a version-1 blob. ``tensors``: list of (name, array-like), written as f32
-    in the given order. ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). The
-    architecture and skeleton are checked first (BlobError)."""
+    """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
+    StoredTensor), in the given order; version 1 when every tensor is f32, else version 2.
+    ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). The architecture and
+    skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
@@ -403,10 +506,11 @@ def write_blob(arch, tensors, skeleton=None, encoders=None):
         if name in names:
             raise BlobError("tensor name %r appears twice" % name)
         names.add(name)
-        a = np.ascontiguousarray(np.asarray(arr), dtype="<f4")
-        if not 1 <= a.ndim <= 4 or any(d < 1 for d in a.shape):
-            raise BlobError("tensor %r has shape %s: need rank 1..4 with sizes >= 1" % (name, a.shape))
-        arrays.append((b, a))
+        st = arr if isinstance(arr, StoredTensor) else StoredTensor(DTYPE_F32, np.asarray(arr, dtype=np.float32))
+        if not 1 <= st.raw.ndim <= 4 or any(d < 1 for d in st.raw.shape):
+            raise BlobError("tensor %r has shape %s: need rank 1..4 with sizes >= 1" % (name, st.raw.shape))
+        arrays.append((b, st))
+    version = FORMAT_VERSION if all(st.dtype == DTYPE_F32 for _, st in arrays) else FORMAT_VERSION_PRECISIONS
 
     sections = [(KIND_ARCH, arch_bytes), (KIND_TENS, TENS_HEADER_SIZE + TENS_ENTRY_SIZE * len(arrays))]
     if skel_bytes is not None:
@@ -424,9 +528,15 @@ def write_blob(arch, tensors, skeleton=None, encoders=None):
         placed.append((kind, off, size))
         off = align(off + size)
     data_offsets = []
-    for _, a in arrays:
+    scale_offsets = []
+    for _, st in arrays:
         data_offsets.append(off)
-        off = align(off + a.nbytes)
+        off = align(off + st.raw.nbytes)
+        if st.scales is not None:
+            scale_offsets.append(off)
+            off = align(off + st.scales.nbytes)
+        else:
+            scale_offsets.append(0)
     total = align(off)
 
     buf = bytearray(total)
@@ -435,15 +545,18 @@ def write_blob(arch, tensors, skeleton=None, encoders=None):
     buf[placed[0][1]:placed[0][1] + ARCH_SIZE] = arch_bytes
     tens_off = placed[1][1]
     _TENS_HEADER.pack_into(buf, tens_off, len(arrays), TENS_ENTRY_SIZE, 0)
-    for i, ((b, a), doff) in enumerate(zip(arrays, data_offsets)):
+    for i, ((b, st), doff, soff) in enumerate(zip(arrays, data_offsets, scale_offsets)):
+        a = st.raw
         shape = list(a.shape) + [0] * (4 - a.ndim)
         _TENS_ENTRY.pack_into(buf, tens_off + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i,
-                              b, DTYPE_F32, a.ndim, *shape, doff, a.nbytes, 0)
+                              b, st.dtype, a.ndim, *shape, doff, a.nbytes, soff)
         buf[doff:doff + a.nbytes] = a.tobytes()
+        if st.scales is not None:
+            buf[soff:soff + st.scales.nbytes] = st.scales.tobytes()
     for (kind, content), (_, soff, size) in zip(sections, placed):
         if kind not in (KIND_ARCH, KIND_TENS):
             buf[soff:soff + size] = content
-    _HEADER.pack_into(buf, 0, MAGIC, ENDIAN_TAG, FORMAT_VERSION, HEADER_SIZE, total, 0, len(placed),
+    _HEADER.pack_into(buf, 0, MAGIC, ENDIAN_TAG, version, HEADER_SIZE, total, 0, len(placed),
                       table_offset, 0, bytes(20))
     crc = zlib.crc32(buf) & 0xFFFFFFFF
     struct.pack_into("<I", buf, 24, crc)
@@ -534,7 +647,8 @@ def unpack_arch(raw):
 def read_blob(data, check_crc=True, check_padding=True):
     """Parse and validate a blob (weights_format.md §7, plus: every byte outside the header, table,
     sections and tensor data is zero when check_padding). Returns a dict with keys
-    header, sections, arch, tensors (name -> float32 numpy array, read-only view), tensor_entries,
+    header, sections, arch, tensors (name -> float32 numpy array: a read-only view for f32 tensors, the
+    dequantized values the runtime uses for the others), stored (name -> StoredTensor), tensor_entries,
     skeleton (dict or None), unknown_sections. Raises BlobError."""
     data = bytes(data) if not isinstance(data, (bytes, bytearray, memoryview)) else data
     mv = memoryview(data)
@@ -545,8 +659,8 @@ def read_blob(data, check_crc=True, check_padding=True):
         raise BlobError("bad magic %r" % (magic,))
     if endian != ENDIAN_TAG:
         raise BlobError("endian tag 0x%08x (not a little-endian blob)" % endian)
-    if version != FORMAT_VERSION:
-        raise BlobError("format_version %d is not 1" % version)
+    if version not in KNOWN_VERSIONS:
+        raise BlobError("format_version %d is not 1 or 2" % version)
     if hsize != HEADER_SIZE:
         raise BlobError("header_size %d is not 64" % hsize)
     if total % ALIGN or total < HEADER_SIZE:
@@ -605,6 +719,7 @@ def read_blob(data, check_crc=True, check_padding=True):
     if tsize != TENS_HEADER_SIZE + TENS_ENTRY_SIZE * count:
         raise BlobError("TENS size %d does not match %d entries" % (tsize, count))
     tensors = {}
+    stored = {}
     entries = []
     for i in range(count):
         eoff = toff + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i
@@ -614,8 +729,11 @@ def read_blob(data, check_crc=True, check_padding=True):
             raise BlobError("tensor %d has an empty name" % i)
         if name in tensors:
             raise BlobError("tensor name %r appears twice" % name)
-        if dtype != DTYPE_F32:
-            raise BlobError("tensor %r: dtype %d is not f32 (1)" % (name, dtype))
+        if dtype not in DTYPE_SIZES:
+            raise BlobError("tensor %r: dtype %d unknown" % (name, dtype))
+        if version < FORMAT_VERSION_PRECISIONS and dtype != DTYPE_F32:
+            raise BlobError("tensor %r: dtype %d needs format version 2 (a version-1 blob holds f32 only)"
+                            % (name, dtype))
         if not 1 <= rank <= 4:
             raise BlobError("tensor %r: rank %d out of range" % (name, rank))
         shape = (s0, s1, s2, s3)
@@ -623,15 +741,36 @@ def read_blob(data, check_crc=True, check_padding=True):
             raise BlobError("tensor %r: bad shape %s for rank %d" % (name, shape, rank))
         shape = shape[:rank]
         n = int(np.prod(shape))
-        if dsize != 4 * n:
-            raise BlobError("tensor %r: data_size %d, shape implies %d" % (name, dsize, 4 * n))
-        if scale != 0:
-            raise BlobError("tensor %r: scale_offset must be 0 for f32" % name)
+        esize = DTYPE_SIZES[dtype]
+        if dsize != esize * n:
+            raise BlobError("tensor %r: data_size %d, shape implies %d" % (name, dsize, esize * n))
+        scaled = dtype in _INT_MAX
+        if not scaled and scale != 0:
+            raise BlobError("tensor %r: scale_offset must be 0 for %s" % (name, DTYPE_NAMES[dtype]))
         if doff % ALIGN or doff + dsize > total:
             raise BlobError("tensor %r: data at %d is misaligned or leaves the blob" % (name, doff))
         regions.append((doff, doff + dsize, "tensor " + name))
-        tensors[name] = np.frombuffer(mv, dtype="<f4", count=n, offset=doff).reshape(shape)
-        entries.append({"name": name, "dtype": dtype, "shape": shape, "data_offset": doff, "data_size": dsize})
+        raw = np.frombuffer(mv, dtype=_STORAGE[dtype], count=n, offset=doff).reshape(shape)
+        scales = None
+        if scaled:
+            if scale == 0 or scale % ALIGN or scale + 4 * shape[0] > total:
+                raise BlobError("tensor %r: %s needs %d row scales at a 64-aligned offset inside the blob"
+                                % (name, DTYPE_NAMES[dtype], shape[0]))
+            regions.append((scale, scale + 4 * shape[0], "scales of " + name))
+            scales = np.frombuffer(mv, dtype="<f4", count=shape[0], offset=scale)
+            if not np.all(np.isfinite(scales) & (scales > 0)):
+                raise BlobError("tensor %r: a row scale is not finite and > 0" % name)
+        if dtype == DTYPE_F32:
+            st = StoredTensor.__new__(StoredTensor)
+            st.dtype, st.raw, st.scales = dtype, raw, None
+            tensors[name] = raw
+        else:
+            st = StoredTensor(dtype, raw, scales)
+            tensors[name] = st.dequantize()
+            tensors[name].setflags(write=False)
+        stored[name] = st
+        entries.append({"name": name, "dtype": dtype, "shape": shape, "data_offset": doff, "data_size": dsize,
+                        "scale_offset": scale})
 
     regions.sort()
     for (a0, a1, an), (b0, b1, bn) in zip(regions, regions[1:]):
@@ -647,6 +786,9 @@ def read_blob(data, check_crc=True, check_padding=True):
     for name, shape in decoder_tensor_shapes(arch):
         if name not in tensors:
             raise BlobError("tensor %r is missing" % name)
+        if len(shape) == 1 and stored[name].dtype != DTYPE_F32:
+            raise BlobError("tensor %r is %s; biases and LayerNorm parameters must be f32"
+                            % (name, DTYPE_NAMES[stored[name].dtype]))
         if tensors[name].shape != tuple(shape):
             raise BlobError("tensor %r has shape %s, the architecture implies %s"
                             % (name, tensors[name].shape, tuple(shape)))
@@ -680,6 +822,12 @@ def read_blob(data, check_crc=True, check_padding=True):
         if kind in sections:
             eoff, esize = sections[kind]
             encoders[kind.decode()] = unpack_encoder(bytes(mv[eoff:eoff + esize]))
+            prog = encoders[kind.decode()]
+            refs = [prog["input_mean"], prog["input_std"]] + [op[k] for op in prog["ops"] for k in ("weight", "bias")]
+            for ref in refs:
+                if ref != NO_TENSOR and ref < len(entries) and entries[ref]["dtype"] != DTYPE_F32:
+                    raise BlobError("%s refers to tensor %r, which is %s; encoder tensors must be f32"
+                                    % (kind.decode(), entries[ref]["name"], DTYPE_NAMES[entries[ref]["dtype"]]))
 
     return {
         "encoders": encoders,
@@ -689,6 +837,7 @@ def read_blob(data, check_crc=True, check_padding=True):
         "unknown_sections": {k.decode("latin-1"): v for k, v in unknown.items()},
         "arch": arch,
         "tensors": tensors,
+        "stored": stored,
         "tensor_entries": entries,
         "skeleton": skeleton,
     }
@@ -701,7 +850,7 @@ def describe_layers(arch):
 
 def _main(argv):
     if len(argv) != 2 or argv[1] in ("-h", "--help"):
-        print("usage: nemf_blob.py MODEL.nemf   (validate and dump a version-1 nemf blob)")
+        print("usage: nemf_blob.py MODEL.nemf   (validate and dump a nemf blob)")
         return 0 if len(argv) == 2 else 2
     with open(argv[1], "rb") as f:
         data = f.read()
@@ -724,7 +873,7 @@ def _main(argv):
     for dst, src in a["joint_copies"]:
         print("  copy %d <- %d" % (dst, src))
     for e in info["tensor_entries"]:
-        print("  tensor %-28s %-14s @%d" % (e["name"], e["shape"], e["data_offset"]))
+        print("  tensor %-28s %-14s %-5s @%d" % (e["name"], e["shape"], DTYPE_NAMES[e["dtype"]], e["data_offset"]))
     if info["skeleton"] is not None:
         print("  skeleton %d joints, up %s" % (len(info["skeleton"]["parents"]), info["skeleton"]["up"]))
     return 0

@@ -1,5 +1,5 @@
 #!/usr/bin/env -S /usr/bin/python3
-"""Convert the authors' NeMF decoder checkpoint (``nemf.pth``) into a nemf weight blob (format v1).
+"""Convert the authors' NeMF decoder checkpoint (``nemf.pth``) into a nemf weight blob (format v1; v2 with --precision other than f32).
 
 The architecture is inferred from the tensor shapes (weights_format.md, design/nemf_reference.md §1, §9.2):
 
@@ -59,6 +59,7 @@ class Conversion:
         self.skeleton_label = "none"
         self.notes = []
         self.skipped_keys = []      # present in the checkpoint but not written (dead in the authors' code)
+        self.precision = "f32"      # storage of the decoder weight matrices in the blob
         self.blob = None
 
     @property
@@ -401,14 +402,19 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
-          encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None):
+          encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32"):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
     global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
     programs over windows of encoder_frames (default clip_length) frames, with optional input statistics
     local_stats / global_stats = (mean, std) per channel. joint_copies: "auto" (the authors' SMPL hand copy)
-    or a list of (dst, src) pairs, [] for none (skeletons without SMPL's hand joints)."""
+    or a list of (dst, src) pairs, [] for none (skeletons without SMPL's hand joints). precision: storage
+    of the decoder's dense weight matrices (nemf_blob.weight_tensor_names): f32 (default, format v1), f16,
+    bf16, int16 or int8 (per-row scales; format v2, weights_format.md §5.2); everything else stays f32."""
+    if precision not in nb.PRECISIONS:
+        raise ConversionError("--precision must be one of %s, not %r" % (", ".join(nb.PRECISIONS), precision))
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
+    conv.precision = precision
     if joint_copies != "auto":
         J = conv.arch["num_joints"]
         copies = [(int(d), int(s)) for d, s in joint_copies]
@@ -440,7 +446,8 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     except ne.EncoderError as e:
         raise ConversionError(str(e))
     try:
-        conv.blob = nb.write_blob(conv.arch, conv.tensors, conv.skeleton, encoders)
+        conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision), conv.skeleton,
+                                  encoders)
         nb.read_blob(conv.blob)
     except nb.BlobError as e:
         raise ConversionError(str(e))
@@ -500,7 +507,8 @@ def format_summary(conv, source=None, dest=None):
                                                                  conv.skeleton["up"]))
     lines.append("  parameters       {:,} in {} tensors".format(conv.parameter_count, len(conv.tensors)))
     if conv.blob is not None:
-        lines.append("  blob             {:,} bytes (format v1)".format(len(conv.blob)))
+        lines.append("  blob             {:,} bytes (format v{}, weight matrices {})".format(
+            len(conv.blob), conv.blob[8], conv.precision))
     for note in conv.notes:
         lines.append("  note: " + note)
     return "\n".join(lines)
@@ -511,7 +519,7 @@ def _parse_args(argv):
         prog="nemf_convert.py",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Convert the authors' NeMF decoder checkpoint (nemf.pth state_dict) into a .nemf blob "
-                    "(format version 1, see weights_format.md).",
+                    "(format version 1, or 2 with --precision other than f32; see weights_format.md).",
         epilog="Single-motion ('basic') checkpoints: blocks 8-10 and global_linear are never executed by the "
                "authors' code and are NOT written (num_layers 8, no global head).\n"
                "Exit codes: 0 converted, 2 refused (the message on stderr names the offending key).")
@@ -526,6 +534,10 @@ def _parse_args(argv):
     p.add_argument("--local-encoder", help="the authors' local_encoder.pth (LocalEncoder state_dict) -> LENC")
     p.add_argument("--global-encoder", help="the authors' global_encoder.pth (GlobalEncoder state_dict) -> GENC")
     p.add_argument("--encoder-frames", type=int, default=None, help="encoder window in frames; default clip length")
+    p.add_argument("--precision", default="f32", choices=("f32", "f16", "bf16", "int16", "int8"),
+                   help="storage of the decoder's dense weight matrices (mlp.*.fc.weight and the heads): f32 "
+                        "(default, format v1), f16, bf16, or int16 / int8 with one f32 scale per output row "
+                        "(format v2); biases, LayerNorm and encoders stay f32")
     return p.parse_args(argv)
 
 
@@ -535,7 +547,8 @@ def main(argv=None):
         sd = load_checkpoint(args.checkpoint)
         lenc = load_checkpoint(args.local_encoder) if args.local_encoder else None
         genc = load_checkpoint(args.global_encoder) if args.global_encoder else None
-        conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames)
+        conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames,
+                     precision=args.precision)
     except ConversionError as e:
         print("nemf_convert: error: %s" % e, file=sys.stderr)
         return 2

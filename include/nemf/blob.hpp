@@ -16,23 +16,18 @@
 #include <cstring>
 
 #include "nemf/error.hpp"
+#include "nemf/precision.hpp"
 
 namespace nemf {
 
 // Append-only format versions (never renumber; ACL's rule).
 enum class format_version : std::uint32_t {
     v1 = 1,
+    v2 = 2,  // v1 + weight tensors in f16, bf16, int8 and int16 (per-row scales), weights_format.md §5.2
     first = v1,
-    latest = v1,
+    latest = v2,
 };
-
-enum class dtype : std::uint32_t {
-    f32 = 1,
-    f16 = 2,   // reserved for a later version
-    bf16 = 3,  // reserved
-    i8 = 4,    // reserved: per-row f32 scales
-    i16 = 5,   // reserved: per-row f32 scales
-};
+// nemf::dtype (the storage precision of a tensor) is in precision.hpp.
 
 enum class model_kind : std::uint32_t {
     generative = 1,     // conditioned on z_l / z_g (reference §1.5)
@@ -139,7 +134,11 @@ struct layer_info {
     // Column where each input starts in the weight rows, or no_column when the block lacks it.
     static constexpr std::uint32_t no_column = 0xFFFFFFFFu;
     std::uint32_t col_h = no_column, col_pe = no_column, col_z_l = no_column, col_z_g = no_column;
-    const float* weight = nullptr;  // (hidden, in_features), row-major
+    // (hidden, in_features), row-major, when the blob stores this block's weights as f32; null for
+    // other precisions. `weights` views them in any precision (use it with the kernels of kernels.hpp
+    // or kernels::dequantize to read rows as f32).
+    const float* weight = nullptr;
+    weight_view weights;
     const float* bias = nullptr;    // (hidden)
     const float* ln_weight = nullptr;
     const float* ln_bias = nullptr;
@@ -199,6 +198,7 @@ struct tensor_info {
     std::uint32_t shape[4] = {0, 0, 0, 0};
     const void* data = nullptr;
     std::uint64_t data_size = 0;
+    const float* scales = nullptr;  // int8 / int16: shape[0] per-row scales; null otherwise
 
     std::uint64_t element_count() const noexcept {
         std::uint64_t n = 1;
@@ -333,10 +333,18 @@ public:
         NEMF_ASSERT(i < arch_.num_layers);
         return arch_.layers[i];
     }
-    const float* local_head_weight() const noexcept { return local_w_; }
+    // Head weights (out, hidden) row-major as f32, or null when stored in another precision; the
+    // *_weights() views hold them in any precision.
+    const float* local_head_weight() const noexcept { return local_wv_.f32(); }
     const float* local_head_bias() const noexcept { return local_b_; }
-    const float* global_head_weight() const noexcept { return global_w_; }
+    const float* global_head_weight() const noexcept { return global_wv_.f32(); }
     const float* global_head_bias() const noexcept { return global_b_; }
+    const weight_view& local_head_weights() const noexcept { return local_wv_; }
+    const weight_view& global_head_weights() const noexcept { return global_wv_; }
+    // The storage precision of the decoder's weight matrices (blocks and heads), when they all share
+    // one; dtype::f32 for a version-1 blob. `mixed_weight_precision()` says whether they differ.
+    nemf::dtype weight_precision() const noexcept { return weight_dtype_; }
+    bool mixed_weight_precision() const noexcept { return mixed_dtype_; }
 
     // The encoder program that maps a feature window to z_l (local) or z_g (global); check .present.
     const encoder_program& encoder(encoder_id id) const noexcept {
@@ -369,10 +377,12 @@ private:
     const unsigned char* tensor_table_ = nullptr;
     std::uint32_t tensor_count_ = 0;
     architecture arch_{};
-    const float* local_w_ = nullptr;
+    weight_view local_wv_{};
     const float* local_b_ = nullptr;
-    const float* global_w_ = nullptr;
+    weight_view global_wv_{};
     const float* global_b_ = nullptr;
+    nemf::dtype weight_dtype_ = nemf::dtype::f32;
+    bool mixed_dtype_ = false;
     skeleton_view skeleton_{};
     encoder_program local_encoder_{};
     encoder_program global_encoder_{};
@@ -388,6 +398,8 @@ inline tensor_info model::read_entry(const unsigned char* base, const unsigned c
     for (int i = 0; i < 4; ++i) t.shape[i] = detail::load_u32(e + 56 + 4 * i);
     t.data = base + detail::load_u64(e + 72);
     t.data_size = detail::load_u64(e + 80);
+    const std::uint64_t scale_offset = detail::load_u64(e + 88);
+    t.scales = scale_offset != 0 ? reinterpret_cast<const float*>(base + scale_offset) : nullptr;
     return t;
 }
 
@@ -638,6 +650,11 @@ inline bool read_encoder(const unsigned char* e, std::uint64_t size, const model
             return false;
         }
         const tensor_info t = m.tensor(index);
+        if (t.type != dtype::f32) {
+            fail(r, status::unsupported_dtype).text(label).text(" op ").num(op).text(": ").text(what).text(" tensor '")
+                .text(t.name).text("' is ").text(dtype_name(t.type)).text("; encoder tensors must be f32");
+            return false;
+        }
         bool ok = t.rank == rank;
         for (std::uint32_t d = 0; ok && d < rank; ++d) {
             if (dims[d] == 0) dims[d] = t.shape[d];
@@ -818,7 +835,7 @@ inline result model::create(const void* data, std::size_t size, model& out,
     const std::uint32_t version = load_u32(p + 8);
     if (version < static_cast<std::uint32_t>(format_version::first) ||
         version > static_cast<std::uint32_t>(format_version::latest))
-        return fail(r, status::unsupported_version).text("format_version ").num(version).text(" is not supported (this reader knows 1..1)"), r;
+        return fail(r, status::unsupported_version).text("format_version ").num(version).text(" is not supported (this reader knows 1..2)"), r;
     if (load_u32(p + 12) != header_size) return fail(r, status::bad_header).text("header_size is not 64"), r;
     const std::uint64_t total = load_u64(p + 16);
     if (total < header_size || total % alignment != 0)
@@ -917,8 +934,9 @@ inline result model::create(const void* data, std::size_t size, model& out,
             return fail(r, s).text("tensor '").text_n(reinterpret_cast<const char*>(e), tensor_name_size).text("': ");
         };
         if (dt < 1 || dt > 5) return where(status::bad_tensor_table).text("dtype ").num(dt).text(" unknown"), r;
-        if (dt != static_cast<std::uint32_t>(dtype::f32))
-            return where(status::unsupported_dtype).text("dtype ").num(dt).text(" is reserved for a later format version; this reader supports f32"), r;
+        const auto type = static_cast<nemf::dtype>(dt);
+        if (version < 2 && type != dtype::f32)
+            return where(status::unsupported_dtype).text("dtype ").num(dt).text(" (").text(dtype_name(type)).text(") needs format version 2; a version-1 blob holds f32 only"), r;
         if (rank < 1 || rank > 4) return where(status::bad_tensor_table).text("rank ").num(rank).text(" out of range 1..4"), r;
         std::uint64_t elements = 1;
         for (std::uint32_t d = 0; d < 4; ++d) {
@@ -933,27 +951,63 @@ inline result model::create(const void* data, std::size_t size, model& out,
         }
         const std::uint64_t off = load_u64(e + 72);
         const std::uint64_t sz = load_u64(e + 80);
-        if (load_u64(e + 88) != 0) return where(status::bad_tensor_table).text("scale_offset must be 0 for f32"), r;
-        if (sz != elements * 4) return where(status::bad_tensor).text("data_size ").num(sz).text(" is not ").num(elements * 4), r;
+        const std::uint64_t scale_off = load_u64(e + 88);
+        const std::uint64_t esize = dtype_size(type);
+        const bool scaled = dtype_has_scales(type);
+        const std::uint32_t rows = load_u32(e + 56);
+        const std::uint64_t scale_sz = scaled ? std::uint64_t{rows} * 4 : 0;
+        if (!scaled && scale_off != 0)
+            return where(status::bad_tensor_table).text("scale_offset must be 0 for ").text(dtype_name(type)), r;
+        if (sz != elements * esize) return where(status::bad_tensor).text("data_size ").num(sz).text(" is not ").num(elements * esize), r;
         if (off % alignment != 0 || !v.in_blob(off, sz)) return where(status::bad_tensor).text("data misaligned or outside the blob"), r;
-        if (detail::overlaps(off, sz, 0, header_size) || detail::overlaps(off, sz, table_offset, table_size))
-            return where(status::bad_tensor).text("data overlaps the header or the section table"), r;
-        for (std::uint32_t s = 0; s < section_count; ++s) {
-            const unsigned char* se = table + s * section_entry_size;
-            if (detail::overlaps(off, sz, load_u64(se + 8), load_u64(se + 16)))
-                return where(status::bad_tensor).text("data overlaps a section"), r;
+        if (scaled && (scale_off == 0 || scale_off % alignment != 0 || !v.in_blob(scale_off, scale_sz)))
+            return where(status::bad_tensor).text(dtype_name(type)).text(" needs ").num(rows).text(" row scales at a 64-aligned scale_offset inside the blob"), r;
+        // The tensor's regions (data and, for int8 / int16, its scales) against everything else.
+        const std::uint64_t reg_off[2] = {off, scale_off}, reg_sz[2] = {sz, scale_sz};
+        for (int g = 0; g < (scaled ? 2 : 1); ++g) {
+            const char* what = g == 0 ? "data" : "scales";
+            if (detail::overlaps(reg_off[g], reg_sz[g], 0, header_size) || detail::overlaps(reg_off[g], reg_sz[g], table_offset, table_size))
+                return where(status::bad_tensor).text(what).text(" overlaps the header or the section table"), r;
+            for (std::uint32_t s = 0; s < section_count; ++s) {
+                const unsigned char* se = table + s * section_entry_size;
+                if (detail::overlaps(reg_off[g], reg_sz[g], load_u64(se + 8), load_u64(se + 16)))
+                    return where(status::bad_tensor).text(what).text(" overlaps a section"), r;
+            }
         }
+        if (scaled && detail::overlaps(off, sz, scale_off, scale_sz))
+            return where(status::bad_tensor).text("scales overlap the tensor's data"), r;
         for (std::uint32_t j = 0; j < i; ++j) {
             const unsigned char* o = tens_ptr + tensor_table_header_size + std::size_t{j} * tensor_entry_size;
             if (std::memcmp(o, e, tensor_name_size) == 0) return where(status::bad_tensor_table).text("name appears twice"), r;
-            if (detail::overlaps(off, sz, load_u64(o + 72), load_u64(o + 80)))
-                return where(status::bad_tensor).text("data overlaps another tensor"), r;
+            const auto otype = static_cast<nemf::dtype>(load_u32(o + 48));  // validated already
+            const std::uint64_t o_reg_off[2] = {load_u64(o + 72), load_u64(o + 88)};
+            const std::uint64_t o_reg_sz[2] = {load_u64(o + 80), dtype_has_scales(otype) ? std::uint64_t{load_u32(o + 56)} * 4 : 0};
+            for (int g = 0; g < 2; ++g)
+                for (int h = 0; h < 2; ++h)
+                    if (detail::overlaps(reg_off[g], reg_sz[g], o_reg_off[h], o_reg_sz[h]))
+                        return where(status::bad_tensor).text(g == 0 ? "data" : "scales").text(" overlaps another tensor"), r;
+        }
+        if (scaled) {  // scales are always checked: a zero, negative or NaN scale is never a valid model
+            const unsigned char* d = p + scale_off;
+            for (std::uint32_t k = 0; k < rows; ++k) {
+                const float sc = detail::load_f32(d + 4 * k);
+                if (!(std::isfinite(sc) && sc > 0.0f))
+                    return where(status::bad_tensor).text("row scale ").num(k).text(" is not finite and > 0"), r;
+            }
         }
         if (options.verify_finite) {
             const unsigned char* d = p + off;
-            for (std::uint64_t k = 0; k < elements; ++k) {
-                if (!std::isfinite(detail::load_f32(d + 4 * k)))
-                    return where(status::non_finite_weights).text("element ").num(k).text(" is not finite"), r;
+            if (type == dtype::f32) {
+                for (std::uint64_t k = 0; k < elements; ++k)
+                    if (!std::isfinite(detail::load_f32(d + 4 * k)))
+                        return where(status::non_finite_weights).text("element ").num(k).text(" is not finite"), r;
+            } else if (type == dtype::f16 || type == dtype::bf16) {
+                for (std::uint64_t k = 0; k < elements; ++k) {
+                    std::uint16_t bits;
+                    std::memcpy(&bits, d + 2 * k, 2);
+                    if (type == dtype::f16 ? !is_finite_f16(bits) : !is_finite_bf16(bits))
+                        return where(status::non_finite_weights).text("element ").num(k).text(" is not finite"), r;
+                }
             }
         }
     }
@@ -964,8 +1018,7 @@ inline result model::create(const void* data, std::size_t size, model& out,
     m.tensor_count_ = count;
 
     // 5c. The tensors the decoder needs, with the shapes the architecture implies.
-    auto require = [&](const char* name, std::uint32_t rows, std::uint32_t cols, const float*& ptr) -> bool {
-        tensor_info t;
+    auto find_shaped = [&](const char* name, std::uint32_t rows, std::uint32_t cols, tensor_info& t) -> bool {
         if (!m.find_tensor(name, t)) {
             fail(r, status::missing_tensor).text("tensor '").text(name).text("' is missing");
             return false;
@@ -981,24 +1034,51 @@ inline result model::create(const void* data, std::size_t size, model& out,
             w.text(")");
             return false;
         }
+        return true;
+    };
+    // Vectors (biases, LayerNorm) are f32 in every version.
+    auto require = [&](const char* name, std::uint32_t rows, std::uint32_t cols, const float*& ptr) -> bool {
+        tensor_info t;
+        if (!find_shaped(name, rows, cols, t)) return false;
+        if (t.type != dtype::f32) {
+            fail(r, status::unsupported_dtype).text("tensor '").text(name).text("' is ").text(dtype_name(t.type)).text("; biases and LayerNorm parameters must be f32");
+            return false;
+        }
         ptr = static_cast<const float*>(t.data);
+        return true;
+    };
+    // Weight matrices in any precision.
+    bool first_weight = true;
+    auto require_weights = [&](const char* name, std::uint32_t rows, std::uint32_t cols, weight_view& view) -> bool {
+        tensor_info t;
+        if (!find_shaped(name, rows, cols, t)) return false;
+        view.type = t.type;
+        view.data = t.data;
+        view.scales = t.scales;
+        view.rows = rows;
+        view.cols = cols;
+        view.stride = cols;
+        if (first_weight) m.weight_dtype_ = t.type;
+        else if (t.type != m.weight_dtype_) m.mixed_dtype_ = true;
+        first_weight = false;
         return true;
     };
     architecture& a = m.arch_;
     char name[tensor_name_size];
     for (std::uint32_t i = 0; i < a.num_layers; ++i) {
         layer_info& l = a.layers[i];
-        if (!require(detail::indexed_name(name, "mlp.", i, ".fc.weight"), a.hidden, l.in_features, l.weight)) return r;
+        if (!require_weights(detail::indexed_name(name, "mlp.", i, ".fc.weight"), a.hidden, l.in_features, l.weights)) return r;
+        l.weight = l.weights.f32();
         if (!require(detail::indexed_name(name, "mlp.", i, ".fc.bias"), a.hidden, 0, l.bias)) return r;
         if (l.layer_norm) {
             if (!require(detail::indexed_name(name, "mlp.", i, ".norm_layer.weight"), a.hidden, 0, l.ln_weight)) return r;
             if (!require(detail::indexed_name(name, "mlp.", i, ".norm_layer.bias"), a.hidden, 0, l.ln_bias)) return r;
         }
     }
-    if (!require("local_linear.0.weight", a.local_out, a.hidden, m.local_w_)) return r;
+    if (!require_weights("local_linear.0.weight", a.local_out, a.hidden, m.local_wv_)) return r;
     if (!require("local_linear.0.bias", a.local_out, 0, m.local_b_)) return r;
     if (a.has_global_head()) {
-        if (!require("global_linear.0.weight", a.global_out, a.hidden, m.global_w_)) return r;
+        if (!require_weights("global_linear.0.weight", a.global_out, a.hidden, m.global_wv_)) return r;
         if (!require("global_linear.0.bias", a.global_out, 0, m.global_b_)) return r;
     }
 

@@ -102,9 +102,9 @@ inline result bind(const model& m, const float* z_l, std::size_t z_l_count, cons
         float* ci = c + std::size_t{i} * a.hidden;
         for (std::uint32_t o = 0; o < a.hidden; ++o) ci[o] = l.bias[o];
         if (l.col_z_l != layer_info::no_column)
-            layers::dense_accumulate(l.weight, a.hidden, l.in_features, l.col_z_l, z_l, a.z_l_size, ci);
+            kernels::gemv_accumulate(l.weights.columns(l.col_z_l, a.z_l_size), z_l, ci);
         if (l.col_z_g != layer_info::no_column)
-            layers::dense_accumulate(l.weight, a.hidden, l.in_features, l.col_z_g, z_g, a.z_g_size, ci);
+            kernels::gemv_accumulate(l.weights.columns(l.col_z_g, a.z_g_size), z_g, ci);
     }
     out.model_ = &m;
     out.constants_ = c;
@@ -239,18 +239,17 @@ inline status heads_pass_one(const model& m, const latent_binding& b, float t, f
         for (std::uint32_t o = 0; o < H; ++o) nxt[o] = c[o];
         if (l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
             // [h | PE] are adjacent columns, as they are adjacent in the activation row: one pass.
-            kernels::gemv_accumulate(l.weight + l.col_h, l.in_features, H, cur, H + pe_w, nxt);
+            kernels::gemv_accumulate(l.weights.columns(l.col_h, H + pe_w), cur, nxt);
         } else {
-            if (l.col_h != layer_info::no_column) kernels::gemv_accumulate(l.weight + l.col_h, l.in_features, H, cur, H, nxt);
-            if (l.col_pe != layer_info::no_column)
-                kernels::gemv_accumulate(l.weight + l.col_pe, l.in_features, H, cur + H, pe_w, nxt);
+            if (l.col_h != layer_info::no_column) kernels::gemv_accumulate(l.weights.columns(l.col_h, H), cur, nxt);
+            if (l.col_pe != layer_info::no_column) kernels::gemv_accumulate(l.weights.columns(l.col_pe, pe_w), cur + H, nxt);
         }
         if (l.layer_norm || l.relu)
             kernels::bias_layer_norm_relu(nxt, H, nullptr, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
                                           a.layer_norm_eps, l.relu);
         if (i == a.local_head_layer && local != nullptr) {
             for (std::uint32_t o = 0; o < a.local_out; ++o) local[o] = m.local_head_bias()[o];
-            kernels::gemv_accumulate(m.local_head_weight(), H, a.local_out, nxt, H, local);
+            kernels::gemv_accumulate(m.local_head_weights(), nxt, local);
             if (!layers::all_finite(local, a.local_out)) return status::non_finite_output;
         }
         float* tmp = cur;
@@ -259,7 +258,7 @@ inline status heads_pass_one(const model& m, const latent_binding& b, float t, f
     }
     if (global != nullptr) {
         for (std::uint32_t o = 0; o < a.global_out; ++o) global[o] = m.global_head_bias()[o];
-        kernels::gemv_accumulate(m.global_head_weight(), H, a.global_out, cur, H, global);
+        kernels::gemv_accumulate(m.global_head_weights(), cur, global);
         if (!layers::all_finite(global, a.global_out)) return status::non_finite_output;
     }
     return status::ok;
@@ -318,12 +317,12 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
             }
         }
         if (l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
-            kernels::gemm_t_accumulate(l.weight + l.col_h, l.in_features, H, cur, L, H + pe_w, lanes, nxt, L);
+            kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H + pe_w), cur, L, lanes, nxt, L);
         } else {
             if (l.col_h != layer_info::no_column)
-                kernels::gemm_t_accumulate(l.weight + l.col_h, l.in_features, H, cur, L, H, lanes, nxt, L);
+                kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H), cur, L, lanes, nxt, L);
             if (l.col_pe != layer_info::no_column)
-                kernels::gemm_t_accumulate(l.weight + l.col_pe, l.in_features, H, cur + H * L, L, pe_w, lanes, nxt, L);
+                kernels::gemm_t_accumulate(l.weights.columns(l.col_pe, pe_w), cur + H * L, L, lanes, nxt, L);
         }
         if (l.layer_norm || l.relu)
             kernels::layer_norm_relu_t(nxt, L, H, lanes, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
@@ -331,7 +330,7 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
         if (i == a.local_head_layer && local != nullptr) {
             for (std::uint32_t o = 0; o < a.local_out; ++o)
                 for (std::size_t f = 0; f < lanes; ++f) local_t[o * L + f] = m.local_head_bias()[o];
-            kernels::gemm_t_accumulate(m.local_head_weight(), H, a.local_out, nxt, L, H, lanes, local_t, L);
+            kernels::gemm_t_accumulate(m.local_head_weights(), nxt, L, lanes, local_t, L);
             if (!heads_out(local_t, L, a.local_out, n, local, local_ld)) return status::non_finite_output;
         }
         float* tmp = cur;
@@ -341,7 +340,7 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
     if (global != nullptr) {
         for (std::uint32_t o = 0; o < a.global_out; ++o)
             for (std::size_t f = 0; f < lanes; ++f) global_t[o * L + f] = m.global_head_bias()[o];
-        kernels::gemm_t_accumulate(m.global_head_weight(), H, a.global_out, cur, L, H, lanes, global_t, L);
+        kernels::gemm_t_accumulate(m.global_head_weights(), cur, L, lanes, global_t, L);
         if (!heads_out(global_t, L, a.global_out, n, global, global_ld)) return status::non_finite_output;
     }
     return status::ok;

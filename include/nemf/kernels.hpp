@@ -23,6 +23,9 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
+
+#include "nemf/precision.hpp"
 
 #if !defined(NEMF_FORCE_SCALAR)
 #if defined(__AVX512F__)
@@ -223,10 +226,177 @@ using ops = simd_ops;
 using ops = scalar_ops;
 #endif
 
-// Register block: R weight rows times F frames. y[f * ldy + r] += W[r, 0:n] . x[f * ldx + 0:n].
-template <class S, int R, int F>
-inline void dense_block(const float* w, std::size_t w_stride, const float* x, std::size_t ldx, std::uint32_t n,
-                        float* y, std::size_t ldy) noexcept {
+// Weight loaders: S::width consecutive weights of storage type T as one f32 vector (exact: every
+// f16, bf16, int8 and int16 value is an f32). The generic one converts element by element (the
+// scalar backend, and SIMD backends without a conversion instruction); f32 is the plain load.
+template <class S, class T>
+struct weight_loader {
+    using vec = typename S::vec;
+    static vec load(const T* p) noexcept {
+        float tmp[S::width];
+        for (std::uint32_t i = 0; i < S::width; ++i) tmp[i] = nemf::to_float(p[i]);
+        return S::load(tmp);
+    }
+    static vec load_partial(const T* p, std::uint32_t n) noexcept {
+        float tmp[S::width] = {};
+        for (std::uint32_t i = 0; i < n; ++i) tmp[i] = nemf::to_float(p[i]);
+        return S::load(tmp);
+    }
+};
+template <class S>
+struct weight_loader<S, float> {
+    using vec = typename S::vec;
+    static vec load(const float* p) noexcept { return S::load(p); }
+    static vec load_partial(const float* p, std::uint32_t n) noexcept { return S::load_partial(p, n); }
+};
+
+// A tail of n < width elements copied into a zeroed full vector's worth (zero bits are 0 in every type).
+template <class L, class T, std::uint32_t Width>
+inline auto load_padded(const T* p, std::uint32_t n) noexcept {
+    T tmp[Width];
+    std::memset(tmp, 0, sizeof tmp);
+    std::memcpy(tmp, p, n * sizeof(T));
+    return L::load(tmp);
+}
+
+#if defined(NEMF_KERNELS_AVX512)
+// The zero-masked forms avoid GCC 12's false "used uninitialized" warnings (see simd_ops::sum).
+#if defined(__AVX512BW__) && defined(__AVX512VL__)
+#define NEMF_KERNELS_AVX512_BW 1
+#endif
+template <>
+struct weight_loader<simd_ops, std::int8_t> {
+    static __m512 load(const std::int8_t* p) noexcept {
+        return _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepi8_epi32(0xFFFF, _mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+    }
+    static __m512 load_partial(const std::int8_t* p, std::uint32_t n) noexcept {
+#if defined(NEMF_KERNELS_AVX512_BW)
+        return _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepi8_epi32(0xFFFF, _mm_maskz_loadu_epi8(simd_ops::mask(n), p)));
+#else
+        return load_padded<weight_loader, std::int8_t, 16>(p, n);
+#endif
+    }
+};
+template <>
+struct weight_loader<simd_ops, std::int16_t> {
+    static __m512 load(const std::int16_t* p) noexcept {
+        return _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepi16_epi32(0xFFFF, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))));
+    }
+    static __m512 load_partial(const std::int16_t* p, std::uint32_t n) noexcept {
+#if defined(NEMF_KERNELS_AVX512_BW)
+        return _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepi16_epi32(0xFFFF, _mm256_maskz_loadu_epi16(simd_ops::mask(n), p)));
+#else
+        return load_padded<weight_loader, std::int16_t, 16>(p, n);
+#endif
+    }
+};
+template <>
+struct weight_loader<simd_ops, f16_t> {
+    static __m512 load(const f16_t* p) noexcept { return _mm512_maskz_cvtph_ps(0xFFFF, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))); }
+    static __m512 load_partial(const f16_t* p, std::uint32_t n) noexcept {
+#if defined(NEMF_KERNELS_AVX512_BW)
+        return _mm512_maskz_cvtph_ps(0xFFFF, _mm256_maskz_loadu_epi16(simd_ops::mask(n), p));
+#else
+        return load_padded<weight_loader, f16_t, 16>(p, n);
+#endif
+    }
+};
+template <>
+struct weight_loader<simd_ops, bf16_t> {
+    static __m512 widen(__m256i h) noexcept { return _mm512_castsi512_ps(_mm512_maskz_slli_epi32(0xFFFF, _mm512_maskz_cvtepu16_epi32(0xFFFF, h), 16)); }
+    static __m512 load(const bf16_t* p) noexcept { return widen(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))); }
+    static __m512 load_partial(const bf16_t* p, std::uint32_t n) noexcept {
+#if defined(NEMF_KERNELS_AVX512_BW)
+        return widen(_mm256_maskz_loadu_epi16(simd_ops::mask(n), p));
+#else
+        return load_padded<weight_loader, bf16_t, 16>(p, n);
+#endif
+    }
+};
+#elif defined(NEMF_KERNELS_AVX2)
+template <>
+struct weight_loader<simd_ops, std::int8_t> {
+    static __m256 load(const std::int8_t* p) noexcept {
+        return _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p))));
+    }
+    static __m256 load_partial(const std::int8_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, std::int8_t, 8>(p, n); }
+};
+template <>
+struct weight_loader<simd_ops, std::int16_t> {
+    static __m256 load(const std::int16_t* p) noexcept {
+        return _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+    }
+    static __m256 load_partial(const std::int16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, std::int16_t, 8>(p, n); }
+};
+#if defined(__F16C__)
+template <>
+struct weight_loader<simd_ops, f16_t> {
+    static __m256 load(const f16_t* p) noexcept { return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }
+    static __m256 load_partial(const f16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, f16_t, 8>(p, n); }
+};
+#endif
+template <>
+struct weight_loader<simd_ops, bf16_t> {
+    static __m256 load(const bf16_t* p) noexcept {
+        return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))), 16));
+    }
+    static __m256 load_partial(const bf16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, bf16_t, 8>(p, n); }
+};
+#elif defined(NEMF_KERNELS_NEON)
+template <>
+struct weight_loader<simd_ops, std::int8_t> {
+    static float32x4_t load(const std::int8_t* p) noexcept {
+        std::uint32_t four;
+        std::memcpy(&four, p, 4);
+        const int16x8_t h = vmovl_s8(vreinterpret_s8_u32(vdup_n_u32(four)));
+        return vcvtq_f32_s32(vmovl_s16(vget_low_s16(h)));
+    }
+    static float32x4_t load_partial(const std::int8_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, std::int8_t, 4>(p, n); }
+};
+template <>
+struct weight_loader<simd_ops, std::int16_t> {
+    static float32x4_t load(const std::int16_t* p) noexcept { return vcvtq_f32_s32(vmovl_s16(vld1_s16(p))); }
+    static float32x4_t load_partial(const std::int16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, std::int16_t, 4>(p, n); }
+};
+template <>
+struct weight_loader<simd_ops, f16_t> {
+    static float32x4_t load(const f16_t* p) noexcept {
+        return vcvt_f32_f16(vreinterpret_f16_u16(vld1_u16(reinterpret_cast<const std::uint16_t*>(p))));
+    }
+    static float32x4_t load_partial(const f16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, f16_t, 4>(p, n); }
+};
+template <>
+struct weight_loader<simd_ops, bf16_t> {
+    static float32x4_t load(const bf16_t* p) noexcept {
+        return vreinterpretq_f32_u32(vshlq_n_u32(vmovl_u16(vld1_u16(reinterpret_cast<const std::uint16_t*>(p))), 16));
+    }
+    static float32x4_t load_partial(const bf16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, bf16_t, 4>(p, n); }
+};
+#endif
+
+// out[0:n] = W[0:n] as f32 (times *scale when scale is not null). Vector and tail give the same
+// value: the conversion is exact and the multiply is one IEEE f32 product either way.
+template <class S, class T>
+inline void dequantize_segment(const T* w, std::uint32_t n, const float* scale, float* out) noexcept {
+    using WL = weight_loader<S, T>;
+    std::uint32_t k = 0;
+    if (scale != nullptr) {
+        const typename S::vec sv = S::set1(*scale);
+        for (; k + S::width <= n; k += S::width) S::store(out + k, S::mul(WL::load(w + k), sv));
+        for (; k < n; ++k) out[k] = nemf::to_float(w[k]) * *scale;
+    } else {
+        for (; k + S::width <= n; k += S::width) S::store(out + k, WL::load(w + k));
+        for (; k < n; ++k) out[k] = nemf::to_float(w[k]);
+    }
+}
+
+// Register block: R weight rows times F frames. y[f * ldy + r] += W[r, 0:n] . x[f * ldx + 0:n], the
+// weights of type T converted to f32 in registers (weight_loader); with `scales` (int8 / int16 rows)
+// the sum of row r is multiplied by scales[r] before it is added.
+template <class S, int R, int F, class T>
+inline void dense_block(const T* w, std::size_t w_stride, const float* x, std::size_t ldx, std::uint32_t n,
+                        float* y, std::size_t ldy, const float* scales = nullptr) noexcept {
+    using WL = weight_loader<S, T>;
     using vec = typename S::vec;
     vec acc[R][F];
     NEMF_KERNEL_UNROLL
@@ -238,7 +408,7 @@ inline void dense_block(const float* w, std::size_t w_stride, const float* x, st
     for (; k + S::width <= n; k += S::width) {
         vec wv[R];
         NEMF_KERNEL_UNROLL
-        for (int r = 0; r < R; ++r) wv[r] = S::load(w + static_cast<std::size_t>(r) * w_stride + k);
+        for (int r = 0; r < R; ++r) wv[r] = WL::load(w + static_cast<std::size_t>(r) * w_stride + k);
         NEMF_KERNEL_UNROLL
         for (int f = 0; f < F; ++f) {
             const vec xv = S::load(x + static_cast<std::size_t>(f) * ldx + k);
@@ -250,7 +420,7 @@ inline void dense_block(const float* w, std::size_t w_stride, const float* x, st
         const std::uint32_t rest = n - k;
         vec wv[R];
         NEMF_KERNEL_UNROLL
-        for (int r = 0; r < R; ++r) wv[r] = S::load_partial(w + static_cast<std::size_t>(r) * w_stride + k, rest);
+        for (int r = 0; r < R; ++r) wv[r] = WL::load_partial(w + static_cast<std::size_t>(r) * w_stride + k, rest);
         NEMF_KERNEL_UNROLL
         for (int f = 0; f < F; ++f) {
             const vec xv = S::load_partial(x + static_cast<std::size_t>(f) * ldx + k, rest);
@@ -261,26 +431,32 @@ inline void dense_block(const float* w, std::size_t w_stride, const float* x, st
     NEMF_KERNEL_UNROLL
     for (int f = 0; f < F; ++f) {
         NEMF_KERNEL_UNROLL
-        for (int r = 0; r < R; ++r) y[static_cast<std::size_t>(f) * ldy + static_cast<std::size_t>(r)] += S::sum(acc[r][f]);
+        for (int r = 0; r < R; ++r) {
+            const float s = S::sum(acc[r][f]);
+            y[static_cast<std::size_t>(f) * ldy + static_cast<std::size_t>(r)] += scales != nullptr ? scales[r] * s : s;
+        }
     }
 }
 
 // Rows in blocks of R (then single rows), frames in blocks of F (then single frames).
-template <class S, int R, int F>
-inline void dense_rows(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
-                       std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept {
+template <class S, int R, int F, class T>
+inline void dense_rows(const T* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
+                       std::uint32_t n, std::size_t batch, float* y, std::size_t ldy,
+                       const float* scales = nullptr) noexcept {
     std::uint32_t o = 0;
     for (; o + R <= rows; o += R) {
-        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
+        const T* wo = w + static_cast<std::size_t>(o) * w_stride;
+        const float* so = scales ? scales + o : nullptr;
         std::size_t f = 0;
-        for (; f + F <= batch; f += F) dense_block<S, R, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
-        for (; f < batch; ++f) dense_block<S, R, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+        for (; f + F <= batch; f += F) dense_block<S, R, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
+        for (; f < batch; ++f) dense_block<S, R, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
     }
     for (; o < rows; ++o) {
-        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
+        const T* wo = w + static_cast<std::size_t>(o) * w_stride;
+        const float* so = scales ? scales + o : nullptr;
         std::size_t f = 0;
-        for (; f + F <= batch; f += F) dense_block<S, 1, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
-        for (; f < batch; ++f) dense_block<S, 1, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy);
+        for (; f + F <= batch; f += F) dense_block<S, 1, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
+        for (; f < batch; ++f) dense_block<S, 1, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
     }
 }
 
@@ -326,7 +502,7 @@ constexpr std::uint32_t gemm_t_chunk = 64;
 
 template <class S, int R, int FV>
 inline void dense_t_row_block(const float* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
-                              std::size_t vecs, float* yt, std::size_t ldy) noexcept {
+                              std::size_t vecs, float* yt, std::size_t ldy, const float* = nullptr) noexcept {
     constexpr std::uint32_t W = S::width;
     for (std::uint32_t k = 0; k < n; k += gemm_t_chunk) {
         const std::uint32_t kn = n - k < gemm_t_chunk ? n - k : gemm_t_chunk;
@@ -337,17 +513,39 @@ inline void dense_t_row_block(const float* w, std::size_t w_stride, const float*
     }
 }
 
-template <class S, int R, int FV>
-inline void dense_t_rows(const float* w, std::size_t w_stride, std::uint32_t rows, const float* xt, std::size_t ldx,
-                         std::uint32_t n, std::size_t lanes, float* yt, std::size_t ldy) noexcept {
+// Other storage types: each chunk of R rows x gemm_t_chunk columns is converted once into an f32
+// block on the stack (dequantize_segment: exactly the values dequantize() gives) and then used for
+// every vector of frames, so the conversion costs 1 / (frames per pass) of the FMAs.
+template <class S, int R, int FV, class T>
+inline void dense_t_row_block(const T* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
+                              std::size_t vecs, float* yt, std::size_t ldy, const float* scales) noexcept {
+    constexpr std::uint32_t W = S::width;
+    alignas(64) float block[R * gemm_t_chunk];
+    for (std::uint32_t k = 0; k < n; k += gemm_t_chunk) {
+        const std::uint32_t kn = n - k < gemm_t_chunk ? n - k : gemm_t_chunk;
+        NEMF_KERNEL_UNROLL
+        for (int r = 0; r < R; ++r)
+            dequantize_segment<S>(w + static_cast<std::size_t>(r) * w_stride + k, kn, scales ? scales + r : nullptr,
+                                  block + r * gemm_t_chunk);
+        const float* xk = xt + static_cast<std::size_t>(k) * ldx;
+        std::size_t v = 0;
+        for (; v + FV <= vecs; v += FV) dense_t_block<S, R, FV>(block, gemm_t_chunk, xk + v * W, ldx, kn, yt + v * W, ldy);
+        for (; v < vecs; ++v) dense_t_block<S, R, 1>(block, gemm_t_chunk, xk + v * W, ldx, kn, yt + v * W, ldy);
+    }
+}
+
+template <class S, int R, int FV, class T>
+inline void dense_t_rows(const T* w, std::size_t w_stride, std::uint32_t rows, const float* xt, std::size_t ldx,
+                         std::uint32_t n, std::size_t lanes, float* yt, std::size_t ldy,
+                         const float* scales = nullptr) noexcept {
     const std::size_t vecs = (lanes + S::width - 1) / S::width;
     std::uint32_t o = 0;
     for (; o + R <= rows; o += R)
         dense_t_row_block<S, R, FV>(w + static_cast<std::size_t>(o) * w_stride, w_stride, xt, ldx, n, vecs,
-                                    yt + static_cast<std::size_t>(o) * ldy, ldy);
+                                    yt + static_cast<std::size_t>(o) * ldy, ldy, scales ? scales + o : nullptr);
     for (; o < rows; ++o)
         dense_t_row_block<S, 1, FV>(w + static_cast<std::size_t>(o) * w_stride, w_stride, xt, ldx, n, vecs,
-                                    yt + static_cast<std::size_t>(o) * ldy, ldy);
+                                    yt + static_cast<std::size_t>(o) * ldy, ldy, scales ? scales + o : nullptr);
 }
 
 #if defined(NEMF_KERNELS_AVX512)
@@ -388,6 +586,89 @@ inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t 
         return;
     }
     detail::dense_rows<detail::ops, detail::gemm_rows, detail::gemm_frames>(w, w_stride, rows, x, ldx, n, batch, y, ldy);
+}
+
+// ---- The same kernels over a weight_view (any storage precision, precision.hpp) ----------------
+// f32 views run exactly the f32 kernels above (same results, bit for bit). int8 / int16 views sum
+// q[o, k] * x[k] in f32 and multiply the row's sum by its scale; f16 / bf16 convert in registers.
+
+namespace detail {
+template <class Fn>
+inline void with_weights(const weight_view& w, Fn&& fn) noexcept {
+    switch (w.type) {
+        case dtype::f32: fn(static_cast<const float*>(w.data), static_cast<const float*>(nullptr)); break;
+        case dtype::f16: fn(static_cast<const f16_t*>(w.data), static_cast<const float*>(nullptr)); break;
+        case dtype::bf16: fn(static_cast<const bf16_t*>(w.data), static_cast<const float*>(nullptr)); break;
+        case dtype::i8: fn(static_cast<const std::int8_t*>(w.data), w.scales); break;
+        case dtype::i16: fn(static_cast<const std::int16_t*>(w.data), w.scales); break;
+    }
+}
+}  // namespace detail
+
+// y[o] += sum_k W(o, k) x[k]  for o < w.rows, k < w.cols.
+inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept {
+    detail::with_weights(w, [&](auto p, const float* scales) {
+        detail::dense_rows<detail::ops, detail::gemv_rows, 1>(p, w.stride, w.rows, x, 0, w.cols, 1, y, 0, scales);
+    });
+}
+
+// x[k] += sum_o W(o, k) y[o]  for k < w.cols, o < w.rows (the transposed product, for gradients).
+// Rows are taken in order, four at a time, each column's sum is one chain over the rows.
+inline void gemv_t_accumulate(const weight_view& w, const float* y, float* x) noexcept {
+    detail::with_weights(w, [&](auto p, const float* scales) {
+        using S = detail::ops;
+        using T = typename std::remove_cv<typename std::remove_pointer<decltype(p)>::type>::type;
+        using WL = detail::weight_loader<S, T>;
+        const std::uint32_t n = w.cols;
+        std::uint32_t o = 0;
+        for (; o < w.rows; o += 4) {
+            const std::uint32_t m = w.rows - o < 4 ? w.rows - o : 4;
+            float c[4] = {0, 0, 0, 0};
+            const T* row[4];
+            for (std::uint32_t r = 0; r < 4; ++r) {
+                const std::uint32_t rr = r < m ? o + r : o;
+                row[r] = p + static_cast<std::size_t>(rr) * w.stride;
+                c[r] = r < m ? (scales ? y[rr] * scales[rr] : y[rr]) : 0.0f;
+            }
+            const typename S::vec c0 = S::set1(c[0]), c1 = S::set1(c[1]), c2 = S::set1(c[2]), c3 = S::set1(c[3]);
+            std::uint32_t k = 0;
+            for (; k + S::width <= n; k += S::width) {
+                typename S::vec acc = S::load(x + k);
+                acc = S::fma(WL::load(row[0] + k), c0, acc);
+                acc = S::fma(WL::load(row[1] + k), c1, acc);
+                acc = S::fma(WL::load(row[2] + k), c2, acc);
+                acc = S::fma(WL::load(row[3] + k), c3, acc);
+                S::store(x + k, acc);
+            }
+            for (; k < n; ++k) {
+                float acc = x[k];
+                for (std::uint32_t r = 0; r < 4; ++r) acc += nemf::to_float(row[r][k]) * c[r];
+                x[k] = acc;
+            }
+        }
+    });
+}
+
+// Feature-major batched dense of a weight_view (see gemm_t_accumulate above):
+// yt[o * ldy + f] += sum_k W(o, k) xt[k * ldx + f]  for o < w.rows, f < lanes (padded as there).
+// Non-f32 weights are converted to f32 once per pass (blocks of rows x 64 columns on the stack).
+inline void gemm_t_accumulate(const weight_view& w, const float* xt, std::size_t ldx, std::size_t lanes, float* yt,
+                              std::size_t ldy) noexcept {
+    detail::with_weights(w, [&](auto p, const float* scales) {
+        detail::dense_t_rows<detail::ops, detail::gemm_t_rows, detail::gemm_t_vecs>(p, w.stride, w.rows, xt, ldx, w.cols,
+                                                                                     lanes, yt, ldy, scales);
+    });
+}
+
+// out[r * ld + c] = W(r, c) as f32 for r < w.rows, c < w.cols: the exact values the batched kernels
+// use (q * scale rounded to f32 for int8 / int16; exact for f16 / bf16 / f32). Rows [r0, r1) of a
+// tensor: dequantize(w.row_block(r0, r1 - r0), out, ld).
+inline void dequantize(const weight_view& w, float* out, std::size_t ld) noexcept {
+    detail::with_weights(w, [&](auto p, const float* scales) {
+        for (std::uint32_t r = 0; r < w.rows; ++r)
+            detail::dequantize_segment<detail::ops>(p + static_cast<std::size_t>(r) * w.stride, w.cols,
+                                                    scales ? scales + r : nullptr, out + static_cast<std::size_t>(r) * ld);
+    });
 }
 
 // Lanes of the feature-major kernels are processed in whole vectors: rows of xt / yt must hold

@@ -22,6 +22,11 @@ inline void dense_accumulate(const float* w, std::uint32_t rows, std::uint32_t r
     kernels::gemv_accumulate(w + col, row_stride, rows, x, n, y);
 }
 
+// The same over a weight matrix in any storage precision (precision.hpp): y[o] += W[o, col : col + n] . x.
+inline void dense_accumulate(const weight_view& w, std::uint32_t col, const float* x, std::uint32_t n, float* y) noexcept {
+    kernels::gemv_accumulate(w.columns(col, n), x, y);
+}
+
 // Positional encoding of the reference (§1.3): [sin(t 2^0), cos(t 2^0), ..., sin(t 2^(n-1)),
 // cos(t 2^(n-1))], interleaved, no pi, no raw t. n = 0 gives the raw t (width 1).
 inline void positional_encoding(float t, std::uint32_t bandwidth, float* out) noexcept {

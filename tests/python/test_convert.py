@@ -635,5 +635,123 @@ class TestFixture(unittest.TestCase):
         self.assertLessEqual(float(np.abs(glob[0].numpy() - c["global"]).max()), 1e-6)
 
 
+
+# ----------------------------------------------------------------------------------------------------
+# Storage precisions (weights_format.md §5.2): quantizer, v2 writer/reader, converter --precision,
+# tools/nemf_quantize.py.
+
+class TestPrecisions(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.sd = small_model().state_dict()
+        cls.f32 = nemf_convert.convert_state_dict(cls.sd, 128, 30.0, "smpl-male")
+
+    def test_quantize_rules(self):
+        rng = np.random.default_rng(1)
+        w = rng.uniform(-0.3, 0.3, size=(5, 37)).astype(np.float32)
+        w[3] = 0.0
+        q = nb.quantize(w, "int8")
+        self.assertEqual(q.raw.dtype, np.int8)
+        self.assertEqual(float(q.scales[3]), 1.0)          # all-zero row
+        for r in (0, 1, 2, 4):
+            self.assertEqual(int(np.abs(q.raw[r]).max()), 127)   # absmax maps to +-127
+            self.assertAlmostEqual(float(q.scales[r]), float(np.abs(w[r]).max()) / 127, delta=1e-9)
+        err = np.abs(q.dequantize() - w)
+        self.assertTrue(np.all(err <= q.scales[:, None] * 0.5 + 1e-7))
+        q16 = nb.quantize(w, "int16")
+        self.assertTrue(np.all(np.abs(q16.dequantize() - w) <= q16.scales[:, None] * 0.5 + 1e-9))
+        h = nb.quantize(w, "f16")
+        self.assertTrue(np.array_equal(h.dequantize(), w.astype(np.float16).astype(np.float32)))
+        b = nb.quantize(np.array([1.0, 1.00390625, 1.005859375, -3.0, 1e-40], np.float32), "bf16")
+        # 1.00390625 = 1 + 2^-8 is a tie between bf16 1 and 1 + 2^-7: to even (1.0); 1.005859375 rounds up.
+        self.assertEqual(b.dequantize().tolist()[:4], [1.0, 1.0, 1.0078125, -3.0])
+        with self.assertRaises(nb.BlobError):
+            nb.quantize(np.array([70000.0], np.float32), "f16")
+        with self.assertRaises(nb.BlobError):
+            nb.quantize(np.array([np.nan], np.float32), "int8")
+
+    def test_f32_is_unchanged_and_v1(self):
+        conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="f32")
+        self.assertEqual(conv.blob, self.f32)
+        self.assertEqual(struct.unpack_from("<I", conv.blob, 8)[0], 1)
+
+    def test_every_precision_round_trips_through_the_reader(self):
+        names = set(nb.weight_tensor_names(nb.read_blob(self.f32)["arch"]))
+        self.assertEqual(len(names), 13)  # 11 blocks + 2 heads
+        for prec, code in (("f16", 2), ("bf16", 3), ("int16", 5), ("int8", 4)):
+            conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision=prec)
+            self.assertEqual(struct.unpack_from("<I", conv.blob, 8)[0], 2, prec)
+            info = nb.read_blob(conv.blob)
+            for e in info["tensor_entries"]:
+                want = code if e["name"] in names else nb.DTYPE_F32
+                self.assertEqual(e["dtype"], want, (prec, e["name"]))
+                self.assertEqual(e["scale_offset"] != 0, want in (4, 5))
+                self.assertEqual(e["data_offset"] % 64, 0)
+                self.assertEqual(e["scale_offset"] % 64, 0)
+                st = nb.quantize(self.sd[e["name"]].numpy(), prec) if e["name"] in names else None
+                if st is not None:
+                    self.assertTrue(np.array_equal(info["stored"][e["name"]].raw, st.raw))
+                    self.assertTrue(np.array_equal(info["tensors"][e["name"]], st.dequantize()))
+                else:
+                    self.assertTrue(np.array_equal(info["tensors"][e["name"]], self.sd[e["name"]].numpy()))
+            # the requantize tool gives the same bytes as the converter
+            import nemf_quantize
+            self.assertEqual(nemf_quantize.requantize(self.f32, prec), conv.blob, prec)
+
+    def test_reader_rejects_bad_v2_blobs(self):
+        blob = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8").blob
+        info = nb.read_blob(blob)
+        toff = info["sections"]["TENS"][0]
+        e = next(i for i, x in enumerate(info["tensor_entries"]) if x["name"] == "mlp.1.fc.weight")
+        entry = toff + 16 + 96 * e
+        soff = info["tensor_entries"][e]["scale_offset"]
+
+        def patched(off, data):
+            b = bytearray(blob)
+            b[off:off + len(data)] = data
+            struct.pack_into("<I", b, 24, nb.blob_crc(b))
+            return bytes(b)
+        with self.assertRaisesRegex(nb.BlobError, "row scale"):
+            nb.read_blob(patched(soff + 8, struct.pack("<f", 0.0)))
+        with self.assertRaisesRegex(nb.BlobError, "row scales"):
+            nb.read_blob(patched(entry + 88, struct.pack("<Q", 0)))
+        with self.assertRaisesRegex(nb.BlobError, "version 2"):
+            nb.read_blob(patched(8, struct.pack("<I", 1)))
+        bias = next(i for i, x in enumerate(info["tensor_entries"]) if x["name"] == "mlp.1.fc.bias")
+        with self.assertRaisesRegex(nb.BlobError, "must be f32"):
+            nb.read_blob(patched_bias_f16(blob, toff + 16 + 96 * bias), check_padding=False)
+
+    def test_command_line_precision_and_quantize_tool(self):
+        with tempfile.TemporaryDirectory() as d:
+            pth = os.path.join(d, "m.pth")
+            torch.save(self.sd, pth)
+            out = os.path.join(d, "m.nemf")
+            r = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", out, "--precision", "int8"],
+                               capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertIn("format v2, weight matrices int8", r.stdout)
+            f32 = os.path.join(d, "f.nemf")
+            self.assertEqual(subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", f32]).returncode, 0)
+            q = os.path.join(d, "q.nemf")
+            r = subprocess.run([PYTHON, str(TOOLS / "nemf_quantize.py"), f32, "-o", q, "--precision", "int8"],
+                               capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(Path(q).read_bytes(), Path(out).read_bytes())
+            r = subprocess.run([PYTHON, str(TOOLS / "nemf_quantize.py"), q, "-o", os.path.join(d, "qq.nemf"),
+                                "--precision", "f16"], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 2)
+            self.assertIn("already int8", r.stderr)
+
+
+def patched_bias_f16(blob, entry):
+    """The blob with one bias re-typed as f16 (data_size halved), resealed."""
+    b = bytearray(blob)
+    size = struct.unpack_from("<Q", b, entry + 80)[0]
+    struct.pack_into("<I", b, entry + 48, 2)
+    struct.pack_into("<Q", b, entry + 80, size // 2)
+    struct.pack_into("<I", b, 24, nb.blob_crc(b))
+    return bytes(b)
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -1,0 +1,38 @@
+# Storage precisions (issue 4, weights_format.md §5.2). Included from tests/CMakeLists.txt after
+# speed_tests.cmake (it uses nemf_scalar_test).
+#
+# The quantized models and their references are made by the Python tools during the run, never committed
+# (except the small format-v2 fixture tests/fixtures/small_v2_int8.*):
+#   small_P          make_golden.py --config small --weights P: the golden is the reference network run on
+#                    the stored (quantized) weights -> exactness of the runtime's f16/bf16/int16/int8 kernels;
+#   default_dense    make_golden.py --from-blob models/default.nemf --dense-grid 512 --cases 4 --all-precisions;
+#   paper_dense      make_golden.py --config paper --seed 1 --dense-grid 256 --cases 2 --all-precisions:
+#                    the golden is the f32 network's; every precision's accuracy against it (MRE / MPE).
+set(NEMF_PRECISION_DIR "${CMAKE_CURRENT_BINARY_DIR}/precision" CACHE PATH "Where the generated precision models live")
+
+nemf_test(test_precision)
+nemf_scalar_test(test_precision_scalar test_precision.cpp)
+target_compile_definitions(test_precision PRIVATE NEMF_PRECISION_DIR="${NEMF_PRECISION_DIR}")
+target_compile_definitions(test_precision_scalar PRIVATE NEMF_PRECISION_DIR="${NEMF_PRECISION_DIR}")
+
+set(_gen ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/make_golden.py)
+foreach(p f16 bf16 int16 int8)
+  add_test(NAME precision_generate_small_${p}
+           COMMAND ${_gen} --config small --seed 7 --weights ${p} --no-checkpoint --out-dir ${NEMF_PRECISION_DIR} --name small_${p})
+  set_tests_properties(precision_generate_small_${p} PROPERTIES FIXTURES_SETUP precision_small TIMEOUT 300)
+endforeach()
+add_test(NAME precision_generate_default
+         COMMAND ${_gen} --from-blob ${PROJECT_SOURCE_DIR}/models/default.nemf --seed 5 --dense-grid 512 --cases 4
+                 --all-precisions --out-dir ${NEMF_PRECISION_DIR} --name default_dense)
+add_test(NAME precision_generate_paper
+         COMMAND ${_gen} --config paper --seed 1 --dense-grid 256 --cases 2 --all-precisions --no-checkpoint
+                 --out-dir ${NEMF_PRECISION_DIR} --name paper_dense)
+set_tests_properties(precision_generate_default PROPERTIES FIXTURES_SETUP precision_default TIMEOUT 300)
+set_tests_properties(precision_generate_paper PROPERTIES FIXTURES_SETUP precision_paper TIMEOUT 900)
+
+foreach(variant "" _scalar)
+  add_test(NAME precision${variant} COMMAND test_precision${variant} "--test-case-exclude=paper*")
+  add_test(NAME precision_paper${variant} COMMAND test_precision${variant} "--test-case=paper*")
+  set_tests_properties(precision${variant} PROPERTIES FIXTURES_REQUIRED "precision_small;precision_default" TIMEOUT 600)
+  set_tests_properties(precision_paper${variant} PROPERTIES FIXTURES_REQUIRED precision_paper TIMEOUT 900)
+endforeach()

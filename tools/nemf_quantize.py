@@ -1,0 +1,87 @@
+#!/usr/bin/env -S /usr/bin/python3
+"""Re-store an f32 nemf blob's decoder weights in another precision (weights_format.md §5.2).
+
+    /usr/bin/python3 tools/nemf_quantize.py IN.nemf -o OUT.nemf --precision {f32,f16,bf16,int16,int8}
+
+For blobs whose training checkpoint is not at hand (models/default.nemf): the same quantization as
+``nemf_convert.py --precision`` (nemf_blob.quantize), applied to the tensors nemf_blob.weight_tensor_names
+lists: the dense weight matrices mlp.{i}.fc.weight, local_linear.0.weight and global_linear.0.weight.
+Biases, LayerNorm parameters, encoder tensors, the skeleton and every other section are copied unchanged.
+``--precision f32`` rewrites the blob unchanged (byte for byte for a blob written by nemf_blob).
+Exit codes: 0 written, 2 refused (message on stderr).
+"""
+
+import argparse
+import os
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)
+
+import nemf_blob as nb  # noqa: E402
+
+
+def requantize(data, precision):
+    """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError."""
+    info = nb.read_blob(data)
+    if info["unknown_sections"] or set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}:
+        extra = sorted(set(info["unknown_sections"]) | (set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}))
+        raise nb.BlobError("the blob has sections this tool does not copy: %s" % ", ".join(extra))
+    arch = info["arch"]
+    weights = set(nb.weight_tensor_names(arch))
+    entries = info["tensor_entries"]
+    for e in entries:
+        if e["dtype"] != nb.DTYPE_F32:
+            raise nb.BlobError("tensor %r is already %s; quantize from the f32 blob"
+                               % (e["name"], nb.DTYPE_NAMES[e["dtype"]]))
+    tensors = []
+    for e in entries:
+        a = info["tensors"][e["name"]]
+        tensors.append((e["name"], nb.quantize(a, precision) if (e["name"] in weights and precision != "f32") else a))
+
+    def name_of(i):
+        return None if i == nb.NO_TENSOR else entries[i]["name"]
+
+    encoders = {}
+    for kind, prog in info["encoders"].items():
+        encoders[kind.encode()] = {
+            "input_channels": prog["input_channels"], "input_frames": prog["input_frames"],
+            "num_buffers": prog["num_buffers"], "output_size": prog["output_size"],
+            "input_mean": name_of(prog["input_mean"]), "input_std": name_of(prog["input_std"]),
+            "ops": [{"op": op["op"], "src": op["src"], "dst": op["dst"], "weight": name_of(op["weight"]),
+                     "bias": name_of(op["bias"]), "p": op["p"], "f": op["f"]} for op in prog["ops"]],
+        }
+    skel = info["skeleton"]
+    if skel is not None:
+        skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
+    out = nb.write_blob(arch, tensors, skel, encoders)
+    nb.read_blob(out)
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="nemf_quantize.py", description=__doc__.split("\n")[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", help="an f32 .nemf blob")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--precision", required=True, choices=sorted(nb.PRECISIONS))
+    args = p.parse_args(argv)
+    try:
+        with open(args.input, "rb") as f:
+            data = f.read()
+        out = requantize(data, args.precision)
+    except (OSError, nb.BlobError) as e:
+        print("nemf_quantize: error: %s" % e, file=sys.stderr)
+        return 2
+    tmp = args.output + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(out)
+    os.replace(tmp, args.output)
+    print("nemf_quantize: %s -> %s: %s weights, %d -> %d bytes (format v%d)"
+          % (args.input, args.output, args.precision, len(data), len(out), out[8]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
