@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <random>
 #include <string>
@@ -140,11 +141,18 @@ bool read_golden(const std::string& path, std::vector<golden_case>& out) {
 
 }  // namespace
 
+// The model and its golden file: the shipped model by default; NEMF_SOLVER_MODEL / NEMF_SOLVER_GOLDEN
+// select another (the f16 and int8 versions of it: the gradients stay in float whatever the storage).
 TEST_CASE("the energy gradient matches PyTorch autograd on the shipped model") {
+    const char* model_env = std::getenv("NEMF_SOLVER_MODEL");
+    const char* golden_env = std::getenv("NEMF_SOLVER_GOLDEN");
+    const std::string model_path = model_env ? model_env : default_model_path();
+    const std::string golden_path = golden_env ? golden_env : nemf_test::generated_path("default.solvgolden");
+    MESSAGE("model " << model_path);
     loaded_model lm;
-    REQUIRE(lm.load(default_model_path()));
+    REQUIRE(lm.load(model_path));
     std::vector<golden_case> cases;
-    REQUIRE_MESSAGE(read_golden(nemf_test::generated_path("default.solvgolden"), cases),
+    REQUIRE_MESSAGE(read_golden(golden_path, cases),
                     "run tools/nemf_latent_reference.py golden first (the solver_golden_generate test)");
     for (const golden_case& g : cases) {
         CAPTURE(g.frames);

@@ -27,11 +27,6 @@ namespace tape {
 namespace detail {
 constexpr std::size_t round16(std::size_t n) noexcept { return (n + 15) / 16 * 16; }
 
-// y[k] += a * x[k]; the arrays never overlap (restrict lets the compiler vectorise it).
-inline void axpy(std::uint32_t n, float a, const float* __restrict x, float* __restrict y) noexcept {
-    for (std::uint32_t k = 0; k < n; ++k) y[k] += a * x[k];
-}
-
 // dx[c * ldx + f] += sum_o W[o, col + c] * dy[o * ldy + f]  (c < cols, o < rows, f < lanes): the
 // transposed product, frames in the lanes; R columns by FV vectors of frames per register block.
 template <class S, int R, int FV>
@@ -96,12 +91,32 @@ inline void dense_transposed(const float* w, std::size_t w_stride, std::uint32_t
                                                 ldx, accumulate);
 }
 
+// Columns of a non-f32 weight matrix converted to f32 at a time for the transposed product.
+constexpr std::uint32_t weight_tile_columns = 16;
+
+// The transposed product over a weight_view of any precision: f32 views are read in place, other
+// precisions go through a tile of weight_tile_columns columns converted to f32 in `tile` (rows x
+// weight_tile_columns floats): the same values the forward kernels use (kernels::dequantize).
+inline void dense_transposed(const weight_view& w, const float* dy, std::size_t ldy, std::size_t lanes, float* dx,
+                             std::size_t ldx, bool accumulate, float* tile) noexcept {
+    if (const float* f = w.f32()) {
+        dense_transposed(f, w.stride, w.rows, w.cols, dy, ldy, lanes, dx, ldx, accumulate);
+        return;
+    }
+    for (std::uint32_t c0 = 0; c0 < w.cols; c0 += weight_tile_columns) {
+        const std::uint32_t n = w.cols - c0 < weight_tile_columns ? w.cols - c0 : weight_tile_columns;
+        kernels::dequantize(w.columns(c0, n), tile, weight_tile_columns);
+        dense_transposed(tile, weight_tile_columns, w.rows, n, dy, ldy, lanes, dx + static_cast<std::size_t>(c0) * ldx, ldx,
+                         accumulate);
+    }
+}
+
 // Where each part of a tape lives (float offsets from its 64-byte aligned base).
 struct tape_layout {
     std::size_t lanes = 0;  // frames rounded up to kernels::lane_multiple
     std::uint32_t layers = 0;
     std::size_t pe = 0, act = 0, xhat = 0, rstd = 0, local = 0, global = 0;
-    std::size_t d_local = 0, d_global = 0, d_a = 0, d_b = 0, lane_tmp = 0, row_sum = 0, total = 0;
+    std::size_t d_local = 0, d_global = 0, d_a = 0, d_b = 0, lane_tmp = 0, row_sum = 0, weight_tile = 0, total = 0;
     std::size_t hidden_rows = 0;  // floats of one hidden x lanes block
 
     tape_layout(const architecture& a, std::uint32_t frames) noexcept {
@@ -121,6 +136,9 @@ struct tape_layout {
         d_b = o, o += hidden_rows;
         lane_tmp = o, o += 2 * lanes;
         row_sum = o, o += detail::round16(a.hidden);
+        std::uint32_t rows = a.hidden > a.local_out ? a.hidden : a.local_out;
+        rows = rows > a.global_out ? rows : a.global_out;
+        weight_tile = o, o += std::size_t{rows} * weight_tile_columns;  // non-f32 weights, as f32 columns
         total = o;
     }
 };
@@ -151,9 +169,9 @@ inline status forward(const model& m, const latent_binding& b, const float* t, s
         for (std::uint32_t o = 0; o < H; ++o)
             for (std::size_t f = 0; f < L; ++f) out[o * L + f] = c[o];
         if (l.col_h != layer_info::no_column && i > 0)
-            kernels::gemm_t_accumulate(l.weight + l.col_h, l.in_features, H, out - lay.hidden_rows, L, H, L, out, L);
+            kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H), out - lay.hidden_rows, L, L, out, L);
         if (l.col_pe != layer_info::no_column)
-            kernels::gemm_t_accumulate(l.weight + l.col_pe, l.in_features, H, pe_rows, L, P, L, out, L);
+            kernels::gemm_t_accumulate(l.weights.columns(l.col_pe, P), pe_rows, L, L, out, L);
         if (l.layer_norm) {
             float* mean = tp + lay.lane_tmp;
             float* var = mean + L;
@@ -194,14 +212,13 @@ inline status forward(const model& m, const latent_binding& b, const float* t, s
     float* local = tp + lay.local;
     for (std::uint32_t o = 0; o < a.local_out; ++o)
         for (std::size_t f = 0; f < L; ++f) local[o * L + f] = m.local_head_bias()[o];
-    kernels::gemm_t_accumulate(m.local_head_weight(), H, a.local_out, tp + lay.act + a.local_head_layer * lay.hidden_rows,
-                               L, H, L, local, L);
+    kernels::gemm_t_accumulate(m.local_head_weights(), tp + lay.act + a.local_head_layer * lay.hidden_rows, L, L, local, L);
     if (a.has_global_head()) {
         float* global = tp + lay.global;
         for (std::uint32_t o = 0; o < a.global_out; ++o)
             for (std::size_t f = 0; f < L; ++f) global[o * L + f] = m.global_head_bias()[o];
-        kernels::gemm_t_accumulate(m.global_head_weight(), H, a.global_out,
-                                   tp + lay.act + a.global_head_layer * lay.hidden_rows, L, H, L, global, L);
+        kernels::gemm_t_accumulate(m.global_head_weights(), tp + lay.act + a.global_head_layer * lay.hidden_rows, L, L,
+                                   global, L);
     }
     for (std::size_t k = 0; k < std::size_t{a.local_out} * L; ++k)
         if (!std::isfinite(local[k])) return status::non_finite_output;
@@ -228,8 +245,9 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
     float* d_cur = tp + lay.d_a;   // dE/d(output of block i)
     float* d_prev = tp + lay.d_b;  // dE/d(output of block i - 1)
     const std::uint32_t last = a.has_global_head() ? a.global_head_layer : a.local_head_layer;
+    float* tile = tp + lay.weight_tile;
     if (a.has_global_head())
-        dense_transposed(m.global_head_weight(), H, a.global_out, H, tp + lay.d_global, L, L, d_cur, L, false);
+        dense_transposed(m.global_head_weights(), tp + lay.d_global, L, L, d_cur, L, false, tile);
     else
         for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_cur[k] = 0.0f;
     float* s = tp + lay.row_sum;
@@ -237,7 +255,7 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
         const layer_info& l = a.layers[i];
         const float* out = tp + lay.act + i * lay.hidden_rows;
         if (i == a.local_head_layer)
-            dense_transposed(m.local_head_weight(), H, a.local_out, H, tp + lay.d_local, L, L, d_cur, L, true);
+            dense_transposed(m.local_head_weights(), tp + lay.d_local, L, L, d_cur, L, true, tile);
         float* dy = d_cur;  // becomes dE/d(pre-activation y_i) in place
         // Per-row sums over the frames (padding lanes carry zero gradient), in 16 partial sums.
         auto row_sum = [L](const float* row) {
@@ -283,17 +301,15 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
             }
         }
         // z enters through the same columns for every frame: one transposed product of the frame sum.
-        for (std::uint32_t o = 0; o < H; ++o) {
-            const float so = s[o];
-            const float* w = l.weight + static_cast<std::size_t>(o) * l.in_features;
-            if (l.col_z_l != layer_info::no_column && grad_z_l) detail::axpy(a.z_l_size, so, w + l.col_z_l, grad_z_l);
-            if (l.col_z_g != layer_info::no_column && grad_z_g) detail::axpy(a.z_g_size, so, w + l.col_z_g, grad_z_g);
-        }
+        if (l.col_z_l != layer_info::no_column && grad_z_l)
+            kernels::gemv_t_accumulate(l.weights.columns(l.col_z_l, a.z_l_size), s, grad_z_l);
+        if (l.col_z_g != layer_info::no_column && grad_z_g)
+            kernels::gemv_t_accumulate(l.weights.columns(l.col_z_g, a.z_g_size), s, grad_z_g);
         if (i == 0) break;  // block 0 reads only PE and z
         if (l.col_h == layer_info::no_column)
             for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
         else
-            dense_transposed(l.weight + l.col_h, l.in_features, H, H, dy, L, L, d_prev, L, false);
+            dense_transposed(l.weights.columns(l.col_h, H), dy, L, L, d_prev, L, false, tile);
         float* tmp = d_cur;
         d_cur = d_prev;
         d_prev = tmp;
