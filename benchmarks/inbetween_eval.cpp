@@ -94,14 +94,21 @@ int main(int argc, char** argv) {
     app.add_option("--json", json_out, "JSON output");
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
-    std::vector<inbetween_method> ms;
+    // A method, optionally followed by "+lock" (nemf::lock_feet on the hidden frames afterwards).
+    struct method_choice {
+        inbetween_method method;
+        bool lock;
+        std::string label;
+    };
+    std::vector<method_choice> ms;
     for (const std::string& s : methods) {
+        const bool lock = s.size() > 5 && s.compare(s.size() - 5, 5, "+lock") == 0;
         inbetween_method m;
-        if (!parse_method(s, m)) {
+        if (!parse_method(lock ? s.substr(0, s.size() - 5) : s, m)) {
             std::cerr << "inbetween_eval: unknown method '" << s << "'\n";
             return 2;
         }
-        ms.push_back(m);
+        ms.push_back({m, lock, std::string(method_name(m)) + (lock ? "+lock" : "")});
     }
     if (stride == 0) {
         std::cerr << "inbetween_eval: --stride must be positive\n";
@@ -218,9 +225,11 @@ int main(int argc, char** argv) {
             std::cerr << "inbetween_eval: " << pr.message << "\n";
             return 1;
         }
-        for (inbetween_method m : ms) {
+        for (const method_choice& mc : ms) {
+            const inbetween_method m = mc.method;
             inbetween_settings is;
             is.method = m;
+            is.lock_feet = mc.lock;
             is.solver.max_iterations = iters;
             is.solver.weights = weights;
             is.solver.learning_rate = learning_rate;
@@ -237,7 +246,7 @@ int main(int argc, char** argv) {
                                               v.clip->prep.features.floor_height, met);
                 if (!pr) {
                     std::cerr << "inbetween_eval: " << v.clip->name << " frame " << v.w.first_frame << ", " << st.label()
-                              << ", " << method_name(m) << ": " << pr.message << "\n";
+                              << ", " << mc.label << ": " << pr.message << "\n";
                     return 1;
                 }
                 l2p += met.l2p, l2q += met.l2q, fs += met.foot_skating_cm, fs_gt += met.foot_skating_gt_cm;
@@ -253,7 +262,7 @@ int main(int argc, char** argv) {
             nlohmann::json row;
             row["mode"] = st.gap ? "gap" : "every";
             row["value"] = st.value;
-            row["method"] = method_name(m);
+            row["method"] = mc.label;
             row["iterations"] = m == inbetween_method::nemf ? iters : 0;
             row["l2p"] = l2p / n;
             row["l2q"] = l2q / n;
@@ -271,7 +280,7 @@ int main(int argc, char** argv) {
             rows.push_back(row);
             char line[512];
             std::snprintf(line, sizeof line, "| %s | %s%s | %.3f | %.3f | %.4f | %.3f (%.3f) | %.3f |\n", st.label().c_str(),
-                          method_name(m), m == inbetween_method::nemf ? (" " + std::to_string(iters) + " it").c_str() : "",
+                          mc.label.c_str(), m == inbetween_method::nemf ? (" " + std::to_string(iters) + " it").c_str() : "",
                           l2p / n, l2q / n, npss.value(), fs / n, fs_gt / n, median(times));
             md += line;
             std::printf("%s", line);

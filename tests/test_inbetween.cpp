@@ -526,3 +526,134 @@ TEST_CASE("the in-betweening functions are noexcept") {
     static_assert(noexcept(nemf::gap_mask(1, 1, nullptr)), "noexcept");
     CHECK(nemf::slerp_inbetween(v, o, s).code == nemf::status::null_argument);
 }
+
+// ---- lock_feet: a one-legged skeleton whose ankle slides on the floor during the hidden frames ----
+namespace {
+// 0 root -> 1 hip -> 2 knee -> 3 ankle -> 4 toe (y up, metres).
+const std::int32_t kLegParents[5] = {-1, 0, 1, 2, 3};
+const float kLegOffsets[15] = {0, 0, 0, 0.1f, 0, 0, 0, -0.4f, 0, 0, -0.4f, 0, 0, -0.05f, 0.12f};
+
+struct leg_motion {
+    std::uint32_t frames;
+    std::vector<float> local, root, trans, pos;
+    explicit leg_motion(std::uint32_t f) : frames(f), local(f * 5 * 9), root(f * 9), trans(f * 3), pos(f * 5 * 3) {}
+    nemf::motion_span span() {
+        nemf::motion_span s;
+        s.frames = frames;
+        s.joints = 5;
+        s.local_rotations = local.data();
+        s.root_orientation = root.data();
+        s.root_translation = trans.data();
+        s.positions = pos.data();
+        return s;
+    }
+    // World position and root-frame rotation of joint j (double FK, independent of the header).
+    void joint(std::uint32_t f, int j, double* w, double* G) const {
+        double g[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, p[3] = {0, 0, 0};
+        for (int k = 1; k <= j; ++k) {
+            double step[3], o[3] = {kLegOffsets[3 * k], kLegOffsets[3 * k + 1], kLegOffsets[3 * k + 2]}, L[9], t[9];
+            for (int r = 0; r < 3; ++r) step[r] = g[3 * r] * o[0] + g[3 * r + 1] * o[1] + g[3 * r + 2] * o[2];
+            for (int c = 0; c < 3; ++c) p[c] += step[c];
+            for (int i = 0; i < 9; ++i) L[i] = local[(f * 5 + k) * 9 + i];
+            mul(g, L, t);
+            for (int i = 0; i < 9; ++i) g[i] = t[i];
+        }
+        const float* R = &root[f * 9];
+        for (int r = 0; r < 3; ++r) w[r] = R[3 * r] * p[0] + R[3 * r + 1] * p[1] + R[3 * r + 2] * p[2] + trans[f * 3 + r];
+        if (G)
+            for (int i = 0; i < 9; ++i) G[i] = g[i];
+    }
+};
+
+leg_motion sliding_leg(std::uint32_t frames, double height) {
+    leg_motion m(frames);
+    for (std::uint32_t f = 0; f < frames; ++f) {
+        const double hip[3] = {-0.5, 0, 0}, knee[3] = {1.0, 0, 0}, ankle[3] = {-0.5, 0, 0};
+        double R[9];
+        for (int i = 0; i < 9; ++i) m.local[(f * 5 + 0) * 9 + i] = m.local[(f * 5 + 4) * 9 + i] = (i % 4 == 0) ? 1.0f : 0.0f;
+        rodrigues(hip, R);
+        for (int i = 0; i < 9; ++i) m.local[(f * 5 + 1) * 9 + i] = float(R[i]);
+        rodrigues(knee, R);
+        for (int i = 0; i < 9; ++i) m.local[(f * 5 + 2) * 9 + i] = float(R[i]);
+        rodrigues(ankle, R);
+        for (int i = 0; i < 9; ++i) m.local[(f * 5 + 3) * 9 + i] = float(R[i]);
+        const double yaw[3] = {0, 0.02 * f, 0};
+        rodrigues(yaw, R);
+        for (int i = 0; i < 9; ++i) m.root[f * 9 + i] = float(R[i]);
+        // Drifts 5 mm per frame in x and sways in z over the hidden frames 4 .. 15 (back to 0 at both ends).
+        const double sway = (f >= 4 && f <= 15) ? 0.01 * std::sin(kPi * (double(f) - 4.0) / 11.0) : 0.0;
+        m.trans[f * 3 + 0] = float(0.005 * f);
+        m.trans[f * 3 + 1] = float(height);
+        m.trans[f * 3 + 2] = float(sway);
+    }
+    return m;
+}
+}  // namespace
+
+TEST_CASE("lock_feet holds a sliding foot in place on hidden frames, by two-bone IK") {
+    const std::uint32_t F = 20;
+    leg_motion m = sliding_leg(F, 0.0);
+    double w[3];
+    m.joint(0, 3, w, nullptr);
+    // Put the ankle 3 cm above the floor.
+    for (std::uint32_t f = 0; f < F; ++f) m.trans[f * 3 + 1] = float(0.03 - w[1]);
+    const leg_motion before = m;
+    std::vector<std::uint8_t> observed(F, 1), scratch(F);
+    for (std::uint32_t f = 5; f < 15; ++f) observed[f] = 0;
+    const nemf::foot_joints foot{1, 2, 3, 4};
+    nemf::motion_span s = m.span();
+    const nemf::result r = nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{},
+                                           scratch.data(), s);
+    REQUIRE_MESSAGE(r.ok(), r.message);
+    double a4[3], a15[3];
+    m.joint(4, 3, a4, nullptr);
+    m.joint(15, 3, a15, nullptr);
+    double sway_before = 0.0, worst_line = 0.0, worst_orient = 0.0;
+    for (std::uint32_t f = 0; f < F; ++f) {
+        if (observed[f]) {
+            CHECK(std::vector<float>(m.local.begin() + f * 45, m.local.begin() + f * 45 + 45) ==
+                  std::vector<float>(before.local.begin() + f * 45, before.local.begin() + f * 45 + 45));
+            continue;
+        }
+        double wa[3], wb[3], Ga[9], Gb[9];
+        m.joint(f, 3, wa, Ga);
+        before.joint(f, 3, wb, Gb);
+        sway_before = std::max(sway_before, std::fabs(wb[2]));
+        // Held on the line between the observed contact frames 4 and 15, at its own height.
+        const double u = (double(f) - 4.0) / 11.0;
+        worst_line = std::max(worst_line, std::fabs(wa[0] - ((1 - u) * a4[0] + u * a15[0])));
+        worst_line = std::max(worst_line, std::fabs(wa[2] - ((1 - u) * a4[2] + u * a15[2])));
+        CHECK(wa[1] == doctest::Approx(wb[1]).epsilon(1e-4));
+        // The foot keeps its root-frame orientation.
+        double d = 0.0;
+        for (int i = 0; i < 9; ++i) d = std::max(d, std::fabs(Ga[i] - Gb[i]));
+        worst_orient = std::max(worst_orient, d);
+        // Hip and knee stay rotations.
+        for (int j = 1; j <= 3; ++j) {
+            const float* L = &m.local[(f * 5 + j) * 9];
+            const double det = L[0] * (L[4] * L[8] - L[5] * L[7]) - L[1] * (L[3] * L[8] - L[5] * L[6]) + L[2] * (L[3] * L[7] - L[4] * L[6]);
+            CHECK(det == doctest::Approx(1.0).epsilon(1e-5));
+        }
+    }
+    MESSAGE("ankle sway before " << sway_before << " m, off the line after " << worst_line << " m");
+    CHECK(sway_before > 0.005);
+    CHECK(worst_line < 1e-4);
+    CHECK(worst_orient < 1e-5);
+}
+
+TEST_CASE("lock_feet leaves feet off the floor alone and refuses a broken chain") {
+    const std::uint32_t F = 12;
+    leg_motion m = sliding_leg(F, 1.5);  // far above the floor
+    const leg_motion before = m;
+    std::vector<std::uint8_t> observed(F, 0), scratch(F);
+    observed[0] = observed[F - 1] = 1;
+    nemf::foot_joints foot{1, 2, 3, 4};
+    nemf::motion_span s = m.span();
+    REQUIRE(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, scratch.data(), s).ok());
+    CHECK(m.local == before.local);
+    foot.knee = 3;  // not the hip's child
+    CHECK(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, scratch.data(), s).code ==
+          nemf::status::bad_argument);
+    CHECK(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, nullptr, s).code ==
+          nemf::status::null_argument);
+}

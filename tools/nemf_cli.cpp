@@ -5,7 +5,7 @@
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
-//                  [--iters N] [--start SECONDS] [--frames W] [--report R.json]
+//                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet]
 // Tools may do file I/O and print; the library headers never do.
 #include <algorithm>
 #include <cmath>
@@ -628,6 +628,7 @@ struct inbetween_args {
     unsigned iters = 600;
     double start = 0.0;
     unsigned frames = 0;  // 0: the model's clip length
+    bool lock_feet = false;
 };
 
 int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_given) {
@@ -682,6 +683,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     inbetween_settings settings;
     settings.method = method;
     settings.solver.max_iterations = args.iters;
+    settings.lock_feet = args.lock_feet;
     inbetween_outcome res;
     r = run_inbetween(m, prep.poses.skel, target, observed, settings, res);
     if (!r) {
@@ -863,6 +865,7 @@ int main(int argc, char** argv) {
     inb->add_option("--start", ba.start, "window start in seconds after the T-pose frame (default 0)")->check(CLI::NonNegativeNumber);
     inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
+    inb->add_flag("--lock-feet", ba.lock_feet, "hold feet in floor contact in place on the generated frames (two-bone IK)");
 
     try {
         app.parse(argc, argv);

@@ -129,7 +129,33 @@ inline bool parse_method(const std::string& s, inbetween_method& m) {
 struct inbetween_settings {
     inbetween_method method = inbetween_method::nemf;
     solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
+    bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
 };
+
+// The CMU subset's legs (hip, knee, ankle, toe) for nemf::lock_feet; false when the skeleton lacks them.
+inline bool cmu_feet(const skeleton& skel, std::vector<foot_joints>& out) {
+    out.clear();
+    for (const char* side : {"Left", "Right"}) {
+        const std::string s(side);
+        const int h = skel.find(s + "UpLeg"), k = skel.find(s + "Leg"), a = skel.find(s + "Foot"), t = skel.find(s + "ToeBase");
+        if (h <= 0 || k < 0 || a < 0 || t < 0) return false;
+        out.push_back(foot_joints{std::uint32_t(h), std::uint32_t(k), std::uint32_t(a), std::uint32_t(t)});
+    }
+    return true;
+}
+
+// nemf::lock_feet with the CMU legs, y up, reference §8.2's contact heights.
+inline prep_result lock_cmu_feet(const skeleton& skel, const std::vector<std::uint8_t>& observed, motion_window& w) {
+    std::vector<foot_joints> feet;
+    if (!cmu_feet(skel, feet)) return prep_fail("the skeleton lacks the CMU leg joints (…UpLeg, …Leg, …Foot, …ToeBase)");
+    const fk_skeleton k = fk_skeleton_of(skel);
+    std::vector<std::uint8_t> scratch(w.frames);
+    motion_span span = w.span();
+    const result r = lock_feet(observed.data(), k.parents.data(), k.offsets.data(), feet.data(),
+                               static_cast<std::uint32_t>(feet.size()), foot_lock_settings{}, scratch.data(), span);
+    if (!r) return prep_fail(std::string("lock_feet: ") + r.message);
+    return prep_result();
+}
 
 struct inbetween_outcome {
     motion_window motion;       // the in-betweened window (observed frames = the target)
@@ -178,8 +204,12 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
         const result r = settings.method == inbetween_method::slerp
                              ? slerp_inbetween(target.view(), observed.data(), span, k.parents.data(), k.offsets.data())
                              : inertialize_inbetween(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
-        out.total_ms = detail::ms_since(t0);
         if (!r) return prep_fail(std::string(method_name(settings.method)) + ": " + r.message);
+        if (settings.lock_feet) {
+            const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
+            if (!lr) return lr;
+        }
+        out.total_ms = detail::ms_since(t0);
         return prep_result();
     }
     // nemf
@@ -227,8 +257,12 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
     r = decode_window(m, out.z_l.data(), out.z_g.data(), anchor_frame, anchor, dw.data, dw.size, span);
     if (!r) return prep_fail(std::string("decode_window: ") + r.message);
     r = honour_constraints(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
-    out.total_ms = detail::ms_since(t0);
     if (!r) return prep_fail(std::string("honour_constraints: ") + r.message);
+    if (settings.lock_feet) {
+        const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
+        if (!lr) return lr;
+    }
+    out.total_ms = detail::ms_since(t0);
     return prep_result();
 }
 
