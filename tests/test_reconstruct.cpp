@@ -350,3 +350,59 @@ TEST_CASE("seams: joint speed near window boundaries against the whole clip (05_
         }
     }
 }
+
+TEST_CASE("window_features: the 9-channel global input is the root velocity in the heading frame") {
+    // One joint, one frame per case: root orientation R = Ry(yaw) Rx(pitch), root velocity R_y(yaw) (a, b, c);
+    // the heading-frame velocity must be (a, b, c) whatever the yaw (the forward axis R e_z projects on
+    // the ground at the yaw angle while cos(pitch) > 0). tools/nemf_train.py's heading_velocity is
+    // tested with the same cases in tests/python/test_train.py.
+    const double a = 0.7, b = -0.2, c = 1.3;
+    for (double yaw : {0.0, 0.5, -1.2, 2.9, -3.1}) {
+        for (double pitch : {0.0, 0.3, -1.0}) {
+            const double cy = std::cos(yaw), sy = std::sin(yaw), cp = std::cos(pitch), sp = std::sin(pitch);
+            // Ry = [[cy,0,sy],[0,1,0],[-sy,0,cy]], Rx = [[1,0,0],[0,cp,-sp],[0,sp,cp]]
+            const double R[9] = {cy, sy * sp, sy * cp, 0, cp, -sp, -sy, cy * sp, cy * cp};
+            motion_features f;
+            f.frames = 1;
+            f.fps = 30.0;
+            auto add = [&](const char* name, std::vector<std::size_t> shape, std::vector<double> data) {
+                feature_array x;
+                x.name = name;
+                x.shape = std::move(shape);
+                x.data = std::move(data);
+                f.arrays.push_back(std::move(x));
+            };
+            add("pos", {1, 3}, {0, 0, 0});
+            add("velocity", {1, 3}, {0, 0, 0});
+            add("global_xform", {1, 6}, {1, 0, 0, 0, 1, 0});
+            add("angular", {1, 3}, {0, 0, 0});
+            add("root_orient", {6}, {R[0], R[1], R[2], R[3], R[4], R[5]});
+            add("root_vel", {3}, {cy * a + sy * c, b, -sy * a + cy * c});
+            std::vector<float> local, global;
+            REQUIRE(window_features(f, 0, 2, 1, local, global, 9).ok);
+            REQUIRE(global.size() == 18);
+            CHECK(global[6] == doctest::Approx(a).epsilon(1e-6));
+            CHECK(global[7] == doctest::Approx(b).epsilon(1e-6));
+            CHECK(global[8] == doctest::Approx(c).epsilon(1e-6));
+            for (int k = 0; k < 9; ++k) CHECK(global[9 + k] == global[k]);  // frame 1 repeats the clip's last
+            std::vector<float> g6;
+            REQUIRE(window_features(f, 0, 1, 1, local, g6, 6).ok);
+            REQUIRE(g6.size() == 6);
+            for (int k = 0; k < 6; ++k) CHECK(g6[k] == float(R[k]));
+        }
+    }
+    // Forward axis vertical (Rx(90°)): yaw 0, the velocity passes unchanged; 7 channels are refused.
+    motion_features f;
+    f.frames = 1;
+    const double s = 1.0, z = 0.0;
+    for (const char* n : {"pos", "velocity", "angular"}) f.arrays.push_back({n, {1, 3}, {0, 0, 0}});
+    f.arrays.push_back({"global_xform", {1, 6}, {1, 0, 0, 0, 1, 0}});
+    f.arrays.push_back({"root_orient", {6}, {1, 0, 0, z, z, -s}});
+    f.arrays.push_back({"root_vel", {3}, {a, b, c}});
+    std::vector<float> local, global;
+    REQUIRE(window_features(f, 0, 1, 1, local, global, 9).ok);
+    CHECK(global[6] == doctest::Approx(a));
+    CHECK(global[7] == doctest::Approx(b));
+    CHECK(global[8] == doctest::Approx(c));
+    CHECK_FALSE(window_features(f, 0, 1, 1, local, global, 7).ok);
+}

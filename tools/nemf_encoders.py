@@ -173,8 +173,9 @@ class ResidualBlock(nn.Module):
 class GlobalEncoder(nn.Module):
     """Root-orientation encoder (reference §3.5). Input (B, C0, T), output (mu, logvar)."""
 
-    def __init__(self, channels=(6, 128, 256, 512, 512), z=256, frames=128, kernel=4):
+    def __init__(self, channels=(6, 128, 256, 512, 512), z=256, frames=128, kernel=4, dropout=0.0):
         super().__init__()
+        self.dropout = float(dropout)  # on the flattened features before mu/logvar, training only (no weights)
         self.encoder = nn.Sequential(*[ResidualBlock(channels[k], channels[k + 1], 1.0 / (k + 2), kernel)
                                        for k in range(len(channels) - 1)])
         t = frames
@@ -185,6 +186,8 @@ class GlobalEncoder(nn.Module):
 
     def forward(self, x):
         x = self.encoder(x).reshape(x.shape[0], -1)
+        if self.dropout > 0.0:
+            x = F.dropout(x, self.dropout, self.training)
         return self.mu(x), self.logvar(x)
 
 

@@ -23,6 +23,10 @@ CMU_SUBSET = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "RightU
 # Reference CONTACTS_IDX order: L_Ankle, R_Ankle, L_Foot, R_Foot, L_Wrist, R_Wrist, L_Knee, R_Knee.
 CMU_CONTACT_JOINTS = ["LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase", "LeftHand", "RightHand",
                       "LeftLeg", "RightLeg"]
+# Left/right partners of the subset (mirroring across the body's x = 0 plane: +x is toward the left hip).
+CMU_MIRROR_PAIRS = [("LeftUpLeg", "RightUpLeg"), ("LeftLeg", "RightLeg"), ("LeftFoot", "RightFoot"),
+                    ("LeftToeBase", "RightToeBase"), ("LeftArm", "RightArm"), ("LeftForeArm", "RightForeArm"),
+                    ("LeftHand", "RightHand")]
 CONTACT_HEIGHTS = [0.08, 0.08, 0.04, 0.04, 0.08, 0.08, 0.10, 0.10]
 CONTACT_SPEED = 0.15  # m/s
 CMU_UNIT_TO_METRES = 0.0254 / 0.45  # CMU ASF "units: length 0.45" (inches / 0.45)
@@ -441,14 +445,43 @@ def normalisation_stats(feature_sets):
     return mean, std
 
 
-def prepare_cmu(clip, fps=30.0, **feature_options):
+def mirror_poses(p, pairs=CMU_MIRROR_PAIRS, axis=0):
+    """Left-right mirror image of a motion (data augmentation): the world and body plane `axis` = 0 is
+    flipped, M = diag(±1) with -1 on `axis`; joint j takes its partner's rotation conjugated by M
+    (R'_j = M R_m(j) M) and translation M t_m(j). The skeleton offsets stay the clip's own, so features
+    computed from the result are those of a consistent motion on this skeleton (exactly the mirror image
+    when the skeleton is symmetric). Raises ValueError when the pairs do not map the hierarchy onto itself."""
+    partner = list(range(len(p.names)))
+    for a, b in pairs:
+        i, j = p.names.index(a), p.names.index(b)
+        partner[i], partner[j] = j, i
+    for j, par in enumerate(p.parents):
+        if (par < 0) != (p.parents[partner[j]] < 0) or (par >= 0 and p.parents[partner[j]] != partner[par]):
+            raise ValueError("mirror pairs do not preserve the hierarchy at joint '%s'" % p.names[j])
+    sign = np.ones(3)
+    sign[axis] = -1.0
+    M = np.diag(sign)
+    rot = M @ p.rot[:, partner] @ M
+    trans = p.trans[:, partner] * sign
+    return Poses(p.names, p.parents, p.offsets, p.fps, rot, trans)
+
+
+def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, **feature_options):
+    """speed != 1 time-warps the clip (data augmentation): it is resampled at fps / speed frames per
+    second of capture time and then played at fps, so speed 1.25 is 25 % faster."""
     p = to_poses(clip)
     if p.frames < 2:
         raise ValueError("need the T-pose frame and at least one more")
+    if not speed > 0:
+        raise ValueError("speed must be > 0")
     p = drop_frames(p, 1)
-    p = resample(p, fps)
+    p = resample(p, fps / speed)
+    if speed != 1.0:
+        p = Poses(p.names, p.parents, p.offsets, fps, p.rot, p.trans)
     p = select_joints(p, CMU_SUBSET)
     p = scale_lengths(p, CMU_UNIT_TO_METRES)
+    if mirror:
+        p = mirror_poses(p)
     return p, compute_features(p, **feature_options)
 
 

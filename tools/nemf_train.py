@@ -2,26 +2,44 @@
 """Train a generative NeMF (decoder + local and global encoders) on CMU BVH clips and convert it into a blob.
 
     /usr/bin/python3 tools/nemf_train.py --out DIR [--data DIR] [--minutes M] [--iterations N] [--seed S]
-                                         [--hidden 256] [--z-local 128] [--z-global 32] [--smoke]
+                                         [--hidden 256] [--z-local 128] [--z-global 32] [--smoke] ...
 
 What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
 * data: every BVH under --data (default ../shared/data/mocap/cmu_mb) through tools/nemf_motion.py
   (drop the T-pose frame, resample to 30 fps, the documented 21-joint subset, metres, root factored out,
   the features of §5.3); 128-frame windows (stride 8 for training). Validation = whole clips, never trained
-  on (VALIDATION_CLIPS: 8 clips, 7 kinds; CMU's run clips are shorter than one window).
+  on (VALIDATION_CLIPS: 8 clips, 7 kinds), windows of stride 64 on the clips as they are.
+  Training clips shorter than one window are padded by repeating their last frame (what the C++
+  reconstruction does) and the padded frames are masked out of the loss (--no-pad-short skips them).
+  Augmentation of the training clips only: --mirror adds the left-right mirror image of every clip
+  (nemf_motion.mirror_poses), --time-warp S1,S2 adds copies played S times faster (nemf_motion.prepare_cmu).
+  --target-skeleton model computes the position targets by forward kinematics of the true rotations on the
+  model's skeleton (the blob has one skeleton; CMU subjects differ by up to 6 cm in offsets), so that the
+  rotation and position terms agree; validation always scores against the clip's own positions.
 * model: NeuralMotionField(hidden, z_l, z_g, bandwidth 7, 11 blocks, local head on block 7 -> 6J channels,
   global head -> 18 channels = root orientation 6D, root velocity 3, root height 1, 8 contact logits: the
   authors' output_trans variant). Encoders: the residual-block structure of the authors' GlobalEncoder
   (§3.5) for both, local input [pos, velocity, global_xform, angular] per joint (15·J channels, §3.1),
-  global input root_orient (6), each standardised with the training-set statistics (§5.4).
-* loss: 1·geo(root orientation) + 1·geo(joint rotations) + 10·L1(positions) + 1·L1(root velocity)
-  + 1·L1(root height) + 0.5·BCE(contacts) + lambda_kl·β·KL, β warmed up linearly over the first
-  --kl-warmup fraction of the iterations (§6.3's one-off warm-up). Adam with weight decay.
+  global input root_orient (6) and, with --global-input orient_vel (default), the root velocity in the
+  heading frame (3: world velocity rotated by minus the yaw of the root's forward axis, so the channels do
+  not depend on which way the clip faces), each standardised with the training-set statistics (§5.4).
+  Optional dropout (--dropout) on the encoders' flattened features before mu/logvar, training only.
+* loss: 1·geo(root orientation) + 1·geo(joint rotations, root frame) + λ_local·geo(parent-relative
+  rotations, the MRE quantity) + 10·L1(positions) + 1·L1(root velocity) + 1·L1(root height)
+  + 0.5·BCE(contacts) + lambda_kl·β·KL, β warmed up linearly over the first --kl-warmup fraction of the
+  iterations (§6.3's one-off warm-up). Adam with weight decay, learning rate cosine-decayed to
+  --lr-final × lr (1 = constant) over whichever of --iterations and --minutes ends first.
+* second stage (how models/default.nemf was made): --init DIR starts from DIR's checkpoint; --global-only
+  trains only the global encoder, the decoder blocks after the local head and the global head (positions
+  and joint rotations come from the local head, so they cannot change); --lambda-seam adds the agreement
+  (L1 root velocity + geodesic root orientation) of each window with another window of the same clip up
+  to 64 frames away, on the capture frames both cover: what the windowed reconstruction blends.
 * every --val-every iterations: validation MPE (cm) and MRE (degrees) of encode-then-decode on the
-  validation windows (z = mu); the best is kept.
+  validation windows (z = mu), and the root travel ratio; the best validation loss is kept.
 * outputs in --out: nemf.pth, local_encoder.pth, global_encoder.pth, stats.npz, skeleton.json, loss_log.csv,
   train_report.json, and model.nemf (through tools/nemf_convert.py, encoders and statistics included).
-Deterministic under --seed on one machine (fixed thread count, seeded shuffling and sampling).
+Deterministic under --seed on one machine (fixed thread count, seeded shuffling and sampling; the
+schedules are iteration-based when --iterations is given and ends before --minutes, or with --lr-final 1).
 """
 import argparse
 import csv
@@ -49,17 +67,20 @@ VALIDATION_CLIPS = ["01_08", "01_01", "05_01", "07_05", "05_02", "06_02", "02_09
 GLOBAL_OUT = 18  # root orientation 6, root velocity 3, root height 1, contacts 8
 
 
-def load_clips(data_dir, names=None, cache_dir=None):
-    """name -> (poses, features) for every BVH (or the given names) under data_dir."""
-    files = sorted(f[:-4] for f in os.listdir(data_dir) if f.endswith(".bvh"))
-    if names is not None:
-        files = [f for f in files if f in names]
+def variant_name(name, speed, mirror):
+    return name + ("" if speed == 1.0 else "@%gx" % speed) + ("~mirror" if mirror else "")
+
+
+def load_clips(data_dir, names, variants=((1.0, False),)):
+    """variant name -> (poses, features) for the given clips under data_dir, each in every
+    (speed, mirror) variant; variants[0] should be (1.0, False), the clip as it is."""
     clips = {}
-    for i, name in enumerate(files):
-        cache = os.path.join(cache_dir, name + ".npz") if cache_dir else None
-        p, feats = nm.prepare_cmu(nm.read_bvh(os.path.join(data_dir, name + ".bvh")), fps=FPS)
-        clips[name] = (p, feats)
-        sys.stderr.write("\rpreparing clips %d/%d" % (i + 1, len(files)))
+    names = sorted(names)
+    for i, name in enumerate(names):
+        bvh = nm.read_bvh(os.path.join(data_dir, name + ".bvh"))
+        for speed, mirror in variants:
+            clips[variant_name(name, speed, mirror)] = nm.prepare_cmu(bvh, fps=FPS, speed=speed, mirror=mirror)
+        sys.stderr.write("\rpreparing clips %d/%d" % (i + 1, len(names)))
     sys.stderr.write("\n")
     return clips
 
@@ -70,25 +91,101 @@ def local_input(f):
     return np.concatenate([f["pos"], f["velocity"], f["global_xform"], f["angular"]], axis=-1).reshape(T, J * 15)
 
 
-def windows(clips, names, stride):
-    """Stacked 128-frame windows of the arrays the model and the loss need."""
-    out = {k: [] for k in ("x_l", "x_g", "rot", "pos", "root", "root_vel", "height", "contacts")}
-    for name in names:
-        _, f = clips[name]
-        T = f["pos"].shape[0]
-        xl, xg = local_input(f), f["root_orient"]
-        rot = f["global_xform"]
-        for s in range(0, T - WINDOW + 1, stride):
-            e = s + WINDOW
-            out["x_l"].append(xl[s:e])
-            out["x_g"].append(xg[s:e])
-            out["rot"].append(rot[s:e])
-            out["pos"].append(f["pos"][s:e])
-            out["root"].append(f["root_orient"][s:e])
-            out["root_vel"].append(f["root_vel"][s:e])
-            out["height"].append(f["height"][s:e, 0])
-            out["contacts"].append(f["contacts"][s:e])
-    return {k: torch.tensor(np.stack(v), dtype=torch.float32) for k, v in out.items() if v}
+def heading_velocity(root_orient, root_vel):
+    """Root velocity (T, 3) in the heading frame: rotated about y by minus the yaw of the root's forward
+    axis (body +z, world column 2 of R = rows-6D rows 0, 1 and their cross product). A forward axis
+    within 1e-6 of vertical counts as yaw 0. tools/motion/reconstruct.hpp builds the same channels."""
+    r0, r1 = root_orient[:, 0:3], root_orient[:, 3:6]
+    fx = r0[:, 2]
+    fz = r0[:, 0] * r1[:, 1] - r0[:, 1] * r1[:, 0]
+    n = np.sqrt(fx * fx + fz * fz)
+    ok = n > 1e-6
+    c = np.where(ok, fz / np.where(ok, n, 1.0), 1.0)
+    s = np.where(ok, fx / np.where(ok, n, 1.0), 0.0)
+    vx, vy, vz = root_vel[:, 0], root_vel[:, 1], root_vel[:, 2]
+    return np.stack([c * vx - s * vz, vy, s * vx + c * vz], axis=-1)
+
+
+def global_input(f, kind):
+    """(T, 6) root_orient, or (T, 9) root_orient + heading-frame root velocity (kind 'orient_vel')."""
+    if kind == "orient":
+        return f["root_orient"]
+    return np.concatenate([f["root_orient"], heading_velocity(f["root_orient"], f["root_vel"])], axis=-1)
+
+
+def fk_positions(rotmat, parents, offsets):
+    """Root-frame joint positions (T, J, 3) of local rotations `rotmat` (root = identity) on `offsets`."""
+    T, J = rotmat.shape[:2]
+    G = np.zeros((T, J, 3, 3))
+    pos = np.zeros((T, J, 3))
+    for j, a in enumerate(parents):
+        if a < 0:
+            G[:, j] = rotmat[:, j]
+        else:
+            G[:, j] = G[:, a] @ rotmat[:, j]
+            pos[:, j] = pos[:, a] + G[:, a] @ offsets[j]
+    return pos
+
+
+class WindowSet:
+    """The frames of several clips stored once (concatenated) and WINDOW-frame windows as start
+    indices into them; batch(idx) gathers the windows. Clips shorter than a window are padded by
+    repeating their last frame (pad=True) with mask 0 on the padded frames, else skipped."""
+
+    KEYS = ("x_l", "x_g", "rot", "pos", "root", "root_vel", "height", "contacts", "mask")
+
+    def __init__(self, clips, names, stride, global_kind, pad=False, target_offsets=None, parents=None):
+        parts = {k: [] for k in self.KEYS}
+        starts, clip_of, offset = [], [], 0
+        self.skipped = []
+        for name in names:
+            _, f = clips[name]
+            T = f["pos"].shape[0]
+            pos = f["pos"] if target_offsets is None else fk_positions(f["rotmat"], parents, target_offsets)
+            arrs = {"x_l": local_input(f), "x_g": global_input(f, global_kind), "rot": f["global_xform"],
+                    "pos": pos, "root": f["root_orient"], "root_vel": f["root_vel"], "height": f["height"][:, 0],
+                    "contacts": f["contacts"], "mask": np.ones(T)}
+            if T < WINDOW:
+                if not pad:
+                    self.skipped.append(name)
+                    continue
+                rep = np.minimum(np.arange(WINDOW), T - 1)
+                arrs = {k: v[rep] for k, v in arrs.items()}
+                arrs["mask"] = (np.arange(WINDOW) < T).astype(np.float64)
+                T = WINDOW
+            for k in self.KEYS:
+                parts[k].append(arrs[k])
+            new = [offset + s for s in range(0, T - WINDOW + 1, stride)]
+            starts += new
+            clip_of += [len(parts["x_l"])] * len(new)
+            offset += T
+        self.data = {k: torch.tensor(np.concatenate(v), dtype=torch.float32) for k, v in parts.items() if v}
+        self.starts = torch.tensor(starts, dtype=torch.long)
+        self.clip_of = torch.tensor(clip_of, dtype=torch.long)
+        self.frames = offset
+
+    def partners(self, idx, gen, reach=8):
+        """For each window index, another window of the same clip up to `reach` windows away (itself if the
+        clip has one window) and the frame offset of the partner's start."""
+        n = len(self)
+        k = torch.randint(1, reach + 1, (idx.shape[0],), generator=gen)
+        fwd, back = (idx + k).clamp(max=n - 1), (idx - k).clamp(min=0)
+        j = torch.where(self.clip_of[fwd] == self.clip_of[idx], fwd,
+                        torch.where(self.clip_of[back] == self.clip_of[idx], back, idx))
+        return j, self.starts[j] - self.starts[idx]
+
+    def __len__(self):
+        return self.starts.shape[0]
+
+    def batch(self, idx):
+        rows = self.starts[idx].unsqueeze(1) + torch.arange(WINDOW).unsqueeze(0)
+        return {k: v[rows] for k, v in self.data.items()}
+
+
+def masked_mean(x, w):
+    """Mean of x (B, T, ...) over its trailing axes, then the w-weighted (B, T) mean."""
+    x = x.reshape(w.shape[0], w.shape[1], -1).mean(-1)
+    return (x * w).sum() / w.sum()
 
 
 def six_to_mat(x):
@@ -111,13 +208,21 @@ class Trainer:
         self.J = J
         self.decoder = ref.NeuralMotionField(args.hidden, args.z_local, args.z_global, 7, 6 * J, GLOBAL_OUT)
         c = args.encoder_channels
-        self.lenc = ne.GlobalEncoder((15 * J, c, c, c, c), z=args.z_local, frames=WINDOW)
-        self.genc = ne.GlobalEncoder((6, c // 4, c // 4, c // 4, c // 4), z=args.z_global, frames=WINDOW)
+        gin = 6 if args.global_input == "orient" else 9
+        self.lenc = ne.GlobalEncoder((15 * J, c, c, c, c), z=args.z_local, frames=WINDOW, dropout=args.dropout)
+        self.genc = ne.GlobalEncoder((gin, c // 4, c // 4, c // 4, c // 4), z=args.z_global, frames=WINDOW,
+                                     dropout=args.dropout)
         self.stats = {k: torch.tensor(v, dtype=torch.float32) for k, v in stats.items()}
         params = list(self.decoder.parameters()) + list(self.lenc.parameters()) + list(self.genc.parameters())
         self.opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
         t = torch.arange(WINDOW, dtype=torch.float32) / WINDOW * 2 - 1
         self.t = t.reshape(1, WINDOW, 1)
+        self.child = torch.arange(1, J)
+        self.parent = torch.tensor(self.parents[1:], dtype=torch.long)
+
+    def train_mode(self, on):
+        for m in (self.decoder, self.lenc, self.genc):
+            m.train(on)
 
     def encode(self, b, sample):
         xl = ((b["x_l"] - self.stats["local_mean"]) / self.stats["local_std"]).transpose(1, 2)
@@ -145,46 +250,57 @@ class Trainer:
             pos.append(pos[p] + G[:, :, p] @ self.offsets[j])
         return G, torch.stack(pos, dim=2), glob
 
+    def local_rotations(self, G):
+        """Parent-relative rotations of joints 1.. (B, T, J-1, 3, 3): inv(G_parent) G."""
+        return G[:, :, self.parent].transpose(-1, -2) @ G[:, :, self.child]
+
     def losses(self, b, sample=True):
         z_l, z_g, kl = self.encode(b, sample)
         G, pos, glob = self.decode(z_l, z_g)
         rot_gt = six_to_mat(b["rot"])
         root_gt = six_to_mat(b["root"])
+        w = b["mask"]
         terms = {
-            "rot": geodesic(G, rot_gt).mean(),
-            "root": geodesic(six_to_mat(glob[..., 0:6]), root_gt).mean(),
-            "pos": (pos - b["pos"]).abs().mean(),
-            "root_vel": (glob[..., 6:9] - b["root_vel"]).abs().mean(),
-            "height": (glob[..., 9] - b["height"]).abs().mean(),
-            "contacts": F.binary_cross_entropy_with_logits(glob[..., 10:18], b["contacts"]),
+            "rot": masked_mean(geodesic(G, rot_gt), w),
+            "local_rot": masked_mean(geodesic(self.local_rotations(G), self.local_rotations(rot_gt)), w),
+            "root": masked_mean(geodesic(six_to_mat(glob[..., 0:6]), root_gt), w),
+            "pos": masked_mean((pos - b["pos"]).abs(), w),
+            "root_vel": masked_mean((glob[..., 6:9] - b["root_vel"]).abs(), w),
+            "height": masked_mean((glob[..., 9] - b["height"]).abs(), w),
+            "contacts": masked_mean(F.binary_cross_entropy_with_logits(glob[..., 10:18], b["contacts"],
+                                                                       reduction="none"), w),
             "kl": kl,
         }
-        return terms, G, pos
+        return terms, G, pos, glob
 
     def total(self, terms, beta):
-        return (terms["rot"] + terms["root"] + 10 * terms["pos"] + terms["root_vel"] + terms["height"]
-                + 0.5 * terms["contacts"] + self.args.lambda_kl * beta * terms["kl"])
+        return (terms["rot"] + self.args.lambda_local_rot * terms["local_rot"] + terms["root"] + 10 * terms["pos"]
+                + terms["root_vel"] + terms["height"] + 0.5 * terms["contacts"]
+                + self.args.lambda_kl * beta * terms["kl"])
 
     @torch.no_grad()
     def validate(self, val):
-        n = val["pos"].shape[0]
-        mpe = mre = 0.0
-        loss = 0.0
+        self.train_mode(False)
+        n = len(val)
+        mpe = mre = loss = 0.0
+        travel = travel_gt = travel_err = 0.0
         for s in range(0, n, 16):
-            b = {k: v[s:s + 16] for k, v in val.items()}
-            terms, G, pos = self.losses(b, sample=False)
-            loss += float(self.total(terms, 0.0)) * b["pos"].shape[0]
-            mpe += float((pos - b["pos"]).norm(dim=-1).mean()) * b["pos"].shape[0]
+            b = val.batch(torch.arange(s, min(n, s + 16)))
+            m = b["pos"].shape[0]
+            terms, G, pos, glob = self.losses(b, sample=False)
+            loss += float(self.total(terms, 0.0)) * m
+            mpe += float((pos - b["pos"]).norm(dim=-1).mean()) * m
             # MRE on local rotations of joints 1.. (reference §8.1): L = inv(G_parent) G.
-            Ggt = six_to_mat(b["rot"])
-            err = 0.0
-            for j in range(1, self.J):
-                p = self.parents[j]
-                L = G[:, :, p].transpose(-1, -2) @ G[:, :, j]
-                Lgt = Ggt[:, :, p].transpose(-1, -2) @ Ggt[:, :, j]
-                err += float(geodesic(L, Lgt).mean())
-            mre += err / (self.J - 1) * b["pos"].shape[0]
-        return {"loss": loss / n, "mpe_cm": 100 * mpe / n, "mre_deg": math.degrees(mre / n)}
+            mre += float(geodesic(self.local_rotations(G), self.local_rotations(six_to_mat(b["rot"]))).mean()) * m
+            # Horizontal root travel over each window (the integral of the velocity, dt = 1/FPS).
+            d = glob[..., [6, 8]].sum(1) / FPS
+            d_gt = b["root_vel"][..., [0, 2]].sum(1) / FPS
+            travel += float(d.norm(dim=-1).sum())
+            travel_gt += float(d_gt.norm(dim=-1).sum())
+            travel_err += float((d - d_gt).norm(dim=-1).sum())
+        self.train_mode(True)
+        return {"loss": loss / n, "mpe_cm": 100 * mpe / n, "mre_deg": math.degrees(mre / n),
+                "root_travel_ratio": travel / max(travel_gt, 1e-12), "root_travel_error_m": travel_err / n}
 
 
 def main(argv=None):
@@ -200,9 +316,26 @@ def main(argv=None):
     p.add_argument("--encoder-channels", type=int, default=128)
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--lr-final", type=float, default=1.0, help="cosine decay of the learning rate to lr × this")
     p.add_argument("--weight-decay", type=float, default=1e-5)
+    p.add_argument("--dropout", type=float, default=0.0, help="encoder dropout before mu/logvar (training only)")
     p.add_argument("--lambda-kl", type=float, default=1e-4)
+    p.add_argument("--lambda-local-rot", type=float, default=0.0, help="weight of the parent-relative rotation term")
     p.add_argument("--kl-warmup", type=float, default=0.25, help="fraction of the iterations for the β warm-up")
+    p.add_argument("--global-input", choices=("orient", "orient_vel"), default="orient_vel")
+    p.add_argument("--mirror", action="store_true", help="add the left-right mirror image of every training clip")
+    p.add_argument("--time-warp", default="", help="comma-separated speeds of extra training copies, e.g. 0.8,1.25")
+    p.add_argument("--no-pad-short", dest="pad_short", action="store_false",
+                   help="skip training clips shorter than one window instead of padding them")
+    p.add_argument("--target-skeleton", choices=("clip", "model"), default="clip",
+                   help="position targets from each clip's own skeleton or FK on the model's skeleton")
+    p.add_argument("--init", default="", help="start from the nemf.pth / *_encoder.pth of this training folder")
+    p.add_argument("--global-only", action="store_true",
+                   help="train only the global path (global encoder, decoder blocks after the local head, global "
+                        "head): positions and joint rotations, which the local head gives, cannot change")
+    p.add_argument("--lambda-seam", type=float, default=0.0,
+                   help="weight of the agreement of root velocity and orientation between overlapping windows "
+                        "of one clip (what the windowed reconstruction blends)")
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="a few clips, a tiny model, a few iterations (CI)")
@@ -210,6 +343,12 @@ def main(argv=None):
     if args.smoke:
         args.hidden, args.z_local, args.z_global, args.encoder_channels = 16, 8, 4, 16
         args.iterations, args.val_every, args.batch = 4, 2, 4
+    speeds = [float(x) for x in args.time_warp.split(",") if x.strip()]
+    if any(not sp > 0 or sp == 1.0 for sp in speeds):
+        p.error("--time-warp speeds must be > 0 and not 1")
+    variants = [(1.0, False)] + [(sp, False) for sp in speeds]
+    if args.mirror:
+        variants += [(sp, True) for sp, _ in list(variants)]
 
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)
@@ -222,20 +361,27 @@ def main(argv=None):
     val_names = [n for n in VALIDATION_CLIPS if n in names]
     train_names = [n for n in names if n not in VALIDATION_CLIPS]
     if args.smoke:
-        val_names, train_names = val_names[:1], [n for n in train_names if n in ("02_05", "05_02", "06_13")][:2]
-    clips = load_clips(args.data, set(val_names + train_names))
-    long_enough = lambda n: clips[n][1]["pos"].shape[0] >= WINDOW  # noqa: E731
-    skipped = [n for n in train_names + val_names if not long_enough(n)]
-    train_names = [n for n in train_names if long_enough(n)]
-    val_names = [n for n in val_names if long_enough(n)]
-    train = windows(clips, train_names, 8)
-    val = windows(clips, val_names, WINDOW // 2)
+        val_names = val_names[:1]
+        train_names = [n for n in train_names if n in ("02_05", "05_02", "06_13", "09_01")][:3]
+    clips = load_clips(args.data, train_names, variants)
+    clips.update(load_clips(args.data, val_names))
     poses = clips[train_names[0]][0]
     skeleton = {"names": poses.names, "parents": poses.parents, "offsets": np.asarray(poses.offsets).tolist(),
                 "up": "y"}
-    # Statistics over the training frames only (§5.4: population std, exact zeros -> 1).
-    all_l = np.concatenate([local_input(clips[n][1]) for n in train_names])
-    all_g = np.concatenate([clips[n][1]["root_orient"] for n in train_names])
+    train_variants = [variant_name(n, sp, mi) for n in train_names for sp, mi in variants]
+    train = WindowSet(clips, train_variants, 8, args.global_input, pad=args.pad_short,
+                      target_offsets=np.asarray(poses.offsets) if args.target_skeleton == "model" else None,
+                      parents=poses.parents)
+    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input)
+    skipped = sorted(set(n.split("@")[0].split("~")[0] for n in train.skipped)) + val.skipped
+    padded = [n for n in train_names if clips[n][1]["pos"].shape[0] < WINDOW] if args.pad_short else []
+    train_names = [n for n in train_names if n not in skipped]
+    val_names = [n for n in val_names if n not in val.skipped]
+    # Statistics over the training frames only, augmented copies included, padding excluded
+    # (§5.4: population std, exact zeros -> 1).
+    used = [v for v in train_variants if v not in train.skipped]
+    all_l = np.concatenate([local_input(clips[n][1]) for n in used])
+    all_g = np.concatenate([global_input(clips[n][1], args.global_input) for n in used])
 
     def mean_std(x):
         m, s = x.mean(0), x.std(0)
@@ -247,45 +393,81 @@ def main(argv=None):
     np.savez(os.path.join(args.out, "stats.npz"), **stats)
     with open(os.path.join(args.out, "skeleton.json"), "w") as f:
         json.dump(skeleton, f)
-    print("data: %d training clips (%d windows), %d validation clips (%d windows), skipped (shorter than %d "
-          "frames at 30 fps): %s; %.1f s" % (len(train_names), train["pos"].shape[0], len(val_names),
-                                              val["pos"].shape[0], WINDOW, ", ".join(skipped) or "none",
-                                              time.time() - t0))
+    print("data: %d training clips x %d variants (%d windows, %d frames; padded to %d frames: %s), %d validation "
+          "clips (%d windows), skipped: %s; %.1f s" % (
+              len(train_names), len(variants), len(train), train.frames, WINDOW, ", ".join(padded) or "none",
+              len(val_names), len(val), ", ".join(skipped) or "none", time.time() - t0))
 
     tr = Trainer(args, skeleton, stats)
-    n = train["pos"].shape[0]
+    if args.init:
+        for mod, name in ((tr.decoder, "nemf.pth"), (tr.lenc, "local_encoder.pth"), (tr.genc, "global_encoder.pth")):
+            mod.load_state_dict(torch.load(os.path.join(args.init, name), map_location="cpu"))
+    if args.global_only:
+        for prm in list(tr.lenc.parameters()) + list(tr.decoder.parameters()):
+            prm.requires_grad_(False)
+        for prm in list(tr.decoder.mlp[tr.decoder.local_layer + 1:].parameters()) + \
+                list(tr.decoder.global_linear.parameters()):
+            prm.requires_grad_(True)
+        trainable = [q for q in list(tr.decoder.parameters()) + list(tr.genc.parameters()) if q.requires_grad]
+        tr.opt = torch.optim.Adam(trainable, lr=args.lr, weight_decay=args.weight_decay)
+    tr.train_mode(True)
+    n = len(train)
     gen = torch.Generator().manual_seed(args.seed)
     perm, cursor = torch.randperm(n, generator=gen), 0
     log_path = os.path.join(args.out, "loss_log.csv")
     best = None
     start = time.time()
     budget = args.minutes * 60
+    capped = args.iterations < 10 ** 6
     warm = max(1, int(args.kl_warmup * min(args.iterations, 10 ** 9)))
     with open(log_path, "w", newline="") as logf:
         log = csv.writer(logf)
-        log.writerow(["iteration", "seconds", "beta", "total", "rot", "root", "pos", "root_vel", "height",
-                      "contacts", "kl", "val_loss", "val_mpe_cm", "val_mre_deg"])
+        log.writerow(["iteration", "seconds", "beta", "lr", "total", "rot", "local_rot", "root", "pos", "root_vel",
+                      "height", "contacts", "kl", "val_loss", "val_mpe_cm", "val_mre_deg", "val_root_travel_ratio"])
         it = 0
         while it < args.iterations and time.time() - start < budget:
             if cursor + args.batch > n:
                 perm, cursor = torch.randperm(n, generator=gen), 0
             idx = perm[cursor:cursor + args.batch]
             cursor += args.batch
-            b = {k: v[idx] for k, v in train.items()}
-            # Iteration-based warm-up when a cap is given, else time-based.
-            frac = it / warm if args.iterations < 10 ** 6 else (time.time() - start) / (args.kl_warmup * budget)
+            if args.lambda_seam > 0:
+                pidx, shift = train.partners(idx, gen)
+                b = train.batch(torch.cat([idx, pidx]))
+            else:
+                b = train.batch(idx)
+            # Iteration-based schedules when a cap is given, else time-based.
+            # The learning-rate decay follows whichever budget ends first (deterministic when the cap does).
+            progress = max(it / args.iterations, (time.time() - start) / budget)
+            frac = it / warm if capped else (time.time() - start) / (args.kl_warmup * budget)
             beta = min(1.0, 0.01 + frac)
-            terms, _, _ = tr.losses(b)
+            lr = args.lr * (args.lr_final + (1 - args.lr_final) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
+            for g in tr.opt.param_groups:
+                g["lr"] = lr
+            terms, _, _, glob = tr.losses(b)
             loss = tr.total(terms, beta)
+            if args.lambda_seam > 0:
+                m = idx.shape[0]
+                t = torch.arange(WINDOW).unsqueeze(0)
+                tb = t - shift.unsqueeze(1)  # the partner's frame showing the same capture frame
+                ok = ((tb >= 0) & (tb < WINDOW)).float() * b["mask"][:m]
+                tbc = tb.clamp(0, WINDOW - 1)
+                gb = glob[m:].gather(1, tbc.unsqueeze(-1).expand(-1, -1, glob.shape[-1]))
+                ok = ok * b["mask"][m:].gather(1, tbc)
+                va, vb = glob[:m, :, 6:9], gb[..., 6:9]
+                ra, rb = six_to_mat(glob[:m, :, 0:6]), six_to_mat(gb[..., 0:6])
+                seam = ((va - vb).abs().mean(-1) * ok).sum() / ok.sum().clamp(min=1) + \
+                       (geodesic(ra, rb) * ok).sum() / ok.sum().clamp(min=1)
+                terms["seam"] = seam
+                loss = loss + args.lambda_seam * seam
             tr.opt.zero_grad()
             loss.backward()
             tr.opt.step()
             it += 1
-            row = [it, round(time.time() - start, 2), round(beta, 4), float(loss)] + \
-                  [float(terms[k]) for k in ("rot", "root", "pos", "root_vel", "height", "contacts", "kl")]
+            row = [it, round(time.time() - start, 2), round(beta, 4), "%.3g" % lr, float(loss)] + \
+                  [float(terms[k]) for k in ("rot", "local_rot", "root", "pos", "root_vel", "height", "contacts", "kl")]
             if it % args.val_every == 0 or it == args.iterations:
                 v = tr.validate(val)
-                row += [v["loss"], v["mpe_cm"], v["mre_deg"]]
+                row += [v["loss"], v["mpe_cm"], v["mre_deg"], v["root_travel_ratio"]]
                 if best is None or v["loss"] < best["loss"]:
                     best = dict(v, iteration=it)
                     torch.save(tr.decoder.state_dict(), os.path.join(args.out, "nemf.pth"))
@@ -317,14 +499,20 @@ def main(argv=None):
     report = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + (argv or sys.argv[1:])),
               "iterations": it, "training_minutes": round(minutes, 2), "best": best,
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,
+              "padded_clips": padded, "variants": [variant_name("", sp, mi) or "as captured" for sp, mi in variants],
+              "train_windows": len(train), "validation_windows": len(val),
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
-                                                         "lr", "weight_decay", "lambda_kl", "kl_warmup")}}
+                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
+                                                         "lambda_local_rot", "kl_warmup", "global_input", "mirror",
+                                                         "time_warp", "pad_short", "target_skeleton", "init",
+                                                         "global_only", "lambda_seam")}}
     with open(os.path.join(args.out, "train_report.json"), "w") as f:
         json.dump(report, f, indent=2)
-    print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm, MRE %.2f deg; "
-          "wrote %s (%d bytes, %d parameters)" % (it, minutes, best["iteration"], best["mpe_cm"], best["mre_deg"],
-                                                   blob_path, len(conv.blob), conv.parameter_count))
+    print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm, MRE %.2f deg, root travel "
+          "%.0f %% of the truth; wrote %s (%d bytes, %d parameters)" % (
+              it, minutes, best["iteration"], best["mpe_cm"], best["mre_deg"], 100 * best["root_travel_ratio"],
+              blob_path, len(conv.blob), conv.parameter_count))
     return 0
 
 

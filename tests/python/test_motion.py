@@ -153,6 +153,48 @@ class Prep(unittest.TestCase):
         np.testing.assert_array_equal(mean["global_xform"][0], [1, 0, 0, 0, 1, 0])
 
     @need_mocap
+    def test_mirror_and_time_warp_augmentation(self):
+        c = nm.read_bvh(str(MOCAP / "cmu_mb" / "02_01.bvh"))
+        p, f = nm.prepare_cmu(c)
+        m = nm.mirror_poses(p)
+        # World positions of the mirror image: joint j sits at the mirror of its partner, exactly.
+        partner = list(range(21))
+        for a, b in nm.CMU_MIRROR_PAIRS:
+            i, j = p.names.index(a), p.names.index(b)
+            partner[i], partner[j] = j, i
+        wp, wm = nm.world_positions(p), nm.world_positions(m)
+        np.testing.assert_allclose(wm, wp[:, partner] * [-1, 1, 1], atol=1e-12)
+        # Twice is the identity; the features of the mirrored clip are those of its poses.
+        mm = nm.mirror_poses(m)
+        np.testing.assert_allclose(mm.rot, p.rot, atol=1e-15)
+        np.testing.assert_allclose(mm.trans, p.trans, atol=1e-15)
+        _, fm = nm.prepare_cmu(c, mirror=True)
+        np.testing.assert_allclose(fm["pos"], nm.compute_features(m)["pos"], atol=1e-12)
+        self.assertEqual(fm["contacts"].sum(), nm.compute_features(m)["contacts"].sum())
+        # On a left-right symmetric skeleton the features are exactly mirrored: root-frame positions are
+        # the partners' with x negated and the contacts swap sides.
+        off = p.offsets.copy()
+        for j in range(21):
+            off[j] = off[j] * [0, 1, 1] if partner[j] == j else off[j]
+        for a, b in nm.CMU_MIRROR_PAIRS:
+            off[p.names.index(b)] = off[p.names.index(a)] * [-1, 1, 1]
+        sym = nm.Poses(p.names, p.parents, off, p.fps, p.rot, p.trans)
+        fs, fsm = nm.compute_features(sym), nm.compute_features(nm.mirror_poses(sym))
+        np.testing.assert_allclose(fsm["pos"], fs["pos"][:, partner] * [-1, 1, 1], atol=1e-12)
+        np.testing.assert_array_equal(fsm["contacts"], fs["contacts"][:, [1, 0, 3, 2, 5, 4, 7, 6]])
+        bad = [("LeftUpLeg", "RightArm")]
+        with self.assertRaisesRegex(ValueError, "hierarchy"):
+            nm.mirror_poses(p, bad)
+        # Time warp: 1.25x faster has 1/1.25 of the frames at 30 fps and 1.25x the joint speeds.
+        pw, fw = nm.prepare_cmu(c, speed=1.25)
+        self.assertEqual(pw.fps, 30.0)
+        self.assertLessEqual(abs(fw["pos"].shape[0] - f["pos"].shape[0] / 1.25), 1)
+        ratio = np.abs(fw["root_vel"]).mean() / np.abs(f["root_vel"]).mean()
+        self.assertAlmostEqual(ratio, 1.25, delta=0.05)
+        with self.assertRaises(ValueError):
+            nm.prepare_cmu(c, speed=0.0)
+
+    @need_mocap
     def test_cli_features(self):
         with tempfile.TemporaryDirectory() as d:
             out = os.path.join(d, "f.npz")

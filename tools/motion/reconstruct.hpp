@@ -34,20 +34,28 @@ namespace motion {
 
 // ---------------------------------------------------------------------------------------------
 // Encoder input of one window (reference §5.3 features, the layout the training tool uses): local
-// per frame and joint [pos 3, velocity 3, global_xform 6, angular 3], global per frame root_orient 6.
-// Frame index start + t is clamped to the clip (edge frames repeat when the window runs past it).
+// per frame and joint [pos 3, velocity 3, global_xform 6, angular 3]; global per frame root_orient 6,
+// then (global_channels 9) the root velocity in the heading frame: root_vel rotated about y by minus
+// the yaw of the root's forward axis (body +z: world column 2 of R, R's rows 0, 1 from the rows-6D and
+// row 2 their cross product; a forward axis within 1e-6 of vertical counts as yaw 0), as
+// tools/nemf_train.py's heading_velocity. Computed in double from the double features, then stored as
+// float. Frame index start + t is clamped to the clip (edge frames repeat when the window runs past it).
 inline prep_result window_features(const motion_features& f, long long start, std::uint32_t frames, std::uint32_t J,
-                                   std::vector<float>& local, std::vector<float>& global) {
+                                   std::vector<float>& local, std::vector<float>& global,
+                                   std::uint32_t global_channels = 6) {
     const feature_array* p = f.find("pos");
     const feature_array* v = f.find("velocity");
     const feature_array* gx = f.find("global_xform");
     const feature_array* an = f.find("angular");
     const feature_array* ro = f.find("root_orient");
-    if (!p || !v || !gx || !an || !ro) return prep_fail("features lack pos/velocity/global_xform/angular/root_orient");
+    const feature_array* rv = f.find("root_vel");
+    if (!p || !v || !gx || !an || !ro || !rv)
+        return prep_fail("features lack pos/velocity/global_xform/angular/root_orient/root_vel");
     if (f.frames == 0) return prep_fail("no frames");
     if (p->per_frame() != std::size_t{J} * 3) return prep_fail("features have a different joint count than the model");
+    if (global_channels != 6 && global_channels != 9) return prep_fail("the global encoder input must be 6 or 9 channels");
     local.assign(std::size_t{frames} * J * 15, 0.0f);
-    global.assign(std::size_t{frames} * 6, 0.0f);
+    global.assign(std::size_t{frames} * global_channels, 0.0f);
     for (std::uint32_t t = 0; t < frames; ++t) {
         long long fr = start + t;
         if (fr < 0) fr = 0;
@@ -60,7 +68,18 @@ inline prep_result window_features(const motion_features& f, long long start, st
             for (int k = 0; k < 6; ++k) o[6 + k] = float(gx->data[(r * J + j) * 6 + k]);
             for (int k = 0; k < 3; ++k) o[12 + k] = float(an->data[(r * J + j) * 3 + k]);
         }
-        for (int k = 0; k < 6; ++k) global[std::size_t{t} * 6 + k] = float(ro->data[r * 6 + k]);
+        float* g = global.data() + std::size_t{t} * global_channels;
+        const double* six = &ro->data[r * 6];
+        for (int k = 0; k < 6; ++k) g[k] = float(six[k]);
+        if (global_channels == 9) {
+            const double fx = six[2], fz = six[0] * six[4] - six[1] * six[3];
+            const double n = std::sqrt(fx * fx + fz * fz);
+            const double c = n > 1e-6 ? fz / n : 1.0, s = n > 1e-6 ? fx / n : 0.0;
+            const double* vel = &rv->data[r * 3];
+            g[6] = float(c * vel[0] - s * vel[2]);
+            g[7] = float(vel[1]);
+            g[8] = float(s * vel[0] + c * vel[2]);
+        }
     }
     return prep_result();
 }
@@ -72,10 +91,11 @@ inline prep_result encode_window(const model& m, const motion_features& f, long 
     const encoder_program& gp = m.encoder(encoder_id::global);
     if (!lp.present || !gp.present) return prep_fail("the model has no local and global encoders");
     const std::uint32_t J = m.arch().num_joints;
-    if (lp.input_channels != 15 * J || gp.input_channels != 6 || gp.input_frames != lp.input_frames)
-        return prep_fail("the encoders' inputs are not the 15 * joints + 6 channel layout this tool builds");
+    if (lp.input_channels != 15 * J || (gp.input_channels != 6 && gp.input_channels != 9) ||
+        gp.input_frames != lp.input_frames)
+        return prep_fail("the encoders' inputs are not the 15 * joints + 6 (or 9) channel layout this tool builds");
     std::vector<float> xl, xg;
-    prep_result r = window_features(f, start, lp.input_frames, J, xl, xg);
+    prep_result r = window_features(f, start, lp.input_frames, J, xl, xg, gp.input_channels);
     if (!r) return r;
     std::vector<unsigned char> wl(encoder_workspace_size_bytes(m, encoder_id::local)),
         wg(encoder_workspace_size_bytes(m, encoder_id::global));
