@@ -157,6 +157,10 @@ TEST_CASE("the energy gradient matches PyTorch autograd on the shipped model") {
     for (const golden_case& g : cases) {
         CAPTURE(g.frames);
         CAPTURE(g.has_positions);
+        // A golden made from another model (a stale file) must fail here, not overrun the buffers.
+        REQUIRE(g.zl == lm.m.arch().z_l_size);
+        REQUIRE(g.zg == lm.m.arch().z_g_size);
+        REQUIRE(g.joints == lm.m.arch().num_joints);
         nemf_test::aligned_buffer ws(nemf::solver_workspace_size_bytes(lm.m, g.frames));
         float e = 0.0f;
         std::vector<float> gl(g.zl), gg(g.zg);

@@ -736,6 +736,15 @@ inline bool two_bone_ik(const motion_span& m, const std::int32_t* parents, const
     }
     return true;
 }
+// two_bone_ik towards a world-space ankle target of frame f: target_root = R_root^T (target - translation).
+inline bool ankle_to_world(const motion_span& m, const std::int32_t* parents, const float* offsets, std::uint32_t f,
+                           const foot_joints& ft, const double* target_world) noexcept {
+    const float* R = m.root_orientation + std::size_t{f} * 9;
+    double d[3], tr[3];
+    for (int c = 0; c < 3; ++c) d[c] = target_world[c] - m.root_translation[std::size_t{f} * 3 + c];
+    for (int r = 0; r < 3; ++r) tr[r] = R[r] * d[0] + R[3 + r] * d[1] + R[6 + r] * d[2];
+    return two_bone_ik(m, parents, offsets, f, ft, tr);
+}
 }  // namespace inbetween_detail
 
 // Locks the feet of the hidden frames of `motion` (see foot_lock_settings). Needs the skeleton
@@ -808,11 +817,7 @@ inline result lock_feet(const std::uint8_t* observed, const std::int32_t* parent
                 tw[h0] = (1.0 - u) * start[h0] + u * end[h0];
                 tw[h1] = (1.0 - u) * start[h1] + u * end[h1];
                 last_pin[h0] = tw[h0], last_pin[h1] = tw[h1];
-                double R[9], d[3], tr[3];
-                for (int c = 0; c < 9; ++c) R[c] = motion.root_orientation[std::size_t{k} * 9 + c];
-                for (int c = 0; c < 3; ++c) d[c] = tw[c] - motion.root_translation[std::size_t{k} * 3 + c];
-                for (int rr = 0; rr < 3; ++rr) tr[rr] = R[rr] * d[0] + R[3 + rr] * d[1] + R[6 + rr] * d[2];  // R^T d
-                two_bone_ik(motion, parents, offsets, k, ft, tr);
+                ankle_to_world(motion, parents, offsets, k, ft, tw);
             }
             // Release: back to the motion's own path over release_frames hidden frames.
             std::uint32_t k = g;
@@ -824,11 +829,7 @@ inline result lock_feet(const std::uint8_t* observed, const std::int32_t* parent
                 tw[up] = cur[up];
                 tw[h0] = (1.0 - u) * last_pin[h0] + u * cur[h0];
                 tw[h1] = (1.0 - u) * last_pin[h1] + u * cur[h1];
-                double R[9], d[3], tr[3];
-                for (int c = 0; c < 9; ++c) R[c] = motion.root_orientation[std::size_t{k} * 9 + c];
-                for (int c = 0; c < 3; ++c) d[c] = tw[c] - motion.root_translation[std::size_t{k} * 3 + c];
-                for (int rr = 0; rr < 3; ++rr) tr[rr] = R[rr] * d[0] + R[3 + rr] * d[1] + R[6 + rr] * d[2];
-                two_bone_ik(motion, parents, offsets, k, ft, tr);
+                ankle_to_world(motion, parents, offsets, k, ft, tw);
             }
             f = k > g ? k : g;
         }

@@ -366,6 +366,18 @@ inline std::size_t solver_workspace_size_bytes(const model& m, std::uint32_t fra
     return detail::solver_layout(m.arch(), frames).total * sizeof(float) + 64;
 }
 
+namespace detail {
+// The aligned workspace base, or null with r saying how many bytes are needed.
+inline float* solver_workspace(const model& m, std::uint32_t frames, const solver_layout& lay, void* workspace,
+                               std::size_t bytes, const char* what, result& r) noexcept {
+    float* ws = solver_base(workspace, bytes, lay.total);
+    if (!ws)
+        fail(r, workspace ? status::buffer_too_small : status::null_argument)
+            .text(what).text(" workspace needs ").num(solver_workspace_size_bytes(m, frames)).text(" bytes");
+    return ws;
+}
+}  // namespace detail
+
 // Energy at (z_l, z_g) and, when grad_z_l and grad_z_g are non-null, its gradient (z_l_size and
 // z_g_size floats; pass both or neither). `observed` holds target.frames flags (non-zero = observed);
 // at least one frame must be observed. target.joints must equal the model's joints; target.positions
@@ -383,10 +395,8 @@ inline result latent_energy(const model& m, const motion_view& target, const std
     if (want_grad && ((a.z_l_size && !grad_z_l) || (a.z_g_size && !grad_z_g)))
         return detail::fail(r, status::null_argument).text("pass both gradient pointers or neither"), r;
     const detail::solver_layout lay(a, target.frames);
-    float* ws = detail::solver_base(workspace, workspace_bytes, lay.total);
-    if (!ws)
-        return detail::fail(r, workspace ? status::buffer_too_small : status::null_argument)
-                   .text("solver workspace needs ").num(solver_workspace_size_bytes(m, target.frames)).text(" bytes"), r;
+    float* ws = detail::solver_workspace(m, target.frames, lay, workspace, workspace_bytes, "solver", r);
+    if (!ws) return r;
     std::uint32_t f0 = 0;
     const std::uint32_t n = detail::prepare_target(m, target, observed, lay, ws, f0, r);
     if (n == 0) return r;
@@ -414,10 +424,8 @@ inline result solve_latents(const model& m, const motion_view& target, const std
         !(opt.beta1 >= 0.0f && opt.beta1 < 1.0f) || !(opt.beta2 >= 0.0f && opt.beta2 < 1.0f) || !(opt.adam_eps > 0.0f))
         return detail::fail(r, status::bad_argument).text("learning rate, schedule or Adam parameters out of range"), r;
     const detail::solver_layout lay(a, target.frames);
-    float* ws = detail::solver_base(workspace, workspace_bytes, lay.total);
-    if (!ws)
-        return detail::fail(r, workspace ? status::buffer_too_small : status::null_argument)
-                   .text("solver workspace needs ").num(solver_workspace_size_bytes(m, target.frames)).text(" bytes"), r;
+    float* ws = detail::solver_workspace(m, target.frames, lay, workspace, workspace_bytes, "solver", r);
+    if (!ws) return r;
     std::uint32_t f0 = 0;
     const std::uint32_t n = detail::prepare_target(m, target, observed, lay, ws, f0, r);
     if (n == 0) return r;
@@ -511,10 +519,8 @@ inline result decode_window(const model& m, const float* z_l, const float* z_g, 
     if (!layers::all_finite(anchor, 3)) return detail::fail(r, status::non_finite_input).text("anchor is not finite"), r;
     if (!ch.rotations) return detail::fail(r, status::bad_argument).text("the model has no joint rotation channels"), r;
     const detail::solver_layout lay(a, F);
-    float* ws = detail::solver_base(workspace, workspace_bytes, lay.total);
-    if (!ws)
-        return detail::fail(r, workspace ? status::buffer_too_small : status::null_argument)
-                   .text("decode workspace needs ").num(decode_window_size_bytes(m, F)).text(" bytes"), r;
+    float* ws = detail::solver_workspace(m, F, lay, workspace, workspace_bytes, "decode", r);
+    if (!ws) return r;
     latent_binding b;
     r = bind(m, z_l, a.z_l_size, z_g, a.z_g_size, ws + lay.binding, lay.tape * sizeof(float), b);
     if (!r) return r;
