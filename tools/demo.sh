@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: build nemf, reconstruct a held-out CMU clip at 60 fps with the shipped
-# model, sample two new motions, interpolate between two clips, and draw them. Everything lands in demo_out/;
-# the errors and the per-frame decode cost are printed.
+# model, sample two new motions, interpolate between two clips, in-between a 1-second gap (NeMF and SLERP),
+# and draw them. Everything lands in demo_out/; the errors and the per-frame decode cost are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/deps.sh
@@ -28,9 +28,16 @@ echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02
 "$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
 "$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
 "$nemf" interpolate "$model" "$data/05_01.bvh" "$data/06_02.bvh" -o "$out/interpolate_05_01_06_02.bvh" --steps 3
+echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF latent optimisation and SLERP"
+"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_nemf.bvh" --gap 30 --iters 150 --lock-feet \
+  --report "$out/05_01_inbetween_nemf.json"
+"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
+  --report "$out/05_01_inbetween_slerp.json"
 echo "== pictures"
 /usr/bin/python3 tools/plot_motion.py "$data/05_01.bvh" "$out/05_01_reconstructed.bvh" -o "$out/05_01.png" \
   --labels "05_01 input,reconstruction (60 fps)" --seconds 4.9
 /usr/bin/python3 tools/plot_motion.py "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
+/usr/bin/python3 tools/plot_motion.py "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
+  -o "$out/05_01_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
 echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, sample_1.bvh, sample_2.bvh,"
-echo "   interpolate_05_01_06_02.bvh, 05_01.png, samples.png"
+echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01.png, samples.png, 05_01_inbetween.png"
