@@ -155,6 +155,34 @@ inline void frame_joint_matrices(const architecture& a, const float* frame_local
         rot::copy(g + 9 * a.joint_copies[k].src, g + 9 * a.joint_copies[k].dst);
 }
 
+// Frame f's local head (local_out floats) out of the tape's feature-major rows.
+inline void frame_local_head(const architecture& a, const float* tp, const tape::tape_layout& tl, std::uint32_t f,
+                             float* out) noexcept {
+    for (std::uint32_t c = 0; c < a.local_out; ++c) out[c] = tp[tl.local + c * tl.lanes + f];
+}
+
+// The decoded root path of frames 0 .. F-1 (the energy's and decode_window's, one definition):
+// horizontal = anchor + dt (S[f] - S[anchor_frame]) with S[f] = sum_{k<f} velocity[k] (forward Euler,
+// as integrate_root_trajectory), the up axis = the decoded height. A missing velocity or height
+// channel counts as zero velocity / the anchor's coordinate.
+inline void anchored_root_path(float* tp, const tape::tape_layout& tl, const solver_channels& ch, std::uint32_t F,
+                               std::uint32_t up, float dt, std::uint32_t anchor_frame, const float* anchor,
+                               float* trans) noexcept {
+    double S[3] = {0, 0, 0}, S0[3] = {0, 0, 0};
+    for (std::uint32_t f = 0; f < F; ++f) {
+        if (f == anchor_frame)
+            for (int k = 0; k < 3; ++k) S0[k] = S[k];
+        for (std::uint32_t k = 0; k < 3; ++k) {
+            trans[3 * f + k] = static_cast<float>(S[k]);  // the cumulative sum for now
+            if (ch.velocity) S[k] += head_row(tp, tl, *ch.velocity, k, false)[f];
+        }
+    }
+    for (std::uint32_t f = 0; f < F; ++f)
+        for (std::uint32_t k = 0; k < 3; ++k)
+            trans[3 * f + k] = (k == up && ch.height) ? head_row(tp, tl, *ch.height, 0, false)[f]
+                                                      : anchor[k] + dt * static_cast<float>(trans[3 * f + k] - S0[k]);
+}
+
 // Checks the target and the mask, and prepares the target's root-frame global rotations and
 // positions in the workspace. Returns the number of observed frames (0 on error, r set).
 inline std::uint32_t prepare_target(const model& m, const motion_view& tg, const std::uint8_t* observed, const solver_layout& lay,
@@ -211,7 +239,6 @@ inline result evaluate_energy(const model& m, const motion_view& tg, const std::
     const status s = tape::forward(m, b, ws + lay.times, F, tp);
     if (s != status::ok) return fail(r, s).text("the decoder produced NaN or infinity"), r;
     const tape::tape_layout tl(a, F);
-    const std::size_t L = tl.lanes;
     if (want_grad) tape::clear_head_gradients(a, F, tp);
     const skeleton_view& sk = m.skeleton();
     const double k_rot = w.rotation / (double(n_obs) * J), k_pos = w.position / (double(n_obs) * J * 3.0);
@@ -229,7 +256,7 @@ inline result evaluate_energy(const model& m, const motion_view& tg, const std::
     const segment_info& rs = *ch.rotations;
     for (std::uint32_t f = 0; f < F; ++f) {
         if (!observed[f]) continue;
-        for (std::uint32_t c = 0; c < a.local_out; ++c) fl[c] = tp[tl.local + c * L + f];
+        frame_local_head(a, tp, tl, f, fl);
         frame_joint_matrices(a, fl, rs, G);
         const float* TG = ws + lay.target_g + std::size_t{f} * J * 9;
         const float* TP = ws + lay.target_p + std::size_t{f} * J * 3;
@@ -279,25 +306,15 @@ inline result evaluate_energy(const model& m, const motion_view& tg, const std::
         }
     }
     if (w.translation != 0.0f) {
-        // trans[f] (horizontal) = target[f0] + dt (S[f] - S[f0]), S[f] = sum_{k<f} v[k]; trans[f] (up) = height[f].
+        // The decoded root path anchored at the target's first observed frame (check_weights ensures
+        // the velocity and height channels exist).
         const std::uint32_t up = sk.up_axis;
         const float dt = 1.0f / a.fps;
         float* trans = ws + lay.trans;
         float* gtr = ws + lay.dtrans;
-        double S[3] = {0, 0, 0}, S0[3] = {0, 0, 0};
-        for (std::uint32_t f = 0; f < F; ++f) {
-            if (f == f0)
-                for (int k = 0; k < 3; ++k) S0[k] = S[k];
-            for (std::uint32_t k = 0; k < 3; ++k) {
-                trans[3 * f + k] = static_cast<float>(S[k]);  // cumulative sum for now
-                S[k] += head_row(tp, tl, *ch.velocity, k, false)[f];
-            }
-        }
-        const float* T0 = tg.root_translation + std::size_t{f0} * 3;
+        anchored_root_path(tp, tl, ch, F, up, dt, f0, tg.root_translation + std::size_t{f0} * 3, trans);
         for (std::uint32_t f = 0; f < F; ++f)
             for (std::uint32_t k = 0; k < 3; ++k) {
-                trans[3 * f + k] = k == up ? head_row(tp, tl, *ch.height, 0, false)[f]
-                                           : T0[k] + dt * static_cast<float>(trans[3 * f + k] - S0[k]);
                 gtr[3 * f + k] = 0.0f;
                 if (!observed[f]) continue;
                 const float d = trans[3 * f + k] - tg.root_translation[std::size_t{f} * 3 + k];
@@ -535,7 +552,7 @@ inline result decode_window(const model& m, const float* z_l, const float* z_g, 
     float* G = ws + lay.g;
     float* Gfk = ws + lay.gfk;
     for (std::uint32_t f = 0; f < F; ++f) {
-        for (std::uint32_t c = 0; c < a.local_out; ++c) fl[c] = tp[tl.local + c * tl.lanes + f];
+        detail::frame_local_head(a, tp, tl, f, fl);
         detail::frame_joint_matrices(a, fl, *ch.rotations, G);
         float* lr = out.local_rotations + std::size_t{f} * J * 9;
         fk::global_to_local(sk.parents, J, G, lr);
@@ -549,22 +566,7 @@ inline result decode_window(const model& m, const float* z_l, const float* z_g, 
             rot::set_identity(R);
         }
     }
-    const std::uint32_t up = sk.up_axis;
-    const float dt = 1.0f / a.fps;
-    double S[3] = {0, 0, 0}, S0[3] = {0, 0, 0};
-    float* tr = out.root_translation;
-    for (std::uint32_t f = 0; f < F; ++f) {
-        if (f == anchor_frame)
-            for (int k = 0; k < 3; ++k) S0[k] = S[k];
-        for (std::uint32_t k = 0; k < 3; ++k) {
-            tr[3 * f + k] = static_cast<float>(S[k]);
-            if (ch.velocity) S[k] += detail::head_row(tp, tl, *ch.velocity, k, false)[f];
-        }
-    }
-    for (std::uint32_t f = 0; f < F; ++f)
-        for (std::uint32_t k = 0; k < 3; ++k)
-            tr[3 * f + k] = (k == up && ch.height) ? detail::head_row(tp, tl, *ch.height, 0, false)[f]
-                                                   : anchor[k] + dt * static_cast<float>(tr[3 * f + k] - S0[k]);
+    detail::anchored_root_path(tp, tl, ch, F, sk.up_axis, 1.0f / a.fps, anchor_frame, anchor, out.root_translation);
     return r;
 }
 
