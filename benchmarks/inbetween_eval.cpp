@@ -23,6 +23,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "bench_common.hpp"
 #include "motion/bvh.hpp"
 #include "motion/inbetween_tool.hpp"
 #include "motion/motion_prep.hpp"
@@ -50,13 +51,6 @@ bool load_clip(const std::string& path, double fps, clip_data& out, std::string&
         return false;
     }
     return true;
-}
-
-double median(std::vector<double> v) {
-    if (v.empty()) return 0.0;
-    std::sort(v.begin(), v.end());
-    const std::size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 struct setting {
@@ -116,21 +110,12 @@ int main(int argc, char** argv) {
     }
 
     // Model.
-    std::ifstream mf(model_path, std::ios::binary);
-    if (!mf) {
-        std::cerr << "inbetween_eval: cannot open " << model_path << "\n";
+    bench::loaded_model lm;  // prints why when the file is missing or invalid
+    if (!lm.load(model_path.c_str())) {
+        std::cerr << "inbetween_eval: cannot load " << model_path << "\n";
         return 1;
     }
-    std::vector<char> raw((std::istreambuf_iterator<char>(mf)), std::istreambuf_iterator<char>());
-    std::vector<unsigned char> storage(raw.size() + 64);
-    unsigned char* bytes = storage.data() + (64 - reinterpret_cast<std::uintptr_t>(storage.data()) % 64) % 64;
-    std::copy(raw.begin(), raw.end(), bytes);
-    nemf::model model;
-    const nemf::result mr = nemf::model::create(bytes, raw.size(), model);
-    if (!mr) {
-        std::cerr << "inbetween_eval: " << model_path << ": " << mr.message << "\n";
-        return 1;
-    }
+    const nemf::model& model = lm.m;
     const double fps = double(model.arch().fps);
     const std::uint32_t W = model.arch().clip_length;
 
@@ -270,7 +255,7 @@ int main(int argc, char** argv) {
             row["global_position_cm"] = gpe / n;
             row["foot_skating_cm"] = fs / n;
             row["foot_skating_gt_cm"] = fs_gt / n;
-            row["ms_median"] = median(times);
+            row["ms_median"] = bench::summarize(times).median;
             row["ms_mean"] = [&] {
                 double s = 0;
                 for (double t : times) s += t;
@@ -281,7 +266,7 @@ int main(int argc, char** argv) {
             char line[512];
             std::snprintf(line, sizeof line, "| %s | %s%s | %.3f | %.3f | %.4f | %.3f (%.3f) | %.3f |\n", st.label().c_str(),
                           mc.label.c_str(), m == inbetween_method::nemf ? (" " + std::to_string(iters) + " it").c_str() : "",
-                          l2p / n, l2q / n, npss.value(), fs / n, fs_gt / n, median(times));
+                          l2p / n, l2q / n, npss.value(), fs / n, fs_gt / n, bench::summarize(times).median);
             md += line;
             std::printf("%s", line);
             std::fflush(stdout);

@@ -3,17 +3,15 @@
 // seeded random z*, started from another random z). Prints one JSON line per repetition set:
 //   solver_bench MODEL [--iters N] [--frames W] [--repeats R]
 // benchmarks/solver_speed runs it beside the PyTorch reference doing the same iterations.
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
-#include <iterator>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "bench_common.hpp"
 #include "nemf/nemf.hpp"
 #include "nemf/solver.hpp"
 
@@ -36,17 +34,9 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--frames")) frames = v;
         else if (!std::strcmp(argv[i], "--repeats")) repeats = v ? v : 1;
     }
-    std::ifstream in(argv[1], std::ios::binary);
-    std::vector<unsigned char> raw((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::vector<unsigned char> store(raw.size() + 64);
-    unsigned char* bytes = store.data() + (64 - reinterpret_cast<std::uintptr_t>(store.data()) % 64) % 64;
-    std::copy(raw.begin(), raw.end(), bytes);
-    nemf::model m;
-    const nemf::result r = nemf::model::create(bytes, raw.size(), m);
-    if (!r) {
-        std::fprintf(stderr, "solver_bench: %s\n", r.message);
-        return 1;
-    }
+    bench::loaded_model lm;
+    if (!lm.load(argv[1])) return 1;
+    const nemf::model& m = lm.m;
     const nemf::architecture& a = m.arch();
     const std::uint32_t F = frames ? frames : a.clip_length, J = a.num_joints;
     std::mt19937 rng(7);
@@ -81,13 +71,11 @@ int main(int argc, char** argv) {
         }
         ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
     }
-    std::vector<double> sorted = ms;
-    std::sort(sorted.begin(), sorted.end());
-    const double median = sorted[sorted.size() / 2];
+    const bench::stats st = bench::summarize(ms);
     std::printf("{\"runtime\": \"nemf\", \"iterations\": %u, \"frames\": %u, \"repeats\": %u, \"solve_ms_median\": %.3f, "
                 "\"solve_ms_min\": %.3f, \"solve_ms_max\": %.3f, \"ms_per_iteration\": %.4f, \"workspace_bytes\": %zu, "
                 "\"first_energy\": %.6f, \"best_energy\": %.6f}\n",
-                iters, F, repeats, median, sorted.front(), sorted.back(), median / (iters + 1), ws.size(),
+                iters, F, repeats, st.median, st.min, st.max, st.median / (iters + 1), ws.size(),
                 double(rep.initial_energy), double(rep.best_energy));
     return 0;
 }
