@@ -490,11 +490,12 @@ def _check_tensor_name(name):
     return name.encode("ascii")
 
 
-def write_blob(arch, tensors, skeleton=None, encoders=None):
+def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None):
     """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
     StoredTensor), in the given order; version 1 when every tensor is f32, else version 2.
-    ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). The architecture and
-    skeleton are checked first (BlobError)."""
+    ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
+    list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
+    section of tools/nemf_fixed.py). The architecture and skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
@@ -520,6 +521,10 @@ def write_blob(arch, tensors, skeleton=None, encoders=None):
         if kind not in (KIND_LENC, KIND_GENC):
             raise BlobError("unknown encoder section %r" % kind)
         sections.append((kind, pack_encoder(encoders[kind], tensor_index)))
+    for kind, content in extra_sections or ():
+        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC) or not content:
+            raise BlobError("extra section %r: need a new FourCC and non-empty content" % (kind,))
+        sections.append((bytes(kind), bytes(content)))
     table_offset = HEADER_SIZE
     off = align(table_offset + SECTION_ENTRY_SIZE * len(sections))
     placed = []

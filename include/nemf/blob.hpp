@@ -85,6 +85,10 @@ constexpr std::uint32_t kind_tensors = fourcc('T', 'E', 'N', 'S');
 constexpr std::uint32_t kind_skeleton = fourcc('S', 'K', 'E', 'L');
 constexpr std::uint32_t kind_local_encoder = fourcc('L', 'E', 'N', 'C');
 constexpr std::uint32_t kind_global_encoder = fourcc('G', 'E', 'N', 'C');
+constexpr std::uint32_t kind_fixed_point = fourcc('F', 'X', 'P', 'T');
+constexpr std::size_t fixed_header_size = 32;
+constexpr std::size_t fixed_layer_record_size = 32;
+constexpr std::size_t fixed_head_record_size = 20;
 constexpr std::size_t encoder_header_size = 32;
 constexpr std::size_t encoder_op_size = 48;
 constexpr std::uint32_t max_encoder_ops = 64;
@@ -259,6 +263,36 @@ struct encoder_program {
     encoder_op_info ops[blob_layout::max_encoder_ops] = {};
 };
 
+// The integer-only decoder's parameters (FXPT section, weights_format.md §10), used with the int8 /
+// int16 weights of the tensor table. Exponents say where the binary point is: a value v of exponent s
+// stands for v * 2^-s. fixed_point.hpp evaluates it.
+struct fixed_layer {
+    std::int32_t in_exponent = 0;        // of the block's h and PE columns' inputs (int16)
+    std::int32_t pre_norm_exponent = 0;  // of the int32 pre-LayerNorm values (and the binding constants)
+    std::int32_t out_exponent = 0;       // of the block's int16 outputs
+    std::uint32_t x_pre_shift = 0;       // accumulator pre-shift of the [h, PE] columns
+    std::uint32_t z_pre_shift = 0;       // accumulator pre-shift of the latent columns
+    std::uint32_t eps = 0;               // LayerNorm eps at exponent 2 * pre_norm_exponent
+    const std::int32_t* multiplier = nullptr;  // per row, Q31 (0 .. 2^31 - 1)
+    const std::int32_t* shift = nullptr;       // per row, 1..62: row scale = multiplier * 2^-shift
+    const std::int32_t* bias = nullptr;        // per row, at pre_norm_exponent
+    const std::int32_t* gamma = nullptr;       // per row, Q16 (LayerNorm blocks)
+    const std::int32_t* beta = nullptr;        // per row, at out_exponent (LayerNorm blocks)
+};
+struct fixed_head {
+    std::int32_t in_exponent = 0, out_exponent = 0;
+    std::uint32_t pre_shift = 0;
+    const std::int32_t* multiplier = nullptr;
+    const std::int32_t* shift = nullptr;
+    const std::int32_t* bias = nullptr;  // at out_exponent
+};
+struct fixed_program {
+    bool present = false;
+    std::int32_t latent_exponent = 0;  // of the int16 latents fixed::bind takes
+    fixed_layer layers[blob_layout::max_layers] = {};
+    fixed_head local, global;
+};
+
 struct validate_options {
     bool verify_checksum = true;  // skip only for bytes you already trust (CRC costs ~1 ms per MB)
     bool verify_finite = true;    // reject NaN/inf weights
@@ -316,6 +350,107 @@ inline const char* indexed_name(char (&out)[blob_layout::tensor_name_size], cons
     out[n] = '\0';
     return out;
 }
+
+// FXPT (weights_format.md §10): every offset, exponent and shift is checked here so that the integer
+// decoder can run without checks and without any overflow (fixed_point.hpp says why each bound holds).
+inline bool read_fixed_point(const unsigned char* s, std::uint64_t size, const architecture& a, const weight_view& local_w,
+                             const weight_view& global_w, fixed_program& prog, result& r) noexcept {
+    using namespace blob_layout;
+    auto bad = [&]() -> message_writer { return fail(r, status::bad_fixed_point).text("FXPT: "); };
+    const std::uint32_t L = a.num_layers, H = a.hidden;
+    const std::uint64_t records_end = fixed_header_size + std::uint64_t{L} * fixed_layer_record_size + 2 * fixed_head_record_size;
+    if (size < records_end) return bad().text("smaller than its header and records"), false;
+    if (load_u32(s) != L || load_u32(s + 4) != H)
+        return bad().text("num_layers / hidden differ from ARCH"), false;
+    const auto s_z = static_cast<std::int32_t>(load_u32(s + 8));
+    if (s_z < 0 || s_z > 14) return bad().text("latent_exponent ").snum(s_z).text(" out of range 0..14"), false;
+    if (load_u32(s + 12) != fixed_layer_record_size || load_u32(s + 16) != fixed_head_record_size)
+        return bad().text("record sizes are not 32 and 20"), false;
+    if (load_u32(s + 20) != 0 || load_u64(s + 24) != 0) return bad().text("flags or reserved field not zero"), false;
+    if (a.pe_bandwidth > 25) return bad().text("pe_bandwidth above 25"), false;
+    // An int32 array of n entries at a 4-aligned offset past the records, inside the section.
+    auto array_at = [&](std::uint32_t offset, std::uint32_t n, const std::int32_t*& out) -> bool {
+        if (offset % 4 != 0 || offset < records_end || offset > size || (size - offset) / 4 < n) return false;
+        out = reinterpret_cast<const std::int32_t*>(s + offset);
+        return true;
+    };
+    auto integer_weights = [](const weight_view& w) { return w.type == dtype::i8 || w.type == dtype::i16; };
+    auto check_rows = [&](const std::int32_t* mult, const std::int32_t* shift, std::uint32_t n, std::int32_t shift_delta) {
+        for (std::uint32_t o = 0; o < n; ++o) {
+            if (mult[o] < 0) return false;
+            if (shift[o] < 1 || shift[o] > 62) return false;
+            const std::int64_t zs = std::int64_t{shift[o]} + shift_delta;
+            if (zs < 1 || zs > 62) return false;
+        }
+        return true;
+    };
+    prog.latent_exponent = s_z;
+    for (std::uint32_t i = 0; i < L; ++i) {
+        const unsigned char* e = s + fixed_header_size + std::size_t{i} * fixed_layer_record_size;
+        const layer_info& l = a.layers[i];
+        fixed_layer& f = prog.layers[i];
+        f.in_exponent = static_cast<std::int8_t>(e[0]);
+        f.pre_norm_exponent = static_cast<std::int8_t>(e[1]);
+        f.out_exponent = static_cast<std::int8_t>(e[2]);
+        f.x_pre_shift = e[3];
+        f.z_pre_shift = e[4];
+        f.eps = load_u32(e + 8);
+        if (e[5] != 0 || e[6] != 0 || e[7] != 0) return bad().text("block ").num(i).text(" reserved bytes not zero"), false;
+        if (!integer_weights(l.weights))
+            return fail(r, status::unsupported_dtype).text("FXPT: block ").num(i).text(" weights are ").text(dtype_name(l.weights.type)).text("; the integer-only decoder needs int8 or int16"), false;
+        if (f.in_exponent < 0 || f.in_exponent > 14 || f.pre_norm_exponent < 0 || f.pre_norm_exponent > 30 ||
+            f.out_exponent < 0 || f.out_exponent > 27)
+            return bad().text("block ").num(i).text(" exponents out of range (in 0..14, pre-norm 0..30, out 0..27)"), false;
+        if (!l.layer_norm && f.pre_norm_exponent < f.out_exponent)
+            return bad().text("block ").num(i).text(" without LayerNorm has out_exponent above pre_norm_exponent"), false;
+        if (i > 0 && l.col_h != layer_info::no_column && f.in_exponent != prog.layers[i - 1].out_exponent)
+            return bad().text("block ").num(i).text(" in_exponent differs from block ").num(i - 1).text("'s out_exponent"), false;
+        if (f.x_pre_shift > 40 || f.z_pre_shift > 40) return bad().text("block ").num(i).text(" pre-shift above 40"), false;
+        if (f.eps < 1) return bad().text("block ").num(i).text(" eps is 0"), false;
+        const std::int32_t* arrays[5] = {};
+        for (int k = 0; k < 5; ++k)
+            if (!array_at(load_u32(e + 12 + 4 * k), H, arrays[k]))
+                return bad().text("block ").num(i).text(" array ").num(static_cast<std::uint32_t>(k)).text(" outside the section or misaligned"), false;
+        f.multiplier = arrays[0];
+        f.shift = arrays[1];
+        f.bias = arrays[2];
+        f.gamma = arrays[3];
+        f.beta = arrays[4];
+        const bool has_z = l.col_z_l != layer_info::no_column || l.col_z_g != layer_info::no_column;
+        const std::int32_t z_delta = has_z ? s_z - f.in_exponent - static_cast<std::int32_t>(f.z_pre_shift) +
+                                                 static_cast<std::int32_t>(f.x_pre_shift)
+                                           : 0;
+        if (!check_rows(f.multiplier, f.shift, H, z_delta))
+            return bad().text("block ").num(i).text(" has a negative multiplier or a shift outside 1..62"), false;
+    }
+    const unsigned char* heads = s + fixed_header_size + std::size_t{L} * fixed_layer_record_size;
+    for (int k = 0; k < 2; ++k) {
+        const unsigned char* e = heads + k * fixed_head_record_size;
+        const std::uint32_t layer = k == 0 ? a.local_head_layer : a.global_head_layer;
+        const std::uint32_t rows = k == 0 ? a.local_out : a.global_out;
+        const weight_view& w = k == 0 ? local_w : global_w;
+        fixed_head& h = k == 0 ? prog.local : prog.global;
+        const char* label = k == 0 ? "local head" : "global head";
+        if (layer == no_layer) continue;
+        h.in_exponent = static_cast<std::int8_t>(e[0]);
+        h.out_exponent = static_cast<std::int8_t>(e[1]);
+        h.pre_shift = e[2];
+        if (e[3] != 0 || load_u32(e + 16) != 0) return bad().text(label).text(" reserved bytes not zero"), false;
+        if (!integer_weights(w))
+            return fail(r, status::unsupported_dtype).text("FXPT: ").text(label).text(" weights are ").text(dtype_name(w.type)).text("; the integer-only decoder needs int8 or int16"), false;
+        if (h.in_exponent != prog.layers[layer].out_exponent)
+            return bad().text(label).text(" in_exponent differs from its block's out_exponent"), false;
+        if (h.out_exponent < 0 || h.out_exponent > 30 || h.pre_shift > 40)
+            return bad().text(label).text(" out_exponent outside 0..30 or pre-shift above 40"), false;
+        if (!array_at(load_u32(e + 4), rows, h.multiplier) || !array_at(load_u32(e + 8), rows, h.shift) ||
+            !array_at(load_u32(e + 12), rows, h.bias))
+            return bad().text(label).text(" array outside the section or misaligned"), false;
+        if (!check_rows(h.multiplier, h.shift, rows, 0))
+            return bad().text(label).text(" has a negative multiplier or a shift outside 1..62"), false;
+    }
+    prog.present = true;
+    return true;
+}
 }  // namespace detail
 
 class model {
@@ -350,6 +485,10 @@ public:
     const encoder_program& encoder(encoder_id id) const noexcept {
         return id == encoder_id::local ? local_encoder_ : global_encoder_;
     }
+
+    // The integer-only decoder's parameters (fixed_point.hpp); check has_fixed_point().
+    bool has_fixed_point() const noexcept { return fixed_.present; }
+    const fixed_program& fixed_point() const noexcept { return fixed_; }
 
     bool has_skeleton() const noexcept { return skeleton_.parents != nullptr; }
     const skeleton_view& skeleton() const noexcept { return skeleton_; }
@@ -386,6 +525,7 @@ private:
     skeleton_view skeleton_{};
     encoder_program local_encoder_{};
     encoder_program global_encoder_{};
+    fixed_program fixed_{};
 
     static tensor_info read_entry(const unsigned char* base, const unsigned char* e) noexcept;
 };
@@ -868,6 +1008,8 @@ inline result model::create(const void* data, std::size_t size, model& out,
     const unsigned char* tens_ptr = nullptr;
     const unsigned char* skel_ptr = nullptr;
     const unsigned char* encoder_ptr[2] = {nullptr, nullptr};
+    const unsigned char* fixed_ptr = nullptr;
+    std::uint64_t fixed_size = 0;
     std::uint64_t encoder_size[2] = {0, 0};
     std::uint64_t tens_size = 0, skel_size = 0, tens_offset = 0;
     for (std::uint32_t i = 0; i < section_count; ++i) {
@@ -890,7 +1032,7 @@ inline result model::create(const void* data, std::size_t size, model& out,
                 return fail(r, status::bad_section_table).text("section ").text(k4).text(" overlaps another section"), r;
         }
         const bool known = kind == kind_arch || kind == kind_tensors || kind == kind_skeleton ||
-                           kind == kind_local_encoder || kind == kind_global_encoder;
+                           kind == kind_local_encoder || kind == kind_global_encoder || kind == kind_fixed_point;
         if (known && sversion != 1)
             return fail(r, status::bad_section_table).text("section ").text(k4).text(" has layout version ").num(sversion).text(", expected 1"), r;
         if (kind == kind_arch) {
@@ -907,6 +1049,9 @@ inline result model::create(const void* data, std::size_t size, model& out,
             const int k = kind == kind_local_encoder ? 0 : 1;
             encoder_ptr[k] = p + off;
             encoder_size[k] = sz;
+        } else if (kind == kind_fixed_point) {
+            fixed_ptr = p + off;
+            fixed_size = sz;
         }
     }
     if (arch_ptr == nullptr) return fail(r, status::missing_section).text("no ARCH section"), r;
@@ -1118,6 +1263,10 @@ inline result model::create(const void* data, std::size_t size, model& out,
         return r;
     if (encoder_ptr[1] != nullptr &&
         !detail::read_encoder(encoder_ptr[1], encoder_size[1], m, a.z_g_size, "GENC", m.global_encoder_, r))
+        return r;
+
+    // 8. Integer-only decoder.
+    if (fixed_ptr != nullptr && !detail::read_fixed_point(fixed_ptr, fixed_size, m.arch_, m.local_wv_, m.global_wv_, m.fixed_, r))
         return r;
 
     m.version_ = version;

@@ -50,6 +50,7 @@ enum class status : std::uint32_t {
     non_finite_output,       // the network produced NaN or infinity (weights out of range)
     bad_argument,            // another argument out of range
     bad_encoder,             // LENC / GENC encoder program malformed
+    bad_fixed_point,         // FXPT (integer-only decoder) section malformed
 };
 
 // Stable, human-readable name of a status code.
@@ -82,6 +83,7 @@ constexpr const char* status_name(status s) noexcept {
         case status::non_finite_input: return "non_finite_input";
         case status::non_finite_output: return "non_finite_output";
         case status::bad_argument: return "bad_argument";
+        case status::bad_fixed_point: return "bad_fixed_point";
     }
     return "unknown_status";
 }

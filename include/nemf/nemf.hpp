@@ -15,4 +15,5 @@
 #include "nemf/rotations.hpp"
 #include "nemf/skeleton.hpp"
 #include "nemf/field.hpp"
+#include "nemf/fixed_point.hpp"
 #include "nemf/encoder.hpp"

@@ -1,0 +1,26 @@
+# The integer-only decoder (issue 4, weights_format.md §10). Included from tests/CMakeLists.txt.
+#
+# fixed_point: the committed fixtures (tests/fixtures/small_v2_int{8,16}_fxpt.*) against the reference
+# evaluator of tools/nemf_fixed.py, FXPT validation, API errors. fixed_point_generated: the shipped model,
+# quantized to int8 and int16 and given an FXPT section during the run (files in NEMF_GOLDEN_DIR, which the
+# noexcept, sanitizer and aarch64 stages of tools/run_tests.sh read from the release build).
+nemf_test(test_fixed_point)
+add_test(NAME fixed_point COMMAND test_fixed_point "--test-case-exclude=*generated*")
+add_test(NAME fixed_point_generated COMMAND test_fixed_point "--test-case=*generated*")
+set_tests_properties(fixed_point_generated PROPERTIES TIMEOUT 600)
+if(NEMF_GENERATE_GOLDEN)
+  file(MAKE_DIRECTORY ${NEMF_GOLDEN_DIR})
+  foreach(p int8 int16)
+    add_test(NAME fixed_point_quantize_${p}
+             COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/nemf_quantize.py ${PROJECT_SOURCE_DIR}/models/default.nemf
+                     -o ${NEMF_GOLDEN_DIR}/default_${p}.nemf --precision ${p})
+    add_test(NAME fixed_point_generate_${p}
+             COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/nemf_fixed.py ${NEMF_GOLDEN_DIR}/default_${p}.nemf
+                     -o ${NEMF_GOLDEN_DIR}/fixed_default_${p}.nemf --golden ${NEMF_GOLDEN_DIR}/fixed_default_${p}.fxgolden
+                     --cases 3 --frames 64)
+    set_tests_properties(fixed_point_quantize_${p} PROPERTIES FIXTURES_SETUP fixed_quantized_${p} TIMEOUT 300)
+    set_tests_properties(fixed_point_generate_${p} PROPERTIES FIXTURES_REQUIRED fixed_quantized_${p}
+                         FIXTURES_SETUP fixed_default TIMEOUT 300)
+  endforeach()
+  set_tests_properties(fixed_point_generated PROPERTIES FIXTURES_REQUIRED fixed_default)
+endif()
