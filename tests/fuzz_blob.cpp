@@ -1,5 +1,6 @@
 // libFuzzer target: any byte string through model::create (with and without the checksum, which
-// would otherwise stop almost every mutation) and, when accepted, bind + decode of a few frames.
+// would otherwise stop almost every mutation) and, when accepted, bind + decode of a few frames, with
+// the float decoder and, when the blob has an FXPT section, the integer-only one.
 // ASan/UBSan turn any out-of-bounds read or undefined behaviour into a crash the fuzzer reports.
 #include <cstddef>
 #include <cstdint>
@@ -25,6 +26,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (!nemf::model::create(bytes, size, m, o).ok()) return 0;
 
     const auto& a = m.arch();
+    if (m.has_fixed_point()) {
+        std::vector<std::int16_t> zq_l(a.z_l_size, 3000), zq_g(a.z_g_size, -32768);
+        std::vector<std::int32_t> fmem(nemf::fixed::binding_size_bytes(m) / 4 + 1);
+        std::vector<unsigned char> fws(nemf::fixed::workspace_size_bytes(m));
+        std::vector<std::int32_t> fl(a.local_out), fg(a.global_out + 1);
+        nemf::fixed::binding fb;
+        if (nemf::fixed::bind(m, zq_l.data(), zq_l.size(), zq_g.data(), zq_g.size(), fmem.data(), fmem.size() * 4, fb))
+            for (std::int32_t t : {-(1 << 24), 12345, 0x7FFFFFFF})
+                nemf::fixed::decode_heads(fb, t, fws.data(), fws.size(), fl.data(), fg.data());
+    }
     std::vector<float> z_l(a.z_l_size, 0.5f), z_g(a.z_g_size, -0.5f);
     std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
     nemf::latent_binding b;

@@ -122,6 +122,30 @@ TEST_CASE("model::create, bind and decode_frame make no heap allocation") {
     CHECK(during == 0);
 }
 
+TEST_CASE("the integer-only decoder makes no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v2_int8_fxpt.nemf"), bytes));
+    nemf::model m;
+    std::vector<std::int16_t> z_l(16, 1000), z_g(8, -2000);
+    std::vector<std::int32_t> binding(4096), local(144), global(6);
+    std::vector<unsigned char> ws(65536);
+
+    const long before = g_allocations.load();
+    const nemf::result r = nemf::model::create(bytes.data(), bytes.size(), m);
+    nemf::fixed::binding b;
+    const nemf::result rb = nemf::fixed::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(),
+                                              binding.size() * 4, b);
+    int ok = 0;
+    for (std::int64_t i = 0; i < 300; ++i)
+        ok += nemf::fixed::decode_heads(b, nemf::fixed::frame_to_t(m, i, 3), ws.data(), ws.size(), local.data(),
+                                        global.data()) == nemf::status::ok;
+    const long during = g_allocations.load() - before;
+    CHECK(r.ok());
+    CHECK(rb.ok());
+    CHECK(ok == 300);
+    CHECK(during == 0);
+}
+
 TEST_CASE("the batched decode calls make no heap allocation") {
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), bytes));

@@ -185,8 +185,8 @@ inline result bind(const model& m, const std::int16_t* z_l, std::size_t z_l_coun
     if (memory == nullptr) return fail(r, status::null_argument).text("binding memory is null"), r;
     if (reinterpret_cast<std::uintptr_t>(memory) % alignof(std::int32_t) != 0)
         return fail(r, status::misaligned_buffer).text("binding memory must be 4-byte aligned"), r;
-    if (memory_bytes < binding_size_bytes(m))
-        return fail(r, status::buffer_too_small).text("binding memory holds ").num(memory_bytes).text(" bytes, needs ").num(binding_size_bytes(m)), r;
+    if (memory_bytes < fixed::binding_size_bytes(m))
+        return fail(r, status::buffer_too_small).text("binding memory holds ").num(memory_bytes).text(" bytes, needs ").num(fixed::binding_size_bytes(m)), r;
     const fixed_program& p = m.fixed_point();
     auto* c = static_cast<std::int32_t*>(memory);
     for (std::uint32_t i = 0; i < a.num_layers; ++i) {
@@ -223,7 +223,7 @@ inline status decode_heads(const binding& b, std::int32_t t, void* workspace, st
     if (mp == nullptr || !mp->valid() || !mp->has_fixed_point()) return status::binding_mismatch;
     const model& m = *mp;
     if (workspace == nullptr || local == nullptr) return status::null_argument;
-    if (workspace_bytes < workspace_size_bytes(m)) return status::buffer_too_small;
+    if (workspace_bytes < fixed::workspace_size_bytes(m)) return status::buffer_too_small;
     const architecture& a = m.arch();
     const fixed_program& p = m.fixed_point();
     const std::uint32_t H = a.hidden, pe_w = a.pe_width();

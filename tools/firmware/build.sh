@@ -1,15 +1,21 @@
 #!/usr/bin/env bash
-# Builds the firmware example for Cortex-M4F and Cortex-M7 and prints code size and RAM.
+# Builds the firmware examples and prints code size and RAM:
+#   main.cpp        float decoder, Cortex-M4F and Cortex-M7 (hardware single-precision FPU);
+#   main_fixed.cpp  integer-only decoder (include/nemf/fixed_point.hpp), Cortex-M0+ (no FPU) and
+#                   Cortex-M4 built with -mfloat-abi=soft; the script fails if the decode loop calls a
+#                   soft-float routine.
 # Debian: gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib.
-#   bash tools/firmware/build.sh [MODEL.nemf]   (default: the committed small fixture)
+#   bash tools/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 model=${1:-tests/fixtures/small_v1.nemf}
+fixed_model=${2:-tests/fixtures/small_v2_int8_fxpt.nemf}
 out=build/firmware
 mkdir -p "$out/deps"
 # Only GLM on the include path: -I/usr/include would drag the host's libc headers in.
 ln -sfn /usr/include/glm "$out/deps/glm"
 /usr/bin/python3 tools/firmware/blob_to_c.py "$model" -o "$out/model_data.h"
+/usr/bin/python3 tools/firmware/blob_to_c.py "$fixed_model" -o "$out/model_data_fixed.h"
 common=(-std=c++17 -O2 -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections -Wall -Wextra
         -Iinclude -isystem "$out/deps" -I"$out" --specs=nosys.specs -Wl,--gc-sections)
 for cpu in m4 m7; do
@@ -20,4 +26,23 @@ for cpu in m4 m7; do
   arm-none-eabi-g++ "${flags[@]}" "${common[@]}" tools/firmware/main.cpp -o "$out/nemf_firmware_$cpu.elf"
   echo "== Cortex-$cpu ($model): text = code + flash constants (model), data + bss = RAM"
   arm-none-eabi-size "$out/nemf_firmware_$cpu.elf"
+done
+
+for cpu in m0plus m4soft; do
+  case $cpu in
+    m0plus) flags=(-mcpu=cortex-m0plus -mthumb -mfloat-abi=soft) ;;
+    m4soft) flags=(-mcpu=cortex-m4 -mthumb -mfloat-abi=soft) ;;
+  esac
+  elf="$out/nemf_firmware_fixed_$cpu.elf"
+  arm-none-eabi-g++ "${flags[@]}" "${common[@]}" tools/firmware/main_fixed.cpp -o "$elf"
+  echo "== Cortex-$cpu, integer-only decoder ($fixed_model): text = code + flash constants (model), data + bss = RAM"
+  arm-none-eabi-size "$elf"
+  # The per-frame decode must not call the soft-float library (__aeabi_f*/d* arithmetic).
+  arm-none-eabi-objdump -d "$elf" | awk '/<_ZN4nemf5fixed12decode_heads/,/^$/' > "$out/decode_heads_$cpu.s"
+  if ! grep -q . "$out/decode_heads_$cpu.s"; then echo "decode_heads not found in $elf" >&2; exit 1; fi
+  if grep -E "bl.*<__aeabi_(f|d|[a-z]*2f|[a-z]*2d)" "$out/decode_heads_$cpu.s"; then
+    echo "the integer-only decode calls a soft-float routine (above)" >&2
+    exit 1
+  fi
+  echo "   decode_heads: $(grep -c '^ ' "$out/decode_heads_$cpu.s") instructions, no floating-point call"
 done
