@@ -147,7 +147,20 @@ target_link_libraries(nemf_header_check PRIVATE nemf::nemf nemf_dev_flags)
 set(NEMF_DEFAULT_REPORT ${PROJECT_SOURCE_DIR}/models/default_train_report.json)
 if(TARGET nemf_motion AND EXISTS ${NEMF_DEFAULT_REPORT} AND EXISTS ${PROJECT_SOURCE_DIR}/../shared/data/mocap/cmu_mb)
   file(READ ${NEMF_DEFAULT_REPORT} report)
-  string(JSON expected_mpe GET "${report}" best mpe_cm)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${NEMF_DEFAULT_REPORT})
+  # MPE of reference 8.1 (truth on the model's skeleton) and the own-skeleton one: from the report's
+  # `reevaluated` block (tools/nemf_train.py --evaluate) when it has one, else from the training's `best`.
+  string(JSON expected_mpe ERROR_VARIABLE no_reevaluated GET "${report}" reevaluated validation mpe_cm)
+  if(no_reevaluated)
+    string(JSON expected_mpe GET "${report}" best mpe_cm)
+    string(JSON expected_mpe_own ERROR_VARIABLE no_own GET "${report}" best mpe_own_skeleton_cm)
+  else()
+    string(JSON expected_mpe_own ERROR_VARIABLE no_own GET "${report}" reevaluated validation mpe_own_skeleton_cm)
+  endif()
+  set(expected_env "NEMF_EXPECTED_MPE_CM=${expected_mpe}")
+  if(NOT no_own)
+    string(APPEND expected_env ";NEMF_EXPECTED_MPE_OWN_SKELETON_CM=${expected_mpe_own}")
+  endif()
   string(JSON clip_count LENGTH "${report}" validation_clips)
   set(val_clips "")
   math(EXPR last "${clip_count} - 1")
@@ -161,7 +174,7 @@ if(TARGET nemf_motion AND EXISTS ${NEMF_DEFAULT_REPORT} AND EXISTS ${PROJECT_SOU
   target_compile_definitions(test_model_default PRIVATE NEMF_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
   add_test(NAME model_default COMMAND test_model_default)
   set_tests_properties(model_default PROPERTIES TIMEOUT 900
-                       ENVIRONMENT "NEMF_EXPECTED_MPE_CM=${expected_mpe};NEMF_VALIDATION_CLIPS=${val_clips_escaped}")
+                       ENVIRONMENT "${expected_env};NEMF_VALIDATION_CLIPS=${val_clips_escaped}")
 endif()
 
 # Test groups kept in their own files (motion I/O and preparation; kernels and precisions).

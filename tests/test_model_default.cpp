@@ -1,7 +1,9 @@
 // The shipped model end to end in C++: BVH -> features (tools/motion) -> encode -> bind -> decode_frame,
 // on the validation clips the training tool held out. The mean position error must equal the one the
 // training tool measured in PyTorch for the saved checkpoint (models/default_train_report.json), which
-// ties the C++ encoders, decoder and FK to the trained network.
+// ties the C++ encoders, decoder and FK to the trained network. MPE is reference §8.1 (truth: FK of the
+// clip's true local rotations on the model's skeleton, reconstruct.hpp's fk_root_relative); when the
+// report has it, the MPE against each clip's own captured skeleton (features `pos`) is checked too.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -26,6 +28,7 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
     REQUIRE_MESSAGE(expected_env != nullptr, "run through CTest (it passes the training report's numbers)");
     REQUIRE(clips_env != nullptr);
     const double expected = std::atof(expected_env);
+    const char* expected_own_env = std::getenv("NEMF_EXPECTED_MPE_OWN_SKELETON_CM");
 
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
@@ -42,8 +45,11 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
     std::vector<float> z_l(lp.output_size), z_g(gp.output_size), binding(nemf::binding_size_bytes(m) / 4);
     nemf_test::aligned_buffer ws(nemf::workspace_size_bytes(m));
     std::vector<glm::vec3> pos(J);
+    REQUIRE(m.has_skeleton());
+    const std::vector<int> parents(m.skeleton().parents, m.skeleton().parents + J);
+    const std::vector<double> offsets(m.skeleton().offsets, m.skeleton().offsets + std::size_t{J} * 3);
 
-    double err = 0.0;
+    double err = 0.0, err_own = 0.0;
     std::size_t count = 0, windows = 0;
     std::stringstream names(clips_env);
     std::string name;
@@ -56,7 +62,12 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
         REQUIRE_MESSAGE(pr.ok, pr.message);
         const auto& f = prep.features;
         const auto* p = f.find("pos");
+        const auto* rotmat = f.find("rotmat");
         REQUIRE(p != nullptr);
+        REQUIRE(rotmat != nullptr);
+        REQUIRE(prep.poses.skel.parents == parents);
+        std::vector<double> pos_model;  // the truth of MPE: the clip's true rotations on the model's skeleton
+        nemf::motion::fk_root_relative(rotmat->data.data(), f.frames, parents, offsets, pos_model);
         for (std::size_t s = 0; s + W <= f.frames; s += W / 2) {
             const auto er = nemf::motion::encode_window(m, f, static_cast<long long>(s), z_l, z_g);
             REQUIRE_MESSAGE(er.ok, er.message);
@@ -67,18 +78,23 @@ TEST_CASE("shipped model: C++ reconstruction error on the validation clips equal
             for (std::uint32_t t = 0; t < W; ++t) {
                 REQUIRE(nemf::decode_frame(b, nemf::frame_to_t(m, t), ws.data(), ws.size(), out) == nemf::status::ok);
                 for (std::uint32_t j = 0; j < J; ++j) {
-                    const double* g = &p->data[((s + t) * J + j) * 3];
+                    const double* g = &pos_model[((s + t) * J + j) * 3];
                     const double dx = pos[j].x - g[0], dy = pos[j].y - g[1], dz = pos[j].z - g[2];
                     err += std::sqrt(dx * dx + dy * dy + dz * dz);
+                    const double* o = &p->data[((s + t) * J + j) * 3];
+                    const double ox = pos[j].x - o[0], oy = pos[j].y - o[1], oz = pos[j].z - o[2];
+                    err_own += std::sqrt(ox * ox + oy * oy + oz * oz);
                     ++count;
                 }
             }
             ++windows;
         }
     }
-    const double mpe_cm = 100.0 * err / double(count);
+    const double mpe_cm = 100.0 * err / double(count), mpe_own_cm = 100.0 * err_own / double(count);
     MESSAGE("shipped model, " << windows << " validation windows: C++ MPE " << mpe_cm << " cm, training tool (PyTorch) "
-                              << expected << " cm");
+                              << expected << " cm; against the clips' own skeletons: C++ " << mpe_own_cm << " cm, PyTorch "
+                              << std::string(expected_own_env ? expected_own_env : "(not in the report)") << " cm");
     CHECK(windows > 0);
     CHECK(std::fabs(mpe_cm - expected) < 0.01);
+    if (expected_own_env) CHECK(std::fabs(mpe_own_cm - std::atof(expected_own_env)) < 0.01);
 }

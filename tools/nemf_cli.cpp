@@ -465,12 +465,15 @@ int run_reconstruct(const reconstruct_args& args) {
         e["frames"] = met.frames;
         e["fps"] = model_fps;
         e["mpe_cm"] = met.mpe_cm;
+        e["mpe_own_skeleton_cm"] = met.mpe_own_skeleton_cm;
         e["mre_deg"] = met.mre_deg;
         e["moe_deg"] = met.moe_deg;
         e["mte_cm"] = met.mte_cm;
         e["fde_cm"] = met.fde_cm;
         e["definition"] = "reference 8.1 against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
-                          "of root-relative, orientation-free FK positions (all joints); MRE mean geodesic of local rotations "
+                          "of root-relative, orientation-free FK positions (all joints), gt = FK of the input's true local "
+                          "rotations on the model's skeleton (reference 5.1: one skeleton); mpe_own_skeleton_cm the same "
+                          "with gt = the input's positions on its own captured skeleton; MRE mean geodesic of local rotations "
                           "of joints 1..J-1; MOE geodesic of the world root orientation; MTE mean |root translation - gt| "
                           "(decoded root velocity integrated from the input's first root position); FDE mean over joints of "
                           "the world position error at the last frame";
@@ -490,9 +493,9 @@ int run_reconstruct(const reconstruct_args& args) {
             return 1;
         }
         o << j.dump(2) << "\n";
-        std::printf("errors (%zu frames at %g fps): MPE %.2f cm, MRE %.2f deg, MOE %.2f deg, MTE %.2f cm, FDE %.2f cm, foot "
-                    "skating %.3f cm (input %.3f cm); report %s\n",
-                    met.frames, model_fps, met.mpe_cm, met.mre_deg, met.moe_deg, met.mte_cm, met.fde_cm, met.foot_skating_cm,
+        std::printf("errors (%zu frames at %g fps): MPE %.2f cm (own skeleton %.2f cm), MRE %.2f deg, MOE %.2f deg, MTE "
+                    "%.2f cm, FDE %.2f cm, foot skating %.3f cm (input %.3f cm); report %s\n",
+                    met.frames, model_fps, met.mpe_cm, met.mpe_own_skeleton_cm, met.mre_deg, met.moe_deg, met.mte_cm, met.fde_cm, met.foot_skating_cm,
                     met.foot_skating_input_cm, args.report.c_str());
     }
     return 0;

@@ -15,7 +15,7 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   (nemf_motion.mirror_poses), --time-warp S1,S2 adds copies played S times faster (nemf_motion.prepare_cmu).
   --target-skeleton model computes the position targets by forward kinematics of the true rotations on the
   model's skeleton (the blob has one skeleton; CMU subjects differ by up to 6 cm in offsets), so that the
-  rotation and position terms agree; validation always scores against the clip's own positions.
+  rotation and position terms agree (the default, clip, is what models/default.nemf was trained with).
 * model: NeuralMotionField(hidden, z_l, z_g, bandwidth 7, 11 blocks, local head on block 7 -> 6J channels,
   global head -> 18 channels = root orientation 6D, root velocity 3, root height 1, 8 contact logits: the
   authors' output_trans variant). Encoders: the residual-block structure of the authors' GlobalEncoder
@@ -35,7 +35,17 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   (L1 root velocity + geodesic root orientation) of each window with another window of the same clip up
   to 64 frames away, on the capture frames both cover: what the windowed reconstruction blends.
 * every --val-every iterations: validation MPE (cm) and MRE (degrees) of encode-then-decode on the
-  validation windows (z = mu), and the root travel ratio; the best validation loss is kept.
+  validation windows (z = mu), and the root travel ratio; the best validation loss is kept (the validation
+  loss uses the same position targets as training). MPE is reference §8.1 (§5.1: prediction and truth on
+  ONE skeleton): the truth is the forward kinematics of the clip's true local rotations on the model's
+  skeleton, root-relative and root-orientation-free, like the prediction; mpe_own_skeleton_cm is the
+  older number against the clip's captured skeleton (features `pos`), which adds the offset differences
+  between CMU subjects (a floor of 1.8-3.1 cm on the validation clips of subjects other than the model's).
+  MRE: geodesic of the local rotations of joints 1..J-1 (§8.1).
+* evaluation only: --evaluate DIR scores DIR's checkpoint (nemf.pth, *_encoder.pth, stats.npz, skeleton.json,
+  the architecture from DIR/train_report.json) on its validation clips, no training; it prints and writes
+  (--out DIR2: DIR2/evaluation.json) the overall, per-clip and per-joint MPE / MRE. With --blob FILE it also
+  converts the checkpoint and says whether the result is byte-identical to FILE (that FILE is this model).
 * outputs in --out: nemf.pth, local_encoder.pth, global_encoder.pth, stats.npz, skeleton.json, loss_log.csv,
   train_report.json, and model.nemf (through tools/nemf_convert.py, encoders and statistics included).
 Deterministic under --seed on one machine (fixed thread count, seeded shuffling and sampling; the
@@ -134,10 +144,14 @@ class WindowSet:
 
     KEYS = ("x_l", "x_g", "rot", "pos", "root", "root_vel", "height", "contacts", "mask")
 
-    def __init__(self, clips, names, stride, global_kind, pad=False, target_offsets=None, parents=None):
-        parts = {k: [] for k in self.KEYS}
+    def __init__(self, clips, names, stride, global_kind, pad=False, target_offsets=None, parents=None,
+                 model_offsets=None):
+        # model_offsets: also store "pos_model", FK of the true rotations on these offsets (the metric's truth).
+        keys = self.KEYS + (("pos_model",) if model_offsets is not None else ())
+        parts = {k: [] for k in keys}
         starts, clip_of, offset = [], [], 0
         self.skipped = []
+        self.names = []  # the clips kept, in order: window w belongs to names[clip_of[w] - 1]
         for name in names:
             _, f = clips[name]
             T = f["pos"].shape[0]
@@ -145,6 +159,8 @@ class WindowSet:
             arrs = {"x_l": local_input(f), "x_g": global_input(f, global_kind), "rot": f["global_xform"],
                     "pos": pos, "root": f["root_orient"], "root_vel": f["root_vel"], "height": f["height"][:, 0],
                     "contacts": f["contacts"], "mask": np.ones(T)}
+            if model_offsets is not None:
+                arrs["pos_model"] = fk_positions(f["rotmat"], parents, np.asarray(model_offsets, dtype=np.float64))
             if T < WINDOW:
                 if not pad:
                     self.skipped.append(name)
@@ -153,8 +169,9 @@ class WindowSet:
                 arrs = {k: v[rep] for k, v in arrs.items()}
                 arrs["mask"] = (np.arange(WINDOW) < T).astype(np.float64)
                 T = WINDOW
-            for k in self.KEYS:
+            for k in keys:
                 parts[k].append(arrs[k])
+            self.names.append(name)
             new = [offset + s for s in range(0, T - WINDOW + 1, stride)]
             starts += new
             clip_of += [len(parts["x_l"])] * len(new)
@@ -203,6 +220,7 @@ class Trainer:
     def __init__(self, args, skeleton, stats):
         self.args = args
         self.parents = skeleton["parents"]
+        self.names = skeleton.get("names", [])
         self.offsets = torch.tensor(skeleton["offsets"], dtype=torch.float32)
         J = len(self.parents)
         self.J = J
@@ -279,19 +297,34 @@ class Trainer:
                 + self.args.lambda_kl * beta * terms["kl"])
 
     @torch.no_grad()
-    def validate(self, val):
+    def validate(self, val, detail=False):
+        """Validation numbers over the windows of `val` (whole windows, no padding). MPE (reference §8.1): the
+        truth is "pos_model" (FK of the true rotations on the model's skeleton) when `val` has it; the
+        own-skeleton MPE is against the clip's features `pos`. detail: also per clip and per joint."""
         self.train_mode(False)
         n = len(val)
-        mpe = mre = loss = 0.0
+        mpe = mpe_own = mre = loss = 0.0
         travel = travel_gt = travel_err = 0.0
+        win_mpe, win_own, win_mre, joint_mpe, joint_own, joint_mre = [], [], [], [], [], []
         for s in range(0, n, 16):
             b = val.batch(torch.arange(s, min(n, s + 16)))
             m = b["pos"].shape[0]
             terms, G, pos, glob = self.losses(b, sample=False)
             loss += float(self.total(terms, 0.0)) * m
-            mpe += float((pos - b["pos"]).norm(dim=-1).mean()) * m
+            e = (pos - b.get("pos_model", b["pos"])).norm(dim=-1)  # (B, T, J)
+            e_own = (pos - b["pos"]).norm(dim=-1)
+            mpe += float(e.mean()) * m
+            mpe_own += float(e_own.mean()) * m
             # MRE on local rotations of joints 1.. (reference §8.1): L = inv(G_parent) G.
-            mre += float(geodesic(self.local_rotations(G), self.local_rotations(six_to_mat(b["rot"]))).mean()) * m
+            r = geodesic(self.local_rotations(G), self.local_rotations(six_to_mat(b["rot"])))  # (B, T, J-1)
+            mre += float(r.mean()) * m
+            if detail:
+                win_mpe.append(e.mean((1, 2)).double())
+                win_own.append(e_own.mean((1, 2)).double())
+                win_mre.append(r.mean((1, 2)).double())
+                joint_mpe.append(e.mean(1).double())
+                joint_own.append(e_own.mean(1).double())
+                joint_mre.append(r.mean(1).double())
             # Horizontal root travel over each window (the integral of the velocity, dt = 1/FPS).
             d = glob[..., [6, 8]].sum(1) / FPS
             d_gt = b["root_vel"][..., [0, 2]].sum(1) / FPS
@@ -299,13 +332,105 @@ class Trainer:
             travel_gt += float(d_gt.norm(dim=-1).sum())
             travel_err += float((d - d_gt).norm(dim=-1).sum())
         self.train_mode(True)
-        return {"loss": loss / n, "mpe_cm": 100 * mpe / n, "mre_deg": math.degrees(mre / n),
-                "root_travel_ratio": travel / max(travel_gt, 1e-12), "root_travel_error_m": travel_err / n}
+        out = {"loss": loss / n, "mpe_cm": 100 * mpe / n, "mpe_own_skeleton_cm": 100 * mpe_own / n,
+               "mre_deg": math.degrees(mre / n),
+               "root_travel_ratio": travel / max(travel_gt, 1e-12), "root_travel_error_m": travel_err / n}
+        if detail:
+            wm, wo, wr = torch.cat(win_mpe), torch.cat(win_own), torch.cat(win_mre)
+            jm, jo, jr = torch.cat(joint_mpe), torch.cat(joint_own), torch.cat(joint_mre)
+            out["per_clip"] = {}
+            for c, name in enumerate(val.names):
+                sel = val.clip_of == c + 1
+                out["per_clip"][name] = {"windows": int(sel.sum()), "mpe_cm": 100 * float(wm[sel].mean()),
+                                         "mpe_own_skeleton_cm": 100 * float(wo[sel].mean()),
+                                         "mre_deg": math.degrees(float(wr[sel].mean()))}
+            out["per_joint"] = {}
+            for j in range(self.J):
+                row = {"mpe_cm": 100 * float(jm[:, j].mean()), "mpe_own_skeleton_cm": 100 * float(jo[:, j].mean())}
+                if j > 0:
+                    row["mre_deg"] = math.degrees(float(jr[:, j - 1].mean()))
+                out["per_joint"][self.names[j] if self.names else str(j)] = row
+        return out
+
+
+METRIC_DEFINITIONS = {
+    "mpe_cm": "reference 8.1: mean over windows x frames x joints of |pos - pos_gt| (cm), both root-relative and "
+              "root-orientation-free; pos_gt = forward kinematics of the clip's true local rotations on the model's "
+              "skeleton (the one the prediction uses, reference 5.1)",
+    "mpe_own_skeleton_cm": "as mpe_cm but pos_gt = the clip's positions on its own captured skeleton (features pos); "
+                           "includes the skeleton difference between CMU subjects",
+    "mre_deg": "reference 8.1: mean geodesic (degrees) between decoded and true local rotations of joints 1..J-1",
+}
+
+
+def evaluate(args, argv):
+    """--evaluate DIR: the validation numbers of DIR's checkpoint, overall, per clip and per joint; no training."""
+    d = args.evaluate
+    with open(os.path.join(d, "train_report.json")) as f:
+        trained = json.load(f)
+    cfg = trained["config"]
+    for k in ("hidden", "z_local", "z_global", "encoder_channels", "global_input", "dropout", "lambda_kl",
+              "lambda_local_rot"):
+        setattr(args, k, cfg[k])
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    torch.use_deterministic_algorithms(True)
+    with open(os.path.join(d, "skeleton.json")) as f:
+        skeleton = json.load(f)
+    stats = dict(np.load(os.path.join(d, "stats.npz")))
+    names = sorted(f[:-4] for f in os.listdir(args.data) if f.endswith(".bvh"))
+    val_names = [n for n in trained.get("validation_clips", VALIDATION_CLIPS) if n in names]
+    if not val_names:
+        sys.exit("nemf_train: none of the validation clips is under " + args.data)
+    clips = load_clips(args.data, val_names)
+    for n in val_names:
+        if list(clips[n][0].parents) != list(skeleton["parents"]):
+            sys.exit("nemf_train: clip %s has another hierarchy than the model" % n)
+    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(skeleton["offsets"]),
+                    parents=skeleton["parents"])
+    tr = Trainer(args, skeleton, stats)
+    load = lambda name: torch.load(os.path.join(d, name), map_location="cpu")  # noqa: E731
+    tr.decoder.load_state_dict(load("nemf.pth"))
+    tr.lenc.load_state_dict(load("local_encoder.pth"))
+    tr.genc.load_state_dict(load("global_encoder.pth"))
+    blob_identical = None
+    if args.blob:
+        conv = nemf_convert.build(load("nemf.pth"), WINDOW, FPS, skeleton, load("local_encoder.pth"),
+                                  load("global_encoder.pth"), WINDOW, joint_copies=[],
+                                  local_stats=(stats["local_mean"], stats["local_std"]),
+                                  global_stats=(stats["global_mean"], stats["global_std"]))
+        with open(args.blob, "rb") as f:
+            blob_identical = conv.blob == f.read()
+    v = tr.validate(val, detail=True)
+    per_clip, per_joint = v.pop("per_clip"), v.pop("per_joint")
+    result = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + list(argv if argv is not None
+                                                                                      else sys.argv[1:])),
+              "checkpoint": d, "blob": args.blob or None, "blob_identical": blob_identical,
+              "validation_clips": val.names, "validation_windows": len(val), "validation": v,
+              "per_clip": per_clip, "per_joint": per_joint, "metric_definitions": METRIC_DEFINITIONS}
+    print("checkpoint %s%s: %d validation windows of %d clips" % (
+        d, "" if blob_identical is None else " (converts to %s: %s)" % (
+            args.blob, "byte-identical" if blob_identical else "DIFFERENT"), len(val), len(val.names)))
+    print("MPE %.4f cm (own skeleton %.4f cm), MRE %.4f deg, root travel %.0f %% of the truth, loss %.4f" % (
+        v["mpe_cm"], v["mpe_own_skeleton_cm"], v["mre_deg"], 100 * v["root_travel_ratio"], v["loss"]))
+    print("%-14s %7s %12s %9s %8s" % ("clip", "windows", "MPE cm", "own cm", "MRE deg"))
+    for n, c in per_clip.items():
+        print("%-14s %7d %12.3f %9.3f %8.2f" % (n, c["windows"], c["mpe_cm"], c["mpe_own_skeleton_cm"], c["mre_deg"]))
+    print("%-14s %12s %9s %8s" % ("joint", "MPE cm", "own cm", "MRE deg"))
+    for n, c in per_joint.items():
+        print("%-14s %12.3f %9.3f %8s" % (n, c["mpe_cm"], c["mpe_own_skeleton_cm"],
+                                          "%.2f" % c["mre_deg"] if "mre_deg" in c else "-"))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "evaluation.json"), "w") as f:
+            json.dump(result, f, indent=2)
+        print("wrote " + os.path.join(args.out, "evaluation.json"))
+    return 0 if blob_identical is not False else 1
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", help="output folder (required for training; with --evaluate: where evaluation.json goes)")
     p.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data", "mocap", "cmu_mb"))
     p.add_argument("--minutes", type=float, default=55.0, help="wall-clock budget for the optimisation")
     p.add_argument("--iterations", type=int, default=1000000, help="iteration cap (whichever ends first)")
@@ -339,7 +464,14 @@ def main(argv=None):
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="a few clips, a tiny model, a few iterations (CI)")
+    p.add_argument("--evaluate", default="", metavar="DIR",
+                   help="evaluation only: score the checkpoint of training folder DIR on its validation clips")
+    p.add_argument("--blob", default="", help="with --evaluate: check that DIR's checkpoint converts to this blob")
     args = p.parse_args(argv)
+    if args.evaluate:
+        return evaluate(args, argv)
+    if not args.out:
+        p.error("--out is required for training")
     if args.smoke:
         args.hidden, args.z_local, args.z_global, args.encoder_channels = 16, 8, 4, 16
         args.iterations, args.val_every, args.batch = 4, 2, 4
@@ -372,7 +504,8 @@ def main(argv=None):
     train = WindowSet(clips, train_variants, 8, args.global_input, pad=args.pad_short,
                       target_offsets=np.asarray(poses.offsets) if args.target_skeleton == "model" else None,
                       parents=poses.parents)
-    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input)
+    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(poses.offsets),
+                    parents=poses.parents)
     skipped = sorted(set(n.split("@")[0].split("~")[0] for n in train.skipped)) + val.skipped
     padded = [n for n in train_names if clips[n][1]["pos"].shape[0] < WINDOW] if args.pad_short else []
     train_names = [n for n in train_names if n not in skipped]
@@ -423,7 +556,8 @@ def main(argv=None):
     with open(log_path, "w", newline="") as logf:
         log = csv.writer(logf)
         log.writerow(["iteration", "seconds", "beta", "lr", "total", "rot", "local_rot", "root", "pos", "root_vel",
-                      "height", "contacts", "kl", "val_loss", "val_mpe_cm", "val_mre_deg", "val_root_travel_ratio"])
+                      "height", "contacts", "kl", "val_loss", "val_mpe_cm", "val_mre_deg", "val_root_travel_ratio",
+                      "val_mpe_own_skeleton_cm"])
         it = 0
         while it < args.iterations and time.time() - start < budget:
             if cursor + args.batch > n:
@@ -467,7 +601,7 @@ def main(argv=None):
                   [float(terms[k]) for k in ("rot", "local_rot", "root", "pos", "root_vel", "height", "contacts", "kl")]
             if it % args.val_every == 0 or it == args.iterations:
                 v = tr.validate(val)
-                row += [v["loss"], v["mpe_cm"], v["mre_deg"], v["root_travel_ratio"]]
+                row += [v["loss"], v["mpe_cm"], v["mre_deg"], v["root_travel_ratio"], v["mpe_own_skeleton_cm"]]
                 if best is None or v["loss"] < best["loss"]:
                     best = dict(v, iteration=it)
                     torch.save(tr.decoder.state_dict(), os.path.join(args.out, "nemf.pth"))
@@ -498,6 +632,7 @@ def main(argv=None):
         f.write(conv.blob)
     report = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + (argv or sys.argv[1:])),
               "iterations": it, "training_minutes": round(minutes, 2), "best": best,
+              "metric_definitions": METRIC_DEFINITIONS,
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,
               "padded_clips": padded, "variants": [variant_name("", sp, mi) or "as captured" for sp, mi in variants],
               "train_windows": len(train), "validation_windows": len(val),
@@ -509,10 +644,10 @@ def main(argv=None):
                                                          "global_only", "lambda_seam")}}
     with open(os.path.join(args.out, "train_report.json"), "w") as f:
         json.dump(report, f, indent=2)
-    print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm, MRE %.2f deg, root travel "
-          "%.0f %% of the truth; wrote %s (%d bytes, %d parameters)" % (
-              it, minutes, best["iteration"], best["mpe_cm"], best["mre_deg"], 100 * best["root_travel_ratio"],
-              blob_path, len(conv.blob), conv.parameter_count))
+    print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm (own skeleton %.2f cm), "
+          "MRE %.2f deg, root travel %.0f %% of the truth; wrote %s (%d bytes, %d parameters)" % (
+              it, minutes, best["iteration"], best["mpe_cm"], best["mpe_own_skeleton_cm"], best["mre_deg"],
+              100 * best["root_travel_ratio"], blob_path, len(conv.blob), conv.parameter_count))
     return 0
 
 

@@ -146,6 +146,8 @@ struct reconstruction {
     std::vector<double> pos;         // frames x J x 3: root frame (root at 0, orientation removed), metres
     std::vector<double> trans;       // frames x 3: world root position, metres
     std::vector<double> root_vel;    // frames x 3 (m/s), blended decoder output
+    std::vector<int> skeleton_parents;       // J: the model's skeleton, on which `pos` is the FK
+    std::vector<double> skeleton_offsets;    // J x 3 metres (the blob's float offsets); the MPE truth uses it too
     std::vector<double> decode_ms_per_frame;  // one entry per window: decode_frames time / frames decoded
     double decode_ms_total = 0.0;
     std::size_t frames_decoded = 0;
@@ -283,6 +285,8 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
     out.frames = N;
     out.joints = J;
     out.window_frames = W;
+    out.skeleton_parents.assign(m.skeleton().parents, m.skeleton().parents + J);
+    out.skeleton_offsets.assign(m.skeleton().offsets, m.skeleton().offsets + std::size_t{J} * 3);
     out.window_starts = window_starts(f.frames, W, opt.stride);
     if (f.frames < W) out.padded_frames = W - f.frames;
     const std::size_t K = out.window_starts.size();
@@ -630,16 +634,47 @@ inline prep_result model_skeleton_bvh(const model& m, bvh_clip& out, std::vector
 }
 
 // ---------------------------------------------------------------------------------------------
+// Root-relative, root-orientation-free FK: positions (frames x J x 3) of the local rotations `local_rot`
+// (frames x J x 9, row-major; joint 0's is used as given, identity in the features' `rotmat`) on
+// `offsets` (J x 3): G_j = G_parent R_j, p_j = p_parent + G_parent offset_j, p_0 = 0 (nemf_train.py's
+// fk_positions).
+inline void fk_root_relative(const double* local_rot, std::size_t frames, const std::vector<int>& parents,
+                             const std::vector<double>& offsets, std::vector<double>& pos) {
+    const std::size_t J = parents.size();
+    pos.assign(frames * J * 3, 0.0);
+    std::vector<double> G(J * 9);
+    double v[3];
+    for (std::size_t t = 0; t < frames; ++t)
+        for (std::size_t j = 0; j < J; ++j) {
+            const double* R = local_rot + (t * J + j) * 9;
+            const int a = parents[j];
+            if (a < 0) {
+                for (int k = 0; k < 9; ++k) G[j * 9 + k] = R[k];
+                continue;
+            }
+            const std::size_t pa = static_cast<std::size_t>(a);
+            m3::mul(&G[pa * 9], R, &G[j * 9]);
+            m3::apply(&G[pa * 9], &offsets[j * 3], v);
+            for (int c = 0; c < 3; ++c) pos[(t * J + j) * 3 + c] = pos[(t * J + pa) * 3 + c] + v[c];
+        }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Metrics (reference §8.1 / §8.2) of a reconstruction at the model's fps against the prepared input
-// (same frames). Positions are root-relative FK (features `pos`); MRE over the local rotations of
+// (same frames). MPE (§8.1 with §5.1: prediction and truth on ONE skeleton): root-relative,
+// root-orientation-free positions; the truth is the FK of the input's true local rotations (features
+// `rotmat`) on the model's skeleton (`reconstruction::skeleton_offsets`, the one `pos` comes from).
+// mpe_own_skeleton_cm: the same against the input's positions on its own captured skeleton (features
+// `pos`), which adds the offset differences between subjects. MRE over the local rotations of
 // joints 1..J-1; MOE the root orientation; MTE the root translation; FDE the world joint positions of
-// the last frame. Foot skating (§8.2, y up): feet LeftFoot, RightFoot, LeftToeBase, RightToeBase; v the
+// the last frame (truth: the input's own skeleton, unchanged). Foot skating (§8.2, y up): feet
+// LeftFoot, RightFoot, LeftToeBase, RightToeBase; v the
 // horizontal (x, z) displacement per frame of the world position (estimate_linear_velocity * dt), h
 // the height above the input's estimated floor, contact h < 0.08 m (ankles) / 0.04 m (toes), skating
 // s = v (2 - 2^clamp(h / thr, 0, 1)) * 100 cm on contact frames, 0 elsewhere, mean over frames x feet
 // (the mask in the feet's own order: the reference's channel mix-up is not reproduced).
 struct recon_metrics {
-    double mpe_cm = 0, mre_deg = 0, moe_deg = 0, mte_cm = 0, fde_cm = 0;
+    double mpe_cm = 0, mpe_own_skeleton_cm = 0, mre_deg = 0, moe_deg = 0, mte_cm = 0, fde_cm = 0;
     double foot_skating_cm = 0, foot_skating_input_cm = 0;
     std::size_t frames = 0;
 };
@@ -683,15 +718,23 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
     const feature_array* rot = f.find("rotmat");
     const feature_array* tr = f.find("trans");
     if (!pos || !rot || !tr) return prep_fail("features lack pos/rotmat/trans");
-    double pe = 0, re = 0, oe = 0, te = 0, fe = 0;
+    if (rec.skeleton_offsets.size() != J * 3 || rec.skeleton_parents.size() != J)
+        return prep_fail("the reconstruction lacks the model's skeleton");
+    if (rec.skeleton_parents != in.poses.skel.parents) return prep_fail("the clip's hierarchy is not the model's");
+    std::vector<double> pos_model;  // the truth of MPE: true rotations on the model's skeleton
+    fk_root_relative(rot->data.data(), T, rec.skeleton_parents, rec.skeleton_offsets, pos_model);
+    double pe = 0, pe_own = 0, re = 0, oe = 0, te = 0, fe = 0;
     for (std::size_t t = 0; t < T; ++t) {
         for (std::size_t j = 0; j < J; ++j) {
-            double d2 = 0;
+            double d2 = 0, o2 = 0;
             for (int c = 0; c < 3; ++c) {
-                const double d = rec.pos[(t * J + j) * 3 + c] - pos->data[(t * J + j) * 3 + c];
+                const double d = rec.pos[(t * J + j) * 3 + c] - pos_model[(t * J + j) * 3 + c];
+                const double o = rec.pos[(t * J + j) * 3 + c] - pos->data[(t * J + j) * 3 + c];
                 d2 += d * d;
+                o2 += o * o;
             }
             pe += std::sqrt(d2);
+            pe_own += std::sqrt(o2);
             if (j > 0) re += geodesic_deg(&rec.local_rot[(t * J + j) * 9], &rot->data[(t * J + j) * 9]);
         }
         oe += geodesic_deg(&rec.root_rot[t * 9], in.poses.rot(t, 0));
@@ -721,6 +764,7 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
     }
     out.frames = T;
     out.mpe_cm = 100.0 * pe / double(T * J);
+    out.mpe_own_skeleton_cm = 100.0 * pe_own / double(T * J);
     out.mre_deg = J > 1 ? re / double(T * (J - 1)) : 0.0;
     out.moe_deg = oe / double(T);
     out.mte_cm = 100.0 * te / double(T);
