@@ -83,12 +83,16 @@ int main(int argc, char** argv) {
     if (bench::has_flag(argc, argv, "--probe")) {
         const double dram = probe_read_gbps(smoke ? (64u << 20) : (512u << 20), smoke ? 2 : 5);
         const double ws = probe_read_gbps(44u << 20, smoke ? 2 : 8);  // about the paper model's per-frame weights
+        // The per-frame weights of the paper model in int8 (10.8 MB) and of the shipped model in f32
+        // (2.9 MB): what a batch-1 decode of those re-reads every frame, from the caches when they fit.
+        const double ws11 = probe_read_gbps(11u << 20, smoke ? 2 : 20);
+        const double ws3 = probe_read_gbps(3u << 20, smoke ? 2 : 50);
         const double fma = probe_fma_gflops(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
-        std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"fma_gflops\": %.2f, "
-                    "\"kernels\": \"%s\"}\n",
-                    dram, ws, fma, nemf::kernels::backend_name);
-        std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), FMA %.1f GFLOP/s, kernels %s\n", dram, ws,
-                     fma, nemf::kernels::backend_name);
+        std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"read_gbps_11mb\": %.2f, "
+                    "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"kernels\": \"%s\"}\n",
+                    dram, ws, ws11, ws3, fma, nemf::kernels::backend_name);
+        std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), FMA %.1f GFLOP/s, kernels %s\n",
+                     dram, ws, ws11, ws3, fma, nemf::kernels::backend_name);
         return 0;
     }
     const char* path = bench::arg_value(argc, argv, "--model", nullptr);
@@ -171,6 +175,28 @@ int main(int argc, char** argv) {
             ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out) == nemf::status::ok;
         });
         std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+    }
+    if (m.has_fixed_point()) {
+        // The integer-only decoder (fixed_point.hpp): batch 1, the same latents quantized to its exponent.
+        const std::int32_t sz = nemf::fixed::latent_exponent(m);
+        std::vector<std::int16_t> zq_l(a.z_l_size), zq_g(a.z_g_size);
+        for (std::size_t i = 0; i < z_l.size(); ++i) zq_l[i] = static_cast<std::int16_t>(std::lround(z_l[i] * float(1 << sz)));
+        for (std::size_t i = 0; i < z_g.size(); ++i) zq_g[i] = static_cast<std::int16_t>(std::lround(z_g[i] * float(1 << sz)));
+        std::vector<std::int32_t> fmem(nemf::fixed::binding_size_bytes(m) / 4), fl(a.local_out), fg(a.global_out + 1);
+        std::vector<unsigned char> fws(nemf::fixed::workspace_size_bytes(m));
+        nemf::fixed::binding fb;
+        if (!nemf::fixed::bind(m, zq_l.data(), zq_l.size(), zq_g.data(), zq_g.size(), fmem.data(), fmem.size() * 4, fb)) return 1;
+        std::vector<std::int32_t> tq(frames1);
+        for (int i = 0; i < frames1; ++i) tq[i] = nemf::fixed::frame_to_t(m, i);
+        const bench::stats f1 = time_runs(runs, frames1, [&] {
+            for (int i = 0; i < frames1; ++i)
+                ok &= nemf::fixed::decode_heads(fb, tq[i], fws.data(), fws.size(), fl.data(), global ? fg.data() : nullptr) ==
+                      nemf::status::ok;
+        });
+        char fprec[32];
+        std::snprintf(fprec, sizeof fprec, "%s-integer", prec);
+        std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, f1, w.folded_bytes, w.folded_flops, extra, fprec).c_str());
+        std::fprintf(stderr, "nemf %s %s integer-only: batch 1 %.4f ms/frame\n", name, prec, f1.median);
     }
     std::fprintf(stderr, "nemf %s %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
                  prec, nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);

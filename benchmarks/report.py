@@ -12,6 +12,7 @@ Runtime's f32 time / this record's, same model and batch); each record gets rati
 Uses only the standard library (any python3).
 """
 import json
+import math
 import sys
 
 
@@ -39,6 +40,8 @@ def main(argv):
     for r in records:
         r["read_gbps"] = bw
         r["read_gbps_44mb"] = limits.get("read_gbps_44mb")
+        r["read_gbps_11mb"] = limits.get("read_gbps_11mb")
+        r["read_gbps_3mb"] = limits.get("read_gbps_3mb")
         r["fma_gflops"] = fma
         if r.get("skipped"):
             continue
@@ -48,6 +51,14 @@ def main(argv):
             r["achieved_gflops"] = r["flops_per_frame"] / (ms * 1e6)
             if bw:
                 r["percent_of_read_gbps"] = 100.0 * r["achieved_gbps"] / bw
+            # Batch 1 re-reads the same weights every frame: against the read bandwidth probed at about
+            # that working set (3, 11 or 44 MB, from the caches when they fit).
+            ws = {3: limits.get("read_gbps_3mb"), 11: limits.get("read_gbps_11mb"), 44: limits.get("read_gbps_44mb")}
+            if r["batch"] == 1 and all(ws.values()):
+                mb = r["bytes_per_frame"] / 2 ** 20
+                size = min(ws, key=lambda k: abs(math.log(max(mb, 1e-3) / k)))
+                r["working_set_probe_mb"] = size
+                r["percent_of_working_set_gbps"] = 100.0 * r["achieved_gbps"] / ws[size]
             if fma:
                 r["percent_of_fma_gflops"] = 100.0 * r["achieved_gflops"] / fma
 
@@ -70,15 +81,17 @@ def main(argv):
                 r["ratio_to_onnxruntime"] = ort["ms_per_frame_median"] / r["ms_per_frame_median"]
 
     print()
-    print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), FMA %.1f GFLOP/s (f32, one core), kernels %s"
-          % (bw or 0, limits.get("read_gbps_44mb") or 0, fma or 0, limits.get("kernels", "?")))
-    hdr = "%-7s %5s %-12s %-5s %-17s %10s %10s %10s %11s %8s %6s %8s %6s %8s %7s" % (
-        "model", "batch", "runtime", "prec", "what", "median ms", "min ms", "max ms", "bytes/frame", "GB/s", "%BW",
+    print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), "
+          "FMA %.1f GFLOP/s (f32, one core), kernels %s"
+          % (bw or 0, limits.get("read_gbps_44mb") or 0, limits.get("read_gbps_11mb") or 0, limits.get("read_gbps_3mb") or 0,
+             fma or 0, limits.get("kernels", "?")))
+    hdr = "%-7s %5s %-12s %-13s %-17s %10s %10s %10s %11s %8s %6s %6s %8s %6s %8s %7s" % (
+        "model", "batch", "runtime", "prec", "what", "median ms", "min ms", "max ms", "bytes/frame", "GB/s", "%BW", "%WS",
         "GFLOP/s", "%FMA", "nemf x", "x ORT")
     print(hdr)
     print("-" * len(hdr))
     order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
-    porder = {"f32": 0, "f16": 1, "bf16": 2, "int16": 3, "int8": 4}
+    porder = {"f32": 0, "f16": 1, "bf16": 2, "int16": 3, "int8": 4, "int16-integer": 5, "int8-integer": 6}
     keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3], porder.get(k[4], 9)))
     for k in keys:
         r = best[k]
@@ -87,17 +100,19 @@ def main(argv):
         if nemf and r["runtime"] != "nemf" and nemf["ms_per_frame_median"] > 0:
             ratio = "%.2fx" % (r["ms_per_frame_median"] / nemf["ms_per_frame_median"])
         xort = "%.2fx" % r["ratio_to_onnxruntime"] if "ratio_to_onnxruntime" in r and r["runtime"] != "onnxruntime" else ""
-        print("%-7s %5d %-12s %-5s %-17s %10.4f %10.4f %10.4f %11.0f %8.1f %6.1f %8.1f %6.1f %8s %7s" % (
+        print("%-7s %5d %-12s %-13s %-17s %10.4f %10.4f %10.4f %11.0f %8.1f %6.1f %6s %8.1f %6.1f %8s %7s" % (
             k[1], k[2], k[0], k[4], r.get("what", "heads") + ("" if not r.get("openblas_coretype") else " (OB=%s)" % r["openblas_coretype"]),
             r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r["bytes_per_frame"],
-            r.get("achieved_gbps", 0), r.get("percent_of_read_gbps", 0), r.get("achieved_gflops", 0),
-            r.get("percent_of_fma_gflops", 0), ratio, xort))
+            r.get("achieved_gbps", 0), r.get("percent_of_read_gbps", 0),
+            "%.1f" % r["percent_of_working_set_gbps"] if "percent_of_working_set_gbps" in r else "",
+            r.get("achieved_gflops", 0), r.get("percent_of_fma_gflops", 0), ratio, xort))
     for r in records:
         if r.get("skipped"):
             print("skipped: %s (%s): %s" % (r["runtime"], r.get("model", "-"), r.get("reason", "")))
     print("nemf x = the runtime's median time / nemf f32's (heads, same model and batch, same run); > 1 means nemf is faster.")
     print("x ORT = ONNX Runtime's f32 median time / this record's (same model and batch, same run); > 1 means faster than ORT.")
     print("bytes/frame = weight bytes read per frame (divided by the batch: one pass reads each weight once).")
+    print("%WS = batch 1: achieved GB/s against the read bandwidth probed at the nearest working set (3, 11 or 44 MB).")
     print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
     if out:
         with open(out, "w") as f:

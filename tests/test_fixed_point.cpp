@@ -134,7 +134,9 @@ TEST_CASE("fixed point generated: the shipped model (int8, int16) decodes to the
 namespace {
 // Mean and max angle (degrees) between the local head's rows-6D rotations of the integer path and of
 // the float decoder (decode_heads of field.hpp) on `reference`, over a 128-frame grid and a few latents.
-void integer_against_float(const std::string& fixed_path, const std::string& reference_path, double& mean_deg, double& max_deg) {
+// float_mean_deg: the same for the float decoder on the fixed blob's own (int8 / int16) weights, for comparison.
+void integer_against_float(const std::string& fixed_path, const std::string& reference_path, double& mean_deg, double& max_deg,
+                           double& float_mean_deg) {
     aligned_buffer fb, rb;
     REQUIRE(read_file(fixed_path, fb));
     REQUIRE(read_file(reference_path, rb));
@@ -144,7 +146,8 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
     const nemf::architecture& a = fm.arch();
     std::vector<unsigned char> fbm(nemf::fixed::binding_size_bytes(fm)), fws(nemf::fixed::workspace_size_bytes(fm));
     std::vector<unsigned char> rbm(nemf::binding_size_bytes(rm)), rws(nemf::workspace_size_bytes(rm));
-    std::vector<float> zl(a.z_l_size), zg(a.z_g_size), lf(a.local_out), gf(a.global_out);
+    std::vector<unsigned char> qbm(nemf::binding_size_bytes(fm));
+    std::vector<float> zl(a.z_l_size), zg(a.z_g_size), lf(a.local_out), gf(a.global_out), lq(a.local_out), gq(a.global_out);
     std::vector<std::int16_t> zlq(a.z_l_size), zgq(a.z_g_size);
     std::vector<std::int32_t> li(a.local_out), gi(a.global_out);
     const std::int32_t sz = nemf::fixed::latent_exponent(fm), so = nemf::fixed::head_exponent(fm, nemf::head_id::local);
@@ -156,9 +159,17 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
         };
         return static_cast<float>(std::sqrt(-2.0 * std::log(u())) * std::cos(6.283185307179586 * u()));
     };
-    double sum = 0;
+    double sum = 0, qsum = 0;
     std::size_t n = 0;
     max_deg = 0;
+    auto angle_deg = [](const float* a6, const float* b6) {
+        float Ra[9], Rb[9];
+        nemf::rot::matrix_from_6d(a6, Ra);
+        nemf::rot::matrix_from_6d(b6, Rb);
+        double tr = 0;  // trace(Ra^T Rb)
+        for (int q = 0; q < 9; ++q) tr += double(Ra[q]) * Rb[q];
+        return std::acos(std::fmax(-1.0, std::fmin(1.0, (tr - 1) / 2))) * 57.29577951308232;
+    };
     for (int c = 0; c < 3; ++c) {
         for (std::uint32_t k = 0; k < a.z_l_size; ++k) {
             zlq[k] = static_cast<std::int16_t>(std::lround(normal() * (1 << sz)));
@@ -169,7 +180,8 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
             zg[k] = static_cast<float>(nemf::fixed::to_double(zgq[k], sz));
         }
         nemf::fixed::binding fbind;
-        nemf::latent_binding rbind;
+        nemf::latent_binding rbind, qbind;
+        REQUIRE(nemf::bind(fm, zl.data(), zl.size(), zg.data(), zg.size(), qbm.data(), qbm.size(), qbind).ok());
         REQUIRE(nemf::fixed::bind(fm, zlq.data(), zlq.size(), zgq.data(), zgq.size(), fbm.data(), fbm.size(), fbind).ok());
         REQUIRE(nemf::bind(rm, zl.data(), zl.size(), zg.data(), zg.size(), rbm.data(), rbm.size(), rbind).ok());
         for (std::int64_t k = 0; k < a.clip_length; ++k) {
@@ -177,6 +189,7 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
             REQUIRE(nemf::fixed::decode_heads(fbind, tq, fws.data(), fws.size(), li.data(), gi.data()) == nemf::status::ok);
             const float t = static_cast<float>(nemf::fixed::to_double(tq, nemf::fixed::t_exponent));
             REQUIRE(nemf::decode_heads(rbind, t, rws.data(), rws.size(), lf.data(), gf.data()) == nemf::status::ok);
+            REQUIRE(nemf::decode_heads(qbind, t, rws.data(), rws.size(), lq.data(), gq.data()) == nemf::status::ok);
             for (std::uint32_t j = 0; j + 6 <= a.local_out; j += 6) {
                 float d6i[6], d6f[6];
                 double norm = 0;
@@ -186,13 +199,9 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
                     norm += double(d6f[q]) * d6f[q];
                 }
                 if (norm < 1e-12) continue;  // constant-zero channels (the root's)
-                float Ri[9], Rf[9];
-                nemf::rot::matrix_from_6d(d6i, Ri);
-                nemf::rot::matrix_from_6d(d6f, Rf);
-                double tr = 0;  // trace(Ri^T Rf)
-                for (int q = 0; q < 9; ++q) tr += double(Ri[q]) * Rf[q];
-                const double ang = std::acos(std::fmax(-1.0, std::fmin(1.0, (tr - 1) / 2))) * 57.29577951308232;
+                const double ang = angle_deg(d6i, d6f);
                 sum += ang;
+                qsum += angle_deg(&lq[j], d6f);
                 ++n;
                 if (ang > max_deg) max_deg = ang;
             }
@@ -200,16 +209,18 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
     }
     REQUIRE(n > 0);
     mean_deg = sum / double(n);
+    float_mean_deg = qsum / double(n);
 }
 }  // namespace
 
 TEST_CASE("fixed point generated: accuracy against the f32 decoder on the shipped model") {
     const std::string f32 = std::string(NEMF_SOURCE_DIR) + "/models/default.nemf";
-    double mean8 = 0, max8 = 0, mean16 = 0, max16 = 0;
-    integer_against_float(generated_path("fixed_default_int8.nemf"), f32, mean8, max8);
-    integer_against_float(generated_path("fixed_default_int16.nemf"), f32, mean16, max16);
+    double mean8 = 0, max8 = 0, mean16 = 0, max16 = 0, float8 = 0, float16 = 0;
+    integer_against_float(generated_path("fixed_default_int8.nemf"), f32, mean8, max8, float8);
+    integer_against_float(generated_path("fixed_default_int16.nemf"), f32, mean16, max16, float16);
     MESSAGE("integer-only path vs f32, joint rotations: int8 weights mean ", mean8, " max ", max8,
-            " deg; int16 weights mean ", mean16, " max ", max16, " deg");
+            " deg; int16 weights mean ", mean16, " max ", max16, " deg (float decoder on the same weights: int8 ",
+            float8, ", int16 ", float16, " deg)");
     // The storage-precision goals of issue 4 (int8 <= 0.5 deg, int16 <= 0.05 deg), here with integer
     // activations, LayerNorm and PE on top of the weight rounding.
     CHECK(mean8 <= 0.5);
