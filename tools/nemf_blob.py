@@ -568,6 +568,30 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
     return bytes(buf)
 
 
+def rewrite_blob(info, tensors, extra_sections=None):
+    """A blob with the architecture, skeleton and encoder programs of ``info`` (a read_blob dict) and the
+    given tensors (same names, any storage) and extra sections: what tools that re-store a blob's tensors
+    (nemf_quantize.py) or add a section (nemf_fixed.py) write."""
+    entries = info["tensor_entries"]
+
+    def name_of(i):
+        return None if i == NO_TENSOR else entries[i]["name"]
+
+    encoders = {}
+    for kind, prog in info["encoders"].items():
+        encoders[kind.encode()] = {
+            "input_channels": prog["input_channels"], "input_frames": prog["input_frames"],
+            "num_buffers": prog["num_buffers"], "output_size": prog["output_size"],
+            "input_mean": name_of(prog["input_mean"]), "input_std": name_of(prog["input_std"]),
+            "ops": [{"op": op["op"], "src": op["src"], "dst": op["dst"], "weight": name_of(op["weight"]),
+                     "bias": name_of(op["bias"]), "p": op["p"], "f": op["f"]} for op in prog["ops"]],
+        }
+    skel = info["skeleton"]
+    if skel is not None:
+        skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
+    return write_blob(info["arch"], tensors, skel, encoders, extra_sections=extra_sections)
+
+
 def blob_crc(data, total_size=None):
     """CRC-32 of data[0:total_size] with bytes 24..27 taken as zero."""
     if total_size is None:

@@ -563,26 +563,8 @@ def add_fixed_section(data, **kw):
         raise nb.BlobError("the blob already has sections this tool does not copy: %s"
                            % ", ".join(sorted(info["unknown_sections"])))
     prog = build_program(info, **kw)
-    entries = info["tensor_entries"]
-    tensors = [(e["name"], info["stored"][e["name"]]) for e in entries]
-
-    def name_of(i):
-        return None if i == nb.NO_TENSOR else entries[i]["name"]
-
-    encoders = {}
-    for kind, p in info["encoders"].items():
-        encoders[kind.encode()] = {
-            "input_channels": p["input_channels"], "input_frames": p["input_frames"],
-            "num_buffers": p["num_buffers"], "output_size": p["output_size"],
-            "input_mean": name_of(p["input_mean"]), "input_std": name_of(p["input_std"]),
-            "ops": [{"op": op["op"], "src": op["src"], "dst": op["dst"], "weight": name_of(op["weight"]),
-                     "bias": name_of(op["bias"]), "p": op["p"], "f": op["f"]} for op in p["ops"]],
-        }
-    skel = info["skeleton"]
-    if skel is not None:
-        skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
-    out = nb.write_blob(info["arch"], tensors, skel, encoders,
-                        extra_sections=[(KIND_FXPT, pack_program(info["arch"], prog))])
+    tensors = [(e["name"], info["stored"][e["name"]]) for e in info["tensor_entries"]]
+    out = nb.rewrite_blob(info, tensors, extra_sections=[(KIND_FXPT, pack_program(info["arch"], prog))])
     read_fixed(out)
     return out
 
