@@ -8,6 +8,8 @@
 #   default_dense    make_golden.py --from-blob models/default.nemf --dense-grid 512 --cases 4 --all-precisions;
 #   paper_dense      make_golden.py --config paper --seed 1 --dense-grid 256 --cases 2 --all-precisions:
 #                    the golden is the f32 network's; every precision's accuracy against it (MRE / MPE).
+# make_golden.py's default --calibrate gptq (tools/nemf_calibrate.py) chooses the int8 / int16 integers of all
+# of them (and corrects the biases); the small_P goldens are made from the stored weights either way.
 set(NEMF_PRECISION_DIR "${CMAKE_CURRENT_BINARY_DIR}/precision" CACHE PATH "Where the generated precision models live")
 
 nemf_test(test_precision)

@@ -280,10 +280,12 @@ TEST_CASE("paper model: accuracy of every storage precision against f32 over a d
     accuracy_of_every_precision("paper (hidden 1024)", "paper_dense", nemf::dtype::i8, false);
 }
 
-// Known shortfall (issue 4): plain per-row int8 of the paper model's random weights measures MRE 0.66 deg
-// against the 0.5 deg goal (frames whose random rows-6D output is ill-conditioned dominate the mean).
-// The goal stays asserted here and the failure is printed in every run, but it does not gate CI until a
-// better quantizer (e.g. error-compensating rounding on calibration activations) closes the gap.
+// Known shortfall (issue 4): plain per-row int8 (round to nearest) of the paper model's random weights
+// measures MRE 0.66 deg against the 0.5 deg goal (frames whose random rows-6D output is ill-conditioned
+// dominate the mean). make_golden's int8 blobs are now calibrated (tools/nemf_calibrate.py, GPTQ + bias
+// correction): about 0.44 deg with the shipped calibration seed, but 0.54 deg with another seed (and
+// 0.70 vs 0.91 deg for round to nearest on 16 other latents), so the goal is met only within the
+// seed-to-seed spread. The goal stays asserted here and printed in every run, but does not gate CI yet.
 TEST_CASE("paper model: int8 within the 0.5 deg goal (known shortfall, not gating)" * doctest::may_fail()) {
     accuracy_of_every_precision("paper (hidden 1024)", "paper_dense", nemf::dtype::i8, true);
 }

@@ -4,7 +4,7 @@
     /usr/bin/python3 tools/make_golden.py --config {paper,basic,small} --seed S --out-dir DIR [--name NAME]
                                           [--no-checkpoint] [--norm-init {default,random}] [--precision {f64,f32}]
                                           [--report-f64] [--weights P] [--dense-grid N] [--cases C]
-                                          [--all-precisions]
+                                          [--all-precisions] [--calibrate {none,bias,gptq}]
     /usr/bin/python3 tools/make_golden.py --from-blob MODEL.nemf --seed S --out-dir DIR --name NAME ...
 
 Writes DIR/NAME.pth (torch.save of the state_dict; skipped with --no-checkpoint), DIR/NAME.nemf (through
@@ -40,6 +40,12 @@ Storage precisions (weights_format.md §5.2):
     --dense-grid N     every case is the dense grid t = k / N * 2 - 1, k = 0..N-1 (the training window at
                        N / 128 times the training frame rate) instead of the mixed t values; --cases C sets
                        the number of latents (z ~ N(0, I), seeded).
+    --calibrate M      how int8 / int16 integers are chosen, for --weights and --all-precisions alike
+                       (tools/nemf_calibrate.py, default gptq): gptq = error-compensating rounding on
+                       calibration activations (t ~ U[-1, 1), z ~ N(0, I) from nemf_calibrate's fixed seed,
+                       never the golden's latents) plus bias correction; bias = round to nearest plus bias
+                       correction; none = plain round to nearest (nemf_blob.quantize; the quantizer of the
+                       committed fixture tests/fixtures/small_v2_int8.*).
     --from-blob FILE   the reference is an f32 blob's own network (architecture, tensors, skeleton, joint
                        copies from the blob; e.g. the shipped models/default.nemf, whose checkpoint is not in
                        the repository) instead of a seeded configuration; NAME.nemf is a copy of FILE.
@@ -282,6 +288,8 @@ def main(argv=None):
                    help="storage precision of NAME.nemf's weight matrices; the golden is that stored network's")
     p.add_argument("--all-precisions", action="store_true",
                    help="also write NAME.{f16,bf16,int16,int8}.nemf (the golden stays the f32 network's)")
+    p.add_argument("--calibrate", choices=("none", "bias", "gptq"), default="gptq",
+                   help="int8 / int16: how the integers are chosen (tools/nemf_calibrate.py; default gptq)")
     p.add_argument("--dense-grid", type=int, default=0, help="cases are the dense grid of N t values in [-1, 1)")
     p.add_argument("--cases", type=int, default=None, help="number of latents (default: the config's)")
     p.add_argument("--seed", type=int, required=True)
@@ -301,6 +309,10 @@ def main(argv=None):
     os.makedirs(args.out_dir, exist_ok=True)
     t0 = time.time()
     pose = None
+
+    def cal_log(line):
+        print("make_golden: " + line.strip())
+    calibration = dict(log=cal_log)
     blob_path = os.path.join(args.out_dir, name + ".nemf")
 
     if args.from_blob:
@@ -311,7 +323,8 @@ def main(argv=None):
             print("make_golden: --from-blob needs an f32 blob", file=sys.stderr)
             return 2
         model, c, pose = model_from_blob(info)
-        blob = src if args.weights == "f32" else nemf_quantize.requantize(src, args.weights)
+        blob = src if args.weights == "f32" else nemf_quantize.requantize(src, args.weights, args.calibrate,
+                                                                           **calibration)
         with open(blob_path, "wb") as f:
             f.write(blob)
         print("wrote %s (%d bytes, from %s)" % (blob_path, len(blob), args.from_blob))
@@ -325,7 +338,8 @@ def main(argv=None):
             print("wrote %s (%d bytes)" % (pth, os.path.getsize(pth)))
 
         try:
-            conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights)
+            conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights,
+                                      calibrate=args.calibrate, calibration=calibration)
         except nemf_convert.ConversionError as e:
             print("make_golden: conversion failed: %s" % e, file=sys.stderr)
             return 2
@@ -341,10 +355,11 @@ def main(argv=None):
             p.error("--all-precisions needs --weights f32")
         for prec in ("f16", "bf16", "int16", "int8"):
             qpath = os.path.join(args.out_dir, "%s.%s.nemf" % (name, prec))
-            q = nemf_quantize.requantize(blob, prec)
+            q = nemf_quantize.requantize(blob, prec, args.calibrate, **calibration)
             with open(qpath, "wb") as f:
                 f.write(q)
-            print("wrote %s (%d bytes)" % (qpath, len(q)))
+            print("wrote %s (%d bytes%s)" % (qpath, len(q), (", %s calibration" % args.calibrate)
+                                              if prec in ("int8", "int16") else ""))
     grid = dict(dense_grid=args.dense_grid, num_cases=args.cases, pose=pose)
 
     # The golden outputs are the reference network's exact values: the same float32 weights, t and z

@@ -244,10 +244,24 @@ def weight_tensor_names(arch):
     return [name for name, shape in decoder_tensor_shapes(arch) if len(shape) == 2]
 
 
-def quantize_tensors(arch, tensors, precision):
-    """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``."""
+def quantize_tensors(arch, tensors, precision, calibrate="none", **options):
+    """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``.
+
+    calibrate "none" (default): every matrix through ``quantize`` (round to nearest). "bias" / "gptq" (int8
+    and int16 only; ignored for the float precisions): tools/nemf_calibrate.quantize_calibrated chooses the
+    integers (and corrects the matrices' f32 biases) on calibration activations of the decoder itself; it
+    needs PyTorch, imported only then. ``options``: its samples, seed, damp, log."""
     if precision == "f32":
         return list(tensors)
+    if calibrate not in ("none", "bias", "gptq"):
+        raise BlobError("unknown calibration %r (choose none, bias, gptq)" % (calibrate,))
+    if calibrate != "none" and precision in ("int8", "int16"):
+        import os.path
+        here = os.path.dirname(os.path.abspath(__file__))
+        if here not in sys.path:
+            sys.path.insert(0, here)
+        import nemf_calibrate  # torch-based; a sibling module of this file
+        return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate, **options)
     names = set(weight_tensor_names(arch))
     return [(n, quantize(a, precision) if n in names else a) for n, a in tensors]
 

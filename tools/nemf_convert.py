@@ -23,6 +23,12 @@ Anything unexpected is refused with exit code 2 and a message naming the key: mi
 (for example SIREN-style ``mlp.0.weight``), wrong shapes, non-float tensors, non-finite values, bad
 frequencies, or a skeleton whose joint count does not match the local head.
 
+--precision int8 / int16: the integers are chosen by --calibrate (tools/nemf_calibrate.py; default gptq:
+error-compensating rounding on calibration activations of the decoder with t ~ U[-1, 1), z ~ N(0, I) from a
+fixed seed, plus bias correction of the quantized matrices' f32 biases; bias: round to nearest plus bias
+correction; none: plain round to nearest, nemf_blob.quantize). The library function ``build`` defaults to
+calibrate="none".
+
 Library use: ``convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto") -> bytes``.
 """
 
@@ -402,7 +408,8 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
-          encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32"):
+          encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32",
+          calibrate="none", calibration=None):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
     global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
@@ -410,7 +417,10 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     local_stats / global_stats = (mean, std) per channel. joint_copies: "auto" (the authors' SMPL hand copy)
     or a list of (dst, src) pairs, [] for none (skeletons without SMPL's hand joints). precision: storage
     of the decoder's dense weight matrices (nemf_blob.weight_tensor_names): f32 (default, format v1), f16,
-    bf16, int16 or int8 (per-row scales; format v2, weights_format.md §5.2); everything else stays f32."""
+    bf16, int16 or int8 (per-row scales; format v2, weights_format.md §5.2); everything else stays f32.
+    calibrate (int8 / int16): "none" (default here: round to nearest, nemf_blob.quantize), "bias" or "gptq"
+    (tools/nemf_calibrate.py: integers chosen on calibration activations of the decoder, biases of the
+    quantized matrices corrected); calibration: its options (samples, seed, damp, log) or None."""
     if precision not in nb.PRECISIONS:
         raise ConversionError("--precision must be one of %s, not %r" % (", ".join(nb.PRECISIONS), precision))
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
@@ -446,8 +456,11 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     except ne.EncoderError as e:
         raise ConversionError(str(e))
     try:
-        conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision), conv.skeleton,
-                                  encoders)
+        if calibrate != "none" and precision in ("int8", "int16"):
+            conv.notes.append("%s weights: %s calibration (tools/nemf_calibrate.py)" % (precision, calibrate))
+        conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
+                                                                 **(calibration or {})),
+                                  conv.skeleton, encoders)
         nb.read_blob(conv.blob)
     except nb.BlobError as e:
         raise ConversionError(str(e))
@@ -538,6 +551,12 @@ def _parse_args(argv):
                    help="storage of the decoder's dense weight matrices (mlp.*.fc.weight and the heads): f32 "
                         "(default, format v1), f16, bf16, or int16 / int8 with one f32 scale per output row "
                         "(format v2); biases, LayerNorm and encoders stay f32")
+    p.add_argument("--calibrate", default="gptq", choices=("none", "bias", "gptq"),
+                   help="int8 / int16: how the integers are chosen (tools/nemf_calibrate.py): gptq (default) "
+                        "error-compensating rounding on calibration activations plus bias correction, bias "
+                        "round to nearest plus bias correction, none plain round to nearest")
+    p.add_argument("--calibration-samples", type=int, default=None, help="calibration points (t, z); default 8192")
+    p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
     return p.parse_args(argv)
 
 
@@ -547,8 +566,10 @@ def main(argv=None):
         sd = load_checkpoint(args.checkpoint)
         lenc = load_checkpoint(args.local_encoder) if args.local_encoder else None
         genc = load_checkpoint(args.global_encoder) if args.global_encoder else None
+        calibration = {k: v for k, v in (("samples", args.calibration_samples), ("seed", args.calibration_seed))
+                       if v is not None}
         conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames,
-                     precision=args.precision)
+                     precision=args.precision, calibrate=args.calibrate, calibration=calibration)
     except ConversionError as e:
         print("nemf_convert: error: %s" % e, file=sys.stderr)
         return 2

@@ -2,11 +2,21 @@
 """Re-store an f32 nemf blob's decoder weights in another precision (weights_format.md §5.2).
 
     /usr/bin/python3 tools/nemf_quantize.py IN.nemf -o OUT.nemf --precision {f32,f16,bf16,int16,int8}
+                                            [--calibrate {none,bias,gptq}] [--calibration-samples N]
+                                            [--calibration-seed S]
 
 For blobs whose training checkpoint is not at hand (models/default.nemf): the same quantization as
-``nemf_convert.py --precision`` (nemf_blob.quantize), applied to the tensors nemf_blob.weight_tensor_names
-lists: the dense weight matrices mlp.{i}.fc.weight, local_linear.0.weight and global_linear.0.weight.
-Biases, LayerNorm parameters, encoder tensors, the skeleton and every other section are copied unchanged.
+``nemf_convert.py --precision``, applied to the tensors nemf_blob.weight_tensor_names lists: the dense
+weight matrices mlp.{i}.fc.weight, local_linear.0.weight and global_linear.0.weight. f16 / bf16:
+nemf_blob.quantize (round to nearest even). int8 / int16: --calibrate (default gptq) says how the integers
+are chosen (tools/nemf_calibrate.py; per-row max-abs scales in every case):
+    gptq   error-compensating rounding (GPTQ) on calibration activations of the decoder itself (t ~ U[-1, 1),
+           z ~ N(0, I) from a fixed seed, not the test latents), then bias correction;
+    bias   round to nearest, then bias correction (the mean output shift of the rounding leaves the bias);
+    none   plain round to nearest (nemf_blob.quantize), biases unchanged: the quantizer of the committed
+           fixtures and of the library function requantize's default.
+With bias / gptq the f32 biases of the quantized matrices are rewritten. LayerNorm parameters, encoder
+tensors, the skeleton and every other section are copied unchanged (the biases too with --calibrate none).
 ``--precision f32`` rewrites the blob unchanged (byte for byte for a blob written by nemf_blob).
 Exit codes: 0 written, 2 refused (message on stderr).
 """
@@ -22,8 +32,10 @@ if _HERE not in sys.path:
 import nemf_blob as nb  # noqa: E402
 
 
-def requantize(data, precision):
-    """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError."""
+def requantize(data, precision, calibrate="none", **options):
+    """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError.
+    calibrate: "none" (round to nearest, the default here), "bias" or "gptq" (int8 / int16 only;
+    nemf_blob.quantize_tensors); options: nemf_calibrate.quantize_calibrated's samples, seed, damp, log."""
     info = nb.read_blob(data)
     if info["unknown_sections"] or set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}:
         extra = sorted(set(info["unknown_sections"]) | (set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}))
@@ -35,10 +47,11 @@ def requantize(data, precision):
         if e["dtype"] != nb.DTYPE_F32:
             raise nb.BlobError("tensor %r is already %s; quantize from the f32 blob"
                                % (e["name"], nb.DTYPE_NAMES[e["dtype"]]))
-    tensors = []
-    for e in entries:
-        a = info["tensors"][e["name"]]
-        tensors.append((e["name"], nb.quantize(a, precision) if (e["name"] in weights and precision != "f32") else a))
+    tensors = [(e["name"], info["tensors"][e["name"]]) for e in entries]
+    if calibrate != "none" and precision in ("int8", "int16"):
+        tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, **options)
+    else:
+        tensors = [(n, nb.quantize(a, precision) if (n in weights and precision != "f32") else a) for n, a in tensors]
 
     def name_of(i):
         return None if i == nb.NO_TENSOR else entries[i]["name"]
@@ -60,17 +73,35 @@ def requantize(data, precision):
     return out
 
 
+DEFAULT_SAMPLES = 8192  # nemf_calibrate.DEFAULT_SAMPLES (not imported here: that module needs torch)
+
+
+def calibration_options(args):
+    """--calibration-samples / --calibration-seed -> keyword options of nemf_calibrate.quantize_calibrated."""
+    opts = {}
+    if args.calibration_samples is not None:
+        opts["samples"] = args.calibration_samples
+    if args.calibration_seed is not None:
+        opts["seed"] = args.calibration_seed
+    return opts
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="nemf_quantize.py", description=__doc__.split("\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", help="an f32 .nemf blob")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--precision", required=True, choices=sorted(nb.PRECISIONS))
+    p.add_argument("--calibrate", choices=("none", "bias", "gptq"), default="gptq",
+                   help="int8 / int16: how the integers are chosen (default gptq; none = plain round to nearest)")
+    p.add_argument("--calibration-samples", type=int, default=None,
+                   help="calibration points (t, z) (default %d)" % DEFAULT_SAMPLES)
+    p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
     args = p.parse_args(argv)
     try:
         with open(args.input, "rb") as f:
             data = f.read()
-        out = requantize(data, args.precision)
+        out = requantize(data, args.precision, args.calibrate, **calibration_options(args))
     except (OSError, nb.BlobError) as e:
         print("nemf_quantize: error: %s" % e, file=sys.stderr)
         return 2
@@ -78,8 +109,9 @@ def main(argv=None):
     with open(tmp, "wb") as f:
         f.write(out)
     os.replace(tmp, args.output)
-    print("nemf_quantize: %s -> %s: %s weights, %d -> %d bytes (format v%d)"
-          % (args.input, args.output, args.precision, len(data), len(out), out[8]))
+    cal = (", %s calibration" % args.calibrate) if args.precision in ("int8", "int16") else ""
+    print("nemf_quantize: %s -> %s: %s weights%s, %d -> %d bytes (format v%d)"
+          % (args.input, args.output, args.precision, cal, len(data), len(out), out[8]))
     return 0
 
 
