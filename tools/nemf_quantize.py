@@ -53,22 +53,7 @@ def requantize(data, precision, calibrate="none", **options):
     else:
         tensors = [(n, nb.quantize(a, precision) if (n in weights and precision != "f32") else a) for n, a in tensors]
 
-    def name_of(i):
-        return None if i == nb.NO_TENSOR else entries[i]["name"]
-
-    encoders = {}
-    for kind, prog in info["encoders"].items():
-        encoders[kind.encode()] = {
-            "input_channels": prog["input_channels"], "input_frames": prog["input_frames"],
-            "num_buffers": prog["num_buffers"], "output_size": prog["output_size"],
-            "input_mean": name_of(prog["input_mean"]), "input_std": name_of(prog["input_std"]),
-            "ops": [{"op": op["op"], "src": op["src"], "dst": op["dst"], "weight": name_of(op["weight"]),
-                     "bias": name_of(op["bias"]), "p": op["p"], "f": op["f"]} for op in prog["ops"]],
-        }
-    skel = info["skeleton"]
-    if skel is not None:
-        skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
-    out = nb.write_blob(arch, tensors, skel, encoders)
+    out = nb.rewrite_blob(info, tensors)
     nb.read_blob(out)
     return out
 
