@@ -27,50 +27,16 @@ namespace tape {
 namespace detail {
 constexpr std::size_t round16(std::size_t n) noexcept { return (n + 15) / 16 * 16; }
 
-// dx[c * ldx + f] += sum_o W[o, col + c] * dy[o * ldy + f]  (c < cols, o < rows, f < lanes): the
-// transposed product, frames in the lanes; R columns by FV vectors of frames per register block.
-template <class S, int R, int FV>
-inline void dense_transposed_block(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
-                                   std::size_t ldy, float* dx, std::size_t ldx, bool accumulate) noexcept {
-    using vec = typename S::vec;
-    constexpr std::uint32_t W = S::width;
-    vec acc[R][FV];
-    NEMF_KERNEL_UNROLL
-    for (int r = 0; r < R; ++r) {
-        NEMF_KERNEL_UNROLL
-        for (int v = 0; v < FV; ++v) acc[r][v] = S::zero();
-    }
-    for (std::uint32_t o = 0; o < rows; ++o) {
-        vec yv[FV];
-        const float* yo = dy + static_cast<std::size_t>(o) * ldy;
-        NEMF_KERNEL_UNROLL
-        for (int v = 0; v < FV; ++v) yv[v] = S::load(yo + static_cast<std::size_t>(v) * W);
-        const float* wo = w + static_cast<std::size_t>(o) * w_stride;
-        NEMF_KERNEL_UNROLL
-        for (int r = 0; r < R; ++r) {
-            const vec wb = S::set1(wo[r]);
-            NEMF_KERNEL_UNROLL
-            for (int v = 0; v < FV; ++v) acc[r][v] = S::fma(wb, yv[v], acc[r][v]);
-        }
-    }
-    NEMF_KERNEL_UNROLL
-    for (int r = 0; r < R; ++r) {
-        NEMF_KERNEL_UNROLL
-        for (int v = 0; v < FV; ++v) {
-            float* x = dx + static_cast<std::size_t>(r) * ldx + static_cast<std::size_t>(v) * W;
-            S::store(x, accumulate ? S::add(S::load(x), acc[r][v]) : acc[r][v]);
-        }
-    }
-}
-
+// dx[c * ldx + f] (+)= sum_o W[o, c] * dy[o * ldy + f] for R columns c, all frame vectors: the
+// transposed register block of kernels.hpp (dense_t_block with Transposed = true).
 template <class S, int R, int FV>
 inline void dense_transposed_cols(const float* w, std::size_t w_stride, std::uint32_t rows, const float* dy,
                                   std::size_t ldy, std::size_t vecs, float* dx, std::size_t ldx, bool accumulate) noexcept {
     constexpr std::uint32_t W = S::width;
     std::size_t v = 0;
     for (; v + FV <= vecs; v += FV)
-        dense_transposed_block<S, R, FV>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx, accumulate);
-    for (; v < vecs; ++v) dense_transposed_block<S, R, 1>(w, w_stride, rows, dy + v * W, ldy, dx + v * W, ldx, accumulate);
+        kernels::detail::dense_t_block<S, R, FV, true>(w, w_stride, dy + v * W, ldy, rows, dx + v * W, ldx, accumulate);
+    for (; v < vecs; ++v) kernels::detail::dense_t_block<S, R, 1, true>(w, w_stride, dy + v * W, ldy, rows, dx + v * W, ldx, accumulate);
 }
 }  // namespace detail
 

@@ -460,14 +460,15 @@ inline void dense_rows(const T* w, std::size_t w_stride, std::uint32_t rows, con
     }
 }
 
-// Feature-major block: R weight rows times FV vectors of frames (frames in the lanes).
-// yt[r * ldy + lane] += sum_k W[r, k] * xt[k * ldx + lane] over one chunk of k: one broadcast weight
-// per row and k, no horizontal sums. The chunk's sum starts from zero and is added to yt at the end
-// (chunks of gemm_t_chunk columns keep the rounding error of the long sums down); each lane's order
-// depends only on n, whatever the blocking.
-template <class S, int R, int FV>
-inline void dense_t_block(const float* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
-                          float* yt, std::size_t ldy) noexcept {
+// Feature-major register block: R outputs times FV vectors of frames (frames in the lanes).
+// out[r * ldo + lane] (+)= sum_{j < n} A(r, j) * in[j * ldi + lane], one broadcast element of A per r and
+// j, no horizontal sums. A(r, j) = w[r * w_stride + j] (the forward product, Transposed false) or
+// w[j * w_stride + r] (the transposed product of the gradients, field_backward.hpp). The block's sum
+// starts from zero and is added to `out` at the end (or overwrites it when accumulate is false); each
+// lane's order depends only on n, whatever the blocking.
+template <class S, int R, int FV, bool Transposed = false>
+inline void dense_t_block(const float* w, std::size_t w_stride, const float* in, std::size_t ldi, std::uint32_t n,
+                          float* out, std::size_t ldo, bool accumulate = true) noexcept {
     using vec = typename S::vec;
     constexpr std::uint32_t W = S::width;
     vec acc[R][FV];
@@ -476,14 +477,15 @@ inline void dense_t_block(const float* w, std::size_t w_stride, const float* xt,
         NEMF_KERNEL_UNROLL
         for (int v = 0; v < FV; ++v) acc[r][v] = S::zero();
     }
-    for (std::uint32_t k = 0; k < n; ++k) {
+    for (std::uint32_t j = 0; j < n; ++j) {
         vec xv[FV];
-        const float* xk = xt + static_cast<std::size_t>(k) * ldx;
+        const float* xj = in + static_cast<std::size_t>(j) * ldi;
         NEMF_KERNEL_UNROLL
-        for (int v = 0; v < FV; ++v) xv[v] = S::load(xk + static_cast<std::size_t>(v) * W);
+        for (int v = 0; v < FV; ++v) xv[v] = S::load(xj + static_cast<std::size_t>(v) * W);
         NEMF_KERNEL_UNROLL
         for (int r = 0; r < R; ++r) {
-            const vec wb = S::set1(w[static_cast<std::size_t>(r) * w_stride + k]);
+            const vec wb = S::set1(Transposed ? w[static_cast<std::size_t>(j) * w_stride + static_cast<std::size_t>(r)]
+                                              : w[static_cast<std::size_t>(r) * w_stride + j]);
             NEMF_KERNEL_UNROLL
             for (int v = 0; v < FV; ++v) acc[r][v] = S::fma(wb, xv[v], acc[r][v]);
         }
@@ -492,8 +494,8 @@ inline void dense_t_block(const float* w, std::size_t w_stride, const float* xt,
     for (int r = 0; r < R; ++r) {
         NEMF_KERNEL_UNROLL
         for (int v = 0; v < FV; ++v) {
-            float* y = yt + static_cast<std::size_t>(r) * ldy + static_cast<std::size_t>(v) * W;
-            S::store(y, S::add(S::load(y), acc[r][v]));
+            float* y = out + static_cast<std::size_t>(r) * ldo + static_cast<std::size_t>(v) * W;
+            S::store(y, accumulate ? S::add(S::load(y), acc[r][v]) : acc[r][v]);
         }
     }
 }
