@@ -297,3 +297,44 @@ def rotation_accuracy(arch, skeleton, f32_tensors, q_tensors, cases):
             pe_.append(100.0 * (pf_ - pq_).norm(dim=-1))
     re, pe_ = torch.cat([r.flatten() for r in re]), torch.cat([p.flatten() for p in pe_])
     return {"mre_deg": float(re.mean()), "max_re_deg": float(re.max()), "mpe_cm": float(pe_.mean())}
+
+
+def main(argv=None):
+    """Accuracy of a quantized blob against its f32 original on latents of a seed of your choice:
+
+        /usr/bin/python3 tools/nemf_calibrate.py F32.nemf QUANTIZED.nemf [--latents 16] [--grid 256] [--seed 99]
+
+    prints MRE (deg), its maximum and MPE (cm) over a dense t-grid (t = k / grid * 2 - 1) for --latents latents
+    z ~ N(0, I) drawn from numpy's default_rng(seed): the test's metric on latents it never used."""
+    import argparse
+    p = argparse.ArgumentParser(prog="nemf_calibrate.py", description=main.__doc__.split("\n")[0])
+    p.add_argument("reference", help="the f32 blob")
+    p.add_argument("quantized", help="the same model in another storage precision")
+    p.add_argument("--latents", type=int, default=16)
+    p.add_argument("--grid", type=int, default=256)
+    p.add_argument("--seed", type=int, default=99)
+    args = p.parse_args(argv)
+    try:
+        with open(args.reference, "rb") as f:
+            ref_info = nb.read_blob(f.read())
+        with open(args.quantized, "rb") as f:
+            q_info = nb.read_blob(f.read())
+    except (OSError, nb.BlobError) as e:
+        print("nemf_calibrate: error: %s" % e, file=sys.stderr)
+        return 2
+    arch = ref_info["arch"]
+    if ref_info["skeleton"] is None:
+        print("nemf_calibrate: error: the reference blob has no skeleton", file=sys.stderr)
+        return 2
+    rng = np.random.default_rng(args.seed)
+    ts = np.array([k / args.grid * 2.0 - 1.0 for k in range(args.grid)], np.float32)
+    cases = [(ts, rng.standard_normal(arch["z_l_size"]), rng.standard_normal(arch["z_g_size"]))
+             for _ in range(args.latents)]
+    res = rotation_accuracy(arch, ref_info["skeleton"], ref_info["tensors"], q_info["tensors"], cases)
+    print("MRE %.4f deg (max %.2f), MPE %.4f cm over %d latents x %d t (seed %d)"
+          % (res["mre_deg"], res["max_re_deg"], res["mpe_cm"], args.latents, args.grid, args.seed))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

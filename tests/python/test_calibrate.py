@@ -91,6 +91,21 @@ class TestCalibrate(unittest.TestCase):
         self.assertLess(e_bias, e_rtn)
         self.assertLess(e_gptq, e_rtn)
 
+    def test_evaluation_command(self):
+        import subprocess
+        fixtures = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fixtures")
+        tool = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools", "nemf_calibrate.py")
+        r = subprocess.run(["/usr/bin/python3", tool, os.path.join(fixtures, "small_v1.nemf"),
+                            os.path.join(fixtures, "small_v2_int8.nemf"), "--latents", "2", "--grid", "32"],
+                           capture_output=True, text=True)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertRegex(r.stdout, r"^MRE \d+\.\d+ deg \(max \d+\.\d+\), MPE \d+\.\d+ cm over 2 latents x 32 t")
+        mre = float(r.stdout.split()[1])
+        self.assertGreater(mre, 0.0)  # int8 differs from f32
+        r = subprocess.run(["/usr/bin/python3", tool, os.path.join(fixtures, "small_v1.nemf"), "/nonexistent.nemf"],
+                           capture_output=True, text=True)
+        self.assertEqual(r.returncode, 2)
+
 
 if __name__ == "__main__":
     unittest.main()
