@@ -83,19 +83,10 @@ inline result bind(const model& m, const float* z_l, std::size_t z_l_count, cons
     out = latent_binding{};
     if (!m.valid()) return fail(r, status::invalid_model).text("model was not created successfully"), r;
     const architecture& a = m.arch();
-    if (z_l_count != a.z_l_size)
-        return fail(r, status::bad_latent_size).text("z_l has ").num(z_l_count).text(" values, the model needs ").num(a.z_l_size), r;
-    if (z_g_count != a.z_g_size)
-        return fail(r, status::bad_latent_size).text("z_g has ").num(z_g_count).text(" values, the model needs ").num(a.z_g_size), r;
-    if ((z_l_count && !z_l) || (z_g_count && !z_g)) return fail(r, status::null_argument).text("latent pointer is null"), r;
+    if (!detail::check_latent_arguments(a, z_l, z_l_count, z_g, z_g_count, r)) return r;
     if (!layers::all_finite(z_l, a.z_l_size) || !layers::all_finite(z_g, a.z_g_size))
         return fail(r, status::non_finite_input).text("latent contains NaN or infinity"), r;
-    if (memory == nullptr) return fail(r, status::null_argument).text("binding memory is null"), r;
-    if (reinterpret_cast<std::uintptr_t>(memory) % alignof(float) != 0)
-        return fail(r, status::misaligned_buffer).text("binding memory must be float-aligned"), r;
-    if (memory_bytes < binding_size_bytes(m))
-        return fail(r, status::buffer_too_small).text("binding memory holds ").num(memory_bytes).text(" bytes, needs ").num(binding_size_bytes(m)), r;
-
+    if (!detail::check_binding_memory(memory, memory_bytes, binding_size_bytes(m), r)) return r;
     float* c = static_cast<float*>(memory);
     for (std::uint32_t i = 0; i < a.num_layers; ++i) {
         const layer_info& l = a.layers[i];

@@ -177,16 +177,8 @@ inline result bind(const model& m, const std::int16_t* z_l, std::size_t z_l_coun
     if (!m.valid()) return fail(r, status::invalid_model).text("model was not created successfully"), r;
     if (!m.has_fixed_point()) return fail(r, status::bad_fixed_point).text("the model has no FXPT section (tools/nemf_fixed.py adds one)"), r;
     const architecture& a = m.arch();
-    if (z_l_count != a.z_l_size)
-        return fail(r, status::bad_latent_size).text("z_l has ").num(z_l_count).text(" values, the model needs ").num(a.z_l_size), r;
-    if (z_g_count != a.z_g_size)
-        return fail(r, status::bad_latent_size).text("z_g has ").num(z_g_count).text(" values, the model needs ").num(a.z_g_size), r;
-    if ((z_l_count && !z_l) || (z_g_count && !z_g)) return fail(r, status::null_argument).text("latent pointer is null"), r;
-    if (memory == nullptr) return fail(r, status::null_argument).text("binding memory is null"), r;
-    if (reinterpret_cast<std::uintptr_t>(memory) % alignof(std::int32_t) != 0)
-        return fail(r, status::misaligned_buffer).text("binding memory must be 4-byte aligned"), r;
-    if (memory_bytes < fixed::binding_size_bytes(m))
-        return fail(r, status::buffer_too_small).text("binding memory holds ").num(memory_bytes).text(" bytes, needs ").num(fixed::binding_size_bytes(m)), r;
+    if (!nemf::detail::check_latent_arguments(a, z_l, z_l_count, z_g, z_g_count, r)) return r;
+    if (!nemf::detail::check_binding_memory(memory, memory_bytes, fixed::binding_size_bytes(m), r)) return r;
     const fixed_program& p = m.fixed_point();
     auto* c = static_cast<std::int32_t*>(memory);
     for (std::uint32_t i = 0; i < a.num_layers; ++i) {
