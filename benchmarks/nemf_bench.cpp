@@ -64,6 +64,43 @@ double probe_fma_gflops(long iters, int reps) {
     return best;
 }
 
+// Integer multiply-accumulate throughput of the instruction the integer-only decoder's products use
+// (kernels.hpp int_ops::madd: vpdpwssd with AVX-512 VNNI, else pmaddwd + add, NEON smlal): 12
+// independent chains, in G int16 x int16 MAC/s; the best of `reps`. 0 without an integer SIMD backend.
+double probe_int16_gmacs(long iters, int reps) {
+#if defined(NEMF_KERNELS_INT_SIMD)
+    using I = nemf::kernels::detail::int_ops;
+    std::int8_t w[64];
+    std::int16_t x[64];
+    for (int k = 0; k < 64; ++k) w[k] = static_cast<std::int8_t>(k % 7 - 3), x[k] = static_cast<std::int16_t>(k % 5 - 2);
+    double best = 0;
+    volatile std::int64_t sink = 0;
+    for (int r = 0; r <= reps; ++r) {
+        I::wvec wv = I::load_w(w);
+        const I::xvec xv = I::load_x(x);
+        I::acc acc[12];
+        for (auto& a : acc) a = I::zero();
+        const auto t0 = bench::clock::now();
+        for (long i = 0; i < iters; ++i) {
+#if defined(__x86_64__)
+            __asm__ volatile("" : "+v"(wv));  // keeps the compiler from folding the loop-invariant products
+#elif defined(__aarch64__)
+            __asm__ volatile("" : "+w"(wv));
+#endif
+#pragma GCC unroll 12
+            for (int k = 0; k < 12; ++k) acc[k] = I::madd(acc[k], wv, xv);
+        }
+        const double ms = bench::ms_since(t0);
+        for (auto& a : acc) sink = sink + I::reduce1(a);
+        if (r > 0) best = std::max(best, double(iters) * 12 * I::step / (ms * 1e6));
+    }
+    return best;
+#else
+    (void)iters, (void)reps;
+    return 0.0;
+#endif
+}
+
 template <class F>
 bench::stats time_runs(int runs, int frames_per_run, F&& body) {
     body();  // warm-up (caches, page faults)
@@ -88,11 +125,12 @@ int main(int argc, char** argv) {
         const double ws11 = probe_read_gbps(11u << 20, smoke ? 2 : 20);
         const double ws3 = probe_read_gbps(3u << 20, smoke ? 2 : 50);
         const double fma = probe_fma_gflops(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
+        const double imac = probe_int16_gmacs(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
         std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"read_gbps_11mb\": %.2f, "
-                    "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"kernels\": \"%s\"}\n",
-                    dram, ws, ws11, ws3, fma, nemf::kernels::backend_name);
-        std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), FMA %.1f GFLOP/s, kernels %s\n",
-                     dram, ws, ws11, ws3, fma, nemf::kernels::backend_name);
+                    "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"int16_gmacs\": %.2f, \"kernels\": \"%s\"}\n",
+                    dram, ws, ws11, ws3, fma, imac, nemf::kernels::backend_name);
+        std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), FMA %.1f GFLOP/s, "
+                     "int16 MAC %.1f G/s, kernels %s\n", dram, ws, ws11, ws3, fma, imac, nemf::kernels::backend_name);
         return 0;
     }
     const char* path = bench::arg_value(argc, argv, "--model", nullptr);
@@ -196,7 +234,17 @@ int main(int argc, char** argv) {
         char fprec[32];
         std::snprintf(fprec, sizeof fprec, "%s-integer", prec);
         std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, f1, w.folded_bytes, w.folded_flops, extra, fprec).c_str());
-        std::fprintf(stderr, "nemf %s %s integer-only: batch 1 %.4f ms/frame\n", name, prec, f1.median);
+        // Batched: one pass of 128 frames (each weight row read once per pass).
+        std::vector<std::int32_t> tqb(batch), flb(std::size_t(batch) * a.local_out), fgb(std::size_t(batch) * a.global_out + 1);
+        for (int i = 0; i < batch; ++i) tqb[i] = nemf::fixed::frame_to_t(m, i);
+        std::vector<unsigned char> fwsb(nemf::fixed::batch_workspace_size_bytes(m, batch));
+        const bench::stats fb128 = time_runs(runs, batch, [&] {
+            ok &= nemf::fixed::decode_heads_batch(fb, tqb.data(), batch, fwsb.data(), fwsb.size(), flb.data(),
+                                                  global ? fgb.data() : nullptr) == nemf::status::ok;
+        });
+        std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, fb128, w.folded_bytes, w.folded_flops, extra, fprec).c_str());
+        std::fprintf(stderr, "nemf %s %s integer-only: batch 1 %.4f ms/frame, batch %d %.4f ms/frame\n", name, prec,
+                     f1.median, batch, fb128.median);
     }
     std::fprintf(stderr, "nemf %s %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
                  prec, nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);

@@ -36,7 +36,7 @@ def main(argv):
                 limits = r
             else:
                 records.append(r)
-    bw, fma = limits.get("read_gbps"), limits.get("fma_gflops")
+    bw, fma, imac = limits.get("read_gbps"), limits.get("fma_gflops"), limits.get("int16_gmacs")
     for r in records:
         r["read_gbps"] = bw
         r["read_gbps_44mb"] = limits.get("read_gbps_44mb")
@@ -61,6 +61,10 @@ def main(argv):
                 r["percent_of_working_set_gbps"] = 100.0 * r["achieved_gbps"] / ws[size]
             if fma:
                 r["percent_of_fma_gflops"] = 100.0 * r["achieved_gflops"] / fma
+            # The integer-only decoder does its products as int16 multiply-accumulates (2 FLOPs each).
+            if imac and r.get("precision", "").endswith("-integer"):
+                r["int16_gmacs"] = imac
+                r["percent_of_int16_macs"] = 100.0 * r["achieved_gflops"] / 2.0 / imac
 
     # The fastest record per (runtime, model, batch, what, precision): PyTorch may run under two
     # OpenBLAS settings.
@@ -82,9 +86,9 @@ def main(argv):
 
     print()
     print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), "
-          "FMA %.1f GFLOP/s (f32, one core), kernels %s"
+          "FMA %.1f GFLOP/s (f32, one core), int16 MAC %.1f G/s, kernels %s"
           % (bw or 0, limits.get("read_gbps_44mb") or 0, limits.get("read_gbps_11mb") or 0, limits.get("read_gbps_3mb") or 0,
-             fma or 0, limits.get("kernels", "?")))
+             fma or 0, imac or 0, limits.get("kernels", "?")))
     hdr = "%-7s %5s %-12s %-13s %-17s %10s %10s %10s %11s %8s %6s %6s %8s %6s %8s %7s" % (
         "model", "batch", "runtime", "prec", "what", "median ms", "min ms", "max ms", "bytes/frame", "GB/s", "%BW", "%WS",
         "GFLOP/s", "%FMA", "nemf x", "x ORT")
@@ -105,13 +109,14 @@ def main(argv):
             r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r["bytes_per_frame"],
             r.get("achieved_gbps", 0), r.get("percent_of_read_gbps", 0),
             "%.1f" % r["percent_of_working_set_gbps"] if "percent_of_working_set_gbps" in r else "",
-            r.get("achieved_gflops", 0), r.get("percent_of_fma_gflops", 0), ratio, xort))
+            r.get("achieved_gflops", 0), r.get("percent_of_int16_macs", r.get("percent_of_fma_gflops", 0)), ratio, xort))
     for r in records:
         if r.get("skipped"):
             print("skipped: %s (%s): %s" % (r["runtime"], r.get("model", "-"), r.get("reason", "")))
     print("nemf x = the runtime's median time / nemf f32's (heads, same model and batch, same run); > 1 means nemf is faster.")
     print("x ORT = ONNX Runtime's f32 median time / this record's (same model and batch, same run); > 1 means faster than ORT.")
     print("bytes/frame = weight bytes read per frame (divided by the batch: one pass reads each weight once).")
+    print("%FMA = achieved GFLOP/s against the f32 FMA probe; for the *-integer records, MACs against the int16 MAC probe.")
     print("%WS = batch 1: achieved GB/s against the read bandwidth probed at the nearest working set (3, 11 or 44 MB).")
     print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
     if out:

@@ -122,12 +122,12 @@ TEST_CASE("model::create, bind and decode_frame make no heap allocation") {
     CHECK(during == 0);
 }
 
-TEST_CASE("the integer-only decoder makes no heap allocation") {
+TEST_CASE("the integer-only decoder (single and batched) makes no heap allocation") {
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v2_int8_fxpt.nemf"), bytes));
     nemf::model m;
     std::vector<std::int16_t> z_l(16, 1000), z_g(8, -2000);
-    std::vector<std::int32_t> binding(4096), local(144), global(6);
+    std::vector<std::int32_t> binding(4096), local(144), global(6), tb(50), local_b(50 * 144), global_b(50 * 6);
     std::vector<unsigned char> ws(65536);
 
     const long before = g_allocations.load();
@@ -139,10 +139,14 @@ TEST_CASE("the integer-only decoder makes no heap allocation") {
     for (std::int64_t i = 0; i < 300; ++i)
         ok += nemf::fixed::decode_heads(b, nemf::fixed::frame_to_t(m, i, 3), ws.data(), ws.size(), local.data(),
                                         global.data()) == nemf::status::ok;
+    for (std::int64_t i = 0; i < 50; ++i) tb[i] = nemf::fixed::frame_to_t(m, i, 2);
+    for (int k = 0; k < 3; ++k)  // 50 frames in passes of as many as the 64 KB workspace holds
+        ok += nemf::fixed::decode_heads_batch(b, tb.data(), tb.size(), ws.data(), ws.size(), local_b.data(),
+                                              global_b.data()) == nemf::status::ok;
     const long during = g_allocations.load() - before;
     CHECK(r.ok());
     CHECK(rb.ok());
-    CHECK(ok == 300);
+    CHECK(ok == 303);
     CHECK(during == 0);
 }
 

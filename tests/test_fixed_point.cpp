@@ -110,6 +110,22 @@ std::size_t mismatches_against_golden(const std::string& blob_path, const std::s
                     ++bad;
                 }
         }
+        // decode_heads_batch over all of the case's t: in passes of 1 (the minimal workspace), of 5 (a
+        // remainder pass and the kernels' partial frame blocks) and of every frame at once.
+        const std::size_t n = c.t.size();
+        for (std::size_t pass : {std::size_t{1}, std::size_t{5}, n}) {
+            CAPTURE(pass);
+            std::vector<unsigned char> bws(pass == 1 ? nemf::fixed::workspace_size_bytes(m) : nemf::fixed::batch_workspace_size_bytes(m, pass));
+            std::vector<std::int32_t> bl(n * g.local_out), bg(n * g.global_out + 1);
+            REQUIRE(nemf::fixed::decode_heads_batch(b, c.t.data(), n, bws.data(), bws.size(), bl.data(),
+                                                    g.global_out ? bg.data() : nullptr) == nemf::status::ok);
+            std::size_t batch_bad = 0;
+            for (std::size_t k = 0; k < n * g.local_out; ++k) batch_bad += bl[k] != c.local[k];
+            for (std::size_t k = 0; k < n * g.global_out; ++k) batch_bad += bg[k] != c.global[k];
+            compared += n * (g.local_out + g.global_out);
+            if (batch_bad) MESSAGE("decode_heads_batch, passes of ", pass, ": ", batch_bad, " outputs differ from the reference");
+            bad += batch_bad;
+        }
     }
     CHECK(compared > 0);
     MESSAGE(blob_path, ": ", compared, " int32 outputs compared");
@@ -285,6 +301,16 @@ TEST_CASE("fixed point: API errors") {
     std::vector<std::int16_t> zmax(m.arch().z_l_size, 32767), zmin(m.arch().z_g_size, -32768);
     REQUIRE(nemf::fixed::bind(m, zmax.data(), zmax.size(), zmin.data(), zmin.size(), mem.data(), mem.size(), fb).ok());
     CHECK(nemf::fixed::decode_heads(fb, INT32_MAX, ws.data(), ws.size(), local.data(), nullptr) == nemf::status::ok);
+    // The batched call: the same checks, and nothing to do for no frames.
+    const std::int32_t ts[3] = {0, 1 << 20, -(1 << 23)};
+    std::vector<std::int32_t> local3(3 * m.arch().local_out);
+    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 3, ws.data(), ws.size() - 1, local3.data(), nullptr) == nemf::status::buffer_too_small);
+    CHECK(nemf::fixed::decode_heads_batch(fb, nullptr, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::null_argument);
+    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 0, nullptr, 0, nullptr, nullptr) == nemf::status::ok);
+    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::ok);
+    CHECK(nemf::fixed::batch_workspace_size_bytes(m, 1000) == nemf::fixed::batch_workspace_size_bytes(m, 128));
+    CHECK(nemf::fixed::batch_workspace_size_bytes(m, 0) == nemf::fixed::workspace_size_bytes(m));
+    CHECK(nemf::fixed::batch_workspace_size_bytes(pm, 4) == 0);
     // A workspace at an odd address works (the call aligns it).
     std::vector<unsigned char> ws2(ws.size() + 1);
     CHECK(nemf::fixed::decode_heads(fb, 0, ws2.data() + 1, ws.size(), local.data(), nullptr) == nemf::status::ok);

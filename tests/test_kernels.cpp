@@ -60,6 +60,38 @@ TEST_CASE("dot matches the double-precision sum for every size and tail") {
     }
 }
 
+TEST_CASE("exact int8 x int16 products: every size, tail, block shape and the extreme values") {
+    // Extremes (-128 x -32768 in every column) are where an int32 lane would overflow without the
+    // widening every 256 products; 4100 and 8200 columns cross that flush.
+    std::mt19937 rng(7);
+    std::uniform_int_distribution<int> wd(-128, 127), xd(-32768, 32767);
+    for (std::uint32_t n : {1u, 7u, 8u, 15u, 16u, 17u, 31u, 32u, 33u, 64u, 100u, 256u, 1038u, 4100u, 8200u}) {
+        for (bool extreme : {false, true}) {
+            CAPTURE(n);
+            CAPTURE(extreme);
+            const std::uint32_t rows = 11, stride = n + 5;
+            const std::size_t frames = 7, ldx = n + 3;
+            std::vector<std::int8_t> w(std::size_t{rows} * stride + 1);
+            std::vector<std::int16_t> x(frames * ldx + 1);
+            for (auto& v : w) v = static_cast<std::int8_t>(extreme ? -128 : wd(rng));
+            for (auto& v : x) v = static_cast<std::int16_t>(extreme ? -32768 : xd(rng));
+            // Odd offsets: the kernel must not assume alignment.
+            const std::int8_t* pw = w.data() + 1;
+            const std::int16_t* px = x.data() + 1;
+            std::vector<std::int64_t> out(frames * rows, -1);
+            k::dot_i8_i16(pw, stride, rows, px, ldx, n, frames, out.data(), rows);
+            std::size_t bad = 0;
+            for (std::size_t f = 0; f < frames; ++f)
+                for (std::uint32_t r = 0; r < rows; ++r) {
+                    std::int64_t exact = 0;
+                    for (std::uint32_t c = 0; c < n; ++c) exact += std::int64_t{pw[std::size_t{r} * stride + c]} * px[f * ldx + c];
+                    bad += out[f * rows + r] != exact;
+                }
+            CHECK(bad == 0);
+        }
+    }
+}
+
 TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, batch == single") {
     for (std::uint32_t rows : {1u, 3u, 4u, 5u, 8u, 9u, 13u, 32u}) {
         for (std::uint32_t n : kSizes) {

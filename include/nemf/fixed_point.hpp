@@ -5,7 +5,8 @@
 //   * activations are int16 at a per-block exponent (v stands for v * 2^-s), latents int16 at the
 //     blob's latent exponent, t int32 Q24;
 //   * products accumulate exactly: int8 x int16 in int32 over chunks of 256 columns (no chunk can
-//     overflow), int16 x int16 in int64; each row is then rescaled by its Q31 multiplier and shift;
+//     overflow; kernels::dot_i8_i16, SIMD where the target has it: an exact integer sum is the same
+//     in any order), int16 x int16 in int64; each row is then rescaled by its Q31 multiplier and shift;
 //   * LayerNorm in integers: mean and variance by rounded division, floor square root, one
 //     reciprocal per block; the positional encoding from a 32-bit phase (one turn = 2^32) and an
 //     odd polynomial in Q30.
@@ -16,8 +17,9 @@
 // blob that passed validation can overflow.
 //
 // Use: fixed::bind(model, z_l, z_g, memory) once per clip, then fixed::decode_heads(binding, t, ...)
-// per frame. Outputs are the heads' raw channels, int32 at fixed::head_exponent(...) (the local head:
-// rows-6D joint rotations, as field.hpp's decode_heads). Nothing allocates, throws or uses globals.
+// per frame, or fixed::decode_heads_batch for many t at once (each weight row read once per pass;
+// the same bits). Outputs are the heads' raw channels, int32 at fixed::head_exponent(...) (the local
+// head: rows-6D joint rotations, as field.hpp's decode_heads). Nothing allocates, throws or uses globals.
 #pragma once
 
 #include <cstddef>
@@ -25,6 +27,7 @@
 
 #include "nemf/blob.hpp"
 #include "nemf/error.hpp"
+#include "nemf/kernels.hpp"
 
 namespace nemf {
 namespace fixed {
@@ -126,11 +129,31 @@ inline std::size_t binding_size_bytes(const model& m) noexcept {
     return std::size_t{m.arch().num_layers} * m.arch().hidden * sizeof(std::int32_t);
 }
 
+namespace detail {
+// Bytes of workspace per frame of a decode pass: PE and the sums / pre-norm values (int64), and two
+// int16 input rows [h, PE] (the layout of a block's weight columns, so one product covers both).
+inline std::size_t workspace_frame_bytes(const architecture& a) noexcept {
+    const std::size_t H = a.hidden, pe = a.pe_width();
+    return 8 * (pe + H) + 4 * (H + pe);
+}
+// The most frames one pass of decode_heads_batch evaluates.
+constexpr std::size_t max_pass_frames = 128;
+}  // namespace detail
+
 // Bytes of workspace one decode_heads call needs (any alignment).
 inline std::size_t workspace_size_bytes(const model& m) noexcept {
     if (!m.valid() || !m.has_fixed_point()) return 0;
-    const std::size_t H = m.arch().hidden, pe = m.arch().pe_width();
-    return 8 * pe + 4 * H + 2 * (2 * H + pe) + 16;
+    return detail::workspace_frame_bytes(m.arch()) + 16;
+}
+
+// Bytes of workspace with which decode_heads_batch evaluates `frames` frames (at most 128) per pass.
+// Any workspace of at least workspace_size_bytes(m) works for any count: the call goes through the
+// frames in passes of as many as the workspace holds.
+inline std::size_t batch_workspace_size_bytes(const model& m, std::size_t frames) noexcept {
+    if (!m.valid() || !m.has_fixed_point()) return 0;
+    if (frames < 1) frames = 1;
+    if (frames > detail::max_pass_frames) frames = detail::max_pass_frames;
+    return frames * detail::workspace_frame_bytes(m.arch()) + 16;
 }
 
 // The exponent of the int16 latents bind takes (v stands for v * 2^-latent_exponent).
@@ -207,72 +230,114 @@ inline result bind(const model& m, const std::int16_t* z_l, std::size_t z_l_coun
     return r;
 }
 
-// Decodes the heads at t (Q24): local (local_out int32) and, when not null and the model has one,
-// global (global_out int32), at head_exponent(). Needs workspace_size_bytes(m) bytes of workspace.
-inline status decode_heads(const binding& b, std::int32_t t, void* workspace, std::size_t workspace_bytes,
-                           std::int32_t* local, std::int32_t* global) noexcept {
-    const model* mp = b.bound_model();
-    if (mp == nullptr || !mp->valid() || !mp->has_fixed_point()) return status::binding_mismatch;
-    const model& m = *mp;
-    if (workspace == nullptr || local == nullptr) return status::null_argument;
-    if (workspace_bytes < fixed::workspace_size_bytes(m)) return status::buffer_too_small;
+namespace detail {
+// out[f * ldo + r] = W[r0 + r, :] . x[f * ldx + :] for r < rows, f < frames, exactly (int8 weights:
+// the SIMD kernel of kernels.hpp; int16: int64 products).
+inline void dot_rows(const weight_view& w, std::uint32_t r0, std::uint32_t rows, const std::int16_t* x, std::size_t ldx,
+                     std::size_t frames, std::int64_t* out, std::size_t ldo, bool accumulate = false) noexcept {
+    if (w.type == dtype::i8) {
+        kernels::dot_i8_i16(static_cast<const std::int8_t*>(w.data) + std::size_t{r0} * w.stride, w.stride, rows, x, ldx,
+                            w.cols, frames, out, ldo, accumulate);
+        return;
+    }
+    for (std::size_t f = 0; f < frames; ++f)
+        for (std::uint32_t r = 0; r < rows; ++r)
+            out[f * ldo + r] = (accumulate ? out[f * ldo + r] : 0) + dot_row(w, r0 + r, x + f * ldx);
+}
+
+// y = clamp(R(acc, pre, multiplier, shift) + c, 2^23 - 1) over a row of sums, in place; returns the
+// sum of the results. Written without branches (shift >= 1 is checked by model::create) so that
+// compilers vectorise it.
+inline std::int64_t requantize_row(std::int64_t* y, std::uint32_t n, std::uint32_t pre, const std::int32_t* multiplier,
+                                   const std::int32_t* shift, const std::int32_t* c) noexcept {
+    const std::int64_t pre_half = pre > 0 ? std::int64_t{1} << (pre - 1) : 0;
+    const auto pre_s = static_cast<std::int32_t>(pre);
+    std::int64_t sum = 0;
+    for (std::uint32_t o = 0; o < n; ++o) {
+        std::int64_t v = (y[o] + pre_half) >> pre_s;
+        v = v > accumulator_limit ? accumulator_limit : (v < -accumulator_limit ? -accumulator_limit : v);
+        v *= std::int64_t{multiplier[o]};
+        // rs(v, s) as ((v >> (s - 1)) + 1) >> 1: the same floor, in a form compilers vectorise.
+        const std::int64_t s = shift[o];
+        v = (((v >> (s - 1)) + 1) >> 1) + std::int64_t{c[o]};
+        v = v > pre_norm_limit ? pre_norm_limit : (v < -pre_norm_limit ? -pre_norm_limit : v);
+        y[o] = v;
+        sum += v;
+    }
+    return sum;
+}
+
+// One pass of decode_heads_batch over `frames` <= capacity frames.
+inline void decode_pass(const binding& b, const std::int32_t* t, std::size_t frames, std::size_t capacity,
+                        unsigned char* base, std::int32_t* local, std::int32_t* global) noexcept {
+    const model& m = *b.bound_model();
     const architecture& a = m.arch();
     const fixed_program& p = m.fixed_point();
     const std::uint32_t H = a.hidden, pe_w = a.pe_width();
-    // Workspace: PE (int64), pre-norm values (int32), two activation rows and the PE row (int16).
-    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
-    auto* base = static_cast<unsigned char*>(workspace) + (8 - addr % 8) % 8;
     auto* pe30 = reinterpret_cast<std::int64_t*>(base);
-    auto* y = reinterpret_cast<std::int32_t*>(pe30 + pe_w);
-    auto* h_cur = reinterpret_cast<std::int16_t*>(y + H);
-    std::int16_t* h_nxt = h_cur + H;
-    std::int16_t* x_pe = h_nxt + H;
+    std::int64_t* y = pe30 + capacity * pe_w;
+    const std::size_t ldh = std::size_t{H} + pe_w;  // a frame's input row: h, then the PE at the block's exponent
+    auto* h_cur = reinterpret_cast<std::int16_t*>(y + capacity * H);
+    std::int16_t* h_nxt = h_cur + capacity * ldh;
+    // Head products go through a small tile on the stack (a head may have more rows than hidden).
+    constexpr std::uint32_t tile_rows = 8;
+    constexpr std::size_t tile_frames = 4;
+    std::int64_t acc[tile_rows * tile_frames];
 
-    detail::positional_encoding(t, a.pe_bandwidth, pe30);
+    for (std::size_t f = 0; f < frames; ++f) positional_encoding(t[f], a.pe_bandwidth, pe30 + f * pe_w);
     const bool want_global = global != nullptr && a.has_global_head();
     const std::uint32_t last = want_global ? a.num_layers - 1 : a.local_head_layer;
     for (std::uint32_t i = 0; i <= last; ++i) {
         const layer_info& l = a.layers[i];
-        const fixed_layer& f = p.layers[i];
+        const fixed_layer& fl = p.layers[i];
         const std::int32_t* c = b.layer_constants(i);
         if (l.col_pe != layer_info::no_column)
-            for (std::uint32_t k = 0; k < pe_w; ++k)
-                x_pe[k] = static_cast<std::int16_t>(detail::clamp(detail::round_shift(pe30[k], pe_exponent - f.in_exponent), activation_limit));
+            for (std::size_t f = 0; f < frames; ++f)
+                for (std::uint32_t k = 0; k < pe_w; ++k)
+                    h_cur[f * ldh + H + k] = static_cast<std::int16_t>(
+                        clamp(round_shift(pe30[f * pe_w + k], pe_exponent - fl.in_exponent), activation_limit));
         const weight_view wh = l.col_h != layer_info::no_column ? l.weights.columns(l.col_h, H) : weight_view{};
         const weight_view wp = l.col_pe != layer_info::no_column ? l.weights.columns(l.col_pe, pe_w) : weight_view{};
-        std::int64_t sum = 0;
-        for (std::uint32_t o = 0; o < H; ++o) {
-            std::int64_t acc = 0;
-            if (wh.valid()) acc += detail::dot_row(wh, o, h_cur);
-            if (wp.valid()) acc += detail::dot_row(wp, o, x_pe);
-            const std::int64_t v = detail::clamp(detail::rescale(acc, f.x_pre_shift, f.multiplier[o], f.shift[o]) + c[o], pre_norm_limit);
-            y[o] = static_cast<std::int32_t>(v);
-            sum += v;
-        }
-        if (l.layer_norm) {
-            // |y - mean| < 2^24, so the sum of squares stays below 2^61 for hidden <= 8192.
-            const std::int64_t mean = detail::div_round(sum, H);
-            std::int64_t squares = 0;
-            for (std::uint32_t o = 0; o < H; ++o) {
-                const std::int64_t d = y[o] - mean;
-                squares += d * d;
-            }
-            const std::int64_t var = detail::div_round(squares, H);
-            const auto sd = static_cast<std::int64_t>(detail::isqrt(static_cast<std::uint64_t>(var) + f.eps));
-            const std::int64_t reciprocal = ((std::int64_t{1} << (32 + xhat_exponent)) + sd / 2) / sd;
-            const std::int32_t out_shift = gamma_exponent + xhat_exponent - f.out_exponent;
-            for (std::uint32_t o = 0; o < H; ++o) {
-                // |d| <= sqrt(hidden) * sd (about), so d * reciprocal < 2^52.
-                const std::int64_t xhat = detail::round_shift((y[o] - mean) * reciprocal, 32);
-                std::int64_t v = detail::round_shift(std::int64_t{f.gamma[o]} * xhat, out_shift) + f.beta[o];
-                if (l.relu && v < 0) v = 0;
-                h_nxt[o] = static_cast<std::int16_t>(detail::clamp(v, activation_limit));
-            }
+        if (wh.valid() && wp.valid() && l.col_pe == l.col_h + H) {  // [h, PE] side by side: one product
+            dot_rows(l.weights.columns(l.col_h, H + pe_w), 0, H, h_cur, ldh, frames, y, H);
         } else {
-            for (std::uint32_t o = 0; o < H; ++o) {
-                std::int64_t v = detail::round_shift(y[o], f.pre_norm_exponent - f.out_exponent);
-                if (l.relu && v < 0) v = 0;
-                h_nxt[o] = static_cast<std::int16_t>(detail::clamp(v, activation_limit));
+            if (wh.valid()) dot_rows(wh, 0, H, h_cur, ldh, frames, y, H);
+            if (wp.valid()) dot_rows(wp, 0, H, h_cur + H, ldh, frames, y, H, wh.valid());
+            if (!wh.valid() && !wp.valid())
+                for (std::size_t k = 0; k < frames * H; ++k) y[k] = 0;
+        }
+        for (std::size_t f = 0; f < frames; ++f) {
+            std::int64_t* yf = y + f * H;
+            std::int16_t* hf = h_nxt + f * ldh;
+            const std::int64_t sum = requantize_row(yf, H, fl.x_pre_shift, fl.multiplier, fl.shift, c);
+            if (l.layer_norm) {
+                // |y - mean| < 2^24, so the sum of squares stays below 2^61 for hidden <= 8192.
+                const std::int64_t mean = div_round(sum, H);
+                std::int64_t squares = 0;
+                for (std::uint32_t o = 0; o < H; ++o) {
+                    const std::int64_t d = yf[o] - mean;
+                    squares += d * d;
+                }
+                const std::int64_t var = div_round(squares, H);
+                const auto sd = static_cast<std::int64_t>(isqrt(static_cast<std::uint64_t>(var) + fl.eps));
+                const std::int64_t reciprocal = ((std::int64_t{1} << (32 + xhat_exponent)) + sd / 2) / sd;
+                const std::int32_t out_shift = gamma_exponent + xhat_exponent - fl.out_exponent;
+                const std::int64_t out_half = out_shift > 0 ? std::int64_t{1} << (out_shift - 1) : 0;
+                const std::int32_t out_s = out_shift > 0 ? out_shift : 0;
+                const std::int64_t floor = l.relu ? 0 : -std::int64_t{activation_limit};
+                for (std::uint32_t o = 0; o < H; ++o) {
+                    // |d| <= sqrt(hidden) * sd (about), so d * reciprocal < 2^52.
+                    const std::int64_t xhat = ((yf[o] - mean) * reciprocal + (std::int64_t{1} << 31)) >> 32;
+                    std::int64_t v = ((std::int64_t{fl.gamma[o]} * xhat + out_half) >> out_s) + fl.beta[o];
+                    v = v < floor ? floor : (v > activation_limit ? activation_limit : v);  // ReLU, then saturate
+                    hf[o] = static_cast<std::int16_t>(v);
+                }
+            } else {
+                for (std::uint32_t o = 0; o < H; ++o) {
+                    std::int64_t v = round_shift(yf[o], fl.pre_norm_exponent - fl.out_exponent);
+                    if (l.relu && v < 0) v = 0;
+                    hf[o] = static_cast<std::int16_t>(clamp(v, activation_limit));
+                }
             }
         }
         std::int16_t* tmp = h_cur;
@@ -284,13 +349,55 @@ inline status decode_heads(const binding& b, std::int32_t t, void* workspace, st
             const fixed_head& hd = is_local ? p.local : p.global;
             const weight_view& w = is_local ? m.local_head_weights() : m.global_head_weights();
             std::int32_t* out = is_local ? local : global;
-            for (std::uint32_t o = 0; o < w.rows; ++o) {
-                const std::int64_t v = detail::rescale(detail::dot_row(w, o, h_cur), hd.pre_shift, hd.multiplier[o], hd.shift[o]) + hd.bias[o];
-                out[o] = static_cast<std::int32_t>(detail::clamp(v, head_limit));
+            for (std::uint32_t o0 = 0; o0 < w.rows; o0 += tile_rows) {
+                const std::uint32_t rows = w.rows - o0 < tile_rows ? w.rows - o0 : tile_rows;
+                for (std::size_t f0 = 0; f0 < frames; f0 += tile_frames) {
+                    const std::size_t nf = frames - f0 < tile_frames ? frames - f0 : tile_frames;
+                    dot_rows(w, o0, rows, h_cur + f0 * ldh, ldh, nf, acc, tile_rows);
+                    for (std::size_t f = 0; f < nf; ++f)
+                        for (std::uint32_t r = 0; r < rows; ++r) {
+                            const std::uint32_t o = o0 + r;
+                            const std::int64_t v = rescale(acc[f * tile_rows + r], hd.pre_shift, hd.multiplier[o], hd.shift[o]) + hd.bias[o];
+                            out[(f0 + f) * w.rows + o] = static_cast<std::int32_t>(clamp(v, head_limit));
+                        }
+                }
             }
         }
     }
+}
+}  // namespace detail
+
+// Decodes the heads at count times t[f] (Q24) of one clip: local[f * local_out + c] (int32) and, when
+// not null and the model has one, global[f * global_out + c], at head_exponent(). Any workspace of at
+// least workspace_size_bytes(m) works; with batch_workspace_size_bytes(m, n) it evaluates n frames
+// per pass, reading each weight row once per pass. Frame by frame the same bits as decode_heads.
+inline status decode_heads_batch(const binding& b, const std::int32_t* t, std::size_t count, void* workspace,
+                                 std::size_t workspace_bytes, std::int32_t* local, std::int32_t* global) noexcept {
+    const model* mp = b.bound_model();
+    if (mp == nullptr || !mp->valid() || !mp->has_fixed_point()) return status::binding_mismatch;
+    const model& m = *mp;
+    if (count == 0) return status::ok;
+    if (workspace == nullptr || local == nullptr || t == nullptr) return status::null_argument;
+    if (workspace_bytes < fixed::workspace_size_bytes(m)) return status::buffer_too_small;
+    const architecture& a = m.arch();
+    std::size_t capacity = (workspace_bytes - 16) / detail::workspace_frame_bytes(a);
+    if (capacity > detail::max_pass_frames) capacity = detail::max_pass_frames;
+    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
+    auto* base = static_cast<unsigned char*>(workspace) + (8 - addr % 8) % 8;
+    const bool want_global = global != nullptr && a.has_global_head();
+    for (std::size_t f0 = 0; f0 < count; f0 += capacity) {
+        const std::size_t n = count - f0 < capacity ? count - f0 : capacity;
+        detail::decode_pass(b, t + f0, n, capacity, base, local + f0 * a.local_out,
+                            want_global ? global + f0 * a.global_out : nullptr);
+    }
     return status::ok;
+}
+
+// Decodes the heads at t (Q24): local (local_out int32) and, when not null and the model has one,
+// global (global_out int32), at head_exponent(). Needs workspace_size_bytes(m) bytes of workspace.
+inline status decode_heads(const binding& b, std::int32_t t, void* workspace, std::size_t workspace_bytes,
+                           std::int32_t* local, std::int32_t* global) noexcept {
+    return decode_heads_batch(b, &t, 1, workspace, workspace_bytes, local, global);
 }
 
 // A fixed-point value as a double (for hosts with floating point: tests, tools).

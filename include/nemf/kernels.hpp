@@ -15,6 +15,9 @@
 // tree. The order depends only on n, never on which rows or frames share a register block, so the
 // batched kernel gives bit-identical results to the single-frame one.
 //
+// The integer-only decoder's exact int8 x int16 products (dot_i8_i16, at the end) use the same
+// backends: AVX-512 BW (VNNI's vpdpwssd where available), AVX2, NEON, or plain loops.
+//
 // Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
 // given (tails use masked loads or a zero-padded copy).
 #pragma once
@@ -825,6 +828,211 @@ inline void bias_layer_norm_relu(float* x, std::uint32_t n, const float* bias, c
     } else if (relu) {
         for (std::uint32_t i = 0; i < n; ++i) x[i] = x[i] < 0.0f ? 0.0f : x[i];
     }
+#endif
+}
+
+// ---- Exact integer products, for the integer-only decoder (fixed_point.hpp) -------------------
+// int8 weights times int16 activations, summed exactly. An integer sum has one value whatever the
+// order, so every backend (and the Python reference) gets the same bits; the only care is that
+// nothing overflows: |w x| <= 128 * 32768 = 2^22, and the columns go in chunks of 256, so every
+// partial sum of a chunk (in a lane, or in the reduction across lanes) stays within 2^30 in int32;
+// the chunk sums are added in int64.
+namespace detail {
+#if defined(NEMF_KERNELS_AVX512) && defined(NEMF_KERNELS_AVX512_BW)
+struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16 int32 lanes
+    static constexpr std::uint32_t step = 32, rows = 4, frames = 4;  // 16 of 32 zmm hold sums
+    static constexpr std::uint32_t single_rows = 8;                   // one frame: 8 rows stream at once
+    using acc = __m512i;
+    using wvec = __m512i;
+    using xvec = __m512i;
+    static acc zero() noexcept { return _mm512_setzero_si512(); }
+    static wvec load_w(const std::int8_t* p) noexcept {
+        return _mm512_cvtepi8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+    }
+    static xvec load_x(const std::int16_t* p) noexcept { return _mm512_loadu_si512(p); }
+    static __mmask32 mask(std::uint32_t n) noexcept { return n >= 32 ? ~__mmask32{0} : static_cast<__mmask32>((1u << n) - 1u); }
+    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept { return _mm512_cvtepi8_epi16(_mm256_maskz_loadu_epi8(mask(n), p)); }
+    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept { return _mm512_maskz_loadu_epi16(mask(n), p); }
+    static acc madd(acc a, wvec w, xvec x) noexcept {
+#if defined(__AVX512VNNI__)
+        return _mm512_dpwssd_epi32(a, w, x);  // wrapping, not saturating: exact below 2^31
+#else
+        return _mm512_add_epi32(a, _mm512_madd_epi16(w, x));
+#endif
+    }
+    // total[k] += the lane sum of a[k], k < 4 (int32 adds are exact within a chunk). The zero-masked
+    // extracts: see simd_ops::sum.
+    static void reduce4(const acc* a, std::int64_t* total) noexcept {
+        const __m512i t0 = _mm512_add_epi32(_mm512_maskz_unpacklo_epi32(0xFFFF, a[0], a[1]), _mm512_maskz_unpackhi_epi32(0xFFFF, a[0], a[1]));
+        const __m512i t1 = _mm512_add_epi32(_mm512_maskz_unpacklo_epi32(0xFFFF, a[2], a[3]), _mm512_maskz_unpackhi_epi32(0xFFFF, a[2], a[3]));
+        const __m512i u = _mm512_add_epi32(_mm512_maskz_unpacklo_epi64(0xFF, t0, t1), _mm512_maskz_unpackhi_epi64(0xFF, t0, t1));
+        const __m256i v = _mm256_add_epi32(_mm512_maskz_extracti64x4_epi64(0xFF, u, 0), _mm512_maskz_extracti64x4_epi64(0xFF, u, 1));
+        const __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        __m256i* tp = reinterpret_cast<__m256i*>(total);
+        _mm256_storeu_si256(tp, _mm256_add_epi64(_mm256_loadu_si256(tp), _mm256_cvtepi32_epi64(q)));
+    }
+    static std::int64_t reduce1(acc a) noexcept {
+        const __m256i v = _mm256_add_epi32(_mm512_maskz_extracti64x4_epi64(0xFF, a, 0), _mm512_maskz_extracti64x4_epi64(0xFF, a, 1));
+        __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0x4E));
+        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0xB1));
+        return _mm_cvtsi128_si32(q);
+    }
+};
+#define NEMF_KERNELS_INT_SIMD 1
+#elif defined(NEMF_KERNELS_AVX2)
+struct int_ops {  // 16 columns a step into 8 int32 lanes
+    static constexpr std::uint32_t step = 16, rows = 2, frames = 4;  // 8 of 16 ymm hold sums
+    static constexpr std::uint32_t single_rows = 4;
+    using acc = __m256i;
+    using wvec = __m256i;
+    using xvec = __m256i;
+    static acc zero() noexcept { return _mm256_setzero_si256(); }
+    static wvec load_w(const std::int8_t* p) noexcept { return _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }
+    static xvec load_x(const std::int16_t* p) noexcept { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
+    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
+        std::int8_t tmp[16] = {};
+        std::memcpy(tmp, p, n);
+        return load_w(tmp);
+    }
+    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept {
+        std::int16_t tmp[16] = {};
+        std::memcpy(tmp, p, n * sizeof(std::int16_t));
+        return load_x(tmp);
+    }
+    static acc madd(acc a, wvec w, xvec x) noexcept { return _mm256_add_epi32(a, _mm256_madd_epi16(w, x)); }
+    static void reduce4(const acc* a, std::int64_t* total) noexcept {
+        const __m256i u = _mm256_hadd_epi32(_mm256_hadd_epi32(a[0], a[1]), _mm256_hadd_epi32(a[2], a[3]));
+        const __m128i q = _mm_add_epi32(_mm256_castsi256_si128(u), _mm256_extracti128_si256(u, 1));
+        __m256i* tp = reinterpret_cast<__m256i*>(total);
+        _mm256_storeu_si256(tp, _mm256_add_epi64(_mm256_loadu_si256(tp), _mm256_cvtepi32_epi64(q)));
+    }
+    static std::int64_t reduce1(acc a) noexcept {
+        __m128i q = _mm_add_epi32(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
+        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0x4E));
+        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0xB1));
+        return _mm_cvtsi128_si32(q);
+    }
+};
+#define NEMF_KERNELS_INT_SIMD 1
+#elif defined(NEMF_KERNELS_NEON)
+struct int_ops {  // 8 columns a step: two widening multiply-accumulates into 4 int32 lanes
+    static constexpr std::uint32_t step = 8, rows = 4, frames = 4;  // 16 of 32 q registers hold sums
+    static constexpr std::uint32_t single_rows = 8;
+    using acc = int32x4_t;
+    using wvec = int16x8_t;
+    using xvec = int16x8_t;
+    static acc zero() noexcept { return vdupq_n_s32(0); }
+    static wvec load_w(const std::int8_t* p) noexcept { return vmovl_s8(vld1_s8(p)); }
+    static xvec load_x(const std::int16_t* p) noexcept { return vld1q_s16(p); }
+    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
+        std::int8_t tmp[8] = {};
+        std::memcpy(tmp, p, n);
+        return load_w(tmp);
+    }
+    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept {
+        std::int16_t tmp[8] = {};
+        std::memcpy(tmp, p, n * sizeof(std::int16_t));
+        return load_x(tmp);
+    }
+    static acc madd(acc a, wvec w, xvec x) noexcept {
+        return vmlal_high_s16(vmlal_s16(a, vget_low_s16(w), vget_low_s16(x)), w, x);
+    }
+    static void reduce4(const acc* a, std::int64_t* total) noexcept {
+        const int32x4_t q = vpaddq_s32(vpaddq_s32(a[0], a[1]), vpaddq_s32(a[2], a[3]));
+        vst1q_s64(total, vaddw_s32(vld1q_s64(total), vget_low_s32(q)));
+        vst1q_s64(total + 2, vaddw_high_s32(vld1q_s64(total + 2), q));
+    }
+    static std::int64_t reduce1(acc a) noexcept { return vaddvq_s32(a); }
+};
+#define NEMF_KERNELS_INT_SIMD 1
+#endif
+
+#if defined(NEMF_KERNELS_INT_SIMD)
+// A block of R rows x F frames, in chunks of 256 columns.
+template <int R, int F>
+inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const std::int16_t* x, std::size_t ldx,
+                             std::uint32_t n, std::int64_t* out, std::size_t ldo, bool accumulate) noexcept {
+    using I = int_ops;
+    constexpr std::uint32_t chunk = 256;
+    static_assert(chunk % I::step == 0, "a chunk is whole steps");
+    constexpr int K = R * F;
+    std::int64_t total[K] = {};  // [f * R + r]
+    const std::uint32_t full = n - n % I::step;
+    for (std::uint32_t c0 = 0; c0 < n; c0 += chunk) {
+        const std::uint32_t c1 = n - c0 < chunk ? n : c0 + chunk;
+        typename I::acc a[K];
+        for (int k = 0; k < K; ++k) a[k] = I::zero();
+        const std::uint32_t c1_full = c1 < full ? c1 : full;
+        std::uint32_t c = c0;
+        for (; c < c1_full; c += I::step) {
+            typename I::wvec wv[R];
+            for (int r = 0; r < R; ++r) wv[r] = I::load_w(w + static_cast<std::size_t>(r) * w_stride + c);
+            for (int f = 0; f < F; ++f) {
+                const typename I::xvec xv = I::load_x(x + static_cast<std::size_t>(f) * ldx + c);
+                for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
+            }
+        }
+        if (c < c1) {  // the tail, zero-padded: 0 * 0 adds nothing
+            const std::uint32_t m = c1 - c;
+            typename I::wvec wv[R];
+            for (int r = 0; r < R; ++r) wv[r] = I::load_w_partial(w + static_cast<std::size_t>(r) * w_stride + c, m);
+            for (int f = 0; f < F; ++f) {
+                const typename I::xvec xv = I::load_x_partial(x + static_cast<std::size_t>(f) * ldx + c, m);
+                for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
+            }
+        }
+        int k = 0;
+        for (; k + 4 <= K; k += 4) I::reduce4(a + k, total + k);
+        for (; k < K; ++k) total[k] += I::reduce1(a[k]);
+    }
+    for (int f = 0; f < F; ++f)
+        for (int r = 0; r < R; ++r) {
+            std::int64_t& o = out[static_cast<std::size_t>(f) * ldo + r];
+            o = (accumulate ? o : 0) + total[f * R + r];
+        }
+}
+#endif
+}  // namespace detail
+
+// out[f * ldo + r] (+)= sum_c w[r * w_stride + c] * x[f * ldx + c], exactly, for r < rows, f < frames;
+// with accumulate the sums are added to out, else they replace it.
+inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t rows, const std::int16_t* x,
+                       std::size_t ldx, std::uint32_t n, std::size_t frames, std::int64_t* out, std::size_t ldo,
+                       bool accumulate = false) noexcept {
+#if defined(NEMF_KERNELS_INT_SIMD)
+    constexpr int R = static_cast<int>(detail::int_ops::rows), F = static_cast<int>(detail::int_ops::frames);
+    constexpr int R1 = static_cast<int>(detail::int_ops::single_rows);
+    std::uint32_t r = 0;
+    if (frames == 1)  // one frame is limited by reading the weights: more rows in flight at once
+        for (; r + R1 <= rows; r += R1)
+            detail::dot_i8_i16_block<R1, 1>(w + std::size_t{r} * w_stride, w_stride, x, ldx, n, out + r, ldo, accumulate);
+    for (; r + R <= rows; r += R) {
+        const std::int8_t* wr = w + std::size_t{r} * w_stride;
+        std::size_t f = 0;
+        for (; f + F <= frames; f += F)
+            detail::dot_i8_i16_block<R, F>(wr, w_stride, x + f * ldx, ldx, n, out + f * ldo + r, ldo, accumulate);
+        for (; f < frames; ++f)
+            detail::dot_i8_i16_block<R, 1>(wr, w_stride, x + f * ldx, ldx, n, out + f * ldo + r, ldo, accumulate);
+    }
+    for (; r < rows; ++r)
+        for (std::size_t f = 0; f < frames; ++f)
+            detail::dot_i8_i16_block<1, 1>(w + std::size_t{r} * w_stride, w_stride, x + f * ldx, ldx, n, out + f * ldo + r,
+                                           ldo, accumulate);
+#else
+    for (std::size_t f = 0; f < frames; ++f)
+        for (std::uint32_t r = 0; r < rows; ++r) {
+            const std::int8_t* row = w + std::size_t{r} * w_stride;
+            const std::int16_t* xf = x + f * ldx;
+            std::int64_t total = 0;
+            for (std::uint32_t c0 = 0; c0 < n; c0 += 256) {
+                const std::uint32_t c1 = n - c0 < 256 ? n : c0 + 256;
+                std::int32_t acc = 0;  // at most 256 products of at most 2^22
+                for (std::uint32_t c = c0; c < c1; ++c) acc += std::int32_t{row[c]} * std::int32_t{xf[c]};
+                total += acc;
+            }
+            out[f * ldo + r] = (accumulate ? out[f * ldo + r] : 0) + total;
+        }
 #endif
 }
 

@@ -37,12 +37,15 @@ for cpu in m0plus m4soft; do
   arm-none-eabi-g++ "${flags[@]}" "${common[@]}" tools/firmware/main_fixed.cpp -o "$elf"
   echo "== Cortex-$cpu, integer-only decoder ($fixed_model): text = code + flash constants (model), data + bss = RAM"
   arm-none-eabi-size "$elf"
-  # The per-frame decode must not call the soft-float library (__aeabi_f*/d* arithmetic).
-  arm-none-eabi-objdump -d "$elf" | awk '/<_ZN4nemf5fixed12decode_heads/,/^$/' > "$out/decode_heads_$cpu.s"
-  if ! grep -q . "$out/decode_heads_$cpu.s"; then echo "decode_heads not found in $elf" >&2; exit 1; fi
+  # The integer-only decoder (every function of nemf::fixed and of the integer kernels that was not
+  # inlined, the per-frame decode pass among them) must not call the soft-float library (__aeabi_f*/d*).
+  arm-none-eabi-objdump -d "$elf" | awk '/^[0-9a-f]+ <_ZN4nemf(5fixed|7kernels)/{keep=1} /^$/{keep=0} keep' > "$out/decode_heads_$cpu.s"
+  if ! grep -q "decode_pass" "$out/decode_heads_$cpu.s"; then echo "the decode pass (nemf::fixed::detail::decode_pass) not found in $elf" >&2; exit 1; fi
   if grep -E "bl.*<__aeabi_(f|d|[a-z]*2f|[a-z]*2d)" "$out/decode_heads_$cpu.s"; then
     echo "the integer-only decode calls a soft-float routine (above)" >&2
     exit 1
   fi
-  echo "   decode_heads: $(grep -c '^ ' "$out/decode_heads_$cpu.s") instructions, no floating-point call"
+  echo "   nemf::fixed: $(grep -c '^ ' "$out/decode_heads_$cpu.s") instructions in $(grep -c '^[0-9a-f]* <' "$out/decode_heads_$cpu.s") functions, no floating-point call"
+  grep -o "bl.*<__aeabi_[a-z0-9]*>" "$out/decode_heads_$cpu.s" | sed 's/.*<//; s/>//' | sort -u | tr '\n' ' ' | sed 's/^/   runtime helpers called: /; s/$/\n/'
+
 done
