@@ -70,16 +70,17 @@ double probe_fma_gflops(long iters, int reps) {
 double probe_int16_gmacs(long iters, int reps) {
 #if defined(NEMF_KERNELS_INT_SIMD)
     using I = nemf::kernels::detail::int_ops;
-    std::int8_t w[64];
+    std::int8_t w[64 + 12];
     std::int16_t x[64];
-    for (int k = 0; k < 64; ++k) w[k] = static_cast<std::int8_t>(k % 7 - 3), x[k] = static_cast<std::int16_t>(k % 5 - 2);
+    for (int k = 0; k < 64 + 12; ++k) w[k] = static_cast<std::int8_t>(k % 7 - 3);
+    for (int k = 0; k < 64; ++k) x[k] = static_cast<std::int16_t>(k % 5 - 2);
     double best = 0;
     volatile std::int64_t sink = 0;
     for (int r = 0; r <= reps; ++r) {
         I::wvec wv = I::load_w(w);
         const I::xvec xv = I::load_x(x);
-        I::acc acc[12];
-        for (auto& a : acc) a = I::zero();
+        I::acc acc[12];  // distinct starting values: identical chains would be merged into one by the compiler
+        for (int k = 0; k < 12; ++k) acc[k] = I::madd(I::zero(), I::load_w(w + k), xv);
         const auto t0 = bench::clock::now();
         for (long i = 0; i < iters; ++i) {
 #if defined(__x86_64__)

@@ -25,7 +25,7 @@ def main():
     args = p.parse_args()
     with open(args.json) as f:
         records = [r for r in json.load(f) if not r.get("skipped") and r.get("what", "heads") == "heads"
-                   and r.get("best_of_runtime", True)]
+                   and r.get("best_of_runtime", True) and "round" not in r]
     models = [m for m in ("paper", "default", "small") if any(r["model"] == m for r in records)]
     batches = sorted({r["batch"] for r in records})
     if not models:

@@ -72,13 +72,13 @@ def main(argv):
         return (r["runtime"], r["model"], r["batch"], r.get("what", "heads"), r.get("precision", "f32"))
     best = {}
     for r in records:
-        if r.get("skipped"):
+        if r.get("skipped") or "round" in r:
             continue
         key = key_of(r)
         if key not in best or r["ms_per_frame_median"] < best[key]["ms_per_frame_median"]:
             best[key] = r
     for r in records:
-        if not r.get("skipped"):
+        if not r.get("skipped") and "round" not in r:
             r["best_of_runtime"] = best[key_of(r)] is r
             ort = best.get(("onnxruntime", r["model"], r["batch"], "heads", "f32"))
             if ort and r["ms_per_frame_median"] > 0:
@@ -119,11 +119,41 @@ def main(argv):
     print("%FMA = achieved GFLOP/s against the f32 FMA probe; for the *-integer records, MACs against the int16 MAC probe.")
     print("%WS = batch 1: achieved GB/s against the read bandwidth probed at the nearest working set (3, 11 or 44 MB).")
     print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
+    paired_rounds(records)
     if out:
         with open(out, "w") as f:
             json.dump(records, f, indent=1)
         print("wrote %d records to %s" % (len(records), out))
     return 0
+
+
+def paired_rounds(records):
+    """Ratios to ONNX Runtime taken within each paired round (benchmarks/run --rounds): every nemf
+    heads record of a round gets ratio_to_onnxruntime against that round's ORT record."""
+    rounds = sorted({r["round"] for r in records if "round" in r and not r.get("skipped")})
+    if not rounds:
+        return
+    ratios = {}
+    for k in rounds:
+        rs = [r for r in records if r.get("round") == k and not r.get("skipped")]
+        for r in rs:
+            if r["runtime"] != "nemf" or r.get("what", "heads") != "heads":
+                continue
+            ort = [o for o in rs if o["runtime"] == "onnxruntime" and o["model"] == r["model"] and o["batch"] == r["batch"]]
+            if ort and r["ms_per_frame_median"] > 0:
+                r["ratio_to_onnxruntime"] = ort[0]["ms_per_frame_median"] / r["ms_per_frame_median"]
+                key = (r["model"], r["batch"], r.get("precision", "f32"))
+                ratios.setdefault(key, []).append((k, r["ms_per_frame_median"], ort[0]["ms_per_frame_median"], r["ratio_to_onnxruntime"]))
+    print()
+    print("paired rounds (nemf, then ONNX Runtime seconds later; x ORT = ORT median / nemf median of the same round):")
+    print("%-7s %5s %-13s  %s  %s" % ("model", "batch", "prec", "median x ORT", "rounds: nemf ms / ORT ms = x ORT"))
+    porder = {"f32": 0, "int8": 1, "int8-integer": 2}
+    for key in sorted(ratios, key=lambda k: (k[0], k[1], porder.get(k[2], 9))):
+        v = ratios[key]
+        xs = sorted(x[3] for x in v)
+        med = xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2])
+        print("%-7s %5d %-13s  %10.2fx   %s" % (key[0], key[1], key[2], med,
+              "; ".join("%.3f / %.3f = %.2fx" % (x[1], x[2], x[3]) for x in v)))
 
 
 if __name__ == "__main__":

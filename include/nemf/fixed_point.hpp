@@ -245,11 +245,12 @@ inline void dot_rows(const weight_view& w, std::uint32_t r0, std::uint32_t rows,
             out[f * ldo + r] = (accumulate ? out[f * ldo + r] : 0) + dot_row(w, r0 + r, x + f * ldx);
 }
 
-// y = clamp(R(acc, pre, multiplier, shift) + c, 2^23 - 1) over a row of sums, in place; returns the
+// y = clamp(R(acc, pre, multiplier, shift) + c, limit) over a row of sums, in place; returns the
 // sum of the results. Written without branches (shift >= 1 is checked by model::create) so that
 // compilers vectorise it.
 inline std::int64_t requantize_row(std::int64_t* y, std::uint32_t n, std::uint32_t pre, const std::int32_t* multiplier,
-                                   const std::int32_t* shift, const std::int32_t* c) noexcept {
+                                   const std::int32_t* shift, const std::int32_t* c,
+                                   std::int64_t limit = pre_norm_limit) noexcept {
     const std::int64_t pre_half = pre > 0 ? std::int64_t{1} << (pre - 1) : 0;
     const auto pre_s = static_cast<std::int32_t>(pre);
     std::int64_t sum = 0;
@@ -260,7 +261,7 @@ inline std::int64_t requantize_row(std::int64_t* y, std::uint32_t n, std::uint32
         // rs(v, s) as ((v >> (s - 1)) + 1) >> 1: the same floor, in a form compilers vectorise.
         const std::int64_t s = shift[o];
         v = (((v >> (s - 1)) + 1) >> 1) + std::int64_t{c[o]};
-        v = v > pre_norm_limit ? pre_norm_limit : (v < -pre_norm_limit ? -pre_norm_limit : v);
+        v = v > limit ? limit : (v < -limit ? -limit : v);
         y[o] = v;
         sum += v;
     }
@@ -349,6 +350,15 @@ inline void decode_pass(const binding& b, const std::int32_t* t, std::size_t fra
             const fixed_head& hd = is_local ? p.local : p.global;
             const weight_view& w = is_local ? m.local_head_weights() : m.global_head_weights();
             std::int32_t* out = is_local ? local : global;
+            if (w.rows <= H) {  // all frames at once, through y (free again here)
+                dot_rows(w, 0, w.rows, h_cur, ldh, frames, y, w.rows);
+                for (std::size_t f = 0; f < frames; ++f) {
+                    std::int64_t* yf = y + f * w.rows;
+                    requantize_row(yf, w.rows, hd.pre_shift, hd.multiplier, hd.shift, hd.bias, head_limit);
+                    for (std::uint32_t o = 0; o < w.rows; ++o) out[f * w.rows + o] = static_cast<std::int32_t>(yf[o]);
+                }
+                continue;
+            }
             for (std::uint32_t o0 = 0; o0 < w.rows; o0 += tile_rows) {
                 const std::uint32_t rows = w.rows - o0 < tile_rows ? w.rows - o0 : tile_rows;
                 for (std::size_t f0 = 0; f0 < frames; f0 += tile_frames) {

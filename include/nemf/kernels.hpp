@@ -834,14 +834,18 @@ inline void bias_layer_norm_relu(float* x, std::uint32_t n, const float* bias, c
 // ---- Exact integer products, for the integer-only decoder (fixed_point.hpp) -------------------
 // int8 weights times int16 activations, summed exactly. An integer sum has one value whatever the
 // order, so every backend (and the Python reference) gets the same bits; the only care is that
-// nothing overflows: |w x| <= 128 * 32768 = 2^22, and the columns go in chunks of 256, so every
-// partial sum of a chunk (in a lane, or in the reduction across lanes) stays within 2^30 in int32;
-// the chunk sums are added in int64.
+// nothing overflows: |w x| <= 128 * 32768 = 2^22, and the columns go in chunks of at most 511, so
+// every partial sum of a chunk (in a lane, or in the reduction across lanes) stays below
+// 511 * 2^22 < 2^31 in int32; the chunk sums are added in int64.
 namespace detail {
+// The end of the chunk that starts at c0: 256 columns, or all the rest when at most 511 remain (so
+// a small remainder does not cost a reduction of its own).
+constexpr std::uint32_t int_chunk_end(std::uint32_t c0, std::uint32_t n) noexcept { return n - c0 <= 511 ? n : c0 + 256; }
 #if defined(NEMF_KERNELS_AVX512) && defined(NEMF_KERNELS_AVX512_BW)
 struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16 int32 lanes
-    static constexpr std::uint32_t step = 32, rows = 4, frames = 4;  // 16 of 32 zmm hold sums
-    static constexpr std::uint32_t single_rows = 8;                   // one frame: 8 rows stream at once
+    // One frame: 8 rows stream at once (8 sums, 8 weight vectors); many frames: 8 widened rows x 2
+    // frames (16 sums; 4 x 4 measured half as fast).
+    static constexpr std::uint32_t step = 32, single_rows = 8, batch_rows = 8, batch_frames = 2;
     using acc = __m512i;
     using wvec = __m512i;
     using xvec = __m512i;
@@ -850,6 +854,7 @@ struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16
         return _mm512_cvtepi8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
     }
     static xvec load_x(const std::int16_t* p) noexcept { return _mm512_loadu_si512(p); }
+    static void store16(std::int16_t* p, wvec v) noexcept { _mm512_storeu_si512(p, v); }
     static __mmask32 mask(std::uint32_t n) noexcept { return n >= 32 ? ~__mmask32{0} : static_cast<__mmask32>((1u << n) - 1u); }
     static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept { return _mm512_cvtepi8_epi16(_mm256_maskz_loadu_epi8(mask(n), p)); }
     static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept { return _mm512_maskz_loadu_epi16(mask(n), p); }
@@ -882,14 +887,14 @@ struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16
 #define NEMF_KERNELS_INT_SIMD 1
 #elif defined(NEMF_KERNELS_AVX2)
 struct int_ops {  // 16 columns a step into 8 int32 lanes
-    static constexpr std::uint32_t step = 16, rows = 2, frames = 4;  // 8 of 16 ymm hold sums
-    static constexpr std::uint32_t single_rows = 4;
+    static constexpr std::uint32_t step = 16, single_rows = 4, batch_rows = 4, batch_frames = 2;  // 8 of 16 ymm hold sums
     using acc = __m256i;
     using wvec = __m256i;
     using xvec = __m256i;
     static acc zero() noexcept { return _mm256_setzero_si256(); }
     static wvec load_w(const std::int8_t* p) noexcept { return _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }
     static xvec load_x(const std::int16_t* p) noexcept { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
+    static void store16(std::int16_t* p, wvec v) noexcept { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), v); }
     static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
         std::int8_t tmp[16] = {};
         std::memcpy(tmp, p, n);
@@ -917,14 +922,14 @@ struct int_ops {  // 16 columns a step into 8 int32 lanes
 #define NEMF_KERNELS_INT_SIMD 1
 #elif defined(NEMF_KERNELS_NEON)
 struct int_ops {  // 8 columns a step: two widening multiply-accumulates into 4 int32 lanes
-    static constexpr std::uint32_t step = 8, rows = 4, frames = 4;  // 16 of 32 q registers hold sums
-    static constexpr std::uint32_t single_rows = 8;
+    static constexpr std::uint32_t step = 8, single_rows = 8, batch_rows = 8, batch_frames = 2;  // 16 of 32 q registers hold sums
     using acc = int32x4_t;
     using wvec = int16x8_t;
     using xvec = int16x8_t;
     static acc zero() noexcept { return vdupq_n_s32(0); }
     static wvec load_w(const std::int8_t* p) noexcept { return vmovl_s8(vld1_s8(p)); }
     static xvec load_x(const std::int16_t* p) noexcept { return vld1q_s16(p); }
+    static void store16(std::int16_t* p, wvec v) noexcept { vst1q_s16(p, v); }
     static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
         std::int8_t tmp[8] = {};
         std::memcpy(tmp, p, n);
@@ -954,13 +959,12 @@ template <int R, int F>
 inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const std::int16_t* x, std::size_t ldx,
                              std::uint32_t n, std::int64_t* out, std::size_t ldo, bool accumulate) noexcept {
     using I = int_ops;
-    constexpr std::uint32_t chunk = 256;
-    static_assert(chunk % I::step == 0, "a chunk is whole steps");
+    static_assert(256 % I::step == 0, "a chunk is whole steps");
     constexpr int K = R * F;
     std::int64_t total[K] = {};  // [f * R + r]
     const std::uint32_t full = n - n % I::step;
-    for (std::uint32_t c0 = 0; c0 < n; c0 += chunk) {
-        const std::uint32_t c1 = n - c0 < chunk ? n : c0 + chunk;
+    for (std::uint32_t c0 = 0, c1 = 0; c0 < n; c0 = c1) {
+        c1 = int_chunk_end(c0, n);
         typename I::acc a[K];
         for (int k = 0; k < K; ++k) a[k] = I::zero();
         const std::uint32_t c1_full = c1 < full ? c1 : full;
@@ -992,6 +996,43 @@ inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const s
             o = (accumulate ? o : 0) + total[f * R + r];
         }
 }
+// Batched: the same sums with the weights of R rows x one chunk widened to int16 once (wb: R rows
+// of 512, zero-padded to whole steps) and used for every frame.
+template <int R, int F>
+inline void dot_w16_chunk(const std::int16_t* wb, const std::int16_t* x, std::size_t ldx, std::uint32_t m,
+                          std::int64_t* out, std::size_t ldo, bool add) noexcept {
+    using I = int_ops;
+    constexpr int K = R * F;
+    typename I::acc a[K];
+    for (int k = 0; k < K; ++k) a[k] = I::zero();
+    const std::uint32_t full = m - m % I::step;
+    std::uint32_t c = 0;
+    for (; c < full; c += I::step) {
+        typename I::xvec wv[R];
+        for (int r = 0; r < R; ++r) wv[r] = I::load_x(wb + r * 512 + c);
+        for (int f = 0; f < F; ++f) {
+            const typename I::xvec xv = I::load_x(x + static_cast<std::size_t>(f) * ldx + c);
+            for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
+        }
+    }
+    if (c < m) {  // the tail: wb is zero-padded, x is read only up to m
+        typename I::xvec wv[R];
+        for (int r = 0; r < R; ++r) wv[r] = I::load_x(wb + r * 512 + c);
+        for (int f = 0; f < F; ++f) {
+            const typename I::xvec xv = I::load_x_partial(x + static_cast<std::size_t>(f) * ldx + c, m - c);
+            for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
+        }
+    }
+    std::int64_t total[K] = {};
+    int k = 0;
+    for (; k + 4 <= K; k += 4) I::reduce4(a + k, total + k);
+    for (; k < K; ++k) total[k] += I::reduce1(a[k]);
+    for (int f = 0; f < F; ++f)
+        for (int r = 0; r < R; ++r) {
+            std::int64_t& o = out[static_cast<std::size_t>(f) * ldo + r];
+            o = (add ? o : 0) + total[f * R + r];
+        }
+}
 #endif
 }  // namespace detail
 
@@ -1001,19 +1042,33 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
                        std::size_t ldx, std::uint32_t n, std::size_t frames, std::int64_t* out, std::size_t ldo,
                        bool accumulate = false) noexcept {
 #if defined(NEMF_KERNELS_INT_SIMD)
-    constexpr int R = static_cast<int>(detail::int_ops::rows), F = static_cast<int>(detail::int_ops::frames);
-    constexpr int R1 = static_cast<int>(detail::int_ops::single_rows);
+    using I = detail::int_ops;
+    constexpr int R1 = static_cast<int>(I::single_rows);
+    constexpr int RB = static_cast<int>(I::batch_rows), FB = static_cast<int>(I::batch_frames);
     std::uint32_t r = 0;
-    if (frames == 1)  // one frame is limited by reading the weights: more rows in flight at once
+    if (frames == 1) {  // limited by reading the weights: many rows in flight at once
         for (; r + R1 <= rows; r += R1)
             detail::dot_i8_i16_block<R1, 1>(w + std::size_t{r} * w_stride, w_stride, x, ldx, n, out + r, ldo, accumulate);
-    for (; r + R <= rows; r += R) {
-        const std::int8_t* wr = w + std::size_t{r} * w_stride;
-        std::size_t f = 0;
-        for (; f + F <= frames; f += F)
-            detail::dot_i8_i16_block<R, F>(wr, w_stride, x + f * ldx, ldx, n, out + f * ldo + r, ldo, accumulate);
-        for (; f < frames; ++f)
-            detail::dot_i8_i16_block<R, 1>(wr, w_stride, x + f * ldx, ldx, n, out + f * ldo + r, ldo, accumulate);
+    } else {
+        // Many frames: each chunk of RB rows is widened to int16 once and used by every frame.
+        alignas(64) std::int16_t wb[RB * 512];
+        for (; r + RB <= rows; r += RB)
+            for (std::uint32_t c0 = 0, c1 = 0; c0 < n; c0 = c1) {
+                c1 = detail::int_chunk_end(c0, n);
+                const std::uint32_t m = c1 - c0;
+                for (int q = 0; q < RB; ++q) {
+                    const std::int8_t* src = w + (std::size_t{r} + q) * w_stride + c0;
+                    std::int16_t* dst = wb + q * 512;
+                    std::uint32_t c = 0;
+                    for (; c + I::step <= m; c += I::step) I::store16(dst + c, I::load_w(src + c));
+                    if (c < m) I::store16(dst + c, I::load_w_partial(src + c, m - c));  // zero-padded to the step
+                }
+                const bool add = accumulate || c0 > 0;
+                std::size_t f = 0;
+                for (; f + FB <= frames; f += FB)
+                    detail::dot_w16_chunk<RB, FB>(wb, x + f * ldx + c0, ldx, m, out + f * ldo + r, ldo, add);
+                for (; f < frames; ++f) detail::dot_w16_chunk<RB, 1>(wb, x + f * ldx + c0, ldx, m, out + f * ldo + r, ldo, add);
+            }
     }
     for (; r < rows; ++r)
         for (std::size_t f = 0; f < frames; ++f)
@@ -1025,9 +1080,9 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
             const std::int8_t* row = w + std::size_t{r} * w_stride;
             const std::int16_t* xf = x + f * ldx;
             std::int64_t total = 0;
-            for (std::uint32_t c0 = 0; c0 < n; c0 += 256) {
-                const std::uint32_t c1 = n - c0 < 256 ? n : c0 + 256;
-                std::int32_t acc = 0;  // at most 256 products of at most 2^22
+            for (std::uint32_t c0 = 0, c1 = 0; c0 < n; c0 = c1) {
+                c1 = detail::int_chunk_end(c0, n);
+                std::int32_t acc = 0;  // at most 511 products of at most 2^22
                 for (std::uint32_t c = c0; c < c1; ++c) acc += std::int32_t{row[c]} * std::int32_t{xf[c]};
                 total += acc;
             }
