@@ -4,9 +4,17 @@
 # evaluator of tools/nemf_fixed.py, FXPT validation, API errors. fixed_point_generated: the shipped model,
 # quantized to int8 and int16 and given an FXPT section during the run (files in NEMF_GOLDEN_DIR, which the
 # noexcept, sanitizer and aarch64 stages of tools/run_tests.sh read from the release build).
+# fixed_point_scalar / fixed_point_avx2: the same tests with the plain-loop and the AVX2 integer products
+# (speed_tests.cmake's helpers), against the same reference bits.
 nemf_test(test_fixed_point)
-add_test(NAME fixed_point COMMAND test_fixed_point "--test-case-exclude=*generated*")
+add_test(NAME fixed_point COMMAND test_fixed_point "--test-case-exclude=*generated*,*paper*")
 add_test(NAME fixed_point_generated COMMAND test_fixed_point "--test-case=*generated*")
+nemf_scalar_test(test_fixed_point_scalar test_fixed_point.cpp)
+add_test(NAME fixed_point_scalar COMMAND test_fixed_point_scalar "--test-case-exclude=*generated*,*paper*")
+if(NEMF_AVX2_TESTS)
+  nemf_avx2_test(test_fixed_point_avx2 test_fixed_point.cpp)
+  add_test(NAME fixed_point_avx2 COMMAND test_fixed_point_avx2 "--test-case-exclude=*generated*,*paper*")
+endif()
 set_tests_properties(fixed_point_generated PROPERTIES TIMEOUT 600)
 if(NEMF_GENERATE_GOLDEN)
   file(MAKE_DIRECTORY ${NEMF_GOLDEN_DIR})
@@ -23,4 +31,14 @@ if(NEMF_GENERATE_GOLDEN)
                          FIXTURES_SETUP fixed_default TIMEOUT 300)
   endforeach()
   set_tests_properties(fixed_point_generated PROPERTIES FIXTURES_REQUIRED fixed_default)
+  # fixed_point_paper: the paper-size model's int8 blob of the precision tests with an FXPT section,
+  # integer-only against f32 (reported; the goal is not gating, as for the float int8 path).
+  add_test(NAME fixed_point_generate_paper
+           COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/nemf_fixed.py ${NEMF_PRECISION_DIR}/paper_dense.int8.nemf
+                   -o ${NEMF_GOLDEN_DIR}/fixed_paper_int8.nemf)
+  set_tests_properties(fixed_point_generate_paper PROPERTIES FIXTURES_REQUIRED precision_paper FIXTURES_SETUP fixed_paper
+                       TIMEOUT 600)
+  add_test(NAME fixed_point_paper COMMAND test_fixed_point "--test-case=*paper*")
+  set_tests_properties(fixed_point_paper PROPERTIES FIXTURES_REQUIRED fixed_paper TIMEOUT 600)
+  target_compile_definitions(test_fixed_point PRIVATE NEMF_PRECISION_DIR="${NEMF_PRECISION_DIR}")
 endif()

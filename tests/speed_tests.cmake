@@ -18,7 +18,32 @@ function(nemf_scalar_test name source)
   endif()
 endfunction()
 
+# On x86-64 with NEMF_NATIVE, *_avx2 targets: the same sources built without AVX-512, so that an
+# AVX-512 machine also runs the AVX2 kernels (GCC and Clang apply -mno-avx512f whatever its position
+# relative to -march=native). On a machine without AVX-512 they repeat the main test.
+function(nemf_avx2_test name source)
+  add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
+  target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
+  target_compile_options(${name} PRIVATE -mno-avx512f)
+  target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
+                                             NEMF_ENABLE_ASSERTS)
+  if(NEMF_NO_EXCEPTIONS)
+    target_compile_options(${name} PRIVATE -fno-exceptions -fno-rtti)
+    target_compile_definitions(${name} PRIVATE DOCTEST_CONFIG_NO_EXCEPTIONS_BUT_WITH_ALL_ASSERTS)
+  endif()
+endfunction()
+if(NEMF_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set(NEMF_AVX2_TESTS ON)
+else()
+  set(NEMF_AVX2_TESTS OFF)
+endif()
+
 find_package(Threads REQUIRED)
+if(NEMF_AVX2_TESTS)
+  nemf_avx2_test(test_kernels_avx2 test_kernels.cpp)
+  target_link_libraries(test_kernels_avx2 PRIVATE Threads::Threads)
+  add_test(NAME kernels_avx2 COMMAND test_kernels_avx2 "--test-case-exclude=golden paper*")
+endif()
 nemf_scalar_test(test_kernels_scalar test_kernels.cpp)
 target_link_libraries(test_kernels PRIVATE Threads::Threads)
 target_link_libraries(test_kernels_scalar PRIVATE Threads::Threads)

@@ -243,6 +243,19 @@ TEST_CASE("fixed point generated: accuracy against the f32 decoder on the shippe
     CHECK(mean16 <= 0.05);
 }
 
+#ifdef NEMF_PRECISION_DIR
+// Known shortfall (issue 4), as for the float decoder's int8 weights (test_precision.cpp): the random
+// weights of the paper-size model give some nearly degenerate 6D outputs, which dominate the mean.
+TEST_CASE("fixed point paper: int8 integer-only path against f32 on the paper-size model (not gating)" * doctest::may_fail()) {
+    double mean8 = 0, max8 = 0, float8 = 0;
+    integer_against_float(generated_path("fixed_paper_int8.nemf"), std::string(NEMF_PRECISION_DIR) + "/paper_dense.nemf",
+                          mean8, max8, float8);
+    MESSAGE("paper model, integer-only path vs f32, joint rotations: int8 weights mean ", mean8, " max ", max8,
+            " deg (float decoder on the same weights: ", float8, " deg)");
+    CHECK(mean8 <= 0.5);
+}
+#endif
+
 TEST_CASE("fixed point: frame_to_t and the fixed-point helpers") {
     aligned_buffer b;
     REQUIRE(read_file(fixture_path("small_v2_int8_fxpt.nemf"), b));

@@ -841,6 +841,28 @@ namespace detail {
 // The end of the chunk that starts at c0: 256 columns, or all the rest when at most 511 remain (so
 // a small remainder does not cost a reduction of its own).
 constexpr std::uint32_t int_chunk_end(std::uint32_t c0, std::uint32_t n) noexcept { return n - c0 <= 511 ? n : c0 + 256; }
+// The n < Width elements at p, zero-padded, through a full-width load (tails without masked loads).
+template <std::uint32_t Width, class T, class Load>
+inline auto load_int_padded(const T* p, std::uint32_t n, Load load) noexcept {
+    T tmp[Width] = {};
+    std::memcpy(tmp, p, n * sizeof(T));
+    return load(tmp);
+}
+#if (defined(NEMF_KERNELS_AVX512) && defined(NEMF_KERNELS_AVX512_BW)) || defined(NEMF_KERNELS_AVX2)
+// total[k] += v[k] + v[k + 4] for k < 4 (the two halves of four sums), in int64.
+inline void add_widened4(__m256i v, std::int64_t* total) noexcept {
+    const __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+    __m256i* tp = reinterpret_cast<__m256i*>(total);
+    _mm256_storeu_si256(tp, _mm256_add_epi64(_mm256_loadu_si256(tp), _mm256_cvtepi32_epi64(q)));
+}
+// The sum of the eight int32 lanes.
+inline std::int32_t lane_sum(__m256i v) noexcept {
+    __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+    q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0x4E));
+    q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0xB1));
+    return _mm_cvtsi128_si32(q);
+}
+#endif
 #if defined(NEMF_KERNELS_AVX512) && defined(NEMF_KERNELS_AVX512_BW)
 struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16 int32 lanes
     // One frame: 8 rows stream at once (8 sums, 8 weight vectors); many frames: 8 widened rows x 2
@@ -872,16 +894,10 @@ struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16
         const __m512i t1 = _mm512_add_epi32(_mm512_maskz_unpacklo_epi32(0xFFFF, a[2], a[3]), _mm512_maskz_unpackhi_epi32(0xFFFF, a[2], a[3]));
         const __m512i u = _mm512_add_epi32(_mm512_maskz_unpacklo_epi64(0xFF, t0, t1), _mm512_maskz_unpackhi_epi64(0xFF, t0, t1));
         const __m256i v = _mm256_add_epi32(_mm512_maskz_extracti64x4_epi64(0xFF, u, 0), _mm512_maskz_extracti64x4_epi64(0xFF, u, 1));
-        const __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-        __m256i* tp = reinterpret_cast<__m256i*>(total);
-        _mm256_storeu_si256(tp, _mm256_add_epi64(_mm256_loadu_si256(tp), _mm256_cvtepi32_epi64(q)));
+        add_widened4(v, total);
     }
     static std::int64_t reduce1(acc a) noexcept {
-        const __m256i v = _mm256_add_epi32(_mm512_maskz_extracti64x4_epi64(0xFF, a, 0), _mm512_maskz_extracti64x4_epi64(0xFF, a, 1));
-        __m128i q = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0x4E));
-        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0xB1));
-        return _mm_cvtsi128_si32(q);
+        return lane_sum(_mm256_add_epi32(_mm512_maskz_extracti64x4_epi64(0xFF, a, 0), _mm512_maskz_extracti64x4_epi64(0xFF, a, 1)));
     }
 };
 #define NEMF_KERNELS_INT_SIMD 1
@@ -895,29 +911,13 @@ struct int_ops {  // 16 columns a step into 8 int32 lanes
     static wvec load_w(const std::int8_t* p) noexcept { return _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }
     static xvec load_x(const std::int16_t* p) noexcept { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
     static void store16(std::int16_t* p, wvec v) noexcept { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), v); }
-    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
-        std::int8_t tmp[16] = {};
-        std::memcpy(tmp, p, n);
-        return load_w(tmp);
-    }
-    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept {
-        std::int16_t tmp[16] = {};
-        std::memcpy(tmp, p, n * sizeof(std::int16_t));
-        return load_x(tmp);
-    }
+    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept { return load_int_padded<16>(p, n, load_w); }
+    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept { return load_int_padded<16>(p, n, load_x); }
     static acc madd(acc a, wvec w, xvec x) noexcept { return _mm256_add_epi32(a, _mm256_madd_epi16(w, x)); }
     static void reduce4(const acc* a, std::int64_t* total) noexcept {
-        const __m256i u = _mm256_hadd_epi32(_mm256_hadd_epi32(a[0], a[1]), _mm256_hadd_epi32(a[2], a[3]));
-        const __m128i q = _mm_add_epi32(_mm256_castsi256_si128(u), _mm256_extracti128_si256(u, 1));
-        __m256i* tp = reinterpret_cast<__m256i*>(total);
-        _mm256_storeu_si256(tp, _mm256_add_epi64(_mm256_loadu_si256(tp), _mm256_cvtepi32_epi64(q)));
+        add_widened4(_mm256_hadd_epi32(_mm256_hadd_epi32(a[0], a[1]), _mm256_hadd_epi32(a[2], a[3])), total);
     }
-    static std::int64_t reduce1(acc a) noexcept {
-        __m128i q = _mm_add_epi32(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
-        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0x4E));
-        q = _mm_add_epi32(q, _mm_shuffle_epi32(q, 0xB1));
-        return _mm_cvtsi128_si32(q);
-    }
+    static std::int64_t reduce1(acc a) noexcept { return lane_sum(a); }
 };
 #define NEMF_KERNELS_INT_SIMD 1
 #elif defined(NEMF_KERNELS_NEON)
@@ -930,16 +930,8 @@ struct int_ops {  // 8 columns a step: two widening multiply-accumulates into 4 
     static wvec load_w(const std::int8_t* p) noexcept { return vmovl_s8(vld1_s8(p)); }
     static xvec load_x(const std::int16_t* p) noexcept { return vld1q_s16(p); }
     static void store16(std::int16_t* p, wvec v) noexcept { vst1q_s16(p, v); }
-    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept {
-        std::int8_t tmp[8] = {};
-        std::memcpy(tmp, p, n);
-        return load_w(tmp);
-    }
-    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept {
-        std::int16_t tmp[8] = {};
-        std::memcpy(tmp, p, n * sizeof(std::int16_t));
-        return load_x(tmp);
-    }
+    static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept { return load_int_padded<8>(p, n, load_w); }
+    static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept { return load_int_padded<8>(p, n, load_x); }
     static acc madd(acc a, wvec w, xvec x) noexcept {
         return vmlal_high_s16(vmlal_s16(a, vget_low_s16(w), vget_low_s16(x)), w, x);
     }
@@ -954,7 +946,23 @@ struct int_ops {  // 8 columns a step: two widening multiply-accumulates into 4 
 #endif
 
 #if defined(NEMF_KERNELS_INT_SIMD)
-// A block of R rows x F frames, in chunks of 256 columns.
+// total[k] += the lane sum of a[k] for k < K, four at a time.
+template <int K>
+inline void reduce_sums(const int_ops::acc* a, std::int64_t* total) noexcept {
+    int k = 0;
+    for (; k + 4 <= K; k += 4) int_ops::reduce4(a + k, total + k);
+    for (; k < K; ++k) total[k] += int_ops::reduce1(a[k]);
+}
+// out[f * ldo + r] = (add ? out[f * ldo + r] : 0) + total[f * R + r].
+template <int R, int F>
+inline void store_sums(const std::int64_t* total, std::int64_t* out, std::size_t ldo, bool add) noexcept {
+    for (int f = 0; f < F; ++f)
+        for (int r = 0; r < R; ++r) {
+            std::int64_t& o = out[static_cast<std::size_t>(f) * ldo + r];
+            o = (add ? o : 0) + total[f * R + r];
+        }
+}
+// A block of R rows x F frames, in chunks of 256 columns (int_chunk_end).
 template <int R, int F>
 inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const std::int16_t* x, std::size_t ldx,
                              std::uint32_t n, std::int64_t* out, std::size_t ldo, bool accumulate) noexcept {
@@ -986,15 +994,9 @@ inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const s
                 for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
             }
         }
-        int k = 0;
-        for (; k + 4 <= K; k += 4) I::reduce4(a + k, total + k);
-        for (; k < K; ++k) total[k] += I::reduce1(a[k]);
+        reduce_sums<K>(a, total);
     }
-    for (int f = 0; f < F; ++f)
-        for (int r = 0; r < R; ++r) {
-            std::int64_t& o = out[static_cast<std::size_t>(f) * ldo + r];
-            o = (accumulate ? o : 0) + total[f * R + r];
-        }
+    store_sums<R, F>(total, out, ldo, accumulate);
 }
 // Batched: the same sums with the weights of R rows x one chunk widened to int16 once (wb: R rows
 // of 512, zero-padded to whole steps) and used for every frame.
@@ -1024,14 +1026,8 @@ inline void dot_w16_chunk(const std::int16_t* wb, const std::int16_t* x, std::si
         }
     }
     std::int64_t total[K] = {};
-    int k = 0;
-    for (; k + 4 <= K; k += 4) I::reduce4(a + k, total + k);
-    for (; k < K; ++k) total[k] += I::reduce1(a[k]);
-    for (int f = 0; f < F; ++f)
-        for (int r = 0; r < R; ++r) {
-            std::int64_t& o = out[static_cast<std::size_t>(f) * ldo + r];
-            o = (add ? o : 0) + total[f * R + r];
-        }
+    reduce_sums<K>(a, total);
+    store_sums<R, F>(total, out, ldo, add);
 }
 #endif
 }  // namespace detail
