@@ -19,15 +19,24 @@ if(NEMF_NO_EXCEPTIONS)
   target_compile_options(nemf_test_main PUBLIC -fno-exceptions -fno-rtti)
 endif()
 
-function(nemf_test name)
-  add_executable(${name} ${name}.cpp $<TARGET_OBJECTS:nemf_test_main>)
+# A test executable `name` from `source`, with extra compile DEFINITIONS and OPTIONS (the variants of
+# speed_tests.cmake: NEMF_FORCE_SCALAR, -mno-avx512f).
+function(nemf_test_target name source)
+  cmake_parse_arguments(PARSE_ARGV 2 arg "" "" "DEFINITIONS;OPTIONS")
+  add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
   target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
   target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
-                                             NEMF_ENABLE_ASSERTS)
+                                             NEMF_ENABLE_ASSERTS ${arg_DEFINITIONS})
+  if(arg_OPTIONS)
+    target_compile_options(${name} PRIVATE ${arg_OPTIONS})
+  endif()
   if(NEMF_NO_EXCEPTIONS)
     target_compile_options(${name} PRIVATE -fno-exceptions -fno-rtti)
     target_compile_definitions(${name} PRIVATE DOCTEST_CONFIG_NO_EXCEPTIONS_BUT_WITH_ALL_ASSERTS)
   endif()
+endfunction()
+function(nemf_test name)
+  nemf_test_target(${name} ${name}.cpp)
 endfunction()
 
 foreach(t test_blob test_rotations test_layers test_skeleton test_field test_encoder)

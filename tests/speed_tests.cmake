@@ -8,29 +8,14 @@ add_test(NAME kernels COMMAND test_kernels "--test-case-exclude=golden paper*")
 add_test(NAME kernels_golden_paper COMMAND test_kernels "--test-case=golden paper*")
 
 function(nemf_scalar_test name source)
-  add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
-  target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
-  target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
-                                             NEMF_ENABLE_ASSERTS NEMF_FORCE_SCALAR)
-  if(NEMF_NO_EXCEPTIONS)
-    target_compile_options(${name} PRIVATE -fno-exceptions -fno-rtti)
-    target_compile_definitions(${name} PRIVATE DOCTEST_CONFIG_NO_EXCEPTIONS_BUT_WITH_ALL_ASSERTS)
-  endif()
+  nemf_test_target(${name} ${source} DEFINITIONS NEMF_FORCE_SCALAR)
 endfunction()
 
 # On x86-64 with NEMF_NATIVE, *_avx2 targets: the same sources built without AVX-512, so that an
 # AVX-512 machine also runs the AVX2 kernels (GCC and Clang apply -mno-avx512f whatever its position
 # relative to -march=native). On a machine without AVX-512 they repeat the main test.
 function(nemf_avx2_test name source)
-  add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
-  target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
-  target_compile_options(${name} PRIVATE -mno-avx512f)
-  target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
-                                             NEMF_ENABLE_ASSERTS)
-  if(NEMF_NO_EXCEPTIONS)
-    target_compile_options(${name} PRIVATE -fno-exceptions -fno-rtti)
-    target_compile_definitions(${name} PRIVATE DOCTEST_CONFIG_NO_EXCEPTIONS_BUT_WITH_ALL_ASSERTS)
-  endif()
+  nemf_test_target(${name} ${source} OPTIONS -mno-avx512f)
 endfunction()
 if(NEMF_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(NEMF_AVX2_TESTS ON)

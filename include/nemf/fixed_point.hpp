@@ -4,8 +4,8 @@
 // int8 or int16 weight matrices and an FXPT section (made by tools/nemf_fixed.py):
 //   * activations are int16 at a per-block exponent (v stands for v * 2^-s), latents int16 at the
 //     blob's latent exponent, t int32 Q24;
-//   * products accumulate exactly: int8 x int16 in int32 over chunks of 256 columns (no chunk can
-//     overflow; kernels::dot_i8_i16, SIMD where the target has it: an exact integer sum is the same
+//   * products accumulate exactly: int8 x int16 in int32 over chunks of at most 511 columns (no chunk
+//     can overflow; kernels::dot_i8_i16, SIMD where the target has it: an exact integer sum is the same
 //     in any order), int16 x int16 in int64; each row is then rescaled by its Q31 multiplier and shift;
 //   * LayerNorm in integers: mean and variance by rounded division, floor square root, one
 //     reciprocal per block; the positional encoding from a 32-bit phase (one turn = 2^32) and an
@@ -98,18 +98,13 @@ inline void positional_encoding(std::int32_t t, std::uint32_t bandwidth, std::in
         out[2 * i + 1] = sin_turns(phase + 0x40000000u);  // cos = sin a quarter turn later
     }
 }
-// Row r of an integer weight view times an int16 vector, exactly.
+// Row r of an integer weight view times an int16 vector, exactly (int8: kernels::dot_i8_i16).
 inline std::int64_t dot_row(const weight_view& w, std::uint32_t r, const std::int16_t* x) noexcept {
     const std::uint32_t n = w.cols;
     std::int64_t total = 0;
     if (w.type == dtype::i8) {
-        const std::int8_t* row = static_cast<const std::int8_t*>(w.data) + std::size_t{r} * w.stride;
-        for (std::uint32_t c0 = 0; c0 < n; c0 += 256) {
-            const std::uint32_t c1 = n - c0 < 256 ? n : c0 + 256;
-            std::int32_t acc = 0;  // |127 * 32768| * 256 < 2^31
-            for (std::uint32_t c = c0; c < c1; ++c) acc += std::int32_t{row[c]} * std::int32_t{x[c]};
-            total += acc;
-        }
+        kernels::dot_i8_i16(static_cast<const std::int8_t*>(w.data) + std::size_t{r} * w.stride, w.stride, 1, x, 0, n, 1,
+                            &total, 1);
     } else {
         const std::int16_t* row = static_cast<const std::int16_t*>(w.data) + std::size_t{r} * w.stride;
         for (std::uint32_t c = 0; c < n; ++c) total += std::int64_t{std::int32_t{row[c]} * std::int32_t{x[c]}};
@@ -256,12 +251,10 @@ inline std::int64_t requantize_row(std::int64_t* y, std::uint32_t n, std::uint32
     std::int64_t sum = 0;
     for (std::uint32_t o = 0; o < n; ++o) {
         std::int64_t v = (y[o] + pre_half) >> pre_s;
-        v = v > accumulator_limit ? accumulator_limit : (v < -accumulator_limit ? -accumulator_limit : v);
-        v *= std::int64_t{multiplier[o]};
+        v = clamp(v, accumulator_limit) * std::int64_t{multiplier[o]};
         // rs(v, s) as ((v >> (s - 1)) + 1) >> 1: the same floor, in a form compilers vectorise.
         const std::int64_t s = shift[o];
-        v = (((v >> (s - 1)) + 1) >> 1) + std::int64_t{c[o]};
-        v = v > limit ? limit : (v < -limit ? -limit : v);
+        v = clamp((((v >> (s - 1)) + 1) >> 1) + std::int64_t{c[o]}, limit);
         y[o] = v;
         sum += v;
     }
@@ -364,12 +357,11 @@ inline void decode_pass(const binding& b, const std::int32_t* t, std::size_t fra
                 for (std::size_t f0 = 0; f0 < frames; f0 += tile_frames) {
                     const std::size_t nf = frames - f0 < tile_frames ? frames - f0 : tile_frames;
                     dot_rows(w, o0, rows, h_cur + f0 * ldh, ldh, nf, acc, tile_rows);
-                    for (std::size_t f = 0; f < nf; ++f)
-                        for (std::uint32_t r = 0; r < rows; ++r) {
-                            const std::uint32_t o = o0 + r;
-                            const std::int64_t v = rescale(acc[f * tile_rows + r], hd.pre_shift, hd.multiplier[o], hd.shift[o]) + hd.bias[o];
-                            out[(f0 + f) * w.rows + o] = static_cast<std::int32_t>(clamp(v, head_limit));
-                        }
+                    for (std::size_t f = 0; f < nf; ++f) {
+                        std::int64_t* af = acc + f * tile_rows;
+                        requantize_row(af, rows, hd.pre_shift, hd.multiplier + o0, hd.shift + o0, hd.bias + o0, head_limit);
+                        for (std::uint32_t r = 0; r < rows; ++r) out[(f0 + f) * w.rows + o0 + r] = static_cast<std::int32_t>(af[r]);
+                    }
                 }
             }
         }

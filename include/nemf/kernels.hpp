@@ -962,6 +962,16 @@ inline void store_sums(const std::int64_t* total, std::int64_t* out, std::size_t
             o = (add ? o : 0) + total[f * R + r];
         }
 }
+// One step of a block: a[f * R + r] += wv[r] . x[f * ldx + c ...]; m < step: the x tail, zero-padded.
+template <int R, int F, class W>
+inline void madd_step(int_ops::acc* a, const W* wv, const std::int16_t* x, std::size_t ldx, std::uint32_t c,
+                      std::uint32_t m = int_ops::step) noexcept {
+    for (int f = 0; f < F; ++f) {
+        const std::int16_t* xf = x + static_cast<std::size_t>(f) * ldx + c;
+        const int_ops::xvec xv = m < int_ops::step ? int_ops::load_x_partial(xf, m) : int_ops::load_x(xf);
+        for (int r = 0; r < R; ++r) a[f * R + r] = int_ops::madd(a[f * R + r], wv[r], xv);
+    }
+}
 // A block of R rows x F frames, in chunks of 256 columns (int_chunk_end).
 template <int R, int F>
 inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const std::int16_t* x, std::size_t ldx,
@@ -980,19 +990,13 @@ inline void dot_i8_i16_block(const std::int8_t* w, std::size_t w_stride, const s
         for (; c < c1_full; c += I::step) {
             typename I::wvec wv[R];
             for (int r = 0; r < R; ++r) wv[r] = I::load_w(w + static_cast<std::size_t>(r) * w_stride + c);
-            for (int f = 0; f < F; ++f) {
-                const typename I::xvec xv = I::load_x(x + static_cast<std::size_t>(f) * ldx + c);
-                for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
-            }
+            madd_step<R, F>(a, wv, x, ldx, c);
         }
         if (c < c1) {  // the tail, zero-padded: 0 * 0 adds nothing
             const std::uint32_t m = c1 - c;
             typename I::wvec wv[R];
             for (int r = 0; r < R; ++r) wv[r] = I::load_w_partial(w + static_cast<std::size_t>(r) * w_stride + c, m);
-            for (int f = 0; f < F; ++f) {
-                const typename I::xvec xv = I::load_x_partial(x + static_cast<std::size_t>(f) * ldx + c, m);
-                for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
-            }
+            madd_step<R, F>(a, wv, x, ldx, c, m);
         }
         reduce_sums<K>(a, total);
     }
@@ -1009,21 +1013,14 @@ inline void dot_w16_chunk(const std::int16_t* wb, const std::int16_t* x, std::si
     for (int k = 0; k < K; ++k) a[k] = I::zero();
     const std::uint32_t full = m - m % I::step;
     std::uint32_t c = 0;
+    typename I::xvec wv[R];
     for (; c < full; c += I::step) {
-        typename I::xvec wv[R];
         for (int r = 0; r < R; ++r) wv[r] = I::load_x(wb + r * 512 + c);
-        for (int f = 0; f < F; ++f) {
-            const typename I::xvec xv = I::load_x(x + static_cast<std::size_t>(f) * ldx + c);
-            for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
-        }
+        madd_step<R, F>(a, wv, x, ldx, c);
     }
     if (c < m) {  // the tail: wb is zero-padded, x is read only up to m
-        typename I::xvec wv[R];
         for (int r = 0; r < R; ++r) wv[r] = I::load_x(wb + r * 512 + c);
-        for (int f = 0; f < F; ++f) {
-            const typename I::xvec xv = I::load_x_partial(x + static_cast<std::size_t>(f) * ldx + c, m - c);
-            for (int r = 0; r < R; ++r) a[f * R + r] = I::madd(a[f * R + r], wv[r], xv);
-        }
+        madd_step<R, F>(a, wv, x, ldx, c, m - c);
     }
     std::int64_t total[K] = {};
     reduce_sums<K>(a, total);
