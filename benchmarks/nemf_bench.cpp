@@ -197,6 +197,19 @@ int main(int argc, char** argv) {
     });
     std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
+    // int8 weights with 8-bit activations quantized per frame (activation_arithmetic::dynamic_int8).
+    const bool int8 = !m.mixed_weight_precision() && m.weight_precision() == nemf::dtype::i8;
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    const char* dprec = "int8-dynamic";
+    if (int8) {
+        const bench::stats sd = time_runs(runs, batch, [&] {
+            ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp, dyn) == nemf::status::ok;
+        });
+        std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sd, w.folded_bytes, w.folded_flops, extra, dprec).c_str());
+        std::fprintf(stderr, "nemf %s int8 weights, 8-bit dynamic activations: batch %d %.4f ms/frame\n", name, batch, sd.median);
+    }
+
     if (m.has_skeleton()) {
         std::vector<glm::quat> q(std::size_t(batch) * a.num_joints);
         std::vector<glm::vec3> p(std::size_t(batch) * a.num_joints);
@@ -214,6 +227,12 @@ int main(int argc, char** argv) {
             ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out) == nemf::status::ok;
         });
         std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+        if (int8) {
+            const bench::stats pd = time_runs(runs, batch, [&] {
+                ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out, dyn) == nemf::status::ok;
+            });
+            std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pd, w.folded_bytes, w.folded_flops, extra, dprec).c_str());
+        }
     }
     if (m.has_fixed_point()) {
         // The integer-only decoder (fixed_point.hpp): batch 1, the same latents quantized to its exponent.

@@ -28,6 +28,11 @@ if(NEMF_AVX2_TESTS)
   nemf_avx2_test(test_kernels_avx2 test_kernels.cpp)
   target_link_libraries(test_kernels_avx2 PRIVATE Threads::Threads)
   add_test(NAME kernels_avx2 COMMAND test_kernels_avx2 "--test-case-exclude=golden paper*")
+  # AVX-512 without VNNI: the integer products through pmaddwd (int8 x int16, u8 x int8) instead of
+  # vpdpwssd / vpdpbusd.
+  nemf_test_target(test_kernels_no_vnni test_kernels.cpp OPTIONS -mno-avx512vnni)
+  target_link_libraries(test_kernels_no_vnni PRIVATE Threads::Threads)
+  add_test(NAME kernels_no_vnni COMMAND test_kernels_no_vnni "--test-case-exclude=golden paper*")
 endif()
 nemf_scalar_test(test_kernels_scalar test_kernels.cpp)
 target_link_libraries(test_kernels PRIVATE Threads::Threads)

@@ -192,6 +192,37 @@ TEST_CASE("the batched decode calls make no heap allocation") {
     CHECK(during == 0);
 }
 
+TEST_CASE("the batched calls with 8-bit dynamic activations make no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v2_int8.nemf"), bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const nemf::architecture& a = m.arch();
+    constexpr std::size_t frames = 200;
+    std::vector<float> z_l(a.z_l_size, 0.25f), z_g(a.z_g_size, -0.5f), t(frames), local(frames * a.local_out),
+        global(frames * a.global_out), binding(nemf::binding_size_bytes(m) / 4);
+    for (std::size_t i = 0; i < frames; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.7);
+    const std::size_t ws_bytes = nemf::batch_workspace_size_bytes(m, 128);
+    nemf_test::aligned_buffer ws(ws_bytes);
+    std::vector<glm::mat3> locals(frames * a.num_joints);
+    std::vector<glm::vec3> pos(frames * a.num_joints);
+    nemf::frame_outputs out;
+    out.local_rotations = locals.data();
+    out.positions = pos.data();
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    nemf::latent_binding b;
+
+    const long before = g_allocations.load();
+    bool ok = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * 4, b).ok();
+    ok = ok && nemf::decode_frames(b, t.data(), frames, ws.data(), ws_bytes, out, dyn) == nemf::status::ok;
+    ok = ok && nemf::decode_heads_batch(b, t.data(), frames, ws.data(), ws_bytes, local.data(), global.data(), dyn) ==
+                   nemf::status::ok;
+    const long during = g_allocations.load() - before;
+    CHECK(ok);
+    CHECK(during == 0);
+}
+
 TEST_CASE("encode makes no heap allocation") {
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(nemf_test::generated_path("encoders.nemf"), bytes));

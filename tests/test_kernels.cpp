@@ -92,6 +92,107 @@ TEST_CASE("exact int8 x int16 products: every size, tail, block shape and the ex
     }
 }
 
+namespace {
+// The documented quantization of kernels::quantize_u8_t, one lane at a time (the test's reference).
+void reference_quantize(const std::vector<float>& xt, std::size_t ldx, std::uint32_t rows, std::size_t f, bool is_signed,
+                        std::vector<std::uint8_t>& q, float& scale) {
+    const float qmax = is_signed ? 127.0f : 255.0f, offset = is_signed ? 128.5f : 0.5f;
+    float m = 0.0f;
+    for (std::uint32_t c = 0; c < rows; ++c) m = std::max(m, is_signed ? std::fabs(xt[c * ldx + f]) : xt[c * ldx + f]);
+    scale = m / qmax;
+    const float inv = m > 0.0f ? qmax / m : 0.0f;
+    q.assign(rows, 0);
+    for (std::uint32_t c = 0; c < rows; ++c) {
+        const float v = std::fma(xt[c * ldx + f], inv, offset);
+        q[c] = static_cast<std::uint8_t>(v < 0.0f ? 0.0f : (v >= 255.0f ? 255.0f : std::trunc(v)));
+    }
+}
+}  // namespace
+
+TEST_CASE("8-bit activations: quantize_u8_t follows its definition, gemm_t_accumulate_u8 sums exactly") {
+    std::mt19937 rng(11);
+    std::uniform_int_distribution<int> wd(-128, 127);
+    for (std::uint32_t n : {1u, 2u, 3u, 4u, 5u, 14u, 63u, 256u, 271u, 8192u}) {
+        for (std::size_t lanes : {16u, 32u, 48u, 128u}) {
+            for (int mode = 0; mode < 3; ++mode) {  // 0 unsigned, 1 signed, 2 extremes (unsigned)
+                if (n == 8192u && lanes > 16) continue;
+                const bool is_signed = mode == 1;
+                CAPTURE(n);
+                CAPTURE(lanes);
+                CAPTURE(mode);
+                const std::size_t ldx = lanes + 16, ldq = lanes + 16, ldy = lanes + 16;
+                const std::uint32_t rows = 9, stride = n + 3;
+                std::vector<float> xt(std::size_t{n} * ldx);
+                std::uniform_real_distribution<float> xd(is_signed ? -2.0f : 0.0f, 3.0f);
+                for (std::size_t i = 0; i < xt.size(); ++i) xt[i] = mode == 2 ? 5.0f : xd(rng);
+                for (std::size_t f = 0; f < lanes; f += 7)  // some lanes all zero
+                    if (f % 3 == 2)
+                        for (std::uint32_t c = 0; c < n; ++c) xt[c * ldx + f] = 0.0f;
+                std::vector<std::int8_t> w(std::size_t{rows} * stride + 1);
+                for (auto& v : w) v = static_cast<std::int8_t>(mode == 2 ? -128 : wd(rng));
+                const std::int8_t* pw = w.data() + 1;  // odd offset: no alignment assumed
+                std::vector<float> ws(rows);
+                for (std::uint32_t r = 0; r < rows; ++r) ws[r] = 0.001f * float(r + 1);
+                nemf::weight_view view;
+                view.type = nemf::dtype::i8;
+                view.data = pw;
+                view.rows = rows;
+                view.cols = n;
+                view.stride = stride;
+                view.scales = ws.data();
+
+                const std::size_t groups = (n + 3) / 4;
+                std::vector<std::uint32_t> xq(groups * ldq, 0xDEADBEEFu);
+                std::vector<float> scale(lanes, -1.0f);
+                k::quantize_u8_t(xt.data(), ldx, n, lanes, is_signed, xq.data(), ldq, scale.data());
+                std::vector<float> y(std::size_t{rows} * ldy), y0;
+                for (std::size_t i = 0; i < y.size(); ++i) y[i] = 0.25f * float(i % 5);
+                y0 = y;
+                k::gemm_t_accumulate_u8(view, xq.data(), ldq, scale.data(), is_signed, lanes, y.data(), ldy);
+
+                std::size_t bad_q = 0, bad_scale = 0, bad_y = 0;
+                std::vector<std::uint8_t> q;
+                for (std::size_t f = 0; f < lanes; ++f) {
+                    float s = 0;
+                    reference_quantize(xt, ldx, n, f, is_signed, q, s);
+                    bad_scale += scale[f] != s;
+                    for (std::uint32_t c = 0; c < n; ++c) bad_q += ((xq[(c / 4) * ldq + f] >> (8 * (c % 4))) & 0xFFu) != q[c];
+                    for (std::uint32_t c = n; c < groups * 4; ++c) bad_q += ((xq[(c / 4) * ldq + f] >> (8 * (c % 4))) & 0xFFu) != 0;
+                    for (std::uint32_t r = 0; r < rows; ++r) {
+                        std::int64_t acc = 0;
+                        for (std::uint32_t c = 0; c < n; ++c)
+                            acc += std::int64_t{pw[std::size_t{r} * stride + c]} * (std::int64_t{q[c]} - (is_signed ? 128 : 0));
+                        // The one float step: y + float(acc) * (ws[r] * scale[f]), fused or not.
+                        const double expect = double(y0[r * ldy + f]) + double(float(acc)) * double(ws[r] * s);
+                        const double tol = 1e-6 * (std::fabs(expect) + std::fabs(double(float(acc)) * double(ws[r] * s))) + 1e-30;
+                        bad_y += !(std::fabs(double(y[r * ldy + f]) - expect) <= tol);
+                    }
+                }
+                CHECK(bad_scale == 0);
+                CHECK(bad_q == 0);
+                CHECK(bad_y == 0);
+            }
+        }
+    }
+}
+
+TEST_CASE("8-bit activations: a lane with NaN or infinity gets a NaN scale, the other lanes are unaffected") {
+    const std::uint32_t n = 10;
+    const std::size_t lanes = 32, ld = 32;
+    std::vector<float> xt(n * ld, 1.0f);
+    xt[3 * ld + 5] = std::numeric_limits<float>::quiet_NaN();
+    xt[7 * ld + 20] = std::numeric_limits<float>::infinity();
+    std::vector<std::uint32_t> xq(3 * ld);
+    std::vector<float> scale(lanes);
+    for (bool is_signed : {false, true}) {
+        k::quantize_u8_t(xt.data(), ld, n, lanes, is_signed, xq.data(), ld, scale.data());
+        CHECK(std::isnan(scale[5]));
+        CHECK(std::isnan(scale[20]));
+        CHECK(scale[0] == (is_signed ? 1.0f / 127.0f : 1.0f / 255.0f));
+        CHECK(xq[0] == 0xFFFFFFFFu);  // 1.0 is the lane maximum: byte 255 signed or unsigned
+    }
+}
+
 TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, batch == single") {
     for (std::uint32_t rows : {1u, 3u, 4u, 5u, 8u, 9u, 13u, 32u}) {
         for (std::uint32_t n : kSizes) {
@@ -400,8 +501,8 @@ namespace {
 struct small_model {
     aligned_buffer bytes;
     nemf::model m;
-    small_model() {
-        REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), bytes));
+    explicit small_model(const char* fixture = "small_v1.nemf") {
+        REQUIRE(nemf_test::read_file(nemf_test::fixture_path(fixture), bytes));
         REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     }
 };
@@ -650,6 +751,90 @@ TEST_CASE("the batched calls check their arguments") {
     CHECK(nemf::decode_heads_characters(mixed, nullptr, 0, nullptr, 0, nullptr, nullptr) == status::ok);
     CHECK(nemf::batch_workspace_size_bytes(nemf::model{}, 4) == 0);
     CHECK(nemf::batch_workspace_size_bytes(m, 1000) == nemf::batch_workspace_size_bytes(m, 128));
+}
+
+TEST_CASE("dynamic_int8: frames are independent of their batch, characters and threads agree, arguments are checked") {
+    small_model sm("small_v2_int8.nemf");
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    REQUIRE(m.weight_precision() == nemf::dtype::i8);
+    bound_clip clip(m, 3), other(m, 9);
+    constexpr std::size_t frames = 150;  // two passes of 128
+    std::vector<float> t(frames);
+    for (std::size_t i = 0; i < frames; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.83);
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128)), ws16(nemf::batch_workspace_size_bytes(m, 16));
+    frame_arrays all(a, frames), one(a, frames), split(a, frames), flt(a, frames), chars(a, frames);
+    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), all.out, dyn) == nemf::status::ok);
+    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), flt.out) == nemf::status::ok);
+    for (std::size_t f = 0; f < frames; ++f)  // one frame per call, the 16-frame workspace
+        REQUIRE(nemf::decode_frames(clip.b, t.data() + f, 1, ws16.data(), ws16.size(), nemf::frame_outputs_at(one.out, a, f),
+                                    dyn) == nemf::status::ok);
+    for (std::size_t first = 0; first < frames; first += 37)  // uneven ranges, as threads would take them
+        REQUIRE(nemf::decode_frames(clip.b, t.data() + first, std::min<std::size_t>(37, frames - first), ws16.data(),
+                                    ws16.size(), nemf::frame_outputs_at(split.out, a, first), dyn) == nemf::status::ok);
+    std::vector<nemf::latent_binding> who(frames);
+    for (std::size_t i = 0; i < frames; ++i) who[i] = i % 2 ? other.b : clip.b;
+    REQUIRE(nemf::decode_frames_characters(who.data(), t.data(), frames, ws.data(), ws.size(), chars.out, dyn) ==
+            nemf::status::ok);
+    frame_arrays other_all(a, frames);
+    REQUIRE(nemf::decode_frames(other.b, t.data(), frames, ws.data(), ws.size(), other_all.out, dyn) == nemf::status::ok);
+    std::size_t differ = 0, float_same = 0;
+    double max_head = 0;
+    for (std::size_t f = 0; f < frames; ++f) {
+        differ += !all.same_frame(one, f, f, a);
+        differ += !all.same_frame(split, f, f, a);
+        differ += !chars.same_frame(f % 2 ? other_all : all, f, f, a);
+        float_same += all.same_frame(flt, f, f, a);
+        max_head = std::max(max_head, all.head_diff(flt, f, f, a));
+    }
+    CHECK(differ == 0);
+    // It is a different arithmetic from float32 (not silently the same path), and close to it.
+    CHECK(float_same < frames / 10);
+    MESSAGE("small int8 model: max |head difference| dynamic_int8 vs float32 activations " << max_head);
+    CHECK(max_head > 0);
+    CHECK(max_head < 0.05);
+    std::vector<float> local(frames * a.local_out), global(frames * a.global_out);
+    REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), frames, ws.data(), ws.size(), local.data(), global.data(), dyn) ==
+            nemf::status::ok);
+    CHECK(std::memcmp(local.data(), all.local.data(), local.size() * 4) == 0);
+    CHECK(std::memcmp(global.data(), all.global.data(), global.size() * 4) == 0);
+    REQUIRE(nemf::decode_heads_characters(who.data(), t.data(), frames, ws.data(), ws.size(), local.data(), global.data(),
+                                          dyn) == nemf::status::ok);
+    CHECK(std::memcmp(local.data(), chars.local.data(), local.size() * 4) == 0);
+
+    using nemf::status;
+    // Passes of whole vector lanes: the single-frame workspace is too small for this mode.
+    aligned_buffer ws1(nemf::workspace_size_bytes(m));
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 1, ws1.data(), ws1.size(), local.data(), nullptr, dyn) ==
+          status::buffer_too_small);
+    CHECK(nemf::decode_frames(clip.b, t.data(), 3, ws1.data(), ws1.size(), all.out, dyn) == status::buffer_too_small);
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr, dyn) == status::null_argument);
+    nemf::decode_options bogus;
+    bogus.activations = static_cast<nemf::activation_arithmetic>(7);
+    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr, bogus) ==
+          status::bad_argument);
+    CHECK(nemf::decode_frames_characters(who.data(), t.data(), 3, ws.data(), ws.size(), all.out, bogus) == status::bad_argument);
+}
+
+TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batched bits") {
+    small_model sm;
+    const nemf::model& m = sm.m;
+    const auto& a = m.arch();
+    bound_clip clip(m, 4);
+    constexpr std::size_t frames = 40;
+    std::vector<float> t(frames);
+    for (std::size_t i = 0; i < frames; ++i) t[i] = nemf::frame_to_t(m, double(i) * 1.3);
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 64));
+    frame_arrays d(a, frames), f32(a, frames);
+    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), d.out, dyn) == nemf::status::ok);
+    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), f32.out) == nemf::status::ok);
+    double worst = 0;
+    for (std::size_t f = 0; f < frames; ++f) worst = std::max(worst, d.head_diff(f32, f, f, a));
+    CHECK(worst <= kBatchHeadTolerance);  // h and PE as two products instead of one: the same sums
 }
 
 TEST_CASE("batched decode matches the committed golden outputs (small fixture)") {

@@ -97,7 +97,9 @@ struct accuracy {
 
 // Decodes every (z, t) of a golden file with `m` (batched, or one decode_frame per t) and measures it
 // against the golden (the reference network's outputs). Every `stride`-th frame only, for the slow paths.
-accuracy measure(const nemf::model& m, const nemf_test::golden& g, bool batched, std::size_t stride = 1) {
+// `options` (batched only): e.g. activation_arithmetic::dynamic_int8.
+accuracy measure(const nemf::model& m, const nemf_test::golden& g, bool batched, std::size_t stride = 1,
+                 const nemf::decode_options& options = nemf::decode_options{}) {
     const nemf::architecture& a = m.arch();
     REQUIRE(g.z_l_size == a.z_l_size);
     REQUIRE(g.z_g_size == a.z_g_size);
@@ -130,7 +132,7 @@ accuracy measure(const nemf::model& m, const nemf_test::golden& g, bool batched,
         out.positions = pos.data();
         if (batched) {
             aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
-            REQUIRE(nemf::decode_frames(b, ts.data(), n, ws.data(), ws.size(), out) == nemf::status::ok);
+            REQUIRE(nemf::decode_frames(b, ts.data(), n, ws.data(), ws.size(), out, options) == nemf::status::ok);
         } else {
             aligned_buffer ws(nemf::workspace_size_bytes(m));
             for (std::size_t f = 0; f < n; ++f)
@@ -212,6 +214,20 @@ void accuracy_of_every_precision(const char* label, const std::string& stem, nem
         if (p.mre_goal_deg > 0) {
             CHECK(batched.mre_deg <= p.mre_goal_deg);
             CHECK(single.mre_deg <= p.mre_goal_deg);
+        }
+        if (p.type == nemf::dtype::i8) {
+            // The same int8 weights with 8-bit activations quantized per frame (the fast batched mode):
+            // the int8 goal holds for it too.
+            nemf::decode_options dyn;
+            dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+            const accuracy d = measure(lm.model, g, true, 1, dyn);
+            MESSAGE(std::string(label) << " int8, dynamic 8-bit activations: " << d.frames << " frames: MRE " << d.mre_deg
+                          << " deg (max " << d.max_re_deg << "), MPE " << d.mpe_cm << " cm (max " << d.max_pe_cm
+                          << "), max |head error| " << d.max_head);
+            CHECK(d.frames == batched.frames);
+            CHECK(std::isfinite(d.mre_deg));
+            CHECK(d.mre_deg != batched.mre_deg);  // the mode took effect (it is not the float-activation path)
+            CHECK(d.mre_deg <= p.mre_goal_deg);
         }
     }
 }

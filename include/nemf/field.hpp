@@ -102,6 +102,28 @@ inline result bind(const model& m, const float* z_l, std::size_t z_l_count, cons
     return r;
 }
 
+// How the batched calls multiply activations by int8 weight matrices (decode_options).
+enum class activation_arithmetic : std::uint8_t {
+    // Float activations (int8 weights are converted to float in registers). The batched results are
+    // bit-identical to the single-frame calls.
+    float32 = 0,
+    // Dynamic quantization, as "int8" means in ONNX Runtime's and TFLite's integer kernels: every
+    // block's inputs are quantized per frame to 8 bits (kernels::quantize_u8_t: h after a ReLU as
+    // [0, max] -> 0..255, PE and other signed inputs as [-max|x|, max|x|] -> 1..255 around 128) and
+    // multiplied by the int8 rows exactly in int32 (AVX-512 VNNI vpdpbusd where available), then
+    // scaled to float; bias, LayerNorm and ReLU stay float. About twice as fast batched as float32
+    // on AVX-512 VNNI, with a larger error (README: precision); weights of other types are multiplied
+    // in float as in float32. Frames stay independent (a frame's result does not depend on the other
+    // frames of the batch), so splitting a batch over threads gives the same bits. Needs a workspace
+    // of at least batch_workspace_size_bytes(m, 16) (passes of whole vector lanes), even for one frame.
+    dynamic_int8 = 1,
+};
+
+// Options of the batched decode calls; the default is what the calls without options do.
+struct decode_options {
+    activation_arithmetic activations = activation_arithmetic::float32;
+};
+
 namespace detail {
 constexpr std::size_t round_floats(std::size_t n) noexcept { return (n + 15) / 16 * 16; }  // 64-byte steps
 
@@ -115,6 +137,8 @@ constexpr std::size_t batch_pass_frames = 128;
 //   act:       two activation buffers [h | PE(t)] — frame-major rows for a pass of one frame, else
 //              feature-major (frames in the lanes, `lanes` = capacity floats per feature row);
 //   heads_t:   feature-major local and global head rows (passes of more than one frame);
+//   quant:     passes of more than one frame: the 8-bit quad rows of h and PE and their per-frame
+//              scales (activation_arithmetic::dynamic_int8);
 //   heads:     frame-major local and global head rows of the pass (what post-processing reads).
 struct workspace_layout {
     std::size_t joint_g, joint_l, fk_g, pos, post_total;
@@ -138,9 +162,15 @@ struct workspace_layout {
     std::size_t heads_t_floats(std::size_t capacity) const noexcept {
         return capacity == 1 ? 0 : (std::size_t{arch->local_out} + arch->global_out) * capacity;
     }
+    std::size_t h_quads() const noexcept { return (std::size_t{arch->hidden} + 3) / 4; }
+    std::size_t pe_quads() const noexcept { return (std::size_t{arch->pe_width()} + 3) / 4; }
+    std::size_t quant_floats(std::size_t capacity) const noexcept {  // uint32 quads and float scales
+        return capacity == 1 ? 0 : (h_quads() + pe_quads() + 2) * capacity;
+    }
     std::size_t act_a() const noexcept { return post_total; }
     std::size_t heads_t(std::size_t capacity) const noexcept { return post_total + act_floats(capacity); }
-    std::size_t local_rows(std::size_t capacity) const noexcept { return heads_t(capacity) + heads_t_floats(capacity); }
+    std::size_t quant(std::size_t capacity) const noexcept { return heads_t(capacity) + heads_t_floats(capacity); }
+    std::size_t local_rows(std::size_t capacity) const noexcept { return quant(capacity) + quant_floats(capacity); }
     std::size_t global_rows(std::size_t capacity) const noexcept { return local_rows(capacity) + capacity * local; }
     std::size_t total(std::size_t capacity) const noexcept { return global_rows(capacity) + capacity * global; }
 };
@@ -270,9 +300,10 @@ inline bool heads_out(const float* ht, std::size_t lanes, std::uint32_t rows, st
 // padding lanes evaluated at t = 0 with the first frame's binding and ignored). Frame f uses
 // bindings[f * binding_step] and t[f]; heads go to local[f * local_ld] and global[f * global_ld]
 // (either may be null; with global null the global blocks are skipped).
+// With q8 (activation_arithmetic::dynamic_int8) the int8 matrices multiply 8-bit quantized inputs.
 inline status heads_pass_many(const model& m, const latent_binding* bindings, std::size_t binding_step, const float* t,
                               std::size_t n, float* ws, std::size_t capacity, float* local, std::size_t local_ld,
-                              float* global, std::size_t global_ld) noexcept {
+                              float* global, std::size_t global_ld, bool q8) noexcept {
     const architecture& a = m.arch();
     const workspace_layout lay(a);
     const std::size_t L = capacity;                                        // floats per feature row
@@ -287,6 +318,21 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
         layers::positional_encoding(f < n ? t[f] : 0.0f, a.pe_bandwidth, pe);
         for (std::uint32_t k = 0; k < pe_w; ++k) cur[(H + k) * L + f] = nxt[(H + k) * L + f] = pe[k];
     }
+    // dynamic_int8: h and PE as 8-bit quad rows with one scale per frame; PE is quantized once.
+    auto* h_q = reinterpret_cast<std::uint32_t*>(ws + lay.quant(capacity));
+    std::uint32_t* pe_q = h_q + lay.h_quads() * L;
+    float* h_scale = reinterpret_cast<float*>(pe_q + lay.pe_quads() * L);
+    float* pe_scale = h_scale + L;
+    bool h_signed = false;
+    if (q8) kernels::quantize_u8_t(cur + H * L, L, pe_w, lanes, true, pe_q, L, pe_scale);
+    // y += W x for the h or PE part of a block's input (or a head's h).
+    const auto product = [&](const weight_view& w, const float* x, const std::uint32_t* xq, const float* xs, bool is_signed,
+                             float* y) {
+        if (q8 && w.type == dtype::i8)
+            kernels::gemm_t_accumulate_u8(w, xq, L, xs, is_signed, lanes, y, L);
+        else
+            kernels::gemm_t_accumulate(w, x, L, lanes, y, L);
+    };
     const std::uint32_t last = (global != nullptr) ? a.num_layers - 1 : a.local_head_layer;
     for (std::uint32_t i = 0; i <= last; ++i) {
         const layer_info& l = a.layers[i];
@@ -307,21 +353,24 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
                 }
             }
         }
-        if (l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
+        if (!q8 && l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
             kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H + pe_w), cur, L, lanes, nxt, L);
         } else {
-            if (l.col_h != layer_info::no_column)
-                kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H), cur, L, lanes, nxt, L);
+            if (l.col_h != layer_info::no_column) product(l.weights.columns(l.col_h, H), cur, h_q, h_scale, h_signed, nxt);
             if (l.col_pe != layer_info::no_column)
-                kernels::gemm_t_accumulate(l.weights.columns(l.col_pe, pe_w), cur + H * L, L, lanes, nxt, L);
+                product(l.weights.columns(l.col_pe, pe_w), cur + H * L, pe_q, pe_scale, true, nxt);
         }
         if (l.layer_norm || l.relu)
             kernels::layer_norm_relu_t(nxt, L, H, lanes, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
                                        a.layer_norm_eps, l.relu);
+        if (q8) {  // the next block's (and the head's) h; inputs without a ReLU before them are signed
+            h_signed = !l.relu;
+            kernels::quantize_u8_t(nxt, L, H, lanes, h_signed, h_q, L, h_scale);
+        }
         if (i == a.local_head_layer && local != nullptr) {
             for (std::uint32_t o = 0; o < a.local_out; ++o)
                 for (std::size_t f = 0; f < lanes; ++f) local_t[o * L + f] = m.local_head_bias()[o];
-            kernels::gemm_t_accumulate(m.local_head_weights(), nxt, L, lanes, local_t, L);
+            product(m.local_head_weights(), nxt, h_q, h_scale, h_signed, local_t);
             if (!heads_out(local_t, L, a.local_out, n, local, local_ld)) return status::non_finite_output;
         }
         float* tmp = cur;
@@ -331,7 +380,7 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
     if (global != nullptr) {
         for (std::uint32_t o = 0; o < a.global_out; ++o)
             for (std::size_t f = 0; f < lanes; ++f) global_t[o * L + f] = m.global_head_bias()[o];
-        kernels::gemm_t_accumulate(m.global_head_weights(), cur, L, lanes, global_t, L);
+        product(m.global_head_weights(), cur, h_q, h_scale, h_signed, global_t);
         if (!heads_out(global_t, L, a.global_out, n, global, global_ld)) return status::non_finite_output;
     }
     return status::ok;
@@ -339,19 +388,32 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
 
 inline status heads_pass(const model& m, const latent_binding* bindings, std::size_t binding_step, const float* t,
                          std::size_t n, float* ws, std::size_t capacity, float* local, std::size_t local_ld,
-                         float* global, std::size_t global_ld) noexcept {
-    if (n == 1) return heads_pass_one(m, bindings[0], t[0], ws, local, global);
-    return heads_pass_many(m, bindings, binding_step, t, n, ws, capacity, local, local_ld, global, global_ld);
+                         float* global, std::size_t global_ld, const decode_options& opt) noexcept {
+    const bool q8 = opt.activations == activation_arithmetic::dynamic_int8;
+    if (n == 1 && !q8) return heads_pass_one(m, bindings[0], t[0], ws, local, global);
+    return heads_pass_many(m, bindings, binding_step, t, n, ws, capacity, local, local_ld, global, global_ld, q8);
+}
+
+// The pass capacity of a workspace for these options (0: too small or null).
+inline std::size_t usable_capacity(const workspace_layout& lay, const void* workspace, std::size_t bytes,
+                                   const decode_options& opt) noexcept {
+    const std::size_t cap = workspace_capacity(lay, workspace, bytes);
+    return opt.activations == activation_arithmetic::dynamic_int8 && cap < kernels::lane_multiple ? 0 : cap;
+}
+inline bool valid_options(const decode_options& opt) noexcept {
+    return opt.activations == activation_arithmetic::float32 || opt.activations == activation_arithmetic::dynamic_int8;
 }
 
 inline status heads_many(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
-                         void* workspace, std::size_t workspace_bytes, float* local, float* global) noexcept {
+                         void* workspace, std::size_t workspace_bytes, float* local, float* global,
+                         const decode_options& opt = decode_options{}) noexcept {
+    if (!valid_options(opt)) return status::bad_argument;
     status s;
     const model* m = check_bindings(bindings, binding_step, count, s);
     if (m == nullptr) return s;
     const architecture& a = m->arch();
     const workspace_layout lay(a);
-    const std::size_t cap = workspace_capacity(lay, workspace, workspace_bytes);
+    const std::size_t cap = usable_capacity(lay, workspace, workspace_bytes, opt);
     if (cap == 0) return workspace == nullptr ? status::null_argument : status::buffer_too_small;
     if (count == 0) return status::ok;
     if (t == nullptr) return status::null_argument;
@@ -363,7 +425,7 @@ inline status heads_many(const latent_binding* bindings, std::size_t binding_ste
         const std::size_t n = count - first < cap ? count - first : cap;
         s = heads_pass(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap,
                        local ? local + first * a.local_out : nullptr, a.local_out,
-                       global ? global + first * a.global_out : nullptr, a.global_out);
+                       global ? global + first * a.global_out : nullptr, a.global_out, opt);
         if (s != status::ok) return s;
     }
     return status::ok;
@@ -387,6 +449,13 @@ inline status decode_heads_batch(const latent_binding& b, const float* t, std::s
                                  std::size_t workspace_bytes, float* local, float* global) noexcept {
     return detail::heads_many(&b, 0, t, count, workspace, workspace_bytes, local, global);
 }
+// The same with options (decode_options: the activations' arithmetic). Unknown option values give
+// bad_argument; dynamic_int8 with a workspace of fewer than 16 frames per pass gives buffer_too_small.
+inline status decode_heads_batch(const latent_binding& b, const float* t, std::size_t count, void* workspace,
+                                 std::size_t workspace_bytes, float* local, float* global,
+                                 const decode_options& options) noexcept {
+    return detail::heads_many(&b, 0, t, count, workspace, workspace_bytes, local, global, options);
+}
 
 // Many characters at once: frame f is evaluated with bindings[f] at t[f]. Every binding must be
 // bound to the same model (else binding_mismatch). Same outputs and splitting rule as
@@ -395,6 +464,11 @@ inline status decode_heads_characters(const latent_binding* bindings, const floa
                                       void* workspace, std::size_t workspace_bytes, float* local,
                                       float* global) noexcept {
     return detail::heads_many(bindings, 1, t, count, workspace, workspace_bytes, local, global);
+}
+inline status decode_heads_characters(const latent_binding* bindings, const float* t, std::size_t count,
+                                      void* workspace, std::size_t workspace_bytes, float* local, float* global,
+                                      const decode_options& options) noexcept {
+    return detail::heads_many(bindings, 1, t, count, workspace, workspace_bytes, local, global, options);
 }
 
 // What decode_frame writes. Every pointer is optional (null = not wanted); arrays hold one entry
@@ -475,13 +549,15 @@ inline status post_process(const model& m, const float* local, const float* glob
 }
 
 inline status frames_many(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
-                          void* workspace, std::size_t workspace_bytes, const frame_outputs& out) noexcept {
+                          void* workspace, std::size_t workspace_bytes, const frame_outputs& out,
+                          const decode_options& opt = decode_options{}) noexcept {
+    if (!valid_options(opt)) return status::bad_argument;
     status s;
     const model* m = check_bindings(bindings, binding_step, count, s);
     if (m == nullptr) return s;
     const architecture& a = m->arch();
     const workspace_layout lay(a);
-    const std::size_t cap = workspace_capacity(lay, workspace, workspace_bytes);
+    const std::size_t cap = usable_capacity(lay, workspace, workspace_bytes, opt);
     if (cap == 0) return workspace == nullptr ? status::null_argument : status::buffer_too_small;
     const bool needs_skeleton = out.local_rotations || out.local_quaternions || out.positions;
     if (needs_skeleton && !m->has_skeleton()) return status::bad_argument;
@@ -500,7 +576,7 @@ inline status frames_many(const latent_binding* bindings, std::size_t binding_st
     for (std::size_t first = 0; first < count; first += cap) {
         const std::size_t n = count - first < cap ? count - first : cap;
         s = heads_pass(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap, local, lay.local,
-                       global, lay.global);
+                       global, lay.global, opt);
         if (s != status::ok) return s;
         for (std::size_t f = 0; f < n; ++f) {
             s = post_process(*m, local + f * lay.local, global ? global + f * lay.global : nullptr, root_seg, ws, lay, out,
@@ -528,11 +604,20 @@ inline status decode_frames(const latent_binding& b, const float* t, std::size_t
                             std::size_t workspace_bytes, const frame_outputs& out) noexcept {
     return detail::frames_many(&b, 0, t, count, workspace, workspace_bytes, out);
 }
+inline status decode_frames(const latent_binding& b, const float* t, std::size_t count, void* workspace,
+                            std::size_t workspace_bytes, const frame_outputs& out, const decode_options& options) noexcept {
+    return detail::frames_many(&b, 0, t, count, workspace, workspace_bytes, out, options);
+}
 
 // Many characters at once: frame f is decoded with bindings[f] at t[f] (all bound to one model).
 inline status decode_frames_characters(const latent_binding* bindings, const float* t, std::size_t count,
                                        void* workspace, std::size_t workspace_bytes, const frame_outputs& out) noexcept {
     return detail::frames_many(bindings, 1, t, count, workspace, workspace_bytes, out);
+}
+inline status decode_frames_characters(const latent_binding* bindings, const float* t, std::size_t count,
+                                       void* workspace, std::size_t workspace_bytes, const frame_outputs& out,
+                                       const decode_options& options) noexcept {
+    return detail::frames_many(bindings, 1, t, count, workspace, workspace_bytes, out, options);
 }
 
 }  // namespace nemf

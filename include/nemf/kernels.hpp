@@ -1084,6 +1084,269 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 #endif
 }
 
+// ---- Products with 8-bit activations (dynamic quantization) ----------------------------------------
+// The arithmetic of decode_options' dynamic_int8 mode: int8 weight rows times activations quantized to
+// 8 bits per frame, summed exactly in int32, then scaled to float. Feature-major like gemm_t_accumulate
+// (frames in the lanes). Activations are stored in "quad rows": row g holds one uint32 per lane whose
+// byte k (little-endian) is input feature 4g + k of that frame (what vpdpbusd reads); features past the
+// end are 0. quantize_u8_t makes them, one scale per lane:
+//   unsigned (inputs >= 0, what a ReLU gives): s = max / 255, q = trunc(x * (255 / max) + 0.5),
+//                                             so x ~= q * s with q in [0, 255];
+//   signed:                                   s = max|x| / 127, q = trunc(x * (127 / max|x|) + 128.5),
+//                                             so x ~= (q - 128) * s with q in [1, 255];
+// (clamped to [0, 255]; a lane of zeros gets s = 0). A lane holding NaN or infinity gets s = NaN, so
+// its outputs are NaN (as float arithmetic would make them) and the caller's finiteness checks see it.
+// Products: |q * w| <= 255 * 128, at most 8192 columns (blob_layout::max_hidden): below 2^31.
+namespace detail {
+#if defined(NEMF_KERNELS_AVX512)
+struct q8_ops {  // 16 lanes (the zero-masked forms: see simd_ops::sum)
+    static constexpr std::uint32_t width = 16;
+    using fvec = __m512;
+    using ivec = __m512i;
+    static fvec loadf(const float* p) noexcept { return _mm512_loadu_ps(p); }
+    static void storef(float* p, fvec v) noexcept { _mm512_storeu_ps(p, v); }
+    static fvec set1(float x) noexcept { return _mm512_set1_ps(x); }
+    static fvec maxf(fvec a, fvec b) noexcept { return _mm512_maskz_max_ps(0xFFFF, a, b); }
+    static fvec absf(fvec a) noexcept { return _mm512_abs_ps(a); }
+    static fvec add(fvec a, fvec b) noexcept { return _mm512_add_ps(a, b); }
+    static fvec sub(fvec a, fvec b) noexcept { return _mm512_sub_ps(a, b); }
+    static fvec mul(fvec a, fvec b) noexcept { return _mm512_mul_ps(a, b); }
+    static fvec fma(fvec a, fvec b, fvec c) noexcept { return _mm512_fmadd_ps(a, b, c); }
+    static fvec div(fvec a, fvec b) noexcept { return _mm512_div_ps(a, b); }
+    static fvec positive_or_zero(fvec num, fvec m) noexcept {  // m > 0 ? num : 0
+        return _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(m, _mm512_setzero_ps(), _CMP_GT_OQ), num);
+    }
+    static ivec byte(fvec v) noexcept {  // clamp(trunc(v), 0, 255); NaN -> 0
+        return _mm512_maskz_min_epi32(0xFFFF, _mm512_maskz_max_epi32(0xFFFF, _mm512_maskz_cvttps_epi32(0xFFFF, v), _mm512_setzero_si512()),
+                                      _mm512_set1_epi32(255));
+    }
+    static ivec zero_i() noexcept { return _mm512_setzero_si512(); }
+    static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return _mm512_or_si512(acc, _mm512_maskz_sll_epi32(0xFFFF, b, _mm_cvtsi32_si128(8 * k))); }
+    static void storei(std::uint32_t* p, ivec v) noexcept { _mm512_storeu_si512(p, v); }
+    static ivec loadi(const std::uint32_t* p) noexcept { return _mm512_loadu_si512(p); }
+    static ivec set1i(std::int32_t x) noexcept { return _mm512_set1_epi32(x); }
+    // a + the four byte products of each lane: x unsigned, w signed.
+    static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
+#if defined(__AVX512VNNI__)
+        return _mm512_dpbusd_epi32(a, x, _mm512_set1_epi32(static_cast<std::int32_t>(w4)));
+#else
+        return dp_madd(a, x, w4);
+#endif
+    }
+#if !defined(__AVX512VNNI__)
+    static ivec dp_madd(ivec a, ivec x, std::uint32_t w4) noexcept;
+#endif
+    // y + float(acc - corr) * s
+    static fvec scaled(ivec acc, std::int32_t corr, fvec s, fvec y) noexcept {
+        return _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc, _mm512_set1_epi32(corr))), s, y);
+    }
+};
+#define NEMF_KERNELS_Q8_SIMD 1
+#elif defined(NEMF_KERNELS_AVX2)
+struct q8_ops {  // 8 lanes
+    static constexpr std::uint32_t width = 8;
+    using fvec = __m256;
+    using ivec = __m256i;
+    static fvec loadf(const float* p) noexcept { return _mm256_loadu_ps(p); }
+    static void storef(float* p, fvec v) noexcept { _mm256_storeu_ps(p, v); }
+    static fvec set1(float x) noexcept { return _mm256_set1_ps(x); }
+    static fvec maxf(fvec a, fvec b) noexcept { return _mm256_max_ps(a, b); }
+    static fvec absf(fvec a) noexcept { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
+    static fvec add(fvec a, fvec b) noexcept { return _mm256_add_ps(a, b); }
+    static fvec sub(fvec a, fvec b) noexcept { return _mm256_sub_ps(a, b); }
+    static fvec mul(fvec a, fvec b) noexcept { return _mm256_mul_ps(a, b); }
+    static fvec fma(fvec a, fvec b, fvec c) noexcept { return _mm256_fmadd_ps(a, b, c); }
+    static fvec div(fvec a, fvec b) noexcept { return _mm256_div_ps(a, b); }
+    static fvec positive_or_zero(fvec num, fvec m) noexcept {
+        return _mm256_and_ps(num, _mm256_cmp_ps(m, _mm256_setzero_ps(), _CMP_GT_OQ));
+    }
+    static ivec byte(fvec v) noexcept {  // cvtt of NaN / out of range gives INT_MIN -> 0
+        return _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()), _mm256_set1_epi32(255));
+    }
+    static ivec zero_i() noexcept { return _mm256_setzero_si256(); }
+    static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return _mm256_or_si256(acc, _mm256_sll_epi32(b, _mm_cvtsi32_si128(8 * k))); }
+    static void storei(std::uint32_t* p, ivec v) noexcept { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), v); }
+    static ivec loadi(const std::uint32_t* p) noexcept { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
+    static ivec set1i(std::int32_t x) noexcept { return _mm256_set1_epi32(x); }
+    // Without VNNI: even and odd bytes as int16 pairs through pmaddwd (exact: 2 * 255 * 128 < 2^31).
+    static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
+        const ivec xe = _mm256_and_si256(x, _mm256_set1_epi32(0x00FF00FF));
+        const ivec xo = _mm256_srli_epi16(x, 8);
+        a = _mm256_add_epi32(a, _mm256_madd_epi16(xe, _mm256_set1_epi32(static_cast<std::int32_t>(pairs_even(w4)))));
+        return _mm256_add_epi32(a, _mm256_madd_epi16(xo, _mm256_set1_epi32(static_cast<std::int32_t>(pairs_odd(w4)))));
+    }
+    static fvec scaled(ivec acc, std::int32_t corr, fvec s, fvec y) noexcept {
+        return _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(acc, _mm256_set1_epi32(corr))), s, y);
+    }
+    // Bytes 0, 2 (odd: 1, 3) of a weight quad, sign-extended into the two int16 halves of a uint32.
+    static std::uint32_t pairs_even(std::uint32_t w4) noexcept {
+        return (static_cast<std::uint32_t>(static_cast<std::uint16_t>(static_cast<std::int16_t>(static_cast<std::int8_t>(w4 & 0xFF))))) |
+               (static_cast<std::uint32_t>(static_cast<std::uint16_t>(static_cast<std::int16_t>(static_cast<std::int8_t>((w4 >> 16) & 0xFF)))) << 16);
+    }
+    static std::uint32_t pairs_odd(std::uint32_t w4) noexcept { return pairs_even(w4 >> 8); }
+};
+#define NEMF_KERNELS_Q8_SIMD 1
+#endif
+#if defined(NEMF_KERNELS_AVX512) && !defined(__AVX512VNNI__)
+inline q8_ops::ivec q8_ops::dp_madd(ivec a, ivec x, std::uint32_t w4) noexcept {
+    const std::uint32_t we = (w4 & 0xFFu) | ((w4 >> 16 & 0xFFu) << 16), wo = (w4 >> 8 & 0xFFu) | ((w4 >> 24) << 16);
+    const auto sext = [](std::uint32_t v) {  // the two bytes at bits 0 and 16, sign-extended to int16 halves
+        const auto lo = static_cast<std::uint16_t>(static_cast<std::int16_t>(static_cast<std::int8_t>(v & 0xFF)));
+        const auto hi = static_cast<std::uint16_t>(static_cast<std::int16_t>(static_cast<std::int8_t>((v >> 16) & 0xFF)));
+        return static_cast<std::int32_t>(static_cast<std::uint32_t>(lo) | (static_cast<std::uint32_t>(hi) << 16));
+    };
+    const ivec xe = _mm512_and_si512(x, _mm512_set1_epi32(0x00FF00FF));
+    const ivec xo = _mm512_srli_epi16(x, 8);
+    a = _mm512_add_epi32(a, _mm512_madd_epi16(xe, _mm512_set1_epi32(sext(we))));
+    return _mm512_add_epi32(a, _mm512_madd_epi16(xo, _mm512_set1_epi32(sext(wo))));
+}
+#endif
+
+// The 4 weights of row w at columns 4g .. 4g+3 as one little-endian uint32 (zeros past n).
+inline std::uint32_t weight_quad(const std::int8_t* w, std::uint32_t g, std::uint32_t n) noexcept {
+    std::uint8_t b[4] = {0, 0, 0, 0};
+    const std::uint32_t c = 4 * g, m = n - c < 4 ? n - c : 4;
+    std::memcpy(b, w + c, m);
+    return static_cast<std::uint32_t>(b[0]) | static_cast<std::uint32_t>(b[1]) << 8 | static_cast<std::uint32_t>(b[2]) << 16 |
+           static_cast<std::uint32_t>(b[3]) << 24;
+}
+inline std::int32_t row_sum(const std::int8_t* w, std::uint32_t n) noexcept {
+    std::int32_t s = 0;
+    for (std::uint32_t c = 0; c < n; ++c) s += w[c];
+    return s;
+}
+
+#if defined(NEMF_KERNELS_Q8_SIMD)
+// R rows x V vectors of lanes: yt[r][f] += (sum_c w[r][c] q[c][f] - corr[r]) * (ws[r] * xs[f]).
+template <int R, int V>
+inline void q8_block(const std::int8_t* w, std::size_t w_stride, std::uint32_t n, const std::uint32_t* xq, std::size_t ldq,
+                     const float* ws, const float* xs, const std::int32_t* corr, float* yt, std::size_t ldy) noexcept {
+    using Q = q8_ops;
+    constexpr std::uint32_t W = Q::width;
+    typename Q::ivec a[R][V];
+    for (int r = 0; r < R; ++r)
+        for (int v = 0; v < V; ++v) a[r][v] = Q::zero_i();
+    const std::uint32_t full = n / 4, groups = (n + 3) / 4;
+    for (std::uint32_t g = 0; g < groups; ++g) {
+        typename Q::ivec x[V];
+        for (int v = 0; v < V; ++v) x[v] = Q::loadi(xq + g * ldq + v * W);
+        for (int r = 0; r < R; ++r) {
+            const std::int8_t* row = w + static_cast<std::size_t>(r) * w_stride;
+            std::uint32_t w4;
+            if (g < full) {
+                std::memcpy(&w4, row + 4 * g, 4);  // little-endian: byte k is column 4g + k
+            } else {
+                w4 = weight_quad(row, g, n);
+            }
+            for (int v = 0; v < V; ++v) a[r][v] = Q::dp(a[r][v], x[v], w4);
+        }
+    }
+    for (int v = 0; v < V; ++v) {
+        const typename Q::fvec sx = Q::loadf(xs + v * W);
+        for (int r = 0; r < R; ++r) {
+            float* y = yt + static_cast<std::size_t>(r) * ldy + v * W;
+            Q::storef(y, Q::scaled(a[r][v], corr[r], Q::mul(Q::set1(ws[r]), sx), Q::loadf(y)));
+        }
+    }
+}
+#endif
+}  // namespace detail
+
+// Quad rows of `rows` feature-major inputs xt (feature c of lane f at xt[c * ldx + f]) quantized to
+// 8 bits: xq[g * ldq + f] (g < (rows + 3) / 4), the per-lane scales scale[f]; `is_signed` as above.
+// lanes: padded as for gemm_t_accumulate (a multiple of lane_multiple).
+inline void quantize_u8_t(const float* xt, std::size_t ldx, std::uint32_t rows, std::size_t lanes, bool is_signed,
+                          std::uint32_t* xq, std::size_t ldq, float* scale) noexcept {
+    const float qmax = is_signed ? 127.0f : 255.0f, offset = is_signed ? 128.5f : 0.5f;
+    const std::uint32_t groups = (rows + 3) / 4;
+#if defined(NEMF_KERNELS_Q8_SIMD)
+    using Q = detail::q8_ops;
+    for (std::size_t f = 0; f < lanes; f += Q::width) {
+        typename Q::fvec m = Q::set1(0.0f), bad = Q::set1(0.0f);
+        for (std::uint32_t c = 0; c < rows; ++c) {
+            const typename Q::fvec x = Q::loadf(xt + c * ldx + f);
+            m = Q::maxf(m, is_signed ? Q::absf(x) : x);
+            bad = Q::add(bad, Q::sub(x, x));  // NaN where any value is NaN or infinite, else 0
+        }
+        Q::storef(scale + f, Q::add(Q::div(m, Q::set1(qmax)), bad));
+        const typename Q::fvec inv = Q::positive_or_zero(Q::div(Q::set1(qmax), m), m);
+        const typename Q::fvec off = Q::set1(offset);
+        for (std::uint32_t g = 0; g < groups; ++g) {
+            typename Q::ivec packed = Q::zero_i();
+            for (std::uint32_t k = 0; k < 4 && 4 * g + k < rows; ++k)
+                packed = Q::or_shifted(packed, Q::byte(Q::fma(Q::loadf(xt + (4 * g + k) * ldx + f), inv, off)), static_cast<int>(k));
+            Q::storei(xq + g * ldq + f, packed);
+        }
+    }
+#else
+    for (std::size_t f = 0; f < lanes; ++f) {
+        float m = 0.0f, bad = 0.0f;
+        for (std::uint32_t c = 0; c < rows; ++c) {
+            const float x = xt[c * ldx + f];
+            const float v = is_signed ? std::fabs(x) : x;
+            m = v > m ? v : m;
+            bad += x - x;
+        }
+        scale[f] = m / qmax + bad;
+        const float inv = m > 0.0f ? qmax / m : 0.0f;
+        for (std::uint32_t g = 0; g < groups; ++g) {
+            std::uint32_t packed = 0;
+            for (std::uint32_t k = 0; k < 4 && 4 * g + k < rows; ++k) {
+                const float v = std::fma(xt[(4 * g + k) * ldx + f], inv, offset);
+                const std::uint32_t q = !(v >= 0.0f) ? 0u : (v >= 255.0f ? 255u : static_cast<std::uint32_t>(v));
+                packed |= q << (8 * k);
+            }
+            xq[g * ldq + f] = packed;
+        }
+    }
+#endif
+}
+
+// yt[o * ldy + f] += sum_c W(o, c) x[c][f] for the int8 view w (o < w.rows, f < lanes), the inputs x
+// as quantize_u8_t left them in xq / scale (with the same is_signed): exact int32 sums of the 8-bit
+// integers, then one float multiply by w.scales[o] * scale[f].
+inline void gemm_t_accumulate_u8(const weight_view& w, const std::uint32_t* xq, std::size_t ldq, const float* scale,
+                                 bool is_signed, std::size_t lanes, float* yt, std::size_t ldy) noexcept {
+    const auto* q = static_cast<const std::int8_t*>(w.data);
+    const std::uint32_t n = w.cols;
+#if defined(NEMF_KERNELS_Q8_SIMD)
+    using Q = detail::q8_ops;
+    constexpr int R = 4, V = 2;
+    constexpr std::size_t block = std::size_t{V} * Q::width;
+    std::int32_t corr[R];
+    for (std::size_t f = 0; f < lanes; f += (lanes - f >= block ? block : Q::width)) {
+        const bool wide = lanes - f >= block;
+        std::uint32_t r = 0;
+        for (; r < w.rows; r += R) {
+            const std::uint32_t m = w.rows - r < R ? w.rows - r : R;
+            const std::int8_t* wr = q + std::size_t{r} * w.stride;
+            for (std::uint32_t k = 0; k < m; ++k) corr[k] = is_signed ? 128 * detail::row_sum(wr + k * w.stride, n) : 0;
+            if (m == R) {
+                if (wide) detail::q8_block<R, V>(wr, w.stride, n, xq + f, ldq, w.scales + r, scale + f, corr, yt + std::size_t{r} * ldy + f, ldy);
+                else detail::q8_block<R, 1>(wr, w.stride, n, xq + f, ldq, w.scales + r, scale + f, corr, yt + std::size_t{r} * ldy + f, ldy);
+            } else {
+                for (std::uint32_t k = 0; k < m; ++k) {
+                    if (wide) detail::q8_block<1, V>(wr + k * w.stride, w.stride, n, xq + f, ldq, w.scales + r + k, scale + f, corr + k, yt + std::size_t{r + k} * ldy + f, ldy);
+                    else detail::q8_block<1, 1>(wr + k * w.stride, w.stride, n, xq + f, ldq, w.scales + r + k, scale + f, corr + k, yt + std::size_t{r + k} * ldy + f, ldy);
+                }
+            }
+        }
+    }
+#else
+    for (std::uint32_t r = 0; r < w.rows; ++r) {
+        const std::int8_t* row = q + std::size_t{r} * w.stride;
+        const std::int32_t corr = is_signed ? 128 * detail::row_sum(row, n) : 0;
+        for (std::size_t f = 0; f < lanes; ++f) {
+            std::int32_t acc = 0;
+            for (std::uint32_t c = 0; c < n; ++c)
+                acc += static_cast<std::int32_t>((xq[(c / 4) * ldq + f] >> (8 * (c % 4))) & 0xFFu) * row[c];
+            float& y = yt[std::size_t{r} * ldy + f];
+            y = std::fma(static_cast<float>(acc - corr), w.scales[r] * scale[f], y);
+        }
+    }
+#endif
+}
+
 }  // inline namespace NEMF_KERNELS_BACKEND_NS
 }  // namespace kernels
 }  // namespace nemf
