@@ -102,6 +102,40 @@ double probe_int16_gmacs(long iters, int reps) {
 #endif
 }
 
+// The same for the dynamic_int8 products (kernels.hpp q8_ops::dp: vpdpbusd with AVX-512 VNNI, else
+// pmaddwd pairs): G u8 x int8 MAC/s, 12 chains. 0 where those products are plain loops.
+double probe_u8_gmacs(long iters, int reps) {
+#if defined(NEMF_KERNELS_Q8_SIMD)
+    using Q = nemf::kernels::detail::q8_ops;
+    std::uint32_t x[64];
+    for (int k = 0; k < 64; ++k) x[k] = 0x01020304u * static_cast<std::uint32_t>(k % 3 + 1);
+    double best = 0;
+    volatile std::int64_t sink = 0;
+    for (int r = 0; r <= reps; ++r) {
+        Q::ivec xv = Q::loadi(x);
+        Q::ivec acc[12];  // distinct starting values, as in probe_int16_gmacs
+        for (int k = 0; k < 12; ++k) acc[k] = Q::dp(Q::zero_i(), Q::loadi(x + k), 0x03FE02FDu + static_cast<std::uint32_t>(k));
+        const auto t0 = bench::clock::now();
+        for (long i = 0; i < iters; ++i) {
+            __asm__ volatile("" : "+v"(xv));
+#pragma GCC unroll 12
+            for (int k = 0; k < 12; ++k) acc[k] = Q::dp(acc[k], xv, 0x7F81FF01u);
+        }
+        const double ms = bench::ms_since(t0);
+        std::int32_t lanes[Q::width];
+        for (auto& a : acc) {
+            std::memcpy(lanes, &a, sizeof lanes);
+            sink = sink + lanes[0];
+        }
+        if (r > 0) best = std::max(best, double(iters) * 12 * Q::width * 4 / (ms * 1e6));
+    }
+    return best;
+#else
+    (void)iters, (void)reps;
+    return 0.0;
+#endif
+}
+
 template <class F>
 bench::stats time_runs(int runs, int frames_per_run, F&& body) {
     body();  // warm-up (caches, page faults)
@@ -127,11 +161,13 @@ int main(int argc, char** argv) {
         const double ws3 = probe_read_gbps(3u << 20, smoke ? 2 : 50);
         const double fma = probe_fma_gflops(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
         const double imac = probe_int16_gmacs(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
+        const double umac = probe_u8_gmacs(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
         std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"read_gbps_11mb\": %.2f, "
-                    "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"int16_gmacs\": %.2f, \"kernels\": \"%s\"}\n",
-                    dram, ws, ws11, ws3, fma, imac, nemf::kernels::backend_name);
+                    "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"int16_gmacs\": %.2f, \"u8_gmacs\": %.2f, \"kernels\": \"%s\"}\n",
+                    dram, ws, ws11, ws3, fma, imac, umac, nemf::kernels::backend_name);
         std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), FMA %.1f GFLOP/s, "
-                     "int16 MAC %.1f G/s, kernels %s\n", dram, ws, ws11, ws3, fma, imac, nemf::kernels::backend_name);
+                     "int16 MAC %.1f G/s, u8 x int8 MAC %.1f G/s, kernels %s\n", dram, ws, ws11, ws3, fma, imac, umac,
+                     nemf::kernels::backend_name);
         return 0;
     }
     const char* path = bench::arg_value(argc, argv, "--model", nullptr);

@@ -14,7 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-PRECISIONS = ("f32", "f16", "bf16", "int16", "int8", "int8-integer")
+PRECISIONS = ("f32", "f16", "bf16", "int16", "int8", "int8-dynamic", "int8-integer")
 PEERS = ["onnxruntime", "pytorch", "eigen"]
 
 
@@ -38,7 +38,7 @@ def main():
             for prec in PRECISIONS:
                 for r in records:
                     if r["runtime"] == "nemf" and r["model"] == model and r["batch"] == batch and r.get("precision") == prec:
-                        labels.append("nemf\n" + prec.replace("-integer", "\nint-only"))
+                        labels.append("nemf\n" + prec.replace("-integer", "\nint-only").replace("-dynamic", "\n8-bit act"))
                         med.append(r["ms_per_frame_median"]), lo.append(r["ms_per_frame_min"]), hi.append(r["ms_per_frame_max"])
                         colors.append("tab:blue")
             for peer in PEERS:

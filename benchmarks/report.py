@@ -65,6 +65,11 @@ def main(argv):
             if imac and r.get("precision", "").endswith("-integer"):
                 r["int16_gmacs"] = imac
                 r["percent_of_int16_macs"] = 100.0 * r["achieved_gflops"] / 2.0 / imac
+            # The dynamic_int8 products: u8 x int8 multiply-accumulates (vpdpbusd).
+            umac = limits.get("u8_gmacs")
+            if umac and r.get("precision") == "int8-dynamic":
+                r["u8_gmacs"] = umac
+                r["percent_of_u8_macs"] = 100.0 * r["achieved_gflops"] / 2.0 / umac
 
     # The fastest record per (runtime, model, batch, what, precision): PyTorch may run under two
     # OpenBLAS settings.
@@ -86,16 +91,16 @@ def main(argv):
 
     print()
     print("limits probed in this run: read %.1f GB/s (512 MB buffer), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), "
-          "FMA %.1f GFLOP/s (f32, one core), int16 MAC %.1f G/s, kernels %s"
+          "FMA %.1f GFLOP/s (f32, one core), int16 MAC %.1f G/s, u8 x int8 MAC %.1f G/s, kernels %s"
           % (bw or 0, limits.get("read_gbps_44mb") or 0, limits.get("read_gbps_11mb") or 0, limits.get("read_gbps_3mb") or 0,
-             fma or 0, imac or 0, limits.get("kernels", "?")))
+             fma or 0, imac or 0, limits.get("u8_gmacs") or 0, limits.get("kernels", "?")))
     hdr = "%-7s %5s %-12s %-13s %-17s %10s %10s %10s %11s %8s %6s %6s %8s %6s %8s %7s" % (
         "model", "batch", "runtime", "prec", "what", "median ms", "min ms", "max ms", "bytes/frame", "GB/s", "%BW", "%WS",
         "GFLOP/s", "%FMA", "nemf x", "x ORT")
     print(hdr)
     print("-" * len(hdr))
     order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
-    porder = {"f32": 0, "f16": 1, "bf16": 2, "int16": 3, "int8": 4, "int16-integer": 5, "int8-integer": 6}
+    porder = {"f32": 0, "f16": 1, "bf16": 2, "int16": 3, "int8": 4, "int8-dynamic": 5, "int16-integer": 6, "int8-integer": 7}
     keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3], porder.get(k[4], 9)))
     for k in keys:
         r = best[k]
@@ -109,14 +114,15 @@ def main(argv):
             r["ms_per_frame_median"], r["ms_per_frame_min"], r["ms_per_frame_max"], r["bytes_per_frame"],
             r.get("achieved_gbps", 0), r.get("percent_of_read_gbps", 0),
             "%.1f" % r["percent_of_working_set_gbps"] if "percent_of_working_set_gbps" in r else "",
-            r.get("achieved_gflops", 0), r.get("percent_of_int16_macs", r.get("percent_of_fma_gflops", 0)), ratio, xort))
+            r.get("achieved_gflops", 0), r.get("percent_of_int16_macs", r.get("percent_of_u8_macs", r.get("percent_of_fma_gflops", 0))), ratio, xort))
     for r in records:
         if r.get("skipped"):
             print("skipped: %s (%s): %s" % (r["runtime"], r.get("model", "-"), r.get("reason", "")))
     print("nemf x = the runtime's median time / nemf f32's (heads, same model and batch, same run); > 1 means nemf is faster.")
     print("x ORT = ONNX Runtime's f32 median time / this record's (same model and batch, same run); > 1 means faster than ORT.")
     print("bytes/frame = weight bytes read per frame (divided by the batch: one pass reads each weight once).")
-    print("%FMA = achieved GFLOP/s against the f32 FMA probe; for the *-integer records, MACs against the int16 MAC probe.")
+    print("%FMA = achieved GFLOP/s against the f32 FMA probe; for the *-integer records, MACs against the int16 MAC probe; for")
+    print("int8-dynamic (int8 weights x 8-bit activations quantized per frame), MACs against the u8 x int8 MAC probe.")
     print("%WS = batch 1: achieved GB/s against the read bandwidth probed at the nearest working set (3, 11 or 44 MB).")
     print("Bytes and FLOPs are each runtime's own per-frame work: nemf folds z into per-clip constants, the peers run the naive network.")
     paired_rounds(records)

@@ -1086,7 +1086,8 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 
 // ---- Products with 8-bit activations (dynamic quantization) ----------------------------------------
 // The arithmetic of decode_options' dynamic_int8 mode: int8 weight rows times activations quantized to
-// 8 bits per frame, summed exactly in int32, then scaled to float. Feature-major like gemm_t_accumulate
+// 8 bits per frame, summed exactly in int32, then scaled to float (AVX-512 VNNI vpdpbusd; pmaddwd pairs
+// on AVX-512 without VNNI and AVX2; widening multiplies on NEON; plain loops otherwise). Feature-major like gemm_t_accumulate
 // (frames in the lanes). Activations are stored in "quad rows": row g holds one uint32 per lane whose
 // byte k (little-endian) is input feature 4g + k of that frame (what vpdpbusd reads); features past the
 // end are 0. quantize_u8_t makes them, one scale per lane:
@@ -1184,6 +1185,46 @@ struct q8_ops {  // 8 lanes
                (static_cast<std::uint32_t>(static_cast<std::uint16_t>(static_cast<std::int16_t>(static_cast<std::int8_t>((w4 >> 16) & 0xFF)))) << 16);
     }
     static std::uint32_t pairs_odd(std::uint32_t w4) noexcept { return pairs_even(w4 >> 8); }
+};
+#define NEMF_KERNELS_Q8_SIMD 1
+#elif defined(NEMF_KERNELS_NEON)
+struct q8_ops {  // 4 lanes
+    static constexpr std::uint32_t width = 4;
+    using fvec = float32x4_t;
+    using ivec = int32x4_t;
+    static fvec loadf(const float* p) noexcept { return vld1q_f32(p); }
+    static void storef(float* p, fvec v) noexcept { vst1q_f32(p, v); }
+    static fvec set1(float x) noexcept { return vdupq_n_f32(x); }
+    static fvec maxf(fvec a, fvec b) noexcept { return vmaxq_f32(a, b); }
+    static fvec absf(fvec a) noexcept { return vabsq_f32(a); }
+    static fvec add(fvec a, fvec b) noexcept { return vaddq_f32(a, b); }
+    static fvec sub(fvec a, fvec b) noexcept { return vsubq_f32(a, b); }
+    static fvec mul(fvec a, fvec b) noexcept { return vmulq_f32(a, b); }
+    static fvec fma(fvec a, fvec b, fvec c) noexcept { return vfmaq_f32(c, a, b); }
+    static fvec div(fvec a, fvec b) noexcept { return vdivq_f32(a, b); }
+    static fvec positive_or_zero(fvec num, fvec m) noexcept {
+        return vreinterpretq_f32_u32(vandq_u32(vreinterpretq_u32_f32(num), vcgtq_f32(m, vdupq_n_f32(0.0f))));
+    }
+    static ivec byte(fvec v) noexcept {  // vcvtq truncates and saturates, NaN -> 0
+        return vminq_s32(vmaxq_s32(vcvtq_s32_f32(v), vdupq_n_s32(0)), vdupq_n_s32(255));
+    }
+    static ivec zero_i() noexcept { return vdupq_n_s32(0); }
+    static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return vorrq_s32(acc, vshlq_s32(b, vdupq_n_s32(8 * k))); }
+    static void storei(std::uint32_t* p, ivec v) noexcept { vst1q_u32(p, vreinterpretq_u32_s32(v)); }
+    static ivec loadi(const std::uint32_t* p) noexcept { return vreinterpretq_s32_u32(vld1q_u32(p)); }
+    // Bytes widened to int16, four products per lane widened to int32, pairwise sums (exact).
+    static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
+        const uint8x16_t xb = vreinterpretq_u8_s32(x);
+        const int16x8_t x01 = vreinterpretq_s16_u16(vmovl_u8(vget_low_u8(xb)));  // lanes 0, 1
+        const int16x8_t x23 = vreinterpretq_s16_u16(vmovl_high_u8(xb));          // lanes 2, 3
+        const int16x8_t w = vmovl_s8(vreinterpret_s8_u32(vdup_n_u32(w4)));       // w0..w3 twice
+        const int32x4_t p0 = vmull_s16(vget_low_s16(x01), vget_low_s16(w)), p1 = vmull_high_s16(x01, w);
+        const int32x4_t p2 = vmull_s16(vget_low_s16(x23), vget_low_s16(w)), p3 = vmull_high_s16(x23, w);
+        return vaddq_s32(a, vpaddq_s32(vpaddq_s32(p0, p1), vpaddq_s32(p2, p3)));
+    }
+    static fvec scaled(ivec acc, std::int32_t corr, fvec s, fvec y) noexcept {
+        return vfmaq_f32(y, vcvtq_f32_s32(vsubq_s32(acc, vdupq_n_s32(corr))), s);
+    }
 };
 #define NEMF_KERNELS_Q8_SIMD 1
 #endif
