@@ -300,10 +300,13 @@ inline bool heads_out(const float* ht, std::size_t lanes, std::uint32_t rows, st
 // padding lanes evaluated at t = 0 with the first frame's binding and ignored). Frame f uses
 // bindings[f * binding_step] and t[f]; heads go to local[f * local_ld] and global[f * global_ld]
 // (either may be null; with global null the global blocks are skipped).
-// With q8 (activation_arithmetic::dynamic_int8) the int8 matrices multiply 8-bit quantized inputs.
+// With Q8 (activation_arithmetic::dynamic_int8) the int8 matrices multiply 8-bit quantized inputs; a
+// template parameter, so that callers of the float calls only (firmware) carry no 8-bit code.
+template <bool Q8>
 inline status heads_pass_many(const model& m, const latent_binding* bindings, std::size_t binding_step, const float* t,
                               std::size_t n, float* ws, std::size_t capacity, float* local, std::size_t local_ld,
-                              float* global, std::size_t global_ld, bool q8) noexcept {
+                              float* global, std::size_t global_ld) noexcept {
+    constexpr bool q8 = Q8;
     const architecture& a = m.arch();
     const workspace_layout lay(a);
     const std::size_t L = capacity;                                        // floats per feature row
@@ -324,14 +327,19 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
     float* h_scale = reinterpret_cast<float*>(pe_q + lay.pe_quads() * L);
     float* pe_scale = h_scale + L;
     bool h_signed = false;
-    if (q8) kernels::quantize_u8_t(cur + H * L, L, pe_w, lanes, true, pe_q, L, pe_scale);
+    if constexpr (q8) kernels::quantize_u8_t(cur + H * L, L, pe_w, lanes, true, pe_q, L, pe_scale);
     // y += W x for the h or PE part of a block's input (or a head's h).
     const auto product = [&](const weight_view& w, const float* x, const std::uint32_t* xq, const float* xs, bool is_signed,
                              float* y) {
-        if (q8 && w.type == dtype::i8)
-            kernels::gemm_t_accumulate_u8(w, xq, L, xs, is_signed, lanes, y, L);
-        else
-            kernels::gemm_t_accumulate(w, x, L, lanes, y, L);
+        if constexpr (q8) {
+            if (w.type == dtype::i8) {
+                kernels::gemm_t_accumulate_u8(w, xq, L, xs, is_signed, lanes, y, L);
+                return;
+            }
+        } else {
+            (void)xq, (void)xs, (void)is_signed;
+        }
+        kernels::gemm_t_accumulate(w, x, L, lanes, y, L);
     };
     const std::uint32_t last = (global != nullptr) ? a.num_layers - 1 : a.local_head_layer;
     for (std::uint32_t i = 0; i <= last; ++i) {
@@ -363,7 +371,7 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
         if (l.layer_norm || l.relu)
             kernels::layer_norm_relu_t(nxt, L, H, lanes, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
                                        a.layer_norm_eps, l.relu);
-        if (q8) {  // the next block's (and the head's) h; inputs without a ReLU before them are signed
+        if constexpr (q8) {  // the next block's (and the head's) h; inputs without a ReLU before them are signed
             h_signed = !l.relu;
             kernels::quantize_u8_t(nxt, L, H, lanes, h_signed, h_q, L, h_scale);
         }
@@ -386,34 +394,35 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
     return status::ok;
 }
 
+template <bool Q8>
 inline status heads_pass(const model& m, const latent_binding* bindings, std::size_t binding_step, const float* t,
                          std::size_t n, float* ws, std::size_t capacity, float* local, std::size_t local_ld,
-                         float* global, std::size_t global_ld, const decode_options& opt) noexcept {
-    const bool q8 = opt.activations == activation_arithmetic::dynamic_int8;
-    if (n == 1 && !q8) return heads_pass_one(m, bindings[0], t[0], ws, local, global);
-    return heads_pass_many(m, bindings, binding_step, t, n, ws, capacity, local, local_ld, global, global_ld, q8);
+                         float* global, std::size_t global_ld) noexcept {
+    if (n == 1 && !Q8) return heads_pass_one(m, bindings[0], t[0], ws, local, global);
+    return heads_pass_many<Q8>(m, bindings, binding_step, t, n, ws, capacity, local, local_ld, global, global_ld);
 }
 
-// The pass capacity of a workspace for these options (0: too small or null).
-inline std::size_t usable_capacity(const workspace_layout& lay, const void* workspace, std::size_t bytes,
-                                   const decode_options& opt) noexcept {
+// The pass capacity of a workspace (0: too small or null); dynamic_int8 passes are whole vector lanes.
+template <bool Q8>
+inline std::size_t usable_capacity(const workspace_layout& lay, const void* workspace, std::size_t bytes) noexcept {
     const std::size_t cap = workspace_capacity(lay, workspace, bytes);
-    return opt.activations == activation_arithmetic::dynamic_int8 && cap < kernels::lane_multiple ? 0 : cap;
+    return Q8 && cap < kernels::lane_multiple ? 0 : cap;
 }
 inline bool valid_options(const decode_options& opt) noexcept {
     return opt.activations == activation_arithmetic::float32 || opt.activations == activation_arithmetic::dynamic_int8;
 }
 
+// One: the single-frame calls (count 1), which then never instantiate the batched pass (code size on
+// microcontrollers).
+template <bool Q8 = false, bool One = false>
 inline status heads_many(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
-                         void* workspace, std::size_t workspace_bytes, float* local, float* global,
-                         const decode_options& opt = decode_options{}) noexcept {
-    if (!valid_options(opt)) return status::bad_argument;
+                         void* workspace, std::size_t workspace_bytes, float* local, float* global) noexcept {
     status s;
     const model* m = check_bindings(bindings, binding_step, count, s);
     if (m == nullptr) return s;
     const architecture& a = m->arch();
     const workspace_layout lay(a);
-    const std::size_t cap = usable_capacity(lay, workspace, workspace_bytes, opt);
+    const std::size_t cap = usable_capacity<Q8>(lay, workspace, workspace_bytes);
     if (cap == 0) return workspace == nullptr ? status::null_argument : status::buffer_too_small;
     if (count == 0) return status::ok;
     if (t == nullptr) return status::null_argument;
@@ -423,12 +432,24 @@ inline status heads_many(const latent_binding* bindings, std::size_t binding_ste
     float* ws = align_workspace(workspace, workspace_bytes, lay.total(cap));
     for (std::size_t first = 0; first < count; first += cap) {
         const std::size_t n = count - first < cap ? count - first : cap;
-        s = heads_pass(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap,
-                       local ? local + first * a.local_out : nullptr, a.local_out,
-                       global ? global + first * a.global_out : nullptr, a.global_out, opt);
+        if constexpr (One)
+            s = heads_pass_one(*m, bindings[0], t[0], ws, local, global);
+        else
+            s = heads_pass<Q8>(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap,
+                               local ? local + first * a.local_out : nullptr, a.local_out,
+                               global ? global + first * a.global_out : nullptr, a.global_out);
         if (s != status::ok) return s;
     }
     return status::ok;
+}
+// The options overloads: checks, then the float or the 8-bit instantiation.
+inline status heads_many_with(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
+                              void* workspace, std::size_t workspace_bytes, float* local, float* global,
+                              const decode_options& opt) noexcept {
+    if (!valid_options(opt)) return status::bad_argument;
+    if (opt.activations == activation_arithmetic::dynamic_int8)
+        return heads_many<true>(bindings, binding_step, t, count, workspace, workspace_bytes, local, global);
+    return heads_many<false>(bindings, binding_step, t, count, workspace, workspace_bytes, local, global);
 }
 }  // namespace detail
 
@@ -436,7 +457,7 @@ inline status heads_many(const latent_binding* bindings, std::size_t binding_ste
 // floats). Either output may be null; with `global` null the global blocks are skipped entirely.
 inline status decode_heads(const latent_binding& b, float t, void* workspace, std::size_t workspace_bytes,
                            float* local, float* global) noexcept {
-    return detail::heads_many(&b, 0, &t, 1, workspace, workspace_bytes, local, global);
+    return detail::heads_many<false, true>(&b, 0, &t, 1, workspace, workspace_bytes, local, global);
 }
 
 // Batched raw evaluation of `count` times t[0..count) of one clip: local is count x local_out floats
@@ -454,7 +475,7 @@ inline status decode_heads_batch(const latent_binding& b, const float* t, std::s
 inline status decode_heads_batch(const latent_binding& b, const float* t, std::size_t count, void* workspace,
                                  std::size_t workspace_bytes, float* local, float* global,
                                  const decode_options& options) noexcept {
-    return detail::heads_many(&b, 0, t, count, workspace, workspace_bytes, local, global, options);
+    return detail::heads_many_with(&b, 0, t, count, workspace, workspace_bytes, local, global, options);
 }
 
 // Many characters at once: frame f is evaluated with bindings[f] at t[f]. Every binding must be
@@ -468,7 +489,7 @@ inline status decode_heads_characters(const latent_binding* bindings, const floa
 inline status decode_heads_characters(const latent_binding* bindings, const float* t, std::size_t count,
                                       void* workspace, std::size_t workspace_bytes, float* local, float* global,
                                       const decode_options& options) noexcept {
-    return detail::heads_many(bindings, 1, t, count, workspace, workspace_bytes, local, global, options);
+    return detail::heads_many_with(bindings, 1, t, count, workspace, workspace_bytes, local, global, options);
 }
 
 // What decode_frame writes. Every pointer is optional (null = not wanted); arrays hold one entry
@@ -548,16 +569,15 @@ inline status post_process(const model& m, const float* local, const float* glob
     return status::ok;
 }
 
+template <bool Q8 = false, bool One = false>
 inline status frames_many(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
-                          void* workspace, std::size_t workspace_bytes, const frame_outputs& out,
-                          const decode_options& opt = decode_options{}) noexcept {
-    if (!valid_options(opt)) return status::bad_argument;
+                          void* workspace, std::size_t workspace_bytes, const frame_outputs& out) noexcept {
     status s;
     const model* m = check_bindings(bindings, binding_step, count, s);
     if (m == nullptr) return s;
     const architecture& a = m->arch();
     const workspace_layout lay(a);
-    const std::size_t cap = usable_capacity(lay, workspace, workspace_bytes, opt);
+    const std::size_t cap = usable_capacity<Q8>(lay, workspace, workspace_bytes);
     if (cap == 0) return workspace == nullptr ? status::null_argument : status::buffer_too_small;
     const bool needs_skeleton = out.local_rotations || out.local_quaternions || out.positions;
     if (needs_skeleton && !m->has_skeleton()) return status::bad_argument;
@@ -575,8 +595,11 @@ inline status frames_many(const latent_binding* bindings, std::size_t binding_st
     float* global = (out.global_head || root_in_global) ? ws + lay.global_rows(cap) : nullptr;
     for (std::size_t first = 0; first < count; first += cap) {
         const std::size_t n = count - first < cap ? count - first : cap;
-        s = heads_pass(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap, local, lay.local,
-                       global, lay.global, opt);
+        if constexpr (One)
+            s = heads_pass_one(*m, bindings[0], t[0], ws, local, global);
+        else
+            s = heads_pass<Q8>(*m, bindings + first * binding_step, binding_step, t + first, n, ws, cap, local, lay.local,
+                               global, lay.global);
         if (s != status::ok) return s;
         for (std::size_t f = 0; f < n; ++f) {
             s = post_process(*m, local + f * lay.local, global ? global + f * lay.global : nullptr, root_seg, ws, lay, out,
@@ -586,6 +609,14 @@ inline status frames_many(const latent_binding* bindings, std::size_t binding_st
     }
     return status::ok;
 }
+inline status frames_many_with(const latent_binding* bindings, std::size_t binding_step, const float* t, std::size_t count,
+                               void* workspace, std::size_t workspace_bytes, const frame_outputs& out,
+                               const decode_options& opt) noexcept {
+    if (!valid_options(opt)) return status::bad_argument;
+    if (opt.activations == activation_arithmetic::dynamic_int8)
+        return frames_many<true>(bindings, binding_step, t, count, workspace, workspace_bytes, out);
+    return frames_many<false>(bindings, binding_step, t, count, workspace, workspace_bytes, out);
+}
 }  // namespace detail
 
 // Decodes one frame at network input t (see frame_to_t / seconds_to_t) and post-processes it as the
@@ -593,7 +624,7 @@ inline status frames_many(const latent_binding* bindings, std::size_t binding_st
 // root_transform, joint copies (the SMPL hands), global -> local, forward kinematics.
 inline status decode_frame(const latent_binding& b, float t, void* workspace, std::size_t workspace_bytes,
                            const frame_outputs& out) noexcept {
-    return detail::frames_many(&b, 0, &t, 1, workspace, workspace_bytes, out);
+    return detail::frames_many<false, true>(&b, 0, &t, 1, workspace, workspace_bytes, out);
 }
 
 // Decodes `count` frames t[0..count) of one clip into frame-major outputs (see frame_outputs), in
@@ -606,7 +637,7 @@ inline status decode_frames(const latent_binding& b, const float* t, std::size_t
 }
 inline status decode_frames(const latent_binding& b, const float* t, std::size_t count, void* workspace,
                             std::size_t workspace_bytes, const frame_outputs& out, const decode_options& options) noexcept {
-    return detail::frames_many(&b, 0, t, count, workspace, workspace_bytes, out, options);
+    return detail::frames_many_with(&b, 0, t, count, workspace, workspace_bytes, out, options);
 }
 
 // Many characters at once: frame f is decoded with bindings[f] at t[f] (all bound to one model).
@@ -617,7 +648,7 @@ inline status decode_frames_characters(const latent_binding* bindings, const flo
 inline status decode_frames_characters(const latent_binding* bindings, const float* t, std::size_t count,
                                        void* workspace, std::size_t workspace_bytes, const frame_outputs& out,
                                        const decode_options& options) noexcept {
-    return detail::frames_many(bindings, 1, t, count, workspace, workspace_bytes, out, options);
+    return detail::frames_many_with(bindings, 1, t, count, workspace, workspace_bytes, out, options);
 }
 
 }  // namespace nemf
