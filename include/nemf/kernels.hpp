@@ -1100,19 +1100,11 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 // Products: |q * w| <= 255 * 128, at most 8192 columns (blob_layout::max_hidden): below 2^31.
 namespace detail {
 #if defined(NEMF_KERNELS_AVX512)
-struct q8_ops {  // 16 lanes (the zero-masked forms: see simd_ops::sum)
-    static constexpr std::uint32_t width = 16;
-    using fvec = __m512;
+struct q8_ops : simd_ops {  // 16 lanes; the float operations are simd_ops' (the zero-masked forms: see simd_ops::sum)
+    using fvec = vec;
     using ivec = __m512i;
-    static fvec loadf(const float* p) noexcept { return _mm512_loadu_ps(p); }
-    static void storef(float* p, fvec v) noexcept { _mm512_storeu_ps(p, v); }
-    static fvec set1(float x) noexcept { return _mm512_set1_ps(x); }
     static fvec maxf(fvec a, fvec b) noexcept { return _mm512_maskz_max_ps(0xFFFF, a, b); }
     static fvec absf(fvec a) noexcept { return _mm512_abs_ps(a); }
-    static fvec add(fvec a, fvec b) noexcept { return _mm512_add_ps(a, b); }
-    static fvec sub(fvec a, fvec b) noexcept { return _mm512_sub_ps(a, b); }
-    static fvec mul(fvec a, fvec b) noexcept { return _mm512_mul_ps(a, b); }
-    static fvec fma(fvec a, fvec b, fvec c) noexcept { return _mm512_fmadd_ps(a, b, c); }
     static fvec div(fvec a, fvec b) noexcept { return _mm512_div_ps(a, b); }
     static fvec positive_or_zero(fvec num, fvec m) noexcept {  // m > 0 ? num : 0
         return _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(m, _mm512_setzero_ps(), _CMP_GT_OQ), num);
@@ -1125,7 +1117,6 @@ struct q8_ops {  // 16 lanes (the zero-masked forms: see simd_ops::sum)
     static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return _mm512_or_si512(acc, _mm512_maskz_sll_epi32(0xFFFF, b, _mm_cvtsi32_si128(8 * k))); }
     static void storei(std::uint32_t* p, ivec v) noexcept { _mm512_storeu_si512(p, v); }
     static ivec loadi(const std::uint32_t* p) noexcept { return _mm512_loadu_si512(p); }
-    static ivec set1i(std::int32_t x) noexcept { return _mm512_set1_epi32(x); }
     // a + the four byte products of each lane: x unsigned, w signed.
     static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
 #if defined(__AVX512VNNI__)
@@ -1144,19 +1135,11 @@ struct q8_ops {  // 16 lanes (the zero-masked forms: see simd_ops::sum)
 };
 #define NEMF_KERNELS_Q8_SIMD 1
 #elif defined(NEMF_KERNELS_AVX2)
-struct q8_ops {  // 8 lanes
-    static constexpr std::uint32_t width = 8;
-    using fvec = __m256;
+struct q8_ops : simd_ops {  // 8 lanes
+    using fvec = vec;
     using ivec = __m256i;
-    static fvec loadf(const float* p) noexcept { return _mm256_loadu_ps(p); }
-    static void storef(float* p, fvec v) noexcept { _mm256_storeu_ps(p, v); }
-    static fvec set1(float x) noexcept { return _mm256_set1_ps(x); }
     static fvec maxf(fvec a, fvec b) noexcept { return _mm256_max_ps(a, b); }
     static fvec absf(fvec a) noexcept { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
-    static fvec add(fvec a, fvec b) noexcept { return _mm256_add_ps(a, b); }
-    static fvec sub(fvec a, fvec b) noexcept { return _mm256_sub_ps(a, b); }
-    static fvec mul(fvec a, fvec b) noexcept { return _mm256_mul_ps(a, b); }
-    static fvec fma(fvec a, fvec b, fvec c) noexcept { return _mm256_fmadd_ps(a, b, c); }
     static fvec div(fvec a, fvec b) noexcept { return _mm256_div_ps(a, b); }
     static fvec positive_or_zero(fvec num, fvec m) noexcept {
         return _mm256_and_ps(num, _mm256_cmp_ps(m, _mm256_setzero_ps(), _CMP_GT_OQ));
@@ -1168,7 +1151,6 @@ struct q8_ops {  // 8 lanes
     static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return _mm256_or_si256(acc, _mm256_sll_epi32(b, _mm_cvtsi32_si128(8 * k))); }
     static void storei(std::uint32_t* p, ivec v) noexcept { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), v); }
     static ivec loadi(const std::uint32_t* p) noexcept { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
-    static ivec set1i(std::int32_t x) noexcept { return _mm256_set1_epi32(x); }
     // Without VNNI: even and odd bytes as int16 pairs through pmaddwd (exact: 2 * 255 * 128 < 2^31).
     static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
         const ivec xe = _mm256_and_si256(x, _mm256_set1_epi32(0x00FF00FF));
@@ -1188,19 +1170,11 @@ struct q8_ops {  // 8 lanes
 };
 #define NEMF_KERNELS_Q8_SIMD 1
 #elif defined(NEMF_KERNELS_NEON)
-struct q8_ops {  // 4 lanes
-    static constexpr std::uint32_t width = 4;
-    using fvec = float32x4_t;
+struct q8_ops : simd_ops {  // 4 lanes
+    using fvec = vec;
     using ivec = int32x4_t;
-    static fvec loadf(const float* p) noexcept { return vld1q_f32(p); }
-    static void storef(float* p, fvec v) noexcept { vst1q_f32(p, v); }
-    static fvec set1(float x) noexcept { return vdupq_n_f32(x); }
     static fvec maxf(fvec a, fvec b) noexcept { return vmaxq_f32(a, b); }
     static fvec absf(fvec a) noexcept { return vabsq_f32(a); }
-    static fvec add(fvec a, fvec b) noexcept { return vaddq_f32(a, b); }
-    static fvec sub(fvec a, fvec b) noexcept { return vsubq_f32(a, b); }
-    static fvec mul(fvec a, fvec b) noexcept { return vmulq_f32(a, b); }
-    static fvec fma(fvec a, fvec b, fvec c) noexcept { return vfmaq_f32(c, a, b); }
     static fvec div(fvec a, fvec b) noexcept { return vdivq_f32(a, b); }
     static fvec positive_or_zero(fvec num, fvec m) noexcept {
         return vreinterpretq_f32_u32(vandq_u32(vreinterpretq_u32_f32(num), vcgtq_f32(m, vdupq_n_f32(0.0f))));
@@ -1283,10 +1257,10 @@ inline void q8_block(const std::int8_t* w, std::size_t w_stride, std::uint32_t n
         }
     }
     for (int v = 0; v < V; ++v) {
-        const typename Q::fvec sx = Q::loadf(xs + v * W);
+        const typename Q::fvec sx = Q::load(xs + v * W);
         for (int r = 0; r < R; ++r) {
             float* y = yt + static_cast<std::size_t>(r) * ldy + v * W;
-            Q::storef(y, Q::scaled(a[r][v], corr[r], Q::mul(Q::set1(ws[r]), sx), Q::loadf(y)));
+            Q::store(y, Q::scaled(a[r][v], corr[r], Q::mul(Q::set1(ws[r]), sx), Q::load(y)));
         }
     }
 }
@@ -1305,17 +1279,17 @@ inline void quantize_u8_t(const float* xt, std::size_t ldx, std::uint32_t rows, 
     for (std::size_t f = 0; f < lanes; f += Q::width) {
         typename Q::fvec m = Q::set1(0.0f), bad = Q::set1(0.0f);
         for (std::uint32_t c = 0; c < rows; ++c) {
-            const typename Q::fvec x = Q::loadf(xt + c * ldx + f);
+            const typename Q::fvec x = Q::load(xt + c * ldx + f);
             m = Q::maxf(m, is_signed ? Q::absf(x) : x);
             bad = Q::add(bad, Q::sub(x, x));  // NaN where any value is NaN or infinite, else 0
         }
-        Q::storef(scale + f, Q::add(Q::div(m, Q::set1(qmax)), bad));
+        Q::store(scale + f, Q::add(Q::div(m, Q::set1(qmax)), bad));
         const typename Q::fvec inv = Q::positive_or_zero(Q::div(Q::set1(qmax), m), m);
         const typename Q::fvec off = Q::set1(offset);
         for (std::uint32_t g = 0; g < groups; ++g) {
             typename Q::ivec packed = Q::zero_i();
             for (std::uint32_t k = 0; k < 4 && 4 * g + k < rows; ++k)
-                packed = Q::or_shifted(packed, Q::byte(Q::fma(Q::loadf(xt + (4 * g + k) * ldx + f), inv, off)), static_cast<int>(k));
+                packed = Q::or_shifted(packed, Q::byte(Q::fma(Q::load(xt + (4 * g + k) * ldx + f), inv, off)), static_cast<int>(k));
             Q::storei(xq + g * ldq + f, packed);
         }
     }
