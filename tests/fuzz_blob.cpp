@@ -1,6 +1,7 @@
 // libFuzzer target: any byte string through model::create (with and without the checksum, which
 // would otherwise stop almost every mutation) and, when accepted, bind + decode of a few frames, with
-// the float decoder and, when the blob has an FXPT section, the integer-only one.
+// the float decoder (single frames, batched, batched with 8-bit dynamic activations) and, when the blob has
+// an FXPT section, the integer-only one.
 // ASan/UBSan turn any out-of-bounds read or undefined behaviour into a crash the fuzzer reports.
 #include <cstddef>
 #include <cstdint>
@@ -54,5 +55,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (a.find_segment(nemf::channel_meaning::root_orientation_6d)) out.root_orientation = &root;
     for (float t : {-1.0f, 0.25f, 3.0f}) nemf::decode_frame(b, t, ws.data(), ws.size(), out);
+    // The batched pass, float and 8-bit dynamic activations (one pass of 16 lanes for 3 frames).
+    const float ts[3] = {-1.0f, 0.25f, 3.0f};
+    std::vector<unsigned char> wsb(nemf::batch_workspace_size_bytes(m, 16));
+    std::vector<float> lb(3 * std::size_t{a.local_out}), gb(3 * std::size_t{a.global_out});
+    float* gp = a.has_global_head() ? gb.data() : nullptr;
+    nemf::decode_heads_batch(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp);
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    nemf::decode_heads_batch(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp, dyn);
     return 0;
 }
