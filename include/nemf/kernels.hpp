@@ -1087,7 +1087,8 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 // ---- Products with 8-bit activations (dynamic quantization) ----------------------------------------
 // The arithmetic of decode_options' dynamic_int8 mode: int8 weight rows times activations quantized to
 // 8 bits per frame, summed exactly in int32, then scaled to float (AVX-512 VNNI vpdpbusd; pmaddwd pairs
-// on AVX-512 without VNNI and AVX2; widening multiplies on NEON; plain loops otherwise). Feature-major like gemm_t_accumulate
+// on AVX-512 without VNNI and AVX2; NEON usdot with Armv8.6 I8MM, else widening multiplies; plain loops
+// otherwise). Feature-major like gemm_t_accumulate
 // (frames in the lanes). Activations are stored in "quad rows": row g holds one uint32 per lane whose
 // byte k (little-endian) is input feature 4g + k of that frame (what vpdpbusd reads); features past the
 // end are 0. quantize_u8_t makes them, one scale per lane:
@@ -1186,6 +1187,12 @@ struct q8_ops : simd_ops {  // 4 lanes
     static ivec or_shifted(ivec acc, ivec b, int k) noexcept { return vorrq_s32(acc, vshlq_s32(b, vdupq_n_s32(8 * k))); }
     static void storei(std::uint32_t* p, ivec v) noexcept { vst1q_u32(p, vreinterpretq_u32_s32(v)); }
     static ivec loadi(const std::uint32_t* p) noexcept { return vreinterpretq_s32_u32(vld1q_u32(p)); }
+#if defined(__ARM_FEATURE_MATMUL_INT8)
+    // Armv8.6 I8MM: the four u8 x s8 products of each lane in one instruction (usdot).
+    static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
+        return vusdotq_s32(a, vreinterpretq_u8_s32(x), vreinterpretq_s8_u32(vdupq_n_u32(w4)));
+    }
+#else
     // Bytes widened to int16, four products per lane widened to int32, pairwise sums (exact).
     static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
         const uint8x16_t xb = vreinterpretq_u8_s32(x);
@@ -1196,6 +1203,7 @@ struct q8_ops : simd_ops {  // 4 lanes
         const int32x4_t p2 = vmull_s16(vget_low_s16(x23), vget_low_s16(w)), p3 = vmull_high_s16(x23, w);
         return vaddq_s32(a, vpaddq_s32(vpaddq_s32(p0, p1), vpaddq_s32(p2, p3)));
     }
+#endif
     static fvec scaled(ivec acc, std::int32_t corr, fvec s, fvec y) noexcept {
         return vfmaq_f32(y, vcvtq_f32_s32(vsubq_s32(acc, vdupq_n_s32(corr))), s);
     }
