@@ -818,7 +818,7 @@ TEST_CASE("dynamic_int8: frames are independent of their batch, characters and t
     CHECK(nemf::decode_frames_characters(who.data(), t.data(), 3, ws.data(), ws.size(), all.out, bogus) == status::bad_argument);
 }
 
-TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batched bits") {
+TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batched results within float rounding") {
     small_model sm;
     const nemf::model& m = sm.m;
     const auto& a = m.arch();
@@ -834,7 +834,8 @@ TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batche
     REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), f32.out) == nemf::status::ok);
     double worst = 0;
     for (std::size_t f = 0; f < frames; ++f) worst = std::max(worst, d.head_diff(f32, f, f, a));
-    CHECK(worst <= kBatchHeadTolerance);  // h and PE as two products instead of one: the same sums
+    // h and PE as two products instead of one: the same terms summed in another order (measured 4e-7).
+    CHECK(worst <= kBatchHeadTolerance);
 }
 
 TEST_CASE("batched decode matches the committed golden outputs (small fixture)") {
