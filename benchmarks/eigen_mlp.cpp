@@ -42,8 +42,13 @@ struct eigen_decoder {
                 if (l.col_z_g != nemf::layer_info::no_column)
                     in.col(f).segment(l.col_z_g, a.z_g_size) = VecMap(z_g.data(), a.z_g_size);
             }
-            const RowMap w(l.weight, a.hidden, l.in_features);
-            h.noalias() = w * in;
+            // The stored layout: one (hidden, in) matrix, or (format v3) the latent columns apart.
+            const int lead = static_cast<int>(l.latent_col);
+            h.noalias() = RowMap(l.weight, a.hidden, lead) * in.topRows(lead);
+            if (l.latent_apart) {
+                const int rest = static_cast<int>(l.in_features) - lead;
+                h.noalias() += RowMap(static_cast<const float*>(l.latent_weights.data), a.hidden, rest) * in.bottomRows(rest);
+            }
             h.colwise() += VecMap(l.bias, a.hidden);
             if (l.layer_norm) {
                 for (int f = 0; f < batch; ++f) {

@@ -186,7 +186,18 @@ int main(int argc, char** argv) {
     const bool global = a.has_global_head();
     const bench::frame_work w = bench::work_of(m, global);
     // The storage precision of the weight matrices (weights_format.md §5.2), as the converter names it.
-    const char* prec = m.mixed_weight_precision() ? "mixed" : nemf::dtype_name(m.weight_precision());
+    // A blob whose latent weight columns sit inside the rows (format v1 / v2, or v3 written with
+    // --latent-columns inline) gets "-inline" after every precision label, so both layouts can be
+    // compared in one run; the default layout (apart, format v3) keeps the plain labels.
+    bool inline_layout = false;
+    for (std::uint32_t i = 0; i < a.num_layers; ++i) {
+        const nemf::layer_info& l = a.layers[i];
+        const bool latent = l.col_z_l != nemf::layer_info::no_column || l.col_z_g != nemf::layer_info::no_column;
+        inline_layout |= latent && !l.latent_apart;
+    }
+    const std::string suffix = inline_layout ? "-inline" : "";
+    const std::string prec_label = std::string(m.mixed_weight_precision() ? "mixed" : nemf::dtype_name(m.weight_precision())) + suffix;
+    const char* prec = prec_label.c_str();
     if (bench::has_flag(argc, argv, "--sizes")) {  // for the ONNX Runtime driver: latents and naive work
         std::printf("--zl %u --zg %u --bytes %.0f --flops %.0f\n", a.z_l_size, a.z_g_size, w.naive_bytes, w.naive_flops);
         return 0;
@@ -237,7 +248,8 @@ int main(int argc, char** argv) {
     const bool int8 = !m.mixed_weight_precision() && m.weight_precision() == nemf::dtype::i8;
     nemf::decode_options dyn;
     dyn.activations = nemf::activation_arithmetic::dynamic_int8;
-    const char* dprec = "int8-dynamic";
+    const std::string dprec_label = "int8-dynamic" + suffix;
+    const char* dprec = dprec_label.c_str();
     if (int8) {
         const bench::stats sd = time_runs(runs, batch, [&] {
             ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp, dyn) == nemf::status::ok;
@@ -288,7 +300,7 @@ int main(int argc, char** argv) {
                       nemf::status::ok;
         });
         char fprec[32];
-        std::snprintf(fprec, sizeof fprec, "%s-integer", prec);
+        std::snprintf(fprec, sizeof fprec, "%s-integer%s", nemf::dtype_name(m.weight_precision()), suffix.c_str());
         std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, f1, w.folded_bytes, w.folded_flops, extra, fprec).c_str());
         // Batched: one pass of 128 frames (each weight row read once per pass).
         std::vector<std::int32_t> tqb(batch), flb(std::size_t(batch) * a.local_out), fgb(std::size_t(batch) * a.global_out + 1);

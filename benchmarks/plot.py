@@ -14,7 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-PRECISIONS = ("f32", "f16", "bf16", "int16", "int8", "int8-dynamic", "int8-integer")
+# "-inline": the same weights with the latent columns inside the rows (format v1 / v2 layout).
+PRECISIONS = ("f32", "f32-inline", "f16", "bf16", "int16", "int8", "int8-inline", "int8-dynamic", "int8-integer")
 PEERS = ["onnxruntime", "pytorch", "eigen"]
 
 
@@ -38,9 +39,10 @@ def main():
             for prec in PRECISIONS:
                 for r in records:
                     if r["runtime"] == "nemf" and r["model"] == model and r["batch"] == batch and r.get("precision") == prec:
-                        labels.append("nemf\n" + prec.replace("-integer", "\nint-only").replace("-dynamic", "\n8-bit act"))
+                        labels.append("nemf\n" + prec.replace("-integer", "\nint-only").replace("-dynamic", "\n8-bit act")
+                                      .replace("-inline", "\ninline"))
                         med.append(r["ms_per_frame_median"]), lo.append(r["ms_per_frame_min"]), hi.append(r["ms_per_frame_max"])
-                        colors.append("tab:blue")
+                        colors.append("tab:cyan" if prec.endswith("-inline") else "tab:blue")
             for peer in PEERS:
                 for r in records:
                     if r["runtime"] == peer and r["model"] == model and r["batch"] == batch:

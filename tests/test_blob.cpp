@@ -160,9 +160,9 @@ TEST_CASE("each kind of bad blob gets its own code and a message") {
     r = edit([](aligned_buffer& b) { put_u32(b.data() + 4, 0x04030201u); });
     CHECK(r.code == nemf::status::unsupported_endianness);
     CHECK(contains(r, "big-endian"));
-    r = edit([](aligned_buffer& b) { put_u32(b.data() + 8, 3); });  // 2 exists (f16/bf16/int8/int16 tensors)
+    r = edit([](aligned_buffer& b) { put_u32(b.data() + 8, 4); });  // 2 and 3 exist (weights_format.md §9)
     CHECK(r.code == nemf::status::unsupported_version);
-    CHECK(contains(r, "format_version 3"));
+    CHECK(contains(r, "format_version 4"));
     r = edit([](aligned_buffer& b) { b.data()[50] = 1; });
     CHECK(r.code == nemf::status::bad_header);
     r = edit([](aligned_buffer& b) { b.data()[b.size() - 1] ^= 0x40; }, false);
@@ -406,4 +406,116 @@ TEST_CASE("10,000 random corruptions of the v2 fixture: rejected, or decoded to 
     MESSAGE("v2 corruptions without checksum: rejected " << rejected << ", accepted " << accepted << " (decoding non-finite: "
                                                          << bad_decodes << ")");
     CHECK(bad_decodes == 0);
+}
+
+// ---- Format version 3: latent columns stored apart (weights_format.md §4.1, layer flag bit 2) ---------
+
+namespace {
+aligned_buffer load_fixture(const char* name) {
+    aligned_buffer b;
+    REQUIRE(nemf_test::read_file(nemf_test::fixture_path(name), b));
+    return b;
+}
+constexpr std::uint64_t layer_record(std::uint32_t i) { return 72 + 8 * std::uint64_t(i); }
+}  // namespace
+
+TEST_CASE("the committed v3 fixtures hold the v1 / v2 matrices with the latent columns apart, element for element") {
+    const char* pairs[2][2] = {{"small_v3.nemf", "small_v1.nemf"}, {"small_v3_int8.nemf", "small_v2_int8.nemf"}};
+    for (const auto& pair : pairs) {
+        CAPTURE(pair[0]);
+        aligned_buffer b3 = load_fixture(pair[0]), b1 = load_fixture(pair[1]);
+        nemf::model m3, m1;
+        const nemf::result r = nemf::model::create(b3.data(), b3.size(), m3);
+        REQUIRE_MESSAGE(r.ok(), r.message);
+        REQUIRE(nemf::model::create(b1.data(), b1.size(), m1).ok());
+        CHECK(m3.format() == 3);
+        CHECK(m3.parameter_count() == m1.parameter_count());
+        const nemf::architecture& a = m3.arch();
+        std::size_t compared = 0, differ = 0;
+        for (std::uint32_t i = 0; i < a.num_layers; ++i) {
+            CAPTURE(i);
+            const nemf::layer_info& l3 = m3.layer(i);
+            const nemf::layer_info& l1 = m1.layer(i);
+            CHECK(l3.latent_apart);
+            CHECK_FALSE(l1.latent_apart);
+            CHECK(l1.latent_col == l1.in_features);
+            CHECK(l1.weights.cols == l1.in_features);
+            CHECK_FALSE(l1.latent_weights.valid());
+            const std::uint32_t k = i == 0 ? 14u : 32u + 14u;  // [PE] or [h, PE] before the latents
+            CHECK(l3.latent_col == k);
+            CHECK(l3.weights.cols == k);
+            CHECK(l3.weights.stride == k);
+            CHECK(l3.latent_weights.cols == l3.in_features - k);
+            CHECK(l3.latent_weights.stride == l3.in_features - k);
+            CHECK(static_cast<const unsigned char*>(l3.latent_weights.data) ==
+                  static_cast<const unsigned char*>(l3.weights.data) + std::size_t{a.hidden} * k * nemf::dtype_size(l3.weights.type));
+            CHECK(l3.latent_weights.scales == l3.weights.scales);
+            for (std::uint32_t c = 0; c < l3.in_features; ++c)
+                for (std::uint32_t o = 0; o < a.hidden; ++o, ++compared)
+                    if (l3.columns(c, 1).at(o, 0) != l1.columns(c, 1).at(o, 0)) ++differ;
+        }
+        CHECK(compared == 32u * (30 + 7 * 62 + 3 * 70));  // every element of the 11 block matrices
+        CHECK(differ == 0);
+    }
+}
+
+TEST_CASE("v3: flag bit 2 is refused before version 3, without a latent, or with h / PE after a latent") {
+    aligned_buffer v1 = load_small(), v3 = load_fixture("small_v3.nemf");
+    const std::uint64_t arch1 = section_offset(v1, nemf::blob_layout::kind_arch);
+    const std::uint64_t arch3 = section_offset(v3, nemf::blob_layout::kind_arch);
+    {  // a v1 blob cannot set it
+        aligned_buffer b = v1;
+        b.data()[arch1 + layer_record(3) + 4] |= 4u;
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK(r.code == nemf::status::bad_architecture);
+        CHECK_MESSAGE(contains(r, "needs format version 3"), r.message);
+    }
+    {  // nor a v3 blob relabelled as v2
+        aligned_buffer b = v3;
+        put_u32(b.data() + 8, 2);
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK(r.code == nemf::status::bad_architecture);
+        CHECK_MESSAGE(contains(r, "version 2"), r.message);
+    }
+    {  // PE after the latent: [z_l, PE]
+        aligned_buffer b = v3;
+        b.data()[arch3 + layer_record(0)] = 3;
+        b.data()[arch3 + layer_record(0) + 1] = 2;
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK(r.code == nemf::status::bad_architecture);
+        CHECK_MESSAGE(contains(r, "after a latent"), r.message);
+    }
+    {  // the same order without the flag is a valid architecture (the tensor shapes still match)
+        aligned_buffer b = v1;
+        b.data()[arch1 + layer_record(0)] = 3;
+        b.data()[arch1 + layer_record(0) + 1] = 2;
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK_MESSAGE(r.ok(), r.message);
+    }
+    {  // the flag on a block without a latent: [PE]
+        aligned_buffer b = v3;
+        b.data()[arch3 + layer_record(0) + 1] = 0;
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK(r.code == nemf::status::bad_architecture);
+        CHECK_MESSAGE(contains(r, "takes no latent"), r.message);
+    }
+    {  // unknown flag bits stay refused
+        aligned_buffer b = v3;
+        b.data()[arch3 + layer_record(5) + 4] |= 8u;
+        reseal(b);
+        CHECK(create(b).code == nemf::status::bad_architecture);
+    }
+    {  // a version after 3 is not read
+        aligned_buffer b = v3;
+        put_u32(b.data() + 8, 4);
+        reseal(b);
+        const nemf::result r = create(b);
+        CHECK(r.code == nemf::status::unsupported_version);
+        CHECK_MESSAGE(contains(r, "1..3"), r.message);
+    }
 }

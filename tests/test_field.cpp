@@ -95,6 +95,64 @@ TEST_CASE("golden small: committed format-v1 fixture matches the PyTorch referen
     compare_with_golden("small (hidden 32)", nemf_test::fixture_path("small_v1.nemf"), nemf_test::fixture_path("small_v1.golden"));
 }
 
+TEST_CASE("golden small: committed format-v3 fixture (latent columns apart) matches the PyTorch reference") {
+    // The same network as small_v1 stored in the v3 layout: make_golden.py --latent-columns apart writes a
+    // golden byte-identical to small_v1.golden (tests/python/test_convert.py checks it).
+    compare_with_golden("small v3", nemf_test::fixture_path("small_v3.nemf"), nemf_test::fixture_path("small_v1.golden"));
+}
+
+TEST_CASE("format v3: every decode path gives the same bits as the v1 / v2 layout of the same weights") {
+    // The kernels sum the same products in the same order whatever the row stride, so the layout must not
+    // change a single bit: single frame, batched, characters, and the 8-bit dynamic path for int8.
+    const char* pairs[2][2] = {{"small_v3.nemf", "small_v1.nemf"}, {"small_v3_int8.nemf", "small_v2_int8.nemf"}};
+    for (const auto& pair : pairs) {
+        CAPTURE(pair[0]);
+        loaded_model m3, m1;
+        REQUIRE(m3.load(nemf_test::fixture_path(pair[0])));
+        REQUIRE(m1.load(nemf_test::fixture_path(pair[1])));
+        const nemf::architecture& a = m1.model.arch();
+        std::vector<float> z_l(a.z_l_size), z_g(a.z_g_size);
+        for (std::uint32_t k = 0; k < a.z_l_size; ++k) z_l[k] = std::sin(0.7f * float(k) + 0.3f);
+        for (std::uint32_t k = 0; k < a.z_g_size; ++k) z_g[k] = std::cos(1.3f * float(k));
+        const std::size_t frames = 40;
+        std::vector<float> t(frames);
+        for (std::size_t f = 0; f < frames; ++f) t[f] = -1.2f + 0.061f * float(f);
+        struct outputs {
+            std::vector<float> binding, single, batch, dynamic;
+        };
+        auto run = [&](const nemf::model& m, outputs& o) {
+            o.binding.resize(nemf::binding_size_bytes(m) / sizeof(float));
+            nemf::latent_binding b;
+            REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), o.binding.data(),
+                               o.binding.size() * sizeof(float), b).ok());
+            const std::size_t w = a.local_out + a.global_out;
+            o.single.resize(frames * w);
+            o.batch.resize(frames * w);
+            aligned_buffer ws1(nemf::workspace_size_bytes(m)), wsb(nemf::batch_workspace_size_bytes(m, frames));
+            for (std::size_t f = 0; f < frames; ++f)
+                REQUIRE(nemf::decode_heads(b, t[f], ws1.data(), ws1.size(), o.single.data() + f * a.local_out,
+                                           o.single.data() + frames * a.local_out + f * a.global_out) == nemf::status::ok);
+            REQUIRE(nemf::decode_heads_batch(b, t.data(), frames, wsb.data(), wsb.size(), o.batch.data(),
+                                             o.batch.data() + frames * a.local_out) == nemf::status::ok);
+            if (m.weight_precision() == nemf::dtype::i8) {
+                nemf::decode_options opt;
+                opt.activations = nemf::activation_arithmetic::dynamic_int8;
+                o.dynamic.resize(frames * w);
+                REQUIRE(nemf::decode_heads_batch(b, t.data(), frames, wsb.data(), wsb.size(), o.dynamic.data(),
+                                                 o.dynamic.data() + frames * a.local_out, opt) == nemf::status::ok);
+            }
+        };
+        outputs o3, o1;
+        run(m3.model, o3);
+        run(m1.model, o1);
+        CHECK(o3.binding == o1.binding);
+        CHECK(o3.single == o1.single);
+        CHECK(o3.batch == o1.batch);
+        CHECK(o3.dynamic == o1.dynamic);
+        CHECK(std::any_of(o1.single.begin(), o1.single.end(), [](float v) { return v != 0.0f; }));
+    }
+}
+
 TEST_CASE("golden paper: 1024-wide generative decoder with seeded random weights") {
     compare_with_golden("paper generative", nemf_test::generated_path("paper.nemf"), nemf_test::generated_path("paper.golden"));
 }

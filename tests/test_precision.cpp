@@ -196,7 +196,9 @@ void accuracy_of_every_precision(const char* label, const std::string& stem, nem
         REQUIRE_MESSAGE(lm.load(precision_path(file)), "cannot load " << precision_path(file));
         CHECK(lm.model.weight_precision() == p.type);
         CHECK_FALSE(lm.model.mixed_weight_precision());
-        CHECK(lm.model.format() == (p.type == nemf::dtype::f32 ? 1u : 2u));
+        // Re-stored blobs keep their source's layout: v3 with the latent columns apart (the shipped
+        // model), else v1 for f32 and v2 for the other precisions (the paper model of make_golden.py).
+        CHECK(lm.model.format() == (lm.model.layer(1).latent_apart ? 3u : p.type == nemf::dtype::f32 ? 1u : 2u));
         const accuracy batched = measure(lm.model, g, true);
         const accuracy single = measure(lm.model, g, false, 7);
         MESSAGE(std::string(label) << " " << std::string(p.name) << ": " << batched.frames << " frames (batched): MRE " << batched.mre_deg
@@ -253,6 +255,11 @@ void exact_against_stored_reference(const std::string& model_path, const std::st
 
 TEST_CASE("the committed format-v2 int8 fixture decodes to the PyTorch reference of its stored weights") {
     exact_against_stored_reference(nemf_test::fixture_path("small_v2_int8.nemf"), nemf_test::fixture_path("small_v2_int8.golden"),
+                                   nemf::dtype::i8);
+}
+
+TEST_CASE("the committed format-v3 int8 fixture (latent columns apart) decodes to the same reference") {
+    exact_against_stored_reference(nemf_test::fixture_path("small_v3_int8.nemf"), nemf_test::fixture_path("small_v2_int8.golden"),
                                    nemf::dtype::i8);
 }
 

@@ -293,6 +293,9 @@ def main(argv=None):
     p.add_argument("--dense-grid", type=int, default=0, help="cases are the dense grid of N t values in [-1, 1)")
     p.add_argument("--cases", type=int, default=None, help="number of latents (default: the config's)")
     p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--latent-columns", choices=("inline", "apart"), default="inline",
+                   help="blob layout of the seeded model (nemf_convert.py --latent-columns); default inline "
+                        "(format v1 / v2, what the committed v1 / v2 fixtures are); apart: format v3")
     p.add_argument("--out-dir", required=True)
     p.add_argument("--name", default=None, help="file stem (default: the config name)")
     p.add_argument("--no-checkpoint", action="store_true", help="do not write NAME.pth")
@@ -339,7 +342,8 @@ def main(argv=None):
 
         try:
             conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights,
-                                      calibrate=args.calibrate, calibration=calibration)
+                                      calibrate=args.calibrate, calibration=calibration,
+                                      latent_columns=args.latent_columns)
         except nemf_convert.ConversionError as e:
             print("make_golden: conversion failed: %s" % e, file=sys.stderr)
             return 2

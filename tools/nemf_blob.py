@@ -1,5 +1,5 @@
 #!/usr/bin/env -S /usr/bin/python3
-"""Writer and strict reader of the nemf weight blob (``.nemf``), format versions 1 and 2 (weights_format.md).
+"""Writer and strict reader of the nemf weight blob (``.nemf``), format versions 1 to 3 (weights_format.md).
 
 Stdlib + numpy only (no torch), so it can be imported anywhere.
 
@@ -13,6 +13,9 @@ Stdlib + numpy only (no torch), so it can be imported anywhere.
 ``tensors`` is a list of (name, numpy array) written as little-endian f32 in that order, or (name, StoredTensor)
 for a tensor in another storage precision (``quantize(array, "f16" | "bf16" | "int8" | "int16")``; format
 version 2, §5.2). A blob whose tensors are all f32 is written as version 1, byte for byte as before.
+A layer whose flags have LAYER_LATENT_APART (``split_latent_columns(arch)`` sets it wherever it applies)
+stores the latent columns of its weight matrix apart from the [h, PE] ones (format version 3, §4.1);
+arrays given to and returned by this module are always the logical (out, in) matrices.
 ``skeleton`` is None or {"names": [...], "parents": [...], "offsets": [[x, y, z], ...], "up": "x"|"y"|"z"}.
 
 Layout written: header (64) | section table (padded to 64) | ARCH | TENS | SKEL | tensor data, every
@@ -33,7 +36,8 @@ MAGIC = b"NEMF"
 ENDIAN_TAG = 0x01020304
 FORMAT_VERSION = 1            # what an all-f32 blob is written as
 FORMAT_VERSION_PRECISIONS = 2  # the first version with f16 / bf16 / int8 / int16 tensors (§5.2)
-KNOWN_VERSIONS = (1, 2)
+FORMAT_VERSION_LATENT_APART = 3  # the first version with layer flag bit 2 (§4.1)
+KNOWN_VERSIONS = (1, 2, 3)
 HEADER_SIZE = 64
 SECTION_ENTRY_SIZE = 32
 MAX_SECTIONS = 64
@@ -65,6 +69,7 @@ INPUT_H, INPUT_PE, INPUT_ZL, INPUT_ZG = 1, 2, 3, 4
 INPUT_NAMES = {INPUT_H: "h", INPUT_PE: "PE", INPUT_ZL: "z_l", INPUT_ZG: "z_g"}
 LAYER_NORM = 1
 LAYER_RELU = 2
+LAYER_LATENT_APART = 4   # format v3: the weight matrix stores its latent columns after the others
 ARCH_FLAG_ROOT_TRANSFORM = 1
 
 HEAD_LOCAL, HEAD_GLOBAL = 0, 1
@@ -290,6 +295,44 @@ def layer_in_features(arch, i):
     return sum(input_width(c, arch) for c in arch["layers"][i]["inputs"])
 
 
+def latent_column(arch, i):
+    """First latent column of block i's weight matrix when its latents follow all its other inputs
+    (what LAYER_LATENT_APART needs), else None (no latent, or h / PE after a latent)."""
+    codes = arch["layers"][i]["inputs"]
+    latent = [c in (INPUT_ZL, INPUT_ZG) for c in codes]
+    if not any(latent) or latent != sorted(latent):
+        return None
+    return sum(input_width(c, arch) for c, z in zip(codes, latent) if not z)
+
+
+def split_latent_columns(arch, apart=True):
+    """A copy of arch with LAYER_LATENT_APART set (apart=True) on every block where it applies, or
+    cleared everywhere (apart=False)."""
+    out = dict(arch, layers=[dict(l) for l in arch["layers"]])
+    for i, layer in enumerate(out["layers"]):
+        layer["flags"] &= ~LAYER_LATENT_APART
+        if apart and latent_column(arch, i) is not None:
+            layer["flags"] |= LAYER_LATENT_APART
+    return out
+
+
+def _stored_order(raw, k):
+    """The bytes order of an apart matrix: columns [0, k) row-major, then columns [k, in) row-major."""
+    return np.concatenate([np.ascontiguousarray(raw[:, :k]).ravel(), np.ascontiguousarray(raw[:, k:]).ravel()])
+
+
+def _logical_order(flat, rows, cols, k):
+    lead = flat[:rows * k].reshape(rows, k)
+    rest = flat[rows * k:].reshape(rows, cols - k)
+    return np.concatenate([lead, rest], axis=1)
+
+
+def apart_columns(arch):
+    """{tensor name: first latent column} for the blocks that store their latent columns apart."""
+    return {"mlp.%d.fc.weight" % i: latent_column(arch, i) for i, layer in enumerate(arch["layers"])
+            if layer["flags"] & LAYER_LATENT_APART}
+
+
 def decoder_tensor_shapes(arch):
     """The tensors of weights_format.md §5.1 the architecture implies: list of (name, shape), in the
     order the converter writes them."""
@@ -380,8 +423,10 @@ def check_arch(arch):
                 bad("layer %d takes z_l but z_l_size is 0" % i)
             if c == INPUT_ZG and arch["z_g_size"] == 0:
                 bad("layer %d takes z_g but z_g_size is 0" % i)
-        if layer["flags"] & ~(LAYER_NORM | LAYER_RELU):
+        if layer["flags"] & ~(LAYER_NORM | LAYER_RELU | LAYER_LATENT_APART):
             bad("layer %d has unknown flag bits" % i)
+        if layer["flags"] & LAYER_LATENT_APART and latent_column(arch, i) is None:
+            bad("layer %d stores latent columns apart (flag bit 2) but takes no latent or takes h / PE after one" % i)
     segs = arch["segments"]
     if not 1 <= len(segs) <= MAX_SEGMENTS:
         bad("need 1..16 segments")
@@ -506,7 +551,8 @@ def _check_tensor_name(name):
 
 def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None):
     """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
-    StoredTensor), in the given order; version 1 when every tensor is f32, else version 2.
+    StoredTensor), in the given order; version 3 when a layer stores its latent columns apart, else
+    version 1 when every tensor is f32, else version 2.
     ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
     list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
     section of tools/nemf_fixed.py). The architecture and skeleton are checked first (BlobError)."""
@@ -516,6 +562,8 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
         raise BlobError("need 1..4096 tensors")
     arrays = []
     names = set()
+    apart = apart_columns(arch)
+    shapes = dict(decoder_tensor_shapes(arch))
     for name, arr in tensors:
         b = _check_tensor_name(name)
         if name in names:
@@ -524,8 +572,13 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
         st = arr if isinstance(arr, StoredTensor) else StoredTensor(DTYPE_F32, np.asarray(arr, dtype=np.float32))
         if not 1 <= st.raw.ndim <= 4 or any(d < 1 for d in st.raw.shape):
             raise BlobError("tensor %r has shape %s: need rank 1..4 with sizes >= 1" % (name, st.raw.shape))
+        if name in apart and tuple(st.raw.shape) != tuple(shapes[name]):
+            raise BlobError("tensor %r has shape %s, the architecture implies %s (its latent columns are stored apart)"
+                            % (name, st.raw.shape, tuple(shapes[name])))
         arrays.append((b, st))
     version = FORMAT_VERSION if all(st.dtype == DTYPE_F32 for _, st in arrays) else FORMAT_VERSION_PRECISIONS
+    if apart:
+        version = FORMAT_VERSION_LATENT_APART
 
     sections = [(KIND_ARCH, arch_bytes), (KIND_TENS, TENS_HEADER_SIZE + TENS_ENTRY_SIZE * len(arrays))]
     if skel_bytes is not None:
@@ -569,7 +622,8 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
         shape = list(a.shape) + [0] * (4 - a.ndim)
         _TENS_ENTRY.pack_into(buf, tens_off + TENS_HEADER_SIZE + TENS_ENTRY_SIZE * i,
                               b, st.dtype, a.ndim, *shape, doff, a.nbytes, soff)
-        buf[doff:doff + a.nbytes] = a.tobytes()
+        k = apart.get(b.decode("ascii"))
+        buf[doff:doff + a.nbytes] = (_stored_order(a, k) if k is not None else a).tobytes()
         if st.scales is not None:
             buf[soff:soff + st.scales.nbytes] = st.scales.tobytes()
     for (kind, content), (_, soff, size) in zip(sections, placed):
@@ -703,7 +757,7 @@ def read_blob(data, check_crc=True, check_padding=True):
     if endian != ENDIAN_TAG:
         raise BlobError("endian tag 0x%08x (not a little-endian blob)" % endian)
     if version not in KNOWN_VERSIONS:
-        raise BlobError("format_version %d is not 1 or 2" % version)
+        raise BlobError("format_version %d is not 1, 2 or 3" % version)
     if hsize != HEADER_SIZE:
         raise BlobError("header_size %d is not 64" % hsize)
     if total % ALIGN or total < HEADER_SIZE:
@@ -750,6 +804,10 @@ def read_blob(data, check_crc=True, check_padding=True):
     if asize != ARCH_SIZE:
         raise BlobError("ARCH size %d is not 488" % asize)
     arch = unpack_arch(bytes(mv[aoff:aoff + ARCH_SIZE]))
+    apart = apart_columns(arch)
+    if apart and version < FORMAT_VERSION_LATENT_APART:
+        raise BlobError("ARCH: a layer stores its latent columns apart (flag bit 2), which needs format version 3")
+    shapes = dict(decoder_tensor_shapes(arch))
 
     toff, tsize = sections[KIND_TENS]
     if tsize < TENS_HEADER_SIZE:
@@ -793,7 +851,12 @@ def read_blob(data, check_crc=True, check_padding=True):
         if doff % ALIGN or doff + dsize > total:
             raise BlobError("tensor %r: data at %d is misaligned or leaves the blob" % (name, doff))
         regions.append((doff, doff + dsize, "tensor " + name))
-        raw = np.frombuffer(mv, dtype=_STORAGE[dtype], count=n, offset=doff).reshape(shape)
+        raw = np.frombuffer(mv, dtype=_STORAGE[dtype], count=n, offset=doff)
+        if name in apart and shape == tuple(shapes[name]):  # back to the logical (out, in) matrix
+            raw = _logical_order(raw, shape[0], shape[1], apart[name])
+            raw.setflags(write=False)
+        else:
+            raw = raw.reshape(shape)
         scales = None
         if scaled:
             if scale == 0 or scale % ALIGN or scale + 4 * shape[0] > total:

@@ -131,7 +131,8 @@ int run_info(const std::string& path) {
         const nemf::layer_info& l = a.layers[i];
         std::printf("  layer %-2u     [", i);
         for (std::uint32_t k = 0; k < l.num_inputs; ++k) std::printf("%s%s", k ? ", " : "", input_name(l.inputs[k]));
-        std::printf("] %u -> %u%s%s\n", l.in_features, a.hidden, l.layer_norm ? ", LayerNorm" : "", l.relu ? ", ReLU" : "");
+        std::printf("] %u -> %u%s%s%s\n", l.in_features, a.hidden, l.layer_norm ? ", LayerNorm" : "", l.relu ? ", ReLU" : "",
+                    l.latent_apart ? ", latent columns apart" : "");
     }
     for (std::uint32_t i = 0; i < a.num_segments; ++i) {
         const nemf::segment_info& s = a.segments[i];

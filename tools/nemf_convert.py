@@ -29,7 +29,7 @@ fixed seed, plus bias correction of the quantized matrices' f32 biases; bias: ro
 correction; none: plain round to nearest, nemf_blob.quantize). The library function ``build`` defaults to
 calibrate="none".
 
-Library use: ``convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto") -> bytes``.
+Library use: ``convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto", latent_columns="apart") -> bytes``.
 """
 
 import argparse
@@ -409,7 +409,7 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
           encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32",
-          calibrate="none", calibration=None):
+          calibrate="none", calibration=None, latent_columns="apart"):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
     global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
@@ -420,7 +420,12 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     bf16, int16 or int8 (per-row scales; format v2, weights_format.md §5.2); everything else stays f32.
     calibrate (int8 / int16): "none" (default here: round to nearest, nemf_blob.quantize), "bias" or "gptq"
     (tools/nemf_calibrate.py: integers chosen on calibration activations of the decoder, biases of the
-    quantized matrices corrected); calibration: its options (samples, seed, damp, log) or None."""
+    quantized matrices corrected); calibration: its options (samples, seed, damp, log) or None.
+    latent_columns: "apart" (default; format v3, weights_format.md §4.1 flag bit 2: each block's z_l / z_g
+    columns stored after its [h, PE] rows, which the per-frame products then read contiguously) or
+    "inline" (the authors' (out, in) rows as they are; format v1 / v2). The values are the same."""
+    if latent_columns not in ("apart", "inline"):
+        raise ConversionError("latent_columns must be apart or inline, not %r" % (latent_columns,))
     if precision not in nb.PRECISIONS:
         raise ConversionError("--precision must be one of %s, not %r" % (", ".join(nb.PRECISIONS), precision))
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
@@ -458,6 +463,7 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     try:
         if calibrate != "none" and precision in ("int8", "int16"):
             conv.notes.append("%s weights: %s calibration (tools/nemf_calibrate.py)" % (precision, calibrate))
+        conv.arch = nb.split_latent_columns(conv.arch, latent_columns == "apart")
         conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
                                                                  **(calibration or {})),
                                   conv.skeleton, encoders)
@@ -467,10 +473,11 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     return conv
 
 
-def convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
+def convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto", latent_columns="apart"):
     """state_dict (name -> tensor) -> blob bytes. skeleton: 'auto' (smpl-male when J = 24, else none),
-    'smpl-male', 'smpl-female', 'none' or None, a JSON path, or a dict {names, parents, offsets, up}."""
-    return build(state_dict, clip_length, fps, skeleton).blob
+    'smpl-male', 'smpl-female', 'none' or None, a JSON path, or a dict {names, parents, offsets, up}.
+    latent_columns: "apart" (format v3) or "inline" (v1), as in build."""
+    return build(state_dict, clip_length, fps, skeleton, latent_columns=latent_columns).blob
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -532,7 +539,8 @@ def _parse_args(argv):
         prog="nemf_convert.py",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Convert the authors' NeMF decoder checkpoint (nemf.pth state_dict) into a .nemf blob "
-                    "(format version 1, or 2 with --precision other than f32; see weights_format.md).",
+                    "(format version 3 by default; 1, or 2 with --precision other than f32, with --latent-columns inline; "
+                    "see weights_format.md).",
         epilog="Single-motion ('basic') checkpoints: blocks 8-10 and global_linear are never executed by the "
                "authors' code and are NOT written (num_layers 8, no global head).\n"
                "Exit codes: 0 converted, 2 refused (the message on stderr names the offending key).")
@@ -557,6 +565,11 @@ def _parse_args(argv):
                         "round to nearest plus bias correction, none plain round to nearest")
     p.add_argument("--calibration-samples", type=int, default=None, help="calibration points (t, z); default 8192")
     p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
+    p.add_argument("--latent-columns", default="apart", choices=("apart", "inline"),
+                   help="apart (default, format v3): each block's z_l / z_g weight columns stored after its "
+                        "[h, PE] rows, so that a frame's products read contiguous rows (bind reads the latent "
+                        "ones once per clip); inline: the checkpoint's rows as they are (format v1 / v2, for "
+                        "readers before v3)")
     return p.parse_args(argv)
 
 
@@ -569,7 +582,8 @@ def main(argv=None):
         calibration = {k: v for k, v in (("samples", args.calibration_samples), ("seed", args.calibration_seed))
                        if v is not None}
         conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames,
-                     precision=args.precision, calibrate=args.calibrate, calibration=calibration)
+                     precision=args.precision, calibrate=args.calibrate, calibration=calibration,
+                     latent_columns=args.latent_columns)
     except ConversionError as e:
         print("nemf_convert: error: %s" % e, file=sys.stderr)
         return 2

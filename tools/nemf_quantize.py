@@ -3,7 +3,7 @@
 
     /usr/bin/python3 tools/nemf_quantize.py IN.nemf -o OUT.nemf --precision {f32,f16,bf16,int16,int8}
                                             [--calibrate {none,bias,gptq}] [--calibration-samples N]
-                                            [--calibration-seed S]
+                                            [--calibration-seed S] [--latent-columns {keep,apart,inline}]
 
 For blobs whose training checkpoint is not at hand (models/default.nemf): the same quantization as
 ``nemf_convert.py --precision``, applied to the tensors nemf_blob.weight_tensor_names lists: the dense
@@ -18,6 +18,8 @@ are chosen (tools/nemf_calibrate.py; per-row max-abs scales in every case):
 With bias / gptq the f32 biases of the quantized matrices are rewritten. LayerNorm parameters, encoder
 tensors, the skeleton and every other section are copied unchanged (the biases too with --calibrate none).
 ``--precision f32`` rewrites the blob unchanged (byte for byte for a blob written by nemf_blob).
+``--latent-columns apart`` stores each block's latent weight columns apart from its [h, PE] rows (format v3,
+weights_format.md §4.1), ``inline`` in the plain (out, in) rows (v1 / v2); ``keep`` (default) keeps the input's.
 Exit codes: 0 written, 2 refused (message on stderr).
 """
 
@@ -32,7 +34,7 @@ if _HERE not in sys.path:
 import nemf_blob as nb  # noqa: E402
 
 
-def requantize(data, precision, calibrate="none", **options):
+def requantize(data, precision, calibrate="none", latent_columns="keep", **options):
     """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError.
     calibrate: "none" (round to nearest, the default here), "bias" or "gptq" (int8 / int16 only;
     nemf_blob.quantize_tensors); options: nemf_calibrate.quantize_calibrated's samples, seed, damp, log."""
@@ -40,6 +42,10 @@ def requantize(data, precision, calibrate="none", **options):
     if info["unknown_sections"] or set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}:
         extra = sorted(set(info["unknown_sections"]) | (set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}))
         raise nb.BlobError("the blob has sections this tool does not copy: %s" % ", ".join(extra))
+    if latent_columns not in ("keep", "apart", "inline"):
+        raise nb.BlobError("latent_columns must be keep, apart or inline, not %r" % (latent_columns,))
+    if latent_columns != "keep":
+        info = dict(info, arch=nb.split_latent_columns(info["arch"], latent_columns == "apart"))
     arch = info["arch"]
     weights = set(nb.weight_tensor_names(arch))
     entries = info["tensor_entries"]
@@ -82,11 +88,14 @@ def main(argv=None):
     p.add_argument("--calibration-samples", type=int, default=None,
                    help="calibration points (t, z) (default %d)" % DEFAULT_SAMPLES)
     p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
+    p.add_argument("--latent-columns", choices=("keep", "apart", "inline"), default="keep",
+                   help="layout of the blocks' latent weight columns: keep the input's (default), apart "
+                        "(format v3) or inline (v1 / v2)")
     args = p.parse_args(argv)
     try:
         with open(args.input, "rb") as f:
             data = f.read()
-        out = requantize(data, args.precision, args.calibrate, **calibration_options(args))
+        out = requantize(data, args.precision, args.calibrate, args.latent_columns, **calibration_options(args))
     except (OSError, nb.BlobError) as e:
         print("nemf_quantize: error: %s" % e, file=sys.stderr)
         return 2

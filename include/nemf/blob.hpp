@@ -24,8 +24,9 @@ namespace nemf {
 enum class format_version : std::uint32_t {
     v1 = 1,
     v2 = 2,  // v1 + weight tensors in f16, bf16, int8 and int16 (per-row scales), weights_format.md §5.2
+    v3 = 3,  // v2 + blocks whose latent columns are stored apart from their [h, PE] rows (§4.1 flag bit 2)
     first = v1,
-    latest = v2,
+    latest = v3,
 };
 // nemf::dtype (the storage precision of a tensor) is in precision.hpp.
 
@@ -138,11 +139,23 @@ struct layer_info {
     // Column where each input starts in the weight rows, or no_column when the block lacks it.
     static constexpr std::uint32_t no_column = 0xFFFFFFFFu;
     std::uint32_t col_h = no_column, col_pe = no_column, col_z_l = no_column, col_z_g = no_column;
-    // (hidden, in_features), row-major, when the blob stores this block's weights as f32; null for
-    // other precisions. `weights` views them in any precision (use it with the kernels of kernels.hpp
-    // or kernels::dequantize to read rows as f32).
-    const float* weight = nullptr;
+    // The weight matrix W (hidden, in_features) is held as two views of its columns, in any precision
+    // (use them with the kernels of kernels.hpp, or kernels::dequantize to read rows as f32):
+    // `weights` holds columns [0, latent_col) and `latent_weights` columns [latent_col, in_features).
+    // Without `latent_apart` (format v1/v2, and v3 blocks without flag bit 2) `weights` is the whole
+    // row-major matrix and latent_col = in_features. With it (format v3) the columns of the latents
+    // (z_l, z_g, which come last) are a dense matrix of their own after the [h, PE] one, so a frame's
+    // products read contiguous rows: `bind` is the only reader of the latent columns.
+    bool latent_apart = false;
+    std::uint32_t latent_col = 0;
     weight_view weights;
+    weight_view latent_weights;  // invalid (no data) unless latent_apart
+    // `weights` as f32 when the blob stores this block's weights as f32; null for other precisions.
+    const float* weight = nullptr;
+    // Columns [c0, c0 + n) of W; they must lie on one side of latent_col (each input does).
+    weight_view columns(std::uint32_t c0, std::uint32_t n) const noexcept {
+        return c0 < latent_col || !latent_apart ? weights.columns(c0, n) : latent_weights.columns(c0 - latent_col, n);
+    }
     const float* bias = nullptr;    // (hidden)
     const float* ln_weight = nullptr;
     const float* ln_bias = nullptr;
@@ -686,8 +699,8 @@ inline bool read_architecture(const unsigned char* a, architecture& arch, result
         }
         layer_info& li = arch.layers[i];
         bool seen[5] = {false, false, false, false, false};
-        bool ended = false;
-        std::uint32_t col = 0;
+        bool ended = false, latent_seen = false, latent_first = true;  // latent_first: no h / PE after a latent
+        std::uint32_t col = 0, plain_width = 0;
         for (int k = 0; k < 4; ++k) {
             const std::uint8_t code = l[k];
             if (code == 0) {
@@ -721,14 +734,25 @@ inline bool read_architecture(const unsigned char* a, architecture& arch, result
                 default: break;
             }
             li.inputs[li.num_inputs++] = static_cast<layer_input>(code);
+            const bool latent = code == static_cast<std::uint8_t>(layer_input::z_l) || code == static_cast<std::uint8_t>(layer_input::z_g);
+            if (latent) latent_seen = true;
+            else if (latent_seen) latent_first = false;
+            else plain_width += width;
             col += width;
         }
         if (li.num_inputs == 0) return bad("layer ").num(i).text(" has no inputs"), false;
         li.in_features = col;
         const std::uint8_t lf = l[4];
-        if ((lf & ~3u) != 0 || !is_zero(l + 5, 3)) return bad("layer ").num(i).text(" flags/reserved invalid"), false;
+        if ((lf & ~7u) != 0 || !is_zero(l + 5, 3)) return bad("layer ").num(i).text(" flags/reserved invalid"), false;
         li.layer_norm = (lf & 1u) != 0;
         li.relu = (lf & 2u) != 0;
+        li.latent_apart = (lf & 4u) != 0;  // allowed from format v3 on: model::create checks the version
+        li.latent_col = li.in_features;
+        if (li.latent_apart) {
+            if (!latent_seen) return bad("layer ").num(i).text(" has flag bit 2 (latent columns apart) but takes no latent"), false;
+            if (!latent_first) return bad("layer ").num(i).text(" has flag bit 2 (latent columns apart) but takes h or PE after a latent"), false;
+            li.latent_col = plain_width;
+        }
     }
 
     // Segments: inside their head, no overlap, one joint-rotation segment of 6J channels.
@@ -996,7 +1020,7 @@ inline result model::create(const void* data, std::size_t size, model& out,
     const std::uint32_t version = load_u32(p + 8);
     if (version < static_cast<std::uint32_t>(format_version::first) ||
         version > static_cast<std::uint32_t>(format_version::latest))
-        return fail(r, status::unsupported_version).text("format_version ").num(version).text(" is not supported (this reader knows 1..2)"), r;
+        return fail(r, status::unsupported_version).text("format_version ").num(version).text(" is not supported (this reader knows 1..3)"), r;
     if (load_u32(p + 12) != header_size) return fail(r, status::bad_header).text("header_size is not 64"), r;
     const std::uint64_t total = load_u64(p + 16);
     if (total < header_size || total % alignment != 0)
@@ -1234,6 +1258,17 @@ inline result model::create(const void* data, std::size_t size, model& out,
     for (std::uint32_t i = 0; i < a.num_layers; ++i) {
         layer_info& l = a.layers[i];
         if (!require_weights(detail::indexed_name(name, "mlp.", i, ".fc.weight"), a.hidden, l.in_features, l.weights)) return r;
+        if (l.latent_apart) {  // [h, PE] columns (hidden, latent_col) first, then the latent ones
+            if (version < static_cast<std::uint32_t>(format_version::v3))
+                return fail(r, status::bad_architecture).text("ARCH: layer ").num(i).text(" stores its latent columns apart (flag bit 2), which needs format version 3; this blob is version ").num(version), r;
+            const std::uint32_t k = l.latent_col;
+            l.latent_weights = l.weights;
+            l.latent_weights.data = static_cast<const unsigned char*>(l.weights.data) + std::size_t{a.hidden} * k * dtype_size(l.weights.type);
+            l.latent_weights.cols = l.in_features - k;
+            l.latent_weights.stride = l.in_features - k;
+            l.weights.cols = k;
+            l.weights.stride = k;
+        }
         l.weight = l.weights.f32();
         if (!require(detail::indexed_name(name, "mlp.", i, ".fc.bias"), a.hidden, 0, l.bias)) return r;
         if (l.layer_norm) {

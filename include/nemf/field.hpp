@@ -93,9 +93,9 @@ inline result bind(const model& m, const float* z_l, std::size_t z_l_count, cons
         float* ci = c + std::size_t{i} * a.hidden;
         for (std::uint32_t o = 0; o < a.hidden; ++o) ci[o] = l.bias[o];
         if (l.col_z_l != layer_info::no_column)
-            kernels::gemv_accumulate(l.weights.columns(l.col_z_l, a.z_l_size), z_l, ci);
+            kernels::gemv_accumulate(l.columns(l.col_z_l, a.z_l_size), z_l, ci);
         if (l.col_z_g != layer_info::no_column)
-            kernels::gemv_accumulate(l.weights.columns(l.col_z_g, a.z_g_size), z_g, ci);
+            kernels::gemv_accumulate(l.columns(l.col_z_g, a.z_g_size), z_g, ci);
     }
     out.model_ = &m;
     out.constants_ = c;
@@ -260,10 +260,10 @@ inline status heads_pass_one(const model& m, const latent_binding& b, float t, f
         for (std::uint32_t o = 0; o < H; ++o) nxt[o] = c[o];
         if (l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
             // [h | PE] are adjacent columns, as they are adjacent in the activation row: one pass.
-            kernels::gemv_accumulate(l.weights.columns(l.col_h, H + pe_w), cur, nxt);
+            kernels::gemv_accumulate(l.columns(l.col_h, H + pe_w), cur, nxt);
         } else {
-            if (l.col_h != layer_info::no_column) kernels::gemv_accumulate(l.weights.columns(l.col_h, H), cur, nxt);
-            if (l.col_pe != layer_info::no_column) kernels::gemv_accumulate(l.weights.columns(l.col_pe, pe_w), cur + H, nxt);
+            if (l.col_h != layer_info::no_column) kernels::gemv_accumulate(l.columns(l.col_h, H), cur, nxt);
+            if (l.col_pe != layer_info::no_column) kernels::gemv_accumulate(l.columns(l.col_pe, pe_w), cur + H, nxt);
         }
         if (l.layer_norm || l.relu)
             kernels::bias_layer_norm_relu(nxt, H, nullptr, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
@@ -362,11 +362,11 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
             }
         }
         if (!q8 && l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
-            kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H + pe_w), cur, L, lanes, nxt, L);
+            kernels::gemm_t_accumulate(l.columns(l.col_h, H + pe_w), cur, L, lanes, nxt, L);
         } else {
-            if (l.col_h != layer_info::no_column) product(l.weights.columns(l.col_h, H), cur, h_q, h_scale, h_signed, nxt);
+            if (l.col_h != layer_info::no_column) product(l.columns(l.col_h, H), cur, h_q, h_scale, h_signed, nxt);
             if (l.col_pe != layer_info::no_column)
-                product(l.weights.columns(l.col_pe, pe_w), cur + H * L, pe_q, pe_scale, true, nxt);
+                product(l.columns(l.col_pe, pe_w), cur + H * L, pe_q, pe_scale, true, nxt);
         }
         if (l.layer_norm || l.relu)
             kernels::layer_norm_relu_t(nxt, L, H, lanes, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,

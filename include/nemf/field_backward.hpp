@@ -135,9 +135,9 @@ inline status forward(const model& m, const latent_binding& b, const float* t, s
         for (std::uint32_t o = 0; o < H; ++o)
             for (std::size_t f = 0; f < L; ++f) out[o * L + f] = c[o];
         if (l.col_h != layer_info::no_column && i > 0)
-            kernels::gemm_t_accumulate(l.weights.columns(l.col_h, H), out - lay.hidden_rows, L, L, out, L);
+            kernels::gemm_t_accumulate(l.columns(l.col_h, H), out - lay.hidden_rows, L, L, out, L);
         if (l.col_pe != layer_info::no_column)
-            kernels::gemm_t_accumulate(l.weights.columns(l.col_pe, P), pe_rows, L, L, out, L);
+            kernels::gemm_t_accumulate(l.columns(l.col_pe, P), pe_rows, L, L, out, L);
         if (l.layer_norm) {
             float* mean = tp + lay.lane_tmp;
             float* var = mean + L;
@@ -268,14 +268,14 @@ inline void backward(const model& m, std::uint32_t frames, float* tp, float* gra
         }
         // z enters through the same columns for every frame: one transposed product of the frame sum.
         if (l.col_z_l != layer_info::no_column && grad_z_l)
-            kernels::gemv_t_accumulate(l.weights.columns(l.col_z_l, a.z_l_size), s, grad_z_l);
+            kernels::gemv_t_accumulate(l.columns(l.col_z_l, a.z_l_size), s, grad_z_l);
         if (l.col_z_g != layer_info::no_column && grad_z_g)
-            kernels::gemv_t_accumulate(l.weights.columns(l.col_z_g, a.z_g_size), s, grad_z_g);
+            kernels::gemv_t_accumulate(l.columns(l.col_z_g, a.z_g_size), s, grad_z_g);
         if (i == 0) break;  // block 0 reads only PE and z
         if (l.col_h == layer_info::no_column)
             for (std::size_t k = 0; k < lay.hidden_rows; ++k) d_prev[k] = 0.0f;
         else
-            dense_transposed(l.weights.columns(l.col_h, H), dy, L, L, d_prev, L, false, tile);
+            dense_transposed(l.columns(l.col_h, H), dy, L, L, d_prev, L, false, tile);
         float* tmp = d_cur;
         d_cur = d_prev;
         d_prev = tmp;

@@ -212,9 +212,9 @@ inline result bind(const model& m, const std::int16_t* z_l, std::size_t z_l_coun
             if (has_z) {
                 std::int64_t acc = 0;
                 if (l.col_z_l != layer_info::no_column && a.z_l_size)
-                    acc += detail::dot_row(l.weights.columns(l.col_z_l, a.z_l_size), o, z_l);
+                    acc += detail::dot_row(l.columns(l.col_z_l, a.z_l_size), o, z_l);
                 if (l.col_z_g != layer_info::no_column && a.z_g_size)
-                    acc += detail::dot_row(l.weights.columns(l.col_z_g, a.z_g_size), o, z_g);
+                    acc += detail::dot_row(l.columns(l.col_z_g, a.z_g_size), o, z_g);
                 v += detail::rescale(acc, f.z_pre_shift, f.multiplier[o], f.shift[o] + z_delta);
             }
             ci[o] = static_cast<std::int32_t>(detail::clamp(v, pre_norm_limit));
@@ -290,10 +290,10 @@ inline void decode_pass(const binding& b, const std::int32_t* t, std::size_t fra
                 for (std::uint32_t k = 0; k < pe_w; ++k)
                     h_cur[f * ldh + H + k] = static_cast<std::int16_t>(
                         clamp(round_shift(pe30[f * pe_w + k], pe_exponent - fl.in_exponent), activation_limit));
-        const weight_view wh = l.col_h != layer_info::no_column ? l.weights.columns(l.col_h, H) : weight_view{};
-        const weight_view wp = l.col_pe != layer_info::no_column ? l.weights.columns(l.col_pe, pe_w) : weight_view{};
+        const weight_view wh = l.col_h != layer_info::no_column ? l.columns(l.col_h, H) : weight_view{};
+        const weight_view wp = l.col_pe != layer_info::no_column ? l.columns(l.col_pe, pe_w) : weight_view{};
         if (wh.valid() && wp.valid() && l.col_pe == l.col_h + H) {  // [h, PE] side by side: one product
-            dot_rows(l.weights.columns(l.col_h, H + pe_w), 0, H, h_cur, ldh, frames, y, H);
+            dot_rows(l.columns(l.col_h, H + pe_w), 0, H, h_cur, ldh, frames, y, H);
         } else {
             if (wh.valid()) dot_rows(wh, 0, H, h_cur, ldh, frames, y, H);
             if (wp.valid()) dot_rows(wp, 0, H, h_cur + H, ldh, frames, y, H, wh.valid());

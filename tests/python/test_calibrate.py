@@ -62,7 +62,7 @@ class TestCalibrate(unittest.TestCase):
                             self.assertTrue(np.array_equal(a, self.f32[n]), n)
                 blob = nb.write_blob(self.conv.arch, out, self.conv.skeleton)
                 info = nb.read_blob(blob)
-                self.assertEqual(info["header"]["format_version"], 2)
+                self.assertEqual(info["header"]["format_version"], 3)  # the converter's layout: latent columns apart
 
     def test_none_is_round_to_nearest_and_deterministic(self):
         rtn = nb.quantize_tensors(self.conv.arch, self.conv.tensors, "int8")

@@ -247,7 +247,8 @@ class TestBlob(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.sd = small_model().state_dict()
-        cls.blob = nemf_convert.convert_state_dict(cls.sd, 128, 30.0, "smpl-male")
+        # The v1 layout, byte by byte (the v3 one: TestLatentColumnsApart).
+        cls.blob = nemf_convert.convert_state_dict(cls.sd, 128, 30.0, "smpl-male", latent_columns="inline")
         cls.info = nb.read_blob(cls.blob)
 
     def test_round_trip_tensors(self):
@@ -365,7 +366,8 @@ class TestBlob(unittest.TestCase):
             nb.read_blob(nan)
 
     def test_writer_output_is_deterministic(self):
-        self.assertEqual(self.blob, nemf_convert.convert_state_dict(clone_sd(self.sd), 128, 30.0, "smpl-male"))
+        self.assertEqual(self.blob, nemf_convert.convert_state_dict(clone_sd(self.sd), 128, 30.0, "smpl-male",
+                                                                    latent_columns="inline"))
 
 
 class TestInference(unittest.TestCase):
@@ -644,7 +646,7 @@ class TestPrecisions(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.sd = small_model().state_dict()
-        cls.f32 = nemf_convert.convert_state_dict(cls.sd, 128, 30.0, "smpl-male")
+        cls.f32 = nemf_convert.convert_state_dict(cls.sd, 128, 30.0, "smpl-male", latent_columns="inline")
 
     def test_quantize_rules(self):
         rng = np.random.default_rng(1)
@@ -671,7 +673,7 @@ class TestPrecisions(unittest.TestCase):
             nb.quantize(np.array([np.nan], np.float32), "int8")
 
     def test_f32_is_unchanged_and_v1(self):
-        conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="f32")
+        conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="f32", latent_columns="inline")
         self.assertEqual(conv.blob, self.f32)
         self.assertEqual(struct.unpack_from("<I", conv.blob, 8)[0], 1)
 
@@ -679,7 +681,7 @@ class TestPrecisions(unittest.TestCase):
         names = set(nb.weight_tensor_names(nb.read_blob(self.f32)["arch"]))
         self.assertEqual(len(names), 13)  # 11 blocks + 2 heads
         for prec, code in (("f16", 2), ("bf16", 3), ("int16", 5), ("int8", 4)):
-            conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision=prec)
+            conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision=prec, latent_columns="inline")
             self.assertEqual(struct.unpack_from("<I", conv.blob, 8)[0], 2, prec)
             info = nb.read_blob(conv.blob)
             for e in info["tensor_entries"]:
@@ -699,7 +701,7 @@ class TestPrecisions(unittest.TestCase):
             self.assertEqual(nemf_quantize.requantize(self.f32, prec), conv.blob, prec)
 
     def test_reader_rejects_bad_v2_blobs(self):
-        blob = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8").blob
+        blob = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8", latent_columns="inline").blob
         info = nb.read_blob(blob)
         toff = info["sections"]["TENS"][0]
         e = next(i for i, x in enumerate(info["tensor_entries"]) if x["name"] == "mlp.1.fc.weight")
@@ -729,7 +731,11 @@ class TestPrecisions(unittest.TestCase):
             r = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", out, "--precision", "int8"],
                                capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr)
-            self.assertIn("format v2, weight matrices int8", r.stdout)
+            self.assertIn("format v3, weight matrices int8", r.stdout)  # latent columns apart by default
+            r2 = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", out + ".v2", "--precision", "int8",
+                                 "--latent-columns", "inline"], capture_output=True, text=True)
+            self.assertEqual(r2.returncode, 0, r2.stderr)
+            self.assertIn("format v2, weight matrices int8", r2.stdout)
             f32 = os.path.join(d, "f.nemf")
             self.assertEqual(subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", f32]).returncode, 0)
             q = os.path.join(d, "q.nemf")
@@ -751,6 +757,88 @@ def patched_bias_f16(blob, entry):
     struct.pack_into("<Q", b, entry + 80, size // 2)
     struct.pack_into("<I", b, 24, nb.blob_crc(b))
     return bytes(b)
+
+
+class TestLatentColumnsApart(unittest.TestCase):
+    """Format version 3 (weights_format.md §4.1, layer flag bit 2): the committed v3 fixtures, the byte
+    layout, the writer's and reader's refusals, and the tools' options."""
+
+    V1 = FIXTURES / "small_v1.nemf"
+    V3 = FIXTURES / "small_v3.nemf"
+
+    def test_fixture_is_the_v1_model_with_the_latent_columns_apart(self):
+        v1, v3 = nb.read_blob(self.V1.read_bytes()), nb.read_blob(self.V3.read_bytes())
+        self.assertEqual(v3["header"]["format_version"], 3)
+        self.assertEqual([l["flags"] for l in v3["arch"]["layers"]], [7] * 11)
+        for name, a in v1["tensors"].items():
+            self.assertTrue(np.array_equal(a, v3["tensors"][name]), name)
+        # The stored bytes follow §4.1: columns [0, k) row-major, then [k, in) row-major.
+        data = self.V3.read_bytes()
+        for e in v3["tensor_entries"]:
+            if e["name"] == "mlp.3.fc.weight":
+                rows, cols = e["shape"]
+                flat = np.frombuffer(data, "<f4", rows * cols, e["data_offset"])
+        w, k = v1["tensors"]["mlp.3.fc.weight"], 32 + 14
+        for r, c in ((0, 0), (5, 45), (5, 46), (31, 61), (17, 50)):
+            i = r * k + c if c < k else rows * k + r * (cols - k) + (c - k)
+            self.assertEqual(flat[i], w[r, c], (r, c))
+        # Inline again: the v1 fixture, byte for byte.
+        import nemf_quantize
+        self.assertEqual(nemf_quantize.requantize(self.V3.read_bytes(), "f32", latent_columns="inline"),
+                         self.V1.read_bytes())
+        self.assertEqual(nemf_quantize.requantize(self.V1.read_bytes(), "f32", latent_columns="apart"),
+                         self.V3.read_bytes())
+
+    def test_v3_fixtures_regenerate(self):
+        with tempfile.TemporaryDirectory() as d:
+            for name, extra, twin in (("small_v3", [], "small_v1"),
+                                      ("small_v3_int8", ["--weights", "int8", "--calibrate", "none"], "small_v2_int8")):
+                r = subprocess.run([PYTHON, str(TOOLS / "make_golden.py"), "--config", "small", "--seed", "7",
+                                    "--latent-columns", "apart", "--out-dir", d, "--name", name, "--no-checkpoint"]
+                                   + extra, cwd=d, capture_output=True, text=True, timeout=300)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                with open(os.path.join(d, name + ".nemf"), "rb") as f:
+                    self.assertEqual(f.read(), (FIXTURES / (name + ".nemf")).read_bytes(), name)
+                # The same values as the v1 / v2 twin, so the same golden (both from the PyTorch reference).
+                g3 = make_golden.read_golden(os.path.join(d, name + ".golden"))
+                g1 = make_golden.read_golden(str(FIXTURES / (twin + ".golden")))
+                for c1, c3 in zip(g1["cases"], g3["cases"]):
+                    for key in ("local", "global", "positions"):
+                        self.assertLessEqual(float(np.abs(c1[key] - c3[key]).max()), 1e-6, (name, key))
+
+    def test_refusals(self):
+        info = nb.read_blob(self.V1.read_bytes())
+        tensors = [(e["name"], np.array(info["tensors"][e["name"]])) for e in info["tensor_entries"]]
+        bad = nb.split_latent_columns(info["arch"])
+        bad["layers"][0] = {"inputs": [nb.INPUT_ZL, nb.INPUT_PE], "flags": 7}
+        with self.assertRaisesRegex(nb.BlobError, "apart"):
+            nb.write_blob(bad, tensors)
+        bad["layers"][0] = {"inputs": [nb.INPUT_PE], "flags": 7}
+        with self.assertRaisesRegex(nb.BlobError, "apart"):
+            nb.write_blob(bad, tensors)
+        # A v3 blob relabelled as version 2 is refused by the reader.
+        b = bytearray(self.V3.read_bytes())
+        struct.pack_into("<I", b, 8, 2)
+        struct.pack_into("<I", b, 24, nb.blob_crc(b))
+        with self.assertRaisesRegex(nb.BlobError, "version 3"):
+            nb.read_blob(bytes(b))
+        struct.pack_into("<I", b, 8, 4)
+        struct.pack_into("<I", b, 24, nb.blob_crc(b))
+        with self.assertRaisesRegex(nb.BlobError, "format_version 4"):
+            nb.read_blob(bytes(b))
+
+    def test_converter_writes_v3_by_default_and_inline_on_request(self):
+        sd = small_model().state_dict()
+        apart = nemf_convert.build(sd, 128, 30.0, "none", joint_copies=[])
+        inline = nemf_convert.build(sd, 128, 30.0, "none", joint_copies=[], latent_columns="inline")
+        self.assertEqual(nb.read_blob(apart.blob)["header"]["format_version"], 3)
+        self.assertEqual(nb.read_blob(inline.blob)["header"]["format_version"], 1)
+        a, i = nb.read_blob(apart.blob)["tensors"], nb.read_blob(inline.blob)["tensors"]
+        for name in i:
+            self.assertTrue(np.array_equal(a[name], i[name]), name)
+        self.assertNotEqual(apart.blob, inline.blob)
+        with self.assertRaises(nemf_convert.ConversionError):
+            nemf_convert.build(sd, 128, 30.0, "none", joint_copies=[], latent_columns="sideways")
 
 
 if __name__ == "__main__":
