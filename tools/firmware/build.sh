@@ -8,7 +8,7 @@
 #   bash tools/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-model=${1:-tests/fixtures/small_v1.nemf}
+model=${1:-tests/fixtures/small_v3.nemf}
 fixed_model=${2:-tests/fixtures/small_v2_int8_fxpt.nemf}
 out=build/firmware
 mkdir -p "$out/deps"
