@@ -21,7 +21,11 @@ a writer may choose the integers, the scales and the biases. Plain round-to-near
                      ``damp`` * mean(diag H) on the diagonal, columns in descending diag(H) order, the
                      per-row max-abs scale of round to nearest; then the bias correction above.
                      (A least-squares refit of the row scales against the f32 pre-activations was tried
-                     and made the paper model's rotations worse; it is not done.)
+                     and made the paper model's rotations worse; it is not done. Nor is weighting the
+                     samples of the Hessian by how strongly each one's rotations react to the layer's
+                     output (the Frobenius norm of the rotation-error Jacobian, Hutchinson-estimated):
+                     on the paper model's int8 MRE it went from 0.44 to 0.53 deg on the test latents and
+                     from 0.627 to 0.630 deg on 16 others.)
       method "none"  plain round to nearest, biases unchanged (= nemf_blob.quantize).
 The integers stay in [-Q, Q] (Q = 127 / 32767) and every scale finite and > 0, so the result is an
 ordinary §5.2 blob; only the tensors nemf_blob.weight_tensor_names lists and their biases change.
