@@ -28,6 +28,18 @@ if(NOT last_out MATCHES "verified ok")
   message(FATAL_ERROR "info does not report the checksum")
 endif()
 run(TRUE ${NEMF} info ${small})
+if(NOT last_out MATCHES "nemf blob version 1" OR NOT last_out MATCHES "weight matrices f32\n")
+  message(FATAL_ERROR "info does not report format v1 and f32 weights for the v1 fixture")
+endif()
+run(TRUE ${NEMF} info ${SOURCE}/tests/fixtures/small_v3_int8.nemf)
+if(NOT last_out MATCHES "nemf blob version 3" OR NOT last_out MATCHES "weight matrices int8\n"
+   OR NOT last_out MATCHES "latent columns apart")
+  message(FATAL_ERROR "info does not report format v3, int8 weights and the latent columns apart")
+endif()
+run(TRUE ${NEMF} info ${SOURCE}/tests/fixtures/small_v2_int8_fxpt.nemf)
+if(NOT last_out MATCHES "integer-only decoder")
+  message(FATAL_ERROR "info does not report the FXPT section")
+endif()
 
 # decode with latents, at another frame rate, by duration.
 file(WRITE ${WORK}/z.json "{\"z_l\": [0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,-0.1,-0.2,-0.3,-0.4,-0.5,-0.6], \"z_g\": [1,0,0,0,0,0,0,-1]}")

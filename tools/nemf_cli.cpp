@@ -117,7 +117,9 @@ int run_info(const std::string& path) {
     std::printf("checksum       0x%08x (CRC-32, verified ok)\n", m.stored_checksum());
     std::printf("kind           %s\n", kind_name(a.kind));
     std::printf("parameters     %s\n", grouped(m.parameter_count()).c_str());
-    std::printf("tensors        %u (f32)\n", m.tensor_count());
+    std::printf("tensors        %u; weight matrices %s%s\n", m.tensor_count(),
+                m.mixed_weight_precision() ? "in mixed precisions" : nemf::dtype_name(m.weight_precision()),
+                m.has_fixed_point() ? ", with the integer-only decoder (FXPT)" : "");
     std::printf("hidden         %u\n", a.hidden);
     std::printf("layers         %u (local head after layer %u", a.num_layers, a.local_head_layer);
     if (a.has_global_head()) std::printf(", global head after layer %u", a.global_head_layer);
