@@ -196,7 +196,13 @@ int main(int argc, char** argv) {
         inline_layout |= latent && !l.latent_apart;
     }
     const std::string suffix = inline_layout ? "-inline" : "";
-    const std::string prec_label = std::string(m.mixed_weight_precision() ? "mixed" : nemf::dtype_name(m.weight_precision())) + suffix;
+    // nemf_convert.py --int16-head: int8 except the local head and the block it reads (int16).
+    bool int16_head = m.mixed_weight_precision() && m.local_head_weights().type == nemf::dtype::i16;
+    for (std::uint32_t i = 0; i < a.num_layers && int16_head; ++i)
+        int16_head = a.layers[i].weights.type == (i == a.local_head_layer ? nemf::dtype::i16 : nemf::dtype::i8);
+    if (a.has_global_head()) int16_head = int16_head && m.global_head_weights().type == nemf::dtype::i8;
+    const std::string prec_label =
+        std::string(int16_head ? "int8-int16head" : m.mixed_weight_precision() ? "mixed" : nemf::dtype_name(m.weight_precision())) + suffix;
     const char* prec = prec_label.c_str();
     if (bench::has_flag(argc, argv, "--sizes")) {  // for the ONNX Runtime driver: latents and naive work
         std::printf("--zl %u --zg %u --bytes %.0f --flops %.0f\n", a.z_l_size, a.z_g_size, w.naive_bytes, w.naive_flops);
@@ -245,10 +251,10 @@ int main(int argc, char** argv) {
     std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
     // int8 weights with 8-bit activations quantized per frame (activation_arithmetic::dynamic_int8).
-    const bool int8 = !m.mixed_weight_precision() && m.weight_precision() == nemf::dtype::i8;
+    const bool int8 = (!m.mixed_weight_precision() && m.weight_precision() == nemf::dtype::i8) || int16_head;
     nemf::decode_options dyn;
     dyn.activations = nemf::activation_arithmetic::dynamic_int8;
-    const std::string dprec_label = "int8-dynamic" + suffix;
+    const std::string dprec_label = (int16_head ? "int8-int16head-dynamic" : "int8-dynamic") + suffix;
     const char* dprec = dprec_label.c_str();
     if (int8) {
         const bench::stats sd = time_runs(runs, batch, [&] {

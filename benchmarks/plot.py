@@ -15,7 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 # "-inline": the same weights with the latent columns inside the rows (format v1 / v2 layout).
-PRECISIONS = ("f32", "f32-inline", "f16", "bf16", "int16", "int8", "int8-inline", "int8-dynamic", "int8-integer")
+PRECISIONS = ("f32", "f32-inline", "f16", "bf16", "int16", "int8", "int8-inline", "int8-int16head", "int8-dynamic",
+              "int8-int16head-dynamic", "int8-integer")
 PEERS = ["onnxruntime", "pytorch", "eigen"]
 
 
@@ -40,7 +41,7 @@ def main():
                 for r in records:
                     if r["runtime"] == "nemf" and r["model"] == model and r["batch"] == batch and r.get("precision") == prec:
                         labels.append("nemf\n" + prec.replace("-integer", "\nint-only").replace("-dynamic", "\n8-bit act")
-                                      .replace("-inline", "\ninline"))
+                                      .replace("-inline", "\ninline").replace("-int16head", "\n+int16 head"))
                         med.append(r["ms_per_frame_median"]), lo.append(r["ms_per_frame_min"]), hi.append(r["ms_per_frame_max"])
                         colors.append("tab:cyan" if prec.endswith("-inline") else "tab:blue")
             for peer in PEERS:

@@ -67,7 +67,7 @@ def main(argv):
                 r["percent_of_int16_macs"] = 100.0 * r["achieved_gflops"] / 2.0 / imac
             # The dynamic_int8 products: u8 x int8 multiply-accumulates (vpdpbusd).
             umac = limits.get("u8_gmacs")
-            if umac and r.get("precision", "").startswith("int8-dynamic"):
+            if umac and r.get("precision", "").endswith(("-dynamic", "-dynamic-inline")):
                 r["u8_gmacs"] = umac
                 r["percent_of_u8_macs"] = 100.0 * r["achieved_gflops"] / 2.0 / umac
 
@@ -101,7 +101,8 @@ def main(argv):
     print("-" * len(hdr))
     order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
     porder = {"f32": 0, "f32-inline": 0.5, "f16": 1, "bf16": 2, "int16": 3, "int8": 4, "int8-inline": 4.5, "int8-dynamic": 5,
-              "int8-dynamic-inline": 5.5, "int16-integer": 6, "int8-integer": 7}
+              "int8-dynamic-inline": 5.5, "int8-int16head": 5.7, "int8-int16head-dynamic": 5.8, "int16-integer": 6,
+              "int8-integer": 7}
     keys = sorted(best, key=lambda k: (k[1], k[2], order.get(k[0], 9), k[3], porder.get(k[4], 9)))
     for k in keys:
         r = best[k]
@@ -154,7 +155,7 @@ def paired_rounds(records):
     print()
     print("paired rounds (nemf, then ONNX Runtime seconds later; x ORT = ORT median / nemf median of the same round):")
     print("%-7s %5s %-13s  %s  %s" % ("model", "batch", "prec", "median x ORT", "rounds: nemf ms / ORT ms = x ORT"))
-    porder = {"f32": 0, "f32-inline": 0.5, "int8": 1, "int8-inline": 1.5, "int8-integer": 2}
+    porder = {"f32": 0, "f32-inline": 0.5, "int8": 1, "int8-inline": 1.5, "int8-int16head": 1.7, "int8-integer": 2}
     for key in sorted(ratios, key=lambda k: (k[0], k[1], porder.get(k[2], 9))):
         v = ratios[key]
         xs = sorted(x[3] for x in v)

@@ -23,6 +23,11 @@ foreach(p f16 bf16 int16 int8)
            COMMAND ${_gen} --config small --seed 7 --weights ${p} --no-checkpoint --out-dir ${NEMF_PRECISION_DIR} --name small_${p})
   set_tests_properties(precision_generate_small_${p} PROPERTIES FIXTURES_SETUP precision_small TIMEOUT 300)
 endforeach()
+# A mixed blob: int8 with the local head and the block it reads in int16 (nemf_convert.py --int16-head).
+add_test(NAME precision_generate_small_int8_int16head
+         COMMAND ${_gen} --config small --seed 7 --weights int8 --int16-head --no-checkpoint --out-dir ${NEMF_PRECISION_DIR}
+                 --name small_int8_int16head)
+set_tests_properties(precision_generate_small_int8_int16head PROPERTIES FIXTURES_SETUP precision_small TIMEOUT 300)
 add_test(NAME precision_generate_default
          COMMAND ${_gen} --from-blob ${PROJECT_SOURCE_DIR}/models/default.nemf --seed 5 --dense-grid 512 --cases 4
                  --all-precisions --out-dir ${NEMF_PRECISION_DIR} --name default_dense)

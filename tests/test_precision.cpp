@@ -234,6 +234,31 @@ void accuracy_of_every_precision(const char* label, const std::string& stem, nem
     }
 }
 
+// The mixed blob of make_golden.py --all-precisions: int8 with the local head and the block it reads in
+// int16 (nemf_convert.py --int16-head), held to the int8 goal.
+void accuracy_with_int16_head(const char* label, const std::string& stem) {
+    nemf_test::golden g;
+    REQUIRE(nemf_test::read_golden(precision_path(stem + ".golden"), g));
+    loaded_model lm;
+    REQUIRE_MESSAGE(lm.load(precision_path(stem + ".int8_int16head.nemf")), "cannot load " << stem << ".int8_int16head.nemf");
+    CHECK(lm.model.mixed_weight_precision());
+    CHECK(lm.model.local_head_weights().type == nemf::dtype::i16);
+    CHECK(lm.model.layer(lm.model.arch().local_head_layer).weights.type == nemf::dtype::i16);
+    CHECK(lm.model.layer(0).weights.type == nemf::dtype::i8);
+    const accuracy batched = measure(lm.model, g, true);
+    const accuracy single = measure(lm.model, g, false, 7);
+    nemf::decode_options dyn;
+    dyn.activations = nemf::activation_arithmetic::dynamic_int8;
+    const accuracy d = measure(lm.model, g, true, 1, dyn);
+    MESSAGE(std::string(label) << " int8 with the local head and its block in int16: " << batched.frames << " frames (batched): MRE "
+                  << batched.mre_deg << " deg (max " << batched.max_re_deg << "), MPE " << batched.mpe_cm << " cm; single-frame MRE "
+                  << single.mre_deg << " deg; with dynamic 8-bit activations MRE " << d.mre_deg << " deg (not a goal)");
+    CHECK(batched.frames >= 512);
+    CHECK(batched.mre_deg <= 0.5);
+    CHECK(single.mre_deg <= 0.5);
+    CHECK(std::isfinite(d.mre_deg));
+}
+
 // Exactness: a model stored in precision P against the reference run on the same stored weights.
 void exact_against_stored_reference(const std::string& model_path, const std::string& golden_path, nemf::dtype type) {
     loaded_model lm;
@@ -256,6 +281,19 @@ void exact_against_stored_reference(const std::string& model_path, const std::st
 TEST_CASE("the committed format-v2 int8 fixture decodes to the PyTorch reference of its stored weights") {
     exact_against_stored_reference(nemf_test::fixture_path("small_v2_int8.nemf"), nemf_test::fixture_path("small_v2_int8.golden"),
                                    nemf::dtype::i8);
+}
+
+TEST_CASE("a mixed blob (int8, the local head and the block it reads in int16) matches the reference of its weights") {
+    const std::string path = precision_path("small_int8_int16head.nemf");
+    exact_against_stored_reference(path, precision_path("small_int8_int16head.golden"), nemf::dtype::i8);
+    loaded_model lm;
+    REQUIRE(lm.load(path));
+    CHECK(lm.model.mixed_weight_precision());
+    const std::uint32_t head_block = lm.model.arch().local_head_layer;
+    for (std::uint32_t i = 0; i < lm.model.arch().num_layers; ++i)
+        CHECK(lm.model.layer(i).weights.type == (i == head_block ? nemf::dtype::i16 : nemf::dtype::i8));
+    CHECK(lm.model.local_head_weights().type == nemf::dtype::i16);
+    CHECK(lm.model.global_head_weights().type == nemf::dtype::i8);
 }
 
 TEST_CASE("the committed format-v3 int8 fixture (latent columns apart) decodes to the same reference") {
@@ -297,6 +335,14 @@ TEST_CASE("a quantized model exposes its weights as views; kernels::dequantize g
 
 TEST_CASE("shipped model: accuracy of every storage precision against f32 over a dense t-grid") {
     accuracy_of_every_precision("default (hidden 256)", "default_dense");
+}
+
+TEST_CASE("shipped model: int8 with the local head and its block in int16 within the int8 goal") {
+    accuracy_with_int16_head("default (hidden 256)", "default_dense");
+}
+
+TEST_CASE("paper model: int8 with the local head and its block in int16 within the int8 goal") {
+    accuracy_with_int16_head("paper (hidden 1024)", "paper_dense");
 }
 
 TEST_CASE("paper model: accuracy of every storage precision against f32 over a dense t-grid") {

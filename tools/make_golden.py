@@ -293,6 +293,8 @@ def main(argv=None):
     p.add_argument("--dense-grid", type=int, default=0, help="cases are the dense grid of N t values in [-1, 1)")
     p.add_argument("--cases", type=int, default=None, help="number of latents (default: the config's)")
     p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--int16-head", action="store_true",
+                   help="with --weights int8: the local head and the block it reads in int16 (nemf_convert.py --int16-head)")
     p.add_argument("--latent-columns", choices=("inline", "apart"), default="inline",
                    help="blob layout of the seeded model (nemf_convert.py --latent-columns); default inline "
                         "(format v1 / v2, what the committed v1 / v2 fixtures are); apart: format v3")
@@ -327,6 +329,7 @@ def main(argv=None):
             return 2
         model, c, pose = model_from_blob(info)
         blob = src if args.weights == "f32" else nemf_quantize.requantize(src, args.weights, args.calibrate,
+                                                                           int16_head=args.int16_head,
                                                                            **calibration)
         with open(blob_path, "wb") as f:
             f.write(blob)
@@ -343,7 +346,7 @@ def main(argv=None):
         try:
             conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights,
                                       calibrate=args.calibrate, calibration=calibration,
-                                      latent_columns=args.latent_columns)
+                                      latent_columns=args.latent_columns, int16_head=args.int16_head)
         except nemf_convert.ConversionError as e:
             print("make_golden: conversion failed: %s" % e, file=sys.stderr)
             return 2
@@ -364,6 +367,12 @@ def main(argv=None):
                 f.write(q)
             print("wrote %s (%d bytes%s)" % (qpath, len(q), (", %s calibration" % args.calibrate)
                                               if prec in ("int8", "int16") else ""))
+        # int8 with the local head and the block it reads in int16 (nemf_convert.py --int16-head)
+        qpath = os.path.join(args.out_dir, "%s.int8_int16head.nemf" % name)
+        q = nemf_quantize.requantize(blob, "int8", args.calibrate, int16_head=True, **calibration)
+        with open(qpath, "wb") as f:
+            f.write(q)
+        print("wrote %s (%d bytes, %s calibration)" % (qpath, len(q), args.calibrate))
     grid = dict(dense_grid=args.dense_grid, num_cases=args.cases, pose=pose)
 
     # The golden outputs are the reference network's exact values: the same float32 weights, t and z

@@ -249,8 +249,16 @@ def weight_tensor_names(arch):
     return [name for name, shape in decoder_tensor_shapes(arch) if len(shape) == 2]
 
 
-def quantize_tensors(arch, tensors, precision, calibrate="none", **options):
+def int16_head_tensors(arch):
+    """The matrices ``int16_head`` keeps in int16 when the rest is int8: the local head and the block it reads,
+    where rounding moves the joint rotations most (README: Storage precisions)."""
+    return ["mlp.%d.fc.weight" % arch["local_head_layer"], "local_linear.0.weight"]
+
+
+def quantize_tensors(arch, tensors, precision, calibrate="none", int16_head=False, **options):
     """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``.
+    int16_head (precision int8 only): the matrices of ``int16_head_tensors`` in int16 instead (a blob of
+    mixed precision).
 
     calibrate "none" (default): every matrix through ``quantize`` (round to nearest). "bias" / "gptq" (int8
     and int16 only; ignored for the float precisions): tools/nemf_calibrate.quantize_calibrated chooses the
@@ -258,6 +266,9 @@ def quantize_tensors(arch, tensors, precision, calibrate="none", **options):
     needs PyTorch, imported only then. ``options``: its samples, seed, damp, log."""
     if precision == "f32":
         return list(tensors)
+    if int16_head and precision != "int8":
+        raise BlobError("int16_head needs precision int8, not %s" % precision)
+    wide = set(int16_head_tensors(arch)) if int16_head else set()
     if calibrate not in ("none", "bias", "gptq"):
         raise BlobError("unknown calibration %r (choose none, bias, gptq)" % (calibrate,))
     if calibrate != "none" and precision in ("int8", "int16"):
@@ -266,9 +277,10 @@ def quantize_tensors(arch, tensors, precision, calibrate="none", **options):
         if here not in sys.path:
             sys.path.insert(0, here)
         import nemf_calibrate  # torch-based; a sibling module of this file
-        return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate, **options)
+        return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate,
+                                                  int16_tensors=wide, **options)
     names = set(weight_tensor_names(arch))
-    return [(n, quantize(a, precision) if n in names else a) for n, a in tensors]
+    return [(n, quantize(a, "int16" if n in wide else precision) if n in names else a) for n, a in tensors]
 
 
 def align(n, a=ALIGN):

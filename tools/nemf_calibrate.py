@@ -193,14 +193,19 @@ def quantize_layer(W, b, X_q, Y_f, precision, method, damp=DEFAULT_DAMP):
 # The whole decoder.
 
 def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples=DEFAULT_SAMPLES,
-                        seed=CALIBRATION_SEED, damp=DEFAULT_DAMP, log=None):
+                        seed=CALIBRATION_SEED, damp=DEFAULT_DAMP, log=None, int16_tensors=()):
     """(name, array) list (the converter's / a blob's f32 tensors) -> the same list with the decoder weight
     matrices as int8 / int16 StoredTensors chosen by ``method`` (see the module docstring) and their
     biases corrected. precision other than int8 / int16, or method "none": nemf_blob.quantize_tensors.
+    int16_tensors: names of matrices stored in int16 whatever ``precision`` says (nemf_blob.int16_head_tensors).
     log: optional callable(str) for progress lines."""
     if method not in METHODS:
         raise ValueError("unknown calibration method %r (choose %s)" % (method, ", ".join(METHODS)))
     if precision not in _QMAX or method == "none":
+        if int16_tensors:
+            names = set(nb.weight_tensor_names(arch))
+            return [(n, nb.quantize(a, "int16" if n in int16_tensors else precision) if n in names else a)
+                    for n, a in tensors]
         return nb.quantize_tensors(arch, tensors, precision)
     t0 = time.time()
     arrays = dict(tensors)
@@ -217,7 +222,8 @@ def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples
     def do(prefix, X_f, X_q):
         W, b = P[prefix + ".weight"], P[prefix + ".bias"]
         Y_f = X_f @ W.T + b
-        st, bq = quantize_layer(W, b, X_q, Y_f, precision, method, damp)
+        prec = "int16" if prefix + ".weight" in int16_tensors else precision
+        st, bq = quantize_layer(W, b, X_q, Y_f, prec, method, damp)
         new[prefix + ".weight"] = st
         new[prefix + ".bias"] = bq
         Pq[prefix + ".weight"] = torch.from_numpy(st.dequantize()).to(torch.float64)
@@ -225,7 +231,7 @@ def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples
         pre_q = X_q @ Pq[prefix + ".weight"].T + Pq[prefix + ".bias"]
         if log:
             e = (pre_q - Y_f).pow(2).mean().sqrt() / Y_f.std()
-            log("  %-22s %s %-4s rel. output error %.3e  (%.1f s)" % (prefix, precision, method, float(e),
+            log("  %-22s %s %-4s rel. output error %.3e  (%.1f s)" % (prefix, prec, method, float(e),
                                                                         time.time() - t0))
         return Y_f, pre_q
 

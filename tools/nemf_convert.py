@@ -409,7 +409,7 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
           encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32",
-          calibrate="none", calibration=None, latent_columns="apart"):
+          calibrate="none", calibration=None, latent_columns="apart", int16_head=False):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
     global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
@@ -423,13 +423,18 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     quantized matrices corrected); calibration: its options (samples, seed, damp, log) or None.
     latent_columns: "apart" (default; format v3, weights_format.md §4.1 flag bit 2: each block's z_l / z_g
     columns stored after its [h, PE] rows, which the per-frame products then read contiguously) or
-    "inline" (the authors' (out, in) rows as they are; format v1 / v2). The values are the same."""
+    "inline" (the authors' (out, in) rows as they are; format v1 / v2). The values are the same.
+    int16_head (precision int8): the local head and the block it reads stored in int16 (a mixed blob)."""
     if latent_columns not in ("apart", "inline"):
         raise ConversionError("latent_columns must be apart or inline, not %r" % (latent_columns,))
     if precision not in nb.PRECISIONS:
         raise ConversionError("--precision must be one of %s, not %r" % (", ".join(nb.PRECISIONS), precision))
     conv = analyse_state_dict(state_dict, clip_length, fps, skeleton)
     conv.precision = precision
+    if int16_head:
+        if precision != "int8":
+            raise ConversionError("--int16-head needs --precision int8, not %s" % precision)
+        conv.precision = "int8, with %s in int16" % " and ".join(nb.int16_head_tensors(conv.arch))
     if joint_copies != "auto":
         J = conv.arch["num_joints"]
         copies = [(int(d), int(s)) for d, s in joint_copies]
@@ -465,6 +470,7 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
             conv.notes.append("%s weights: %s calibration (tools/nemf_calibrate.py)" % (precision, calibrate))
         conv.arch = nb.split_latent_columns(conv.arch, latent_columns == "apart")
         conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
+                                                                 int16_head=int16_head,
                                                                  **(calibration or {})),
                                   conv.skeleton, encoders)
         nb.read_blob(conv.blob)
@@ -565,6 +571,9 @@ def _parse_args(argv):
                         "round to nearest plus bias correction, none plain round to nearest")
     p.add_argument("--calibration-samples", type=int, default=None, help="calibration points (t, z); default 8192")
     p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
+    p.add_argument("--int16-head", action="store_true",
+                   help="with --precision int8: store the local head and the block it reads (the two matrices "
+                        "whose rounding moves the joint rotations most) in int16; a blob of mixed precision")
     p.add_argument("--latent-columns", default="apart", choices=("apart", "inline"),
                    help="apart (default, format v3): each block's z_l / z_g weight columns stored after its "
                         "[h, PE] rows, so that a frame's products read contiguous rows (bind reads the latent "
@@ -583,7 +592,7 @@ def main(argv=None):
                        if v is not None}
         conv = build(sd, args.clip_length, args.fps, args.skeleton, lenc, genc, args.encoder_frames,
                      precision=args.precision, calibrate=args.calibrate, calibration=calibration,
-                     latent_columns=args.latent_columns)
+                     latent_columns=args.latent_columns, int16_head=args.int16_head)
     except ConversionError as e:
         print("nemf_convert: error: %s" % e, file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ are chosen (tools/nemf_calibrate.py; per-row max-abs scales in every case):
 With bias / gptq the f32 biases of the quantized matrices are rewritten. LayerNorm parameters, encoder
 tensors, the skeleton and every other section are copied unchanged (the biases too with --calibrate none).
 ``--precision f32`` rewrites the blob unchanged (byte for byte for a blob written by nemf_blob).
+``--int16-head`` (with int8) keeps the local head and the block it reads in int16 (a blob of mixed precision).
 ``--latent-columns apart`` stores each block's latent weight columns apart from its [h, PE] rows (format v3,
 weights_format.md §4.1), ``inline`` in the plain (out, in) rows (v1 / v2); ``keep`` (default) keeps the input's.
 Exit codes: 0 written, 2 refused (message on stderr).
@@ -34,7 +35,7 @@ if _HERE not in sys.path:
 import nemf_blob as nb  # noqa: E402
 
 
-def requantize(data, precision, calibrate="none", latent_columns="keep", **options):
+def requantize(data, precision, calibrate="none", latent_columns="keep", int16_head=False, **options):
     """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError.
     calibrate: "none" (round to nearest, the default here), "bias" or "gptq" (int8 / int16 only;
     nemf_blob.quantize_tensors); options: nemf_calibrate.quantize_calibrated's samples, seed, damp, log."""
@@ -55,7 +56,9 @@ def requantize(data, precision, calibrate="none", latent_columns="keep", **optio
                                % (e["name"], nb.DTYPE_NAMES[e["dtype"]]))
     tensors = [(e["name"], info["tensors"][e["name"]]) for e in entries]
     if calibrate != "none" and precision in ("int8", "int16"):
-        tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, **options)
+        tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, int16_head=int16_head, **options)
+    elif int16_head:
+        tensors = nb.quantize_tensors(arch, tensors, precision, int16_head=True)
     else:
         tensors = [(n, nb.quantize(a, precision) if (n in weights and precision != "f32") else a) for n, a in tensors]
 
@@ -88,6 +91,9 @@ def main(argv=None):
     p.add_argument("--calibration-samples", type=int, default=None,
                    help="calibration points (t, z) (default %d)" % DEFAULT_SAMPLES)
     p.add_argument("--calibration-seed", type=int, default=None, help="seed of the calibration points")
+    p.add_argument("--int16-head", action="store_true",
+                   help="with --precision int8: store the local head and the block it reads in int16 (a mixed "
+                        "blob; README: Storage precisions)")
     p.add_argument("--latent-columns", choices=("keep", "apart", "inline"), default="keep",
                    help="layout of the blocks' latent weight columns: keep the input's (default), apart "
                         "(format v3) or inline (v1 / v2)")
@@ -95,7 +101,8 @@ def main(argv=None):
     try:
         with open(args.input, "rb") as f:
             data = f.read()
-        out = requantize(data, args.precision, args.calibrate, args.latent_columns, **calibration_options(args))
+        out = requantize(data, args.precision, args.calibrate, args.latent_columns, args.int16_head,
+                         **calibration_options(args))
     except (OSError, nb.BlobError) as e:
         print("nemf_quantize: error: %s" % e, file=sys.stderr)
         return 2
@@ -104,6 +111,8 @@ def main(argv=None):
         f.write(out)
     os.replace(tmp, args.output)
     cal = (", %s calibration" % args.calibrate) if args.precision in ("int8", "int16") else ""
+    if args.int16_head:
+        cal = " (the local head and the block it reads int16)" + cal
     print("nemf_quantize: %s -> %s: %s weights%s, %d -> %d bytes (format v%d)"
           % (args.input, args.output, args.precision, cal, len(data), len(out), out[8]))
     return 0

@@ -700,6 +700,27 @@ class TestPrecisions(unittest.TestCase):
             import nemf_quantize
             self.assertEqual(nemf_quantize.requantize(self.f32, prec), conv.blob, prec)
 
+    def test_int16_head_keeps_the_local_head_and_its_block_in_int16(self):
+        import nemf_quantize
+        conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8", int16_head=True)
+        info = nb.read_blob(conv.blob)
+        wide = set(nb.int16_head_tensors(info["arch"]))
+        self.assertEqual(wide, {"mlp.7.fc.weight", "local_linear.0.weight"})
+        names = set(nb.weight_tensor_names(info["arch"]))
+        for e in info["tensor_entries"]:
+            if e["name"] in names:
+                self.assertEqual(nb.DTYPE_NAMES[e["dtype"]], "int16" if e["name"] in wide else "int8", e["name"])
+                st = nb.quantize(self.sd[e["name"]].numpy(), "int16" if e["name"] in wide else "int8")
+                self.assertTrue(np.array_equal(info["stored"][e["name"]].raw, st.raw), e["name"])
+        self.assertIn("in int16", nemf_convert.format_summary(conv))
+        # the re-storing tool writes the same bytes from the f32 blob
+        f32 = nemf_convert.build(self.sd, 128, 30.0, "smpl-male").blob
+        self.assertEqual(nemf_quantize.requantize(f32, "int8", int16_head=True), conv.blob)
+        with self.assertRaises(nemf_convert.ConversionError):
+            nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="f16", int16_head=True)
+        with self.assertRaises(nb.BlobError):
+            nemf_quantize.requantize(f32, "int16", int16_head=True)
+
     def test_reader_rejects_bad_v2_blobs(self):
         blob = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8", latent_columns="inline").blob
         info = nb.read_blob(blob)
