@@ -41,7 +41,7 @@ def main():
                 for r in records:
                     if r["runtime"] == "nemf" and r["model"] == model and r["batch"] == batch and r.get("precision") == prec:
                         labels.append("nemf\n" + prec.replace("-integer", "\nint-only").replace("-dynamic", "\n8-bit act")
-                                      .replace("-inline", "\ninline").replace("-int16head", "\n+int16 head"))
+                                      .replace("-inline", "\ninline").replace("-int16head", "\nhead i16"))
                         med.append(r["ms_per_frame_median"]), lo.append(r["ms_per_frame_min"]), hi.append(r["ms_per_frame_max"])
                         colors.append("tab:cyan" if prec.endswith("-inline") else "tab:blue")
             for peer in PEERS:
