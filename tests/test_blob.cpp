@@ -460,62 +460,44 @@ TEST_CASE("the committed v3 fixtures hold the v1 / v2 matrices with the latent c
 }
 
 TEST_CASE("v3: flag bit 2 is refused before version 3, without a latent, or with h / PE after a latent") {
-    aligned_buffer v1 = load_small(), v3 = load_fixture("small_v3.nemf");
+    const aligned_buffer v1 = load_small(), v3 = load_fixture("small_v3.nemf");
     const std::uint64_t arch1 = section_offset(v1, nemf::blob_layout::kind_arch);
     const std::uint64_t arch3 = section_offset(v3, nemf::blob_layout::kind_arch);
-    {  // a v1 blob cannot set it
-        aligned_buffer b = v1;
-        b.data()[arch1 + layer_record(3) + 4] |= 4u;
+    // A copy of `base` changed by `change` (given the copy's bytes and its ARCH offset), resealed, validated.
+    auto edited = [](const aligned_buffer& base, std::uint64_t arch, auto&& change) {
+        aligned_buffer b = base;
+        change(b.data(), b.data() + arch);
         reseal(b);
-        const nemf::result r = create(b);
-        CHECK(r.code == nemf::status::bad_architecture);
-        CHECK_MESSAGE(contains(r, "needs format version 3"), r.message);
-    }
-    {  // nor a v3 blob relabelled as v2
-        aligned_buffer b = v3;
-        put_u32(b.data() + 8, 2);
-        reseal(b);
-        const nemf::result r = create(b);
-        CHECK(r.code == nemf::status::bad_architecture);
-        CHECK_MESSAGE(contains(r, "version 2"), r.message);
-    }
-    {  // PE after the latent: [z_l, PE]
-        aligned_buffer b = v3;
-        b.data()[arch3 + layer_record(0)] = 3;
-        b.data()[arch3 + layer_record(0) + 1] = 2;
-        reseal(b);
-        const nemf::result r = create(b);
-        CHECK(r.code == nemf::status::bad_architecture);
-        CHECK_MESSAGE(contains(r, "after a latent"), r.message);
-    }
-    {  // the same order without the flag is a valid architecture (the tensor shapes still match)
-        aligned_buffer b = v1;
-        b.data()[arch1 + layer_record(0)] = 3;
-        b.data()[arch1 + layer_record(0) + 1] = 2;
-        reseal(b);
-        const nemf::result r = create(b);
-        CHECK_MESSAGE(r.ok(), r.message);
-    }
-    {  // the flag on a block without a latent: [PE]
-        aligned_buffer b = v3;
-        b.data()[arch3 + layer_record(0) + 1] = 0;
-        reseal(b);
-        const nemf::result r = create(b);
-        CHECK(r.code == nemf::status::bad_architecture);
-        CHECK_MESSAGE(contains(r, "takes no latent"), r.message);
-    }
-    {  // unknown flag bits stay refused
-        aligned_buffer b = v3;
-        b.data()[arch3 + layer_record(5) + 4] |= 8u;
-        reseal(b);
-        CHECK(create(b).code == nemf::status::bad_architecture);
-    }
-    {  // a version after 3 is not read
-        aligned_buffer b = v3;
-        put_u32(b.data() + 8, 4);
-        reseal(b);
-        const nemf::result r = create(b);
-        CHECK(r.code == nemf::status::unsupported_version);
-        CHECK_MESSAGE(contains(r, "1..3"), r.message);
-    }
+        return create(b);
+    };
+    // a v1 blob cannot set it
+    nemf::result r = edited(v1, arch1, [](unsigned char*, unsigned char* a) { a[layer_record(3) + 4] |= 4u; });
+    CHECK(r.code == nemf::status::bad_architecture);
+    CHECK_MESSAGE(contains(r, "needs format version 3"), r.message);
+    // nor a v3 blob relabelled as v2
+    r = edited(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 2); });
+    CHECK(r.code == nemf::status::bad_architecture);
+    CHECK_MESSAGE(contains(r, "version 2"), r.message);
+    // PE after the latent: [z_l, PE]
+    auto swap_inputs = [](unsigned char*, unsigned char* a) {
+        a[layer_record(0)] = 3;
+        a[layer_record(0) + 1] = 2;
+    };
+    r = edited(v3, arch3, swap_inputs);
+    CHECK(r.code == nemf::status::bad_architecture);
+    CHECK_MESSAGE(contains(r, "after a latent"), r.message);
+    // the same order without the flag is a valid architecture (the tensor shapes still match)
+    r = edited(v1, arch1, swap_inputs);
+    CHECK_MESSAGE(r.ok(), r.message);
+    // the flag on a block without a latent: [PE]
+    r = edited(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(0) + 1] = 0; });
+    CHECK(r.code == nemf::status::bad_architecture);
+    CHECK_MESSAGE(contains(r, "takes no latent"), r.message);
+    // unknown flag bits stay refused
+    r = edited(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(5) + 4] |= 8u; });
+    CHECK(r.code == nemf::status::bad_architecture);
+    // a version after 3 is not read
+    r = edited(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 4); });
+    CHECK(r.code == nemf::status::unsupported_version);
+    CHECK_MESSAGE(contains(r, "1..3"), r.message);
 }

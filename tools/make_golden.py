@@ -360,19 +360,15 @@ def main(argv=None):
     if args.all_precisions:
         if args.weights != "f32":
             p.error("--all-precisions needs --weights f32")
-        for prec in ("f16", "bf16", "int16", "int8"):
-            qpath = os.path.join(args.out_dir, "%s.%s.nemf" % (name, prec))
-            q = nemf_quantize.requantize(blob, prec, args.calibrate, **calibration)
+        # int8_int16head: int8 with the local head and the block it reads in int16 (nemf_convert.py --int16-head)
+        for stem, prec, head in (("f16", "f16", False), ("bf16", "bf16", False), ("int16", "int16", False),
+                                 ("int8", "int8", False), ("int8_int16head", "int8", True)):
+            qpath = os.path.join(args.out_dir, "%s.%s.nemf" % (name, stem))
+            q = nemf_quantize.requantize(blob, prec, args.calibrate, int16_head=head, **calibration)
             with open(qpath, "wb") as f:
                 f.write(q)
             print("wrote %s (%d bytes%s)" % (qpath, len(q), (", %s calibration" % args.calibrate)
                                               if prec in ("int8", "int16") else ""))
-        # int8 with the local head and the block it reads in int16 (nemf_convert.py --int16-head)
-        qpath = os.path.join(args.out_dir, "%s.int8_int16head.nemf" % name)
-        q = nemf_quantize.requantize(blob, "int8", args.calibrate, int16_head=True, **calibration)
-        with open(qpath, "wb") as f:
-            f.write(q)
-        print("wrote %s (%d bytes, %s calibration)" % (qpath, len(q), args.calibrate))
     grid = dict(dense_grid=args.dense_grid, num_cases=args.cases, pose=pose)
 
     # The golden outputs are the reference network's exact values: the same float32 weights, t and z

@@ -279,8 +279,14 @@ def quantize_tensors(arch, tensors, precision, calibrate="none", int16_head=Fals
         import nemf_calibrate  # torch-based; a sibling module of this file
         return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate,
                                                   int16_tensors=wide, **options)
+    return round_to_nearest(arch, tensors, precision, wide)
+
+
+def round_to_nearest(arch, tensors, precision, int16_tensors=()):
+    """(name, array) list -> the decoder weight matrices through ``quantize`` in ``precision`` (those named in
+    int16_tensors in int16), everything else unchanged."""
     names = set(weight_tensor_names(arch))
-    return [(n, quantize(a, "int16" if n in wide else precision) if n in names else a) for n, a in tensors]
+    return [(n, quantize(a, "int16" if n in int16_tensors else precision) if n in names else a) for n, a in tensors]
 
 
 def align(n, a=ALIGN):

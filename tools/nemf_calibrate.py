@@ -202,11 +202,7 @@ def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples
     if method not in METHODS:
         raise ValueError("unknown calibration method %r (choose %s)" % (method, ", ".join(METHODS)))
     if precision not in _QMAX or method == "none":
-        if int16_tensors:
-            names = set(nb.weight_tensor_names(arch))
-            return [(n, nb.quantize(a, "int16" if n in int16_tensors else precision) if n in names else a)
-                    for n, a in tensors]
-        return nb.quantize_tensors(arch, tensors, precision)
+        return nb.round_to_nearest(arch, tensors, precision, int16_tensors)
     t0 = time.time()
     arrays = dict(tensors)
     names = [n for n, _ in nb.decoder_tensor_shapes(arch)]

@@ -48,19 +48,14 @@ def requantize(data, precision, calibrate="none", latent_columns="keep", int16_h
     if latent_columns != "keep":
         info = dict(info, arch=nb.split_latent_columns(info["arch"], latent_columns == "apart"))
     arch = info["arch"]
-    weights = set(nb.weight_tensor_names(arch))
     entries = info["tensor_entries"]
     for e in entries:
         if e["dtype"] != nb.DTYPE_F32:
             raise nb.BlobError("tensor %r is already %s; quantize from the f32 blob"
                                % (e["name"], nb.DTYPE_NAMES[e["dtype"]]))
     tensors = [(e["name"], info["tensors"][e["name"]]) for e in entries]
-    if calibrate != "none" and precision in ("int8", "int16"):
-        tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, int16_head=int16_head, **options)
-    elif int16_head:
-        tensors = nb.quantize_tensors(arch, tensors, precision, int16_head=True)
-    else:
-        tensors = [(n, nb.quantize(a, precision) if (n in weights and precision != "f32") else a) for n, a in tensors]
+    # f32: unchanged; f16 / bf16 and --calibrate none: round to nearest; int8 / int16: calibrated
+    tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, int16_head=int16_head, **options)
 
     out = nb.rewrite_blob(info, tensors)
     nb.read_blob(out)
