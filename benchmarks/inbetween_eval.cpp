@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
     unsigned iters = 600, stride = 64, max_windows = 0;
     std::vector<unsigned> gaps = {10, 20, 30}, intervals = {5, 10, 15, 20};
     nemf::energy_weights weights;
-    float learning_rate = 0.1f;
+    float learning_rate = 0.1f, slerp_blend = 0.0f;
     CLI::App app{"In-betweening evaluation on the validation clips (see the top of benchmarks/inbetween_eval.cpp)"};
     app.add_option("--model", model_path, "model blob");
     app.add_option("--data", data, "folder of the CMU BVH clips");
@@ -85,6 +85,7 @@ int main(int argc, char** argv) {
     app.add_option("--w-trans", weights.translation, "energy weight of the root translation")->check(CLI::NonNegativeNumber);
     app.add_option("--w-prior", weights.prior, "energy weight of the prior 0.5 |z|^2 / n")->check(CLI::NonNegativeNumber);
     app.add_option("--lr", learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
+    app.add_option("--slerp-blend", slerp_blend, "nemf: weight of SLERP mixed into the hidden frames")->check(CLI::Range(0.0f, 1.0f));
     app.add_option("--json", json_out, "JSON output");
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
@@ -218,6 +219,7 @@ int main(int argc, char** argv) {
             is.solver.max_iterations = iters;
             is.solver.weights = weights;
             is.solver.learning_rate = learning_rate;
+            is.slerp_blend = slerp_blend;
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;

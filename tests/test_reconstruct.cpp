@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "motion/bvh.hpp"
+#include "motion/inbetween_tool.hpp"
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
@@ -405,4 +406,44 @@ TEST_CASE("window_features: the 9-channel global input is the root velocity in t
     CHECK(global[7] == doctest::Approx(b));
     CHECK(global[8] == doctest::Approx(c));
     CHECK_FALSE(window_features(f, 0, 1, 1, local, global, 7).ok);
+}
+
+TEST_CASE("blend_motions mixes the hidden frames only (the in-betweening evaluation's --slerp-blend)") {
+    // Two joints, five frames; frames 0 and 4 observed. `motion` has identity rotations, `other` 60 degrees
+    // about z everywhere (joint 1 and the root), translations 0 and (2, 4, 6).
+    const std::uint32_t F = 5, J = 2;
+    const double a = 60.0 * 3.14159265358979323846 / 180.0;
+    const float rz[9] = {float(std::cos(a)), float(-std::sin(a)), 0, float(std::sin(a)), float(std::cos(a)), 0, 0, 0, 1};
+    const float eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    std::vector<float> ml(F * J * 9), mr(F * 9), mt(F * 3, 0.0f), mp(F * J * 3), ol(F * J * 9), orr(F * 9), ot(F * 3);
+    for (std::uint32_t f = 0; f < F; ++f) {
+        for (std::uint32_t j = 0; j < J; ++j)
+            for (int k = 0; k < 9; ++k) {
+                ml[(f * J + j) * 9 + k] = eye[k];
+                ol[(f * J + j) * 9 + k] = j == 0 ? eye[k] : rz[k];
+            }
+        for (int k = 0; k < 9; ++k) mr[f * 9 + k] = eye[k], orr[f * 9 + k] = rz[k];
+        for (int k = 0; k < 3; ++k) ot[f * 3 + k] = float(2 * (k + 1));
+    }
+    const std::int32_t parents[2] = {-1, 0};
+    const float offsets[6] = {0, 0, 0, 1, 0, 0};
+    const std::uint8_t observed[5] = {1, 0, 0, 0, 1};
+    nemf::motion_view other{F, J, ol.data(), orr.data(), ot.data(), nullptr};
+    nemf::motion_span motion{F, J, ml.data(), mr.data(), mt.data(), mp.data()};
+    REQUIRE(nemf::motion::blend_motions(other, observed, 0.5f, motion, parents, offsets).ok());
+    const double c = std::cos(a / 2), s = std::sin(a / 2);
+    for (std::uint32_t f = 0; f < F; ++f) {
+        const bool hidden = !observed[f];
+        const float* r1 = &ml[(f * J + 1) * 9];
+        CHECK(r1[0] == doctest::Approx(hidden ? c : 1.0).epsilon(1e-6));
+        CHECK(r1[3] == doctest::Approx(hidden ? s : 0.0).epsilon(1e-6));
+        CHECK(mr[f * 9 + 3] == doctest::Approx(hidden ? s : 0.0).epsilon(1e-6));
+        CHECK(mt[f * 3 + 2] == doctest::Approx(hidden ? 3.0 : 0.0));
+        if (hidden) {  // joint 1 at its offset rotated by the root-frame rotation of joint 0 (identity)
+            CHECK(mp[(f * J + 1) * 3 + 0] == doctest::Approx(1.0));
+            CHECK(mp[(f * J + 1) * 3 + 1] == doctest::Approx(0.0));
+        }
+    }
+    CHECK_FALSE(nemf::motion::blend_motions(other, observed, 1.5f, motion, parents, offsets).ok());
+    CHECK_FALSE(nemf::motion::blend_motions(other, observed, std::nanf(""), motion, parents, offsets).ok());
 }

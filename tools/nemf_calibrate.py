@@ -33,7 +33,10 @@ a writer may choose the integers, the scales and the biases. Plain round-to-near
                      network's outputs instead of the layer's own (asymmetric calibration, the idea of
                      GPTAQ, Li et al. 2025, here as a ridge least-squares correction of W towards
                      Y_f - b on X_q before GPTQ) reach the goal: 0.562-0.600 deg on those latents,
-                     depending on its damping (0.01 / 0.001) and sample count, against 0.627.)
+                     depending on its damping (0.01 / 0.001) and sample count, against 0.627. Nor do
+                     clipped scales: choosing per row alpha * max|W| / Q, alpha in 0.8-1.0, by the round-to-
+                     nearest output error under H picked alpha = 1 for every row of the paper model: at 8
+                     bits the max-abs grid is already the best one.)
       method "none"  plain round to nearest, biases unchanged (= nemf_blob.quantize).
 The integers stay in [-Q, Q] (Q = 127 / 32767) and every scale finite and > 0, so the result is an
 ordinary §5.2 blob; only the tensors nemf_blob.weight_tensor_names lists and their biases change.

@@ -34,6 +34,13 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   and joint rotations come from the local head, so they cannot change); --lambda-seam adds the agreement
   (L1 root velocity + geodesic root orientation) of each window with another window of the same clip up
   to 64 frames away, on the capture frames both cover: what the windowed reconstruction blends.
+* encoder stage (an experiment on a converted model; models/default.nemf was not made with it): --init-blob
+  BLOB starts from a converted model (decoder, encoders' mu layers, input statistics, skeleton; the logvar
+  layers, which blobs do not keep, start at weight 0, bias --init-logvar), --encoders-only freezes the
+  decoder (the blob's decoder tensors come out unchanged), and --inbetween-fraction F gives F of every batch
+  the encoder input that nemf inbetween builds, the SLERP in-between of randomly hidden frames (gaps of 5-45
+  frames, or keyframes every 5-25; slerp_inputs, tested against nemf_motion), with the whole true window
+  as the target: the encoders learn to fill gaps, and reconstruction keeps the other 1 - F.
 * every --val-every iterations: validation MPE (cm) and MRE (degrees) of encode-then-decode on the
   validation windows (z = mu), and the root travel ratio; the best validation loss is kept (the validation
   loss uses the same position targets as training). MPE is reference §8.1 (§5.1: prediction and truth on
@@ -41,7 +48,8 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   skeleton, root-relative and root-orientation-free, like the prediction; mpe_own_skeleton_cm is the
   older number against the clip's captured skeleton (features `pos`), which adds the offset differences
   between CMU subjects (a floor of 1.8-3.1 cm on the validation clips of subjects other than the model's).
-  MRE: geodesic of the local rotations of joints 1..J-1 (§8.1).
+  MRE: geodesic of the local rotations of joints 1..J-1 (§8.1). Also the in-betweening MPE of the encoders
+  alone on the hidden frames (validate_inbetween: gap 30, keyframes every 20; no solve).
 * evaluation only: --evaluate DIR scores DIR's checkpoint (nemf.pth, *_encoder.pth, stats.npz, skeleton.json,
   the architecture from DIR/train_report.json) on its validation clips, no training; it prints and writes
   (--out DIR2: DIR2/evaluation.json) the overall, per-clip and per-joint MPE / MRE. With --blob FILE it also
@@ -142,7 +150,7 @@ class WindowSet:
     indices into them; batch(idx) gathers the windows. Clips shorter than a window are padded by
     repeating their last frame (pad=True) with mask 0 on the padded frames, else skipped."""
 
-    KEYS = ("x_l", "x_g", "rot", "pos", "root", "root_vel", "height", "contacts", "mask")
+    KEYS = ("x_l", "x_g", "rot", "pos", "root", "root_vel", "height", "contacts", "mask", "trans")
 
     def __init__(self, clips, names, stride, global_kind, pad=False, target_offsets=None, parents=None,
                  model_offsets=None):
@@ -152,13 +160,14 @@ class WindowSet:
         starts, clip_of, offset = [], [], 0
         self.skipped = []
         self.names = []  # the clips kept, in order: window w belongs to names[clip_of[w] - 1]
+        clip_offsets = []  # each kept clip's own skeleton offsets (what its `pos` comes from)
         for name in names:
-            _, f = clips[name]
+            poses, f = clips[name]
             T = f["pos"].shape[0]
             pos = f["pos"] if target_offsets is None else fk_positions(f["rotmat"], parents, target_offsets)
             arrs = {"x_l": local_input(f), "x_g": global_input(f, global_kind), "rot": f["global_xform"],
                     "pos": pos, "root": f["root_orient"], "root_vel": f["root_vel"], "height": f["height"][:, 0],
-                    "contacts": f["contacts"], "mask": np.ones(T)}
+                    "contacts": f["contacts"], "mask": np.ones(T), "trans": f.get("trans", np.zeros((T, 3)))}
             if model_offsets is not None:
                 arrs["pos_model"] = fk_positions(f["rotmat"], parents, np.asarray(model_offsets, dtype=np.float64))
             if T < WINDOW:
@@ -172,6 +181,8 @@ class WindowSet:
             for k in keys:
                 parts[k].append(arrs[k])
             self.names.append(name)
+            clip_offsets.append(np.asarray(poses.offsets, dtype=np.float64) if poses is not None
+                                else np.zeros((f["pos"].shape[1], 3)))
             new = [offset + s for s in range(0, T - WINDOW + 1, stride)]
             starts += new
             clip_of += [len(parts["x_l"])] * len(new)
@@ -180,6 +191,9 @@ class WindowSet:
         self.starts = torch.tensor(starts, dtype=torch.long)
         self.clip_of = torch.tensor(clip_of, dtype=torch.long)
         self.frames = offset
+        # (clips + 1, J, 3), row c = the offsets of clip c (clip_of counts from 1; row 0 unused)
+        self.offsets = torch.tensor(np.stack([clip_offsets[0]] + clip_offsets), dtype=torch.float32) \
+            if clip_offsets else torch.zeros(1, 0, 3)
 
     def partners(self, idx, gen, reach=8):
         """For each window index, another window of the same clip up to `reach` windows away (itself if the
@@ -196,7 +210,9 @@ class WindowSet:
 
     def batch(self, idx):
         rows = self.starts[idx].unsqueeze(1) + torch.arange(WINDOW).unsqueeze(0)
-        return {k: v[rows] for k, v in self.data.items()}
+        out = {k: v[rows] for k, v in self.data.items()}
+        out["offsets"] = self.offsets[self.clip_of[idx]]
+        return out
 
 
 def masked_mean(x, w):
@@ -214,6 +230,139 @@ def geodesic(a, b):
     m = a @ b.transpose(-1, -2)
     c = (m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2] - 1) / 2
     return torch.acos(c.clamp(-1 + 1e-7, 1 - 1e-7))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# In-betweening inputs (--inbetween-fraction): the encoder is also trained on what nemf inbetween feeds it, the
+# SLERP in-between of a window's observed frames (tools/motion/inbetween_tool.hpp: slerp_inbetween, then the
+# features of that motion), with the whole true window as the target: the encoders learn to fill gaps, so the
+# solver starts nearer the answer. The arithmetic follows nemf::slerp_inbetween and nemf_motion.compute_features.
+
+def mat_to_quat(m):
+    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w-first, w >= 0 (Shepperd's four branches,
+    chosen per element as nemf_motion.mat_to_quat)."""
+    r = m.reshape(m.shape[:-2] + (9,))
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = [r[..., k] for k in range(9)]
+    tr = r00 + r11 + r22
+    def branch(s, w, x, y, z):
+        return torch.stack([w, x, y, z], dim=-1) / s.unsqueeze(-1)
+    s0 = torch.sqrt((tr + 1.0).clamp(min=1e-12)) * 2.0
+    s1 = torch.sqrt((1.0 + r00 - r11 - r22).clamp(min=1e-12)) * 2.0
+    s2 = torch.sqrt((1.0 + r11 - r00 - r22).clamp(min=1e-12)) * 2.0
+    s3 = torch.sqrt((1.0 + r22 - r00 - r11).clamp(min=1e-12)) * 2.0
+    q0 = branch(s0, 0.25 * s0 * s0, r21 - r12, r02 - r20, r10 - r01)
+    q1 = branch(s1, r21 - r12, 0.25 * s1 * s1, r01 + r10, r02 + r20)
+    q2 = branch(s2, r02 - r20, r01 + r10, 0.25 * s2 * s2, r12 + r21)
+    q3 = branch(s3, r10 - r01, r02 + r20, r12 + r21, 0.25 * s3 * s3)
+    c0 = (tr > 0).unsqueeze(-1)
+    c1 = ((r00 > r11) & (r00 > r22)).unsqueeze(-1)
+    c2 = (r11 > r22).unsqueeze(-1)
+    q = torch.where(c0, q0, torch.where(c1, q1, torch.where(c2, q2, q3)))
+    q = q / q.norm(dim=-1, keepdim=True)
+    return torch.where(q[..., :1] < 0, -q, q)
+
+
+def quat_to_mat(q):
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], dim=-1)
+    return m.reshape(q.shape[:-1] + (3, 3))
+
+
+def quat_slerp(a, b, u):
+    """Shortest-arc slerp of unit quaternions (..., 4), u (...,); nlerp when |dot| > 0.9999."""
+    d = (a * b).sum(-1, keepdim=True)
+    b = torch.where(d < 0, -b, b)
+    d = d.abs().clamp(max=1.0)
+    u = u.unsqueeze(-1)
+    th = torch.acos(d)
+    near = d > 0.9999
+    sn = torch.where(near, torch.ones_like(th), torch.sin(th))
+    wa = torch.where(near, 1.0 - u, torch.sin((1.0 - u) * th) / sn)
+    wb = torch.where(near, u, torch.sin(u * th) / sn)
+    q = wa * a + wb * b
+    return q / q.norm(dim=-1, keepdim=True)
+
+
+def linear_velocity_t(x, dt=1.0 / FPS):
+    """nemf_motion.linear_velocity over axis 1 (frames) of a batch."""
+    v = torch.zeros_like(x)
+    v[:, 0] = (x[:, 1] - x[:, 0]) / dt
+    v[:, -1] = (x[:, -1] - x[:, -2]) / dt
+    v[:, 1:-1] = (x[:, 2:] - x[:, :-2]) / (2 * dt)
+    return v
+
+
+def random_masks(B, gen, frames=WINDOW):
+    """(B, frames) bool, True = observed: half gaps (length 5..45 frames, starting 8..frames-length-8 frames
+    in), half keyframes (every 5..25 frames from frame 0, and the last frame), the settings of reference §7.3
+    and a little beyond."""
+    obs = torch.ones(B, frames, dtype=torch.bool)
+    kind = torch.rand(B, generator=gen) < 0.5
+    for i in range(B):
+        if kind[i]:
+            n = int(torch.randint(5, 46, (1,), generator=gen))
+            e = int(torch.randint(8, frames - n - 8 + 1, (1,), generator=gen))
+            obs[i, e:e + n] = False
+        else:
+            k = int(torch.randint(5, 26, (1,), generator=gen))
+            obs[i] = False
+            obs[i, 0::k] = True
+            obs[i, -1] = True
+    return obs
+
+
+def slerp_inputs(b, observed, parents, global_kind):
+    """Encoder inputs (x_l (B, T, 15J), x_g (B, T, 6 or 9)) of the SLERP in-between of batch b's observed frames
+    (`observed` (B, T) bool): local rotations and the root orientation slerped, the root translation linear,
+    positions by FK on each window's own skeleton (b["offsets"]), then the features of nemf_motion."""
+    B, T = observed.shape
+    J = len(parents)
+    G = six_to_mat(b["rot"])
+    par = torch.tensor(parents[1:], dtype=torch.long)
+    local = torch.cat([torch.eye(3).expand(B, T, 1, 3, 3), G[:, :, par].transpose(-1, -2) @ G[:, :, 1:]], dim=2)
+    f = torch.arange(T).expand(B, T)
+    prev = torch.where(observed, f, torch.full_like(f, -1)).cummax(dim=1).values
+    nxt = torch.where(observed, f, torch.full_like(f, T)).flip(1).cummin(dim=1).values.flip(1)
+    prev = torch.where(prev < 0, nxt, prev)  # before the first observed frame: hold it
+    nxt = torch.where(nxt >= T, prev, nxt)   # after the last: hold it
+    span = (nxt - prev).clamp(min=1)
+    u = ((f - prev).float() / span.float()) * (nxt > prev).float()
+
+    def gather(x, idx):  # x (B, T, ...), idx (B, T)
+        return x.gather(1, idx.reshape((B, T) + (1,) * (x.dim() - 2)).expand(x.shape))
+    ql = mat_to_quat(local)
+    rot = quat_to_mat(quat_slerp(gather(ql, prev), gather(ql, nxt), u.unsqueeze(-1).expand(B, T, J)))
+    rot[:, :, 0] = torch.eye(3)
+    qr = mat_to_quat(six_to_mat(b["root"]))
+    root = quat_to_mat(quat_slerp(gather(qr, prev), gather(qr, nxt), u))
+    trans = gather(b["trans"], prev) * (1 - u).unsqueeze(-1) + gather(b["trans"], nxt) * u.unsqueeze(-1)
+    Gs, pos = [rot[:, :, 0]], [torch.zeros(B, T, 3)]
+    for j in range(1, J):
+        a = parents[j]
+        Gs.append(Gs[a] @ rot[:, :, j])
+        pos.append(pos[a] + (Gs[a] @ b["offsets"][:, j].reshape(B, 1, 3, 1)).squeeze(-1))
+    Gs, pos = torch.stack(Gs, dim=2), torch.stack(pos, dim=2)
+    dR = linear_velocity_t(rot)
+    W = dR @ rot.transpose(-1, -2)
+    ang = torch.stack([(W[..., 2, 1] - W[..., 1, 2]) / 2, (W[..., 0, 2] - W[..., 2, 0]) / 2,
+                       (W[..., 1, 0] - W[..., 0, 1]) / 2], dim=-1)
+    six = lambda m: m[..., :2, :].reshape(m.shape[:-2] + (6,))  # noqa: E731  rows-6D
+    x_l = torch.cat([pos, linear_velocity_t(pos), six(Gs), ang], dim=-1).reshape(B, T, J * 15)
+    r6 = six(root)
+    if global_kind == "orient":
+        return x_l, r6
+    rv = linear_velocity_t(trans)
+    r0, r1 = r6[..., 0:3], r6[..., 3:6]
+    fx = r0[..., 2]
+    fz = r0[..., 0] * r1[..., 1] - r0[..., 1] * r1[..., 0]
+    n = torch.sqrt(fx * fx + fz * fz)
+    ok = n > 1e-6
+    c = torch.where(ok, fz / torch.where(ok, n, torch.ones_like(n)), torch.ones_like(n))
+    sn = torch.where(ok, fx / torch.where(ok, n, torch.ones_like(n)), torch.zeros_like(n))
+    hv = torch.stack([c * rv[..., 0] - sn * rv[..., 2], rv[..., 1], sn * rv[..., 0] + c * rv[..., 2]], dim=-1)
+    return x_l, torch.cat([r6, hv], dim=-1)
 
 
 class Trainer:
@@ -352,6 +501,35 @@ class Trainer:
                 out["per_joint"][self.names[j] if self.names else str(j)] = row
         return out
 
+    @torch.no_grad()
+    def validate_inbetween(self, val):
+        """MPE (reference 8.1, cm) on the hidden frames of the validation windows when the encoders see the SLERP
+        in-between (no solve): the 30 middle frames hidden ((128 - 30) // 2 on), and keyframes every 20."""
+        self.train_mode(False)
+        out = {}
+        for name, obs1 in (("inbetween_gap30_mpe_cm", None), ("inbetween_every20_mpe_cm", 20)):
+            obs1 = torch.ones(WINDOW, dtype=torch.bool)
+            if name.endswith("gap30_mpe_cm"):
+                e = (WINDOW - 30) // 2
+                obs1[e:e + 30] = False
+            else:
+                obs1[:] = False
+                obs1[0::20] = True
+                obs1[-1] = True
+            tot, cnt = 0.0, 0
+            for s0 in range(0, len(val), 16):
+                b = val.batch(torch.arange(s0, min(len(val), s0 + 16)))
+                obs = obs1.expand(b["pos"].shape[0], WINDOW)
+                b["x_l"], b["x_g"] = slerp_inputs(b, obs, self.parents, self.args.global_input)
+                z_l, z_g, _ = self.encode(b, False)
+                _, pos, _ = self.decode(z_l, z_g)
+                e = (pos - b.get("pos_model", b["pos"])).norm(dim=-1).mean(-1)  # (B, T)
+                tot += float(e[~obs].sum())
+                cnt += int((~obs).sum())
+            out[name] = 100 * tot / max(cnt, 1)
+        self.train_mode(True)
+        return out
+
 
 METRIC_DEFINITIONS = {
     "mpe_cm": "reference 8.1: mean over windows x frames x joints of |pos - pos_gt| (cm), both root-relative and "
@@ -360,6 +538,9 @@ METRIC_DEFINITIONS = {
     "mpe_own_skeleton_cm": "as mpe_cm but pos_gt = the clip's positions on its own captured skeleton (features pos); "
                            "includes the skeleton difference between CMU subjects",
     "mre_deg": "reference 8.1: mean geodesic (degrees) between decoded and true local rotations of joints 1..J-1",
+    "inbetween_gap30_mpe_cm": "MPE as mpe_cm on the hidden frames only, the encoders given the SLERP in-between of the "
+                              "window with its 30 middle frames hidden (frames 49..78), decoded without a solve",
+    "inbetween_every20_mpe_cm": "the same with keyframes every 20 frames and the last one observed",
 }
 
 
@@ -402,6 +583,7 @@ def evaluate(args, argv):
         with open(args.blob, "rb") as f:
             blob_identical = conv.blob == f.read()
     v = tr.validate(val, detail=True)
+    v.update(tr.validate_inbetween(val))
     per_clip, per_joint = v.pop("per_clip"), v.pop("per_joint")
     result = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + list(argv if argv is not None
                                                                                       else sys.argv[1:])),
@@ -413,6 +595,8 @@ def evaluate(args, argv):
             args.blob, "byte-identical" if blob_identical else "DIFFERENT"), len(val), len(val.names)))
     print("MPE %.4f cm (own skeleton %.4f cm), MRE %.4f deg, root travel %.0f %% of the truth, loss %.4f" % (
         v["mpe_cm"], v["mpe_own_skeleton_cm"], v["mre_deg"], 100 * v["root_travel_ratio"], v["loss"]))
+    print("in-betweening by the encoders alone (SLERP input, no solve), MPE on the hidden frames: gap 30 %.3f cm, "
+          "keyframes every 20 %.3f cm" % (v["inbetween_gap30_mpe_cm"], v["inbetween_every20_mpe_cm"]))
     print("%-14s %7s %12s %9s %8s" % ("clip", "windows", "MPE cm", "own cm", "MRE deg"))
     for n, c in per_clip.items():
         print("%-14s %7d %12.3f %9.3f %8.2f" % (n, c["windows"], c["mpe_cm"], c["mpe_own_skeleton_cm"], c["mre_deg"]))
@@ -426,6 +610,36 @@ def evaluate(args, argv):
             json.dump(result, f, indent=2)
         print("wrote " + os.path.join(args.out, "evaluation.json"))
     return 0 if blob_identical is not False else 1
+
+
+def read_init_blob(args):
+    """--init-blob: the blob's tensors (float32 torch) and skeleton; sets args' architecture from it."""
+    with open(args.init_blob, "rb") as f:
+        info = nemf_convert.nb.read_blob(f.read())
+    a, t = info["arch"], info["tensors"]
+    need = ("lenc.encoder.0.residual.0.weight", "genc.encoder.0.residual.0.weight", "lenc.input_mean", "genc.input_mean")
+    if a["model_kind"] != 1 or any(k not in t for k in need) or info["skeleton"] is None:
+        sys.exit("nemf_train: --init-blob %s is not a generative model with both encoders, their input statistics "
+                 "and a skeleton" % args.init_blob)
+    tensors = {k: torch.tensor(np.array(v, dtype=np.float32)) for k, v in t.items()}
+    args.hidden, args.z_local, args.z_global = a["hidden"], a["z_l_size"], a["z_g_size"]
+    args.encoder_channels = int(tensors["lenc.encoder.0.residual.0.weight"].shape[0])
+    args.global_input = "orient" if tensors["genc.input_mean"].numel() == 6 else "orient_vel"
+    return tensors, info["skeleton"]
+
+
+def load_blob_weights(tr, tensors, logvar_bias):
+    """The decoder and the encoders' weights of a blob into the Trainer's modules (logvar: 0 and logvar_bias)."""
+    for mod, prefix in ((tr.decoder, ""), (tr.lenc, "lenc."), (tr.genc, "genc.")):
+        sd = mod.state_dict()
+        for k in sd:
+            if prefix + k in tensors:
+                sd[k] = tensors[prefix + k].reshape(sd[k].shape)
+            elif k.startswith("logvar."):
+                sd[k] = torch.full_like(sd[k], logvar_bias if k.endswith("bias") else 0.0)
+            elif k != "positional_encoding.frequencies":
+                sys.exit("nemf_train: the blob lacks the tensor " + prefix + k)
+        mod.load_state_dict(sd)
 
 
 def main(argv=None):
@@ -461,6 +675,16 @@ def main(argv=None):
     p.add_argument("--lambda-seam", type=float, default=0.0,
                    help="weight of the agreement of root velocity and orientation between overlapping windows "
                         "of one clip (what the windowed reconstruction blends)")
+    p.add_argument("--init-blob", default="", metavar="BLOB",
+                   help="start from a converted model (decoder, encoders' mu, input statistics and skeleton of an f32 "
+                        ".nemf with encoders, e.g. models/default.nemf); the encoders' logvar layers, which blobs do "
+                        "not store, start at weight 0 and bias --init-logvar")
+    p.add_argument("--init-logvar", type=float, default=-6.0, help="with --init-blob: the logvar layers' bias")
+    p.add_argument("--encoders-only", action="store_true",
+                   help="train only the encoders (the decoder stays as it is: its blob section does not change)")
+    p.add_argument("--inbetween-fraction", type=float, default=0.0,
+                   help="fraction of each batch whose encoder input is the SLERP in-between of randomly hidden "
+                        "frames (gaps of 5-45 frames or keyframes every 5-25), the target the whole window")
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="a few clips, a tiny model, a few iterations (CI)")
@@ -482,6 +706,11 @@ def main(argv=None):
     if args.mirror:
         variants += [(sp, True) for sp, _ in list(variants)]
 
+    init_tensors, init_skeleton = None, None
+    if args.init_blob:
+        init_tensors, init_skeleton = read_init_blob(args)
+    if not 0.0 <= args.inbetween_fraction <= 1.0:
+        p.error("--inbetween-fraction must be in [0, 1]")
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -500,11 +729,15 @@ def main(argv=None):
     poses = clips[train_names[0]][0]
     skeleton = {"names": poses.names, "parents": poses.parents, "offsets": np.asarray(poses.offsets).tolist(),
                 "up": "y"}
+    if init_skeleton is not None:  # the model's skeleton (FK offsets) is the blob's
+        if list(init_skeleton["names"]) != list(poses.names) or list(init_skeleton["parents"]) != list(poses.parents):
+            sys.exit("nemf_train: --init-blob %s has another hierarchy than the training clips" % args.init_blob)
+        skeleton["offsets"] = np.asarray(init_skeleton["offsets"], dtype=np.float64).tolist()
     train_variants = [variant_name(n, sp, mi) for n in train_names for sp, mi in variants]
     train = WindowSet(clips, train_variants, 8, args.global_input, pad=args.pad_short,
-                      target_offsets=np.asarray(poses.offsets) if args.target_skeleton == "model" else None,
+                      target_offsets=np.asarray(skeleton["offsets"]) if args.target_skeleton == "model" else None,
                       parents=poses.parents)
-    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(poses.offsets),
+    val = WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(skeleton["offsets"]),
                     parents=poses.parents)
     skipped = sorted(set(n.split("@")[0].split("~")[0] for n in train.skipped)) + val.skipped
     padded = [n for n in train_names if clips[n][1]["pos"].shape[0] < WINDOW] if args.pad_short else []
@@ -522,6 +755,9 @@ def main(argv=None):
         return m, s
     lm, ls = mean_std(all_l)
     gm, gs = mean_std(all_g)
+    if args.init_blob:  # the encoders were trained on the blob's statistics: keep them
+        lm, ls, gm, gs = (init_tensors[k].numpy().astype(np.float64).ravel() for k in
+                          ("lenc.input_mean", "lenc.input_std", "genc.input_mean", "genc.input_std"))
     stats = {"local_mean": lm, "local_std": ls, "global_mean": gm, "global_std": gs}
     np.savez(os.path.join(args.out, "stats.npz"), **stats)
     with open(os.path.join(args.out, "skeleton.json"), "w") as f:
@@ -532,6 +768,13 @@ def main(argv=None):
               len(val_names), len(val), ", ".join(skipped) or "none", time.time() - t0))
 
     tr = Trainer(args, skeleton, stats)
+    if args.init_blob:
+        load_blob_weights(tr, init_tensors, args.init_logvar)
+    if args.encoders_only:
+        for prm in tr.decoder.parameters():
+            prm.requires_grad_(False)
+        tr.opt = torch.optim.Adam(list(tr.lenc.parameters()) + list(tr.genc.parameters()), lr=args.lr,
+                                  weight_decay=args.weight_decay)
     if args.init:
         for mod, name in ((tr.decoder, "nemf.pth"), (tr.lenc, "local_encoder.pth"), (tr.genc, "global_encoder.pth")):
             mod.load_state_dict(torch.load(os.path.join(args.init, name), map_location="cpu"))
@@ -557,7 +800,8 @@ def main(argv=None):
         log = csv.writer(logf)
         log.writerow(["iteration", "seconds", "beta", "lr", "total", "rot", "local_rot", "root", "pos", "root_vel",
                       "height", "contacts", "kl", "val_loss", "val_mpe_cm", "val_mre_deg", "val_root_travel_ratio",
-                      "val_mpe_own_skeleton_cm"])
+                      "val_mpe_own_skeleton_cm", "val_inbetween_gap30_mpe_cm",
+                      "val_inbetween_every20_mpe_cm"])
         it = 0
         while it < args.iterations and time.time() - start < budget:
             if cursor + args.batch > n:
@@ -569,6 +813,13 @@ def main(argv=None):
                 b = train.batch(torch.cat([idx, pidx]))
             else:
                 b = train.batch(idx)
+            k_ib = int(round(args.inbetween_fraction * idx.shape[0]))
+            if k_ib > 0:  # the first k_ib windows see the SLERP in-between of random observed frames
+                obs = random_masks(k_ib, gen)
+                sub = {key: v[:k_ib] for key, v in b.items()}
+                x_l, x_g = slerp_inputs(sub, obs, tr.parents, args.global_input)
+                b["x_l"] = torch.cat([x_l, b["x_l"][k_ib:]])
+                b["x_g"] = torch.cat([x_g, b["x_g"][k_ib:]])
             # Iteration-based schedules when a cap is given, else time-based.
             # The learning-rate decay follows whichever budget ends first (deterministic when the cap does).
             progress = max(it / args.iterations, (time.time() - start) / budget)
@@ -602,6 +853,9 @@ def main(argv=None):
             if it % args.val_every == 0 or it == args.iterations:
                 v = tr.validate(val)
                 row += [v["loss"], v["mpe_cm"], v["mre_deg"], v["root_travel_ratio"], v["mpe_own_skeleton_cm"]]
+                ib = tr.validate_inbetween(val)
+                v.update(ib)
+                row += [ib["inbetween_gap30_mpe_cm"], ib["inbetween_every20_mpe_cm"]]
                 if best is None or v["loss"] < best["loss"]:
                     best = dict(v, iteration=it)
                     torch.save(tr.decoder.state_dict(), os.path.join(args.out, "nemf.pth"))
@@ -641,7 +895,8 @@ def main(argv=None):
                                                          "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
                                                          "lambda_local_rot", "kl_warmup", "global_input", "mirror",
                                                          "time_warp", "pad_short", "target_skeleton", "init",
-                                                         "global_only", "lambda_seam")}}
+                                                         "global_only", "lambda_seam", "init_blob", "init_logvar",
+                                                         "encoders_only", "inbetween_fraction")}}
     with open(os.path.join(args.out, "train_report.json"), "w") as f:
         json.dump(report, f, indent=2)
     print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm (own skeleton %.2f cm), "

@@ -69,6 +69,87 @@ class TrainingInputsTest(unittest.TestCase):
         x[0, 40:] = 100.0
         self.assertAlmostEqual(float(self.nt.masked_mean(x, b["mask"][:2])), 1.0, places=6)
 
+    def test_quaternions_match_nemf_motion(self):
+        # The torch helpers of --inbetween-fraction against nemf_motion's numpy ones (which motion_prep.hpp mirrors).
+        np, nt = self.np, self.nt
+        import nemf_motion as nm
+        rng = np.random.default_rng(3)
+        q = rng.normal(size=(64, 4))
+        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        m = nm.quat_to_mat(q)
+        # Branch edge cases: identity, half turns about each axis, a near-half turn.
+        m = np.concatenate([m, np.eye(3)[None], np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],
+                            np.diag([-1.0, -1, 1])[None], nm.quat_to_mat(np.array([[1e-4, 0.6, 0.8, 0.0]]) /
+                                                                        np.linalg.norm([1e-4, 0.6, 0.8, 0.0]))])
+        qt = nt.mat_to_quat(nt.torch.tensor(m)).numpy()
+        np.testing.assert_allclose(qt, nm.mat_to_quat(m), atol=1e-9)
+        np.testing.assert_allclose(nt.quat_to_mat(nt.torch.tensor(qt)).numpy(), m, atol=1e-9)
+        a, b = qt[:-1], qt[1:]
+        for u in (0.0, 0.3, 1.0):
+            uu = np.full(a.shape[:-1], u)
+            got = nt.quat_slerp(nt.torch.tensor(a), nt.torch.tensor(b), nt.torch.tensor(uu)).numpy()
+            want = nm.slerp(a, b, uu[..., None])
+            np.testing.assert_allclose(np.abs((got * want).sum(-1)), 1.0, atol=1e-9)  # same rotation
+
+    def test_random_masks(self):
+        gen = self.nt.torch.Generator().manual_seed(1)
+        obs = self.nt.random_masks(200, gen)
+        W = self.nt.WINDOW
+        self.assertEqual(tuple(obs.shape), (200, W))
+        self.assertTrue(bool(obs[:, 0].all()) and bool(obs[:, -1].all()))
+        hidden = (~obs).sum(1)
+        self.assertTrue(int(hidden.min()) >= 5 and int(hidden.max()) < W - 2)
+
+
+@unittest.skipUnless(os.path.isdir(DATA), "needs ../shared/data/mocap/cmu_mb beside the repository")
+class InbetweenInputsTest(unittest.TestCase):
+    """slerp_inputs (the encoder input of a SLERP in-between, what nemf inbetween feeds the encoders) against the
+    numpy pipeline: nemf_motion.slerp on the observed frames, then nemf_motion.compute_features of the window."""
+
+    def test_against_nemf_motion(self):
+        import sys
+        sys.path.insert(0, TOOLS)
+        import numpy as np
+        import nemf_motion as nm
+        import nemf_train as nt
+        torch = nt.torch
+        clips = nt.load_clips(DATA, ["07_05"])
+        poses, feats = clips["07_05"]
+        ws = nt.WindowSet(clips, ["07_05"], 64, "orient_vel")
+        b = ws.batch(torch.tensor([0]))
+        W = nt.WINDOW
+        gap = np.ones(W, bool)
+        gap[49:79] = False
+        keys = np.zeros(W, bool)
+        keys[0::20] = True
+        keys[-1] = True
+        for obs_np in (np.ones(W, bool), gap, keys):
+            obs = torch.tensor(obs_np)[None]
+            x_l, x_g = nt.slerp_inputs(b, obs, poses.parents, "orient_vel")
+            # The same in numpy: local rotations and root orientation slerped, translation lerped, features.
+            rot = feats["rotmat"][:W].copy()
+            rot[:, 0] = nt.six_to_mat(torch.tensor(feats["root_orient"][:W])).numpy()  # the world root rotation
+            trans = feats["trans"][:W].copy()
+            seen = np.flatnonzero(obs_np)
+            for f in range(W):
+                if obs_np[f]:
+                    continue
+                a, c = seen[seen < f].max(), seen[seen > f].min()
+                u = (f - a) / (c - a)
+                q = nm.slerp(nm.mat_to_quat(rot[a]), nm.mat_to_quat(rot[c]), np.full((rot.shape[1], 1), u))
+                rot[f] = nm.quat_to_mat(q)
+                trans[f] = (1 - u) * trans[a] + u * trans[c]
+            T3 = np.tile(poses.offsets, (W, 1, 1))
+            T3[:, 0] = trans
+            p = nm.Poses(poses.names, poses.parents, poses.offsets, 30.0, rot, T3)
+            ref = nm.compute_features(p, floor_height=0.0)
+            want_l = nt.local_input(ref)
+            want_g = nt.global_input(ref, "orient_vel")
+            np.testing.assert_allclose(x_l[0].numpy(), want_l, atol=2e-4)
+            np.testing.assert_allclose(x_g[0].numpy(), want_g, atol=2e-4)
+            if obs_np.all():  # and on frames 0..W-2 the clip's own features (the last uses a one-sided difference)
+                np.testing.assert_allclose(x_l[0, :-1].numpy(), b["x_l"][0, :-1].numpy(), atol=2e-4)
+
 
 @unittest.skipUnless(os.path.isdir(DATA), "needs ../shared/data/mocap/cmu_mb beside the repository")
 class TrainSmokeTest(unittest.TestCase):
@@ -101,6 +182,32 @@ class TrainSmokeTest(unittest.TestCase):
             self.assertEqual(set(blob["encoders"]), {"LENC", "GENC"})
             self.assertEqual(blob["arch"]["global_out"], 18)
             self.assertEqual(blob["arch"]["joint_copies"], [])
+
+    def test_encoder_stage_from_a_blob_keeps_the_decoder(self):
+        # --init-blob + --encoders-only + --inbetween-fraction: a few iterations from the shipped model; the
+        # decoder tensors of the result are the blob's exactly, the encoders changed.
+        import sys
+        sys.path.insert(0, TOOLS)
+        import numpy as np
+        import nemf_blob as nb
+        model = os.path.join(HERE, "..", "..", "models", "default.nemf")
+        with tempfile.TemporaryDirectory() as d:
+            r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--smoke", "--out", d,
+                                "--data", DATA, "--init-blob", model, "--encoders-only", "--inbetween-fraction", "0.5",
+                                "--kl-warmup", "0", "--lr", "1e-3"], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+            new = nb.read_blob(open(os.path.join(d, "model.nemf"), "rb").read())
+            old = nb.read_blob(open(model, "rb").read())
+            self.assertEqual(new["arch"]["hidden"], old["arch"]["hidden"])
+            for name, _ in nb.decoder_tensor_shapes(old["arch"]):
+                np.testing.assert_array_equal(np.asarray(new["tensors"][name]), np.asarray(old["tensors"][name]), name)
+            for name in ("lenc.input_mean", "lenc.input_std", "genc.input_std"):
+                np.testing.assert_array_equal(np.asarray(new["tensors"][name]), np.asarray(old["tensors"][name]), name)
+            self.assertFalse(np.array_equal(np.asarray(new["tensors"]["lenc.mu.weight"]),
+                                            np.asarray(old["tensors"]["lenc.mu.weight"])))
+            report = json.load(open(os.path.join(d, "train_report.json")))
+            self.assertIn("inbetween_gap30_mpe_cm", report["best"])
+            self.assertEqual(report["config"]["inbetween_fraction"], 0.5)
 
 
 if __name__ == "__main__":

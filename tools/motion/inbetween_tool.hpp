@@ -130,6 +130,7 @@ struct inbetween_settings {
     inbetween_method method = inbetween_method::nemf;
     solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
     bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
+    float slerp_blend = 0.0f;  // nemf: weight of the SLERP in-between mixed into the hidden frames (0: none)
 };
 
 // The CMU subset's legs (hip, knee, ankle, toe) for nemf::lock_feet; false when the skeleton lacks them.
@@ -182,6 +183,44 @@ inline double ms_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 }  // namespace detail
+
+// Mixes `other` into the hidden frames of `motion`: every local rotation and the root orientation
+// become slerp(motion, other, weight) (w-first quaternions, shortest arc), the root translation the
+// linear mix; observed frames are left as they are. Positions (when motion.positions is set) are
+// recomputed by forward kinematics on the hidden frames. Two in-betweens whose errors are not fully
+// correlated average to a smaller error than either (a shrinkage of the learned one towards SLERP);
+// benchmarks/inbetween_eval --slerp-blend measures it (an experiment: it also halves the generated motion).
+inline result blend_motions(const motion_view& other, const std::uint8_t* observed, float weight, motion_span& motion,
+                            const std::int32_t* parents = nullptr, const float* offsets = nullptr) noexcept {
+    using namespace nemf::inbetween_detail;
+    result r;
+    if (!check_inputs(r, other, observed, motion, parents, offsets, true)) return r;
+    if (!(weight >= 0.0f && weight <= 1.0f)) {
+        nemf::detail::fail(r, status::bad_argument).text("the blend weight must be in [0, 1]");
+        return r;
+    }
+    const std::uint32_t F = motion.frames, J = motion.joints;
+    double qa[4], qb[4], q[4];
+    for (std::uint32_t f = 0; f < F; ++f) {
+        if (observed[f]) continue;
+        for (std::uint32_t j = 0; j <= J; ++j) {
+            float* m = j < J ? motion.local_rotations + (std::size_t{f} * J + j) * 9 : motion.root_orientation + std::size_t{f} * 9;
+            const float* o = j < J ? other.local_rotations + (std::size_t{f} * J + j) * 9 : other.root_orientation + std::size_t{f} * 9;
+            quat_from_matrix(m, qa);
+            quat_from_matrix(o, qb);
+            quat_slerp(qa, qb, weight, q);
+            matrix_from_quat(q, m);
+        }
+        for (std::size_t k = 0; k < 3; ++k) {
+            float& p = motion.root_translation[std::size_t{f} * 3 + k];
+            p = static_cast<float>((1.0 - weight) * double(p) + weight * double(other.root_translation[std::size_t{f} * 3 + k]));
+        }
+        if (motion.positions)
+            frame_positions(parents, offsets, J, motion.local_rotations + std::size_t{f} * J * 9,
+                            motion.positions + std::size_t{f} * J * 3);
+    }
+    return r;
+}
 
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
 // nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
@@ -258,6 +297,10 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
     if (!r) return prep_fail(std::string("decode_window: ") + r.message);
     r = honour_constraints(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
     if (!r) return prep_fail(std::string("honour_constraints: ") + r.message);
+    if (settings.slerp_blend > 0.0f) {
+        r = blend_motions(init.view(false), observed.data(), settings.slerp_blend, span, k.parents.data(), k.offsets.data());
+        if (!r) return prep_fail(std::string("blend_motions: ") + r.message);
+    }
     if (settings.lock_feet) {
         const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
         if (!lr) return lr;
