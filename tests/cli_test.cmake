@@ -104,6 +104,8 @@ if(EXISTS ${default_model} AND EXISTS ${cmu}/05_01.bvh AND EXISTS ${cmu}/01_01.b
     message(FATAL_ERROR "reconstruct did not report 299 frames at 60 fps and its errors")
   endif()
   run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/recon30.bvh)
+  run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/05_01.bvh -o ${WORK}/recon_mirror.bvh --mirror-average
+      --report ${WORK}/recon_mirror.json)
   run(TRUE ${NEMF} reconstruct ${default_model} ${cmu}/02_01.bvh -o ${WORK}/short.bvh --fps 24)
   if(NOT last_out MATCHES "padded")
     message(FATAL_ERROR "a clip shorter than one window is not reported as padded")
@@ -136,6 +138,11 @@ for k in ("mpe_cm", "mre_deg", "moe_deg", "mte_cm", "fde_cm"):
 assert 0 < r["errors"]["mpe_cm"] < 15 and r["errors"]["frames"] == 150, r["errors"]
 assert r["decode"]["per_frame_ms"]["median"] > 0 and r["decode"]["total_ms"] > 0
 assert "reconstruction_cm" in r["foot_skating"] and "definition" in r["foot_skating"]
+assert r["mirror_average"] is False
+m = json.load(open(w + "/recon_mirror.json"))
+assert m["mirror_average"] is True
+assert 0 < m["errors"]["mpe_cm"] < 15 and m["errors"]["mpe_cm"] != r["errors"]["mpe_cm"], (m["errors"], r["errors"])
+assert load(w + "/recon_mirror.bvh")[2] == 150
 a, b, c = (load(w + "/" + s) for s in ("sample.bvh", "sample_b.bvh", "sample_c.bvh"))
 assert len(a[0]) == 21 and a[2] == 120 and a[4] == b[4] and a[4] != c[4]
 i = load(w + "/interp.bvh")

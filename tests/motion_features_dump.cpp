@@ -1,17 +1,19 @@
 // Writes the prepared features (reference §5.3) and normalisation statistics (§5.4) of one CMU clip
 // in motion_prep.hpp's text exchange format, for the Python cross-check (test_motion.CrossCheck).
 // The optional frame rate (e.g. 45) exercises slerp between source frames, which 120 -> 30 never
-// needs. Exit 77 (CTest: skipped) when the clip is absent.
+// needs; a fourth argument "mirror" dumps the left-right mirror image (mirror_prepared). Exit 77 (CTest:
+// skipped) when the clip is absent.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <utility>
 
 #include "motion/bvh.hpp"
 #include "motion/motion_prep.hpp"
 
 int main(int argc, char** argv) {
-    if (argc != 3 && argc != 4) {
-        std::fprintf(stderr, "usage: motion_features_dump CLIP.bvh OUT.txt [FPS (default 30)]\n");
+    if (argc < 3 || argc > 5 || (argc == 5 && std::string(argv[4]) != "mirror")) {
+        std::fprintf(stderr, "usage: motion_features_dump CLIP.bvh OUT.txt [FPS (default 30)] [mirror]\n");
         return 2;
     }
     if (std::FILE* probe = std::fopen(argv[1], "rb")) {
@@ -28,8 +30,13 @@ int main(int argc, char** argv) {
         return 1;
     }
     mo::prepared_clip prep;
-    const double fps = argc == 4 ? std::atof(argv[3]) : 30.0;
+    const double fps = argc >= 4 ? std::atof(argv[3]) : 30.0;
     mo::prep_result p = mo::prepare_cmu(clip, prep, fps);
+    if (p && argc == 5) {
+        mo::prepared_clip mirrored;
+        p = mo::mirror_prepared(prep, mirrored);
+        prep = std::move(mirrored);
+    }
     mo::feature_stats stats;
     if (p) p = mo::normalisation_stats({&prep.features}, stats);
     if (!p) {

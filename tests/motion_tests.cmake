@@ -34,17 +34,26 @@ if(TARGET nemf_motion)
   endif()
   set(NEMF_MOTION_CLIP "${NEMF_SHARED_DIR}/data/mocap/${NEMF_MOTION_CROSSCHECK_CLIP}")
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/motion_work)
-  # 30 fps (the model's rate: every 4th source frame) and 45 fps (slerp between source frames).
-  foreach(fps 30 45)
-    set(features "${CMAKE_CURRENT_BINARY_DIR}/motion_work/features_cpp_${fps}fps.txt")
-    add_test(NAME motion_features_cpp_${fps}fps COMMAND motion_features_dump ${NEMF_MOTION_CLIP} ${features} ${fps})
-    set_tests_properties(motion_features_cpp_${fps}fps PROPERTIES FIXTURES_SETUP motion_features_${fps} SKIP_RETURN_CODE 77)
+  # 30 fps (the model's rate: every 4th source frame), 45 fps (slerp between source frames), and the
+  # left-right mirror image at 30 fps (mirror_prepared against nemf_motion.prepare_cmu(mirror=True)).
+  foreach(variant 30 45 30_mirror)
+    string(REPLACE "_mirror" "" fps ${variant})
+    set(mirror_arg "")
+    set(mirror_env 0)
+    if(variant MATCHES "_mirror")
+      set(mirror_arg mirror)
+      set(mirror_env 1)
+    endif()
+    set(features "${CMAKE_CURRENT_BINARY_DIR}/motion_work/features_cpp_${variant}fps.txt")
+    add_test(NAME motion_features_cpp_${variant}fps COMMAND motion_features_dump ${NEMF_MOTION_CLIP} ${features} ${fps} ${mirror_arg})
+    set_tests_properties(motion_features_cpp_${variant}fps PROPERTIES FIXTURES_SETUP motion_features_${variant} SKIP_RETURN_CODE 77)
     if(NEMF_PYTHON_TESTS AND EXISTS ${NEMF_MOTION_CLIP})  # absent: motion_features_cpp_* report the skip
-      add_test(NAME motion_features_crosscheck_${fps}fps
+      add_test(NAME motion_features_crosscheck_${variant}fps
                COMMAND ${CMAKE_COMMAND} -E env NEMF_CPP_FEATURES=${features} NEMF_CPP_FEATURES_CLIP=${NEMF_MOTION_CLIP}
-                       NEMF_CPP_FEATURES_FPS=${fps} ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
+                       NEMF_CPP_FEATURES_FPS=${fps} NEMF_CPP_FEATURES_MIRROR=${mirror_env}
+                       ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
                WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
-      set_tests_properties(motion_features_crosscheck_${fps}fps PROPERTIES FIXTURES_REQUIRED motion_features_${fps} TIMEOUT 300)
+      set_tests_properties(motion_features_crosscheck_${variant}fps PROPERTIES FIXTURES_REQUIRED motion_features_${variant} TIMEOUT 300)
     endif()
   endforeach()
 endif()

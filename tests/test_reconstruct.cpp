@@ -447,3 +447,74 @@ TEST_CASE("blend_motions mixes the hidden frames only (the in-betweening evaluat
     CHECK_FALSE(nemf::motion::blend_motions(other, observed, 1.5f, motion, parents, offsets).ok());
     CHECK_FALSE(nemf::motion::blend_motions(other, observed, std::nanf(""), motion, parents, offsets).ok());
 }
+
+TEST_CASE("mirror_average: mirroring the input mirrors the output (06_11)") {
+    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/06_11.bvh";
+    if (!file_exists(clip_path)) {
+        MESSAGE("skipped: " << clip_path << " is absent");
+        return;
+    }
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    bvh_clip clip;
+    REQUIRE(read_bvh_file(clip_path, clip).ok);
+    prepared_clip x, xm;
+    REQUIRE(prepare_cmu(clip, x, 30.0).ok);
+    REQUIRE(mirror_prepared(x, xm).ok);
+    // The mirror of the mirror is the clip itself, bit for bit.
+    pose_sequence back;
+    REQUIRE(mirror_poses(xm.poses, back).ok);
+    CHECK(back.rotations == x.poses.rotations);
+    CHECK(back.translations == x.poses.translations);
+    std::vector<std::size_t> partner;
+    REQUIRE(mirror_partners(x.poses.skel, cmu_mirror_pairs(), partner).ok);
+    CHECK(partner[static_cast<std::size_t>(x.poses.skel.find("LeftHand"))] == static_cast<std::size_t>(x.poses.skel.find("RightHand")));
+    // A pairing that breaks the hierarchy is refused.
+    CHECK_FALSE(mirror_partners(x.poses.skel, {{"LeftHand", "RightFoot"}}, partner).ok);
+    CHECK_FALSE(mirror_partners(x.poses.skel, {{"LeftHand", "NoSuchJoint"}}, partner).ok);
+    REQUIRE(mirror_partners(x.poses.skel, cmu_mirror_pairs(), partner).ok);
+
+    reconstruct_options o;
+    o.mirror_average = true;
+    const double dur = cmu_duration_seconds(clip);
+    reconstruction ra, rb, plain;
+    prep_result r = reconstruct(m, x, dur, o, ra);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    r = reconstruct(m, xm, dur, o, rb);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    r = reconstruct(m, x, dur, reconstruct_options(), plain);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    REQUIRE(ra.frames == rb.frames);
+    REQUIRE(ra.window_starts.size() > 1);
+    CHECK(ra.frames_decoded == 2 * plain.frames_decoded);
+    const double s[3] = {-1.0, 1.0, 1.0};
+    double worst_rot = 0.0, worst_pos = 0.0, worst_trans = 0.0, moved = 0.0;
+    const std::uint32_t J = ra.joints;
+    for (std::size_t f = 0; f < ra.frames; ++f) {
+        for (std::uint32_t j = 0; j < J; ++j) {
+            const double* A = &ra.local_rot[(f * J + partner[j]) * 9];
+            const double* B = &rb.local_rot[(f * J + j) * 9];
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) worst_rot = std::max(worst_rot, std::fabs(B[a * 3 + b] - s[a] * A[a * 3 + b] * s[b]));
+            for (int c = 0; c < 3; ++c) {
+                worst_pos = std::max(worst_pos, std::fabs(rb.pos[(f * J + j) * 3 + c] - s[c] * ra.pos[(f * J + partner[j]) * 3 + c]));
+                moved = std::max(moved, std::fabs(ra.pos[(f * J + j) * 3 + c] - plain.pos[(f * J + j) * 3 + c]));
+            }
+        }
+        for (int a = 0; a < 3; ++a) {
+            for (int b = 0; b < 3; ++b)
+                worst_rot = std::max(worst_rot, std::fabs(rb.root_rot[f * 9 + a * 3 + b] - s[a] * ra.root_rot[f * 9 + a * 3 + b] * s[b]));
+            worst_trans = std::max(worst_trans, std::fabs(rb.trans[f * 3 + a] - s[a] * ra.trans[f * 3 + a]));
+        }
+    }
+    MESSAGE("06_11 mirror_average: input mirrored vs output mirrored, max difference rotations " << worst_rot << ", positions "
+                                                                                          << worst_pos << " m, root path "
+                                                                                          << worst_trans << " m; "
+                                                                                          << moved << " m from the plain decode");
+    CHECK(worst_rot < 1e-9);
+    CHECK(worst_pos < 1e-9);
+    CHECK(worst_trans < 1e-4);
+    CHECK(moved > 1e-3);  // the average is not the plain decode
+}

@@ -1,7 +1,7 @@
 // nemf: the command-line tool.
 //   nemf info MODEL
 //   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json
-//   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--report R.json]
+//   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--mirror-average] [--report R.json]
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
@@ -375,6 +375,7 @@ struct reconstruct_args {
     double fps = 0.0;
     unsigned stride = 64;
     unsigned refine = 0;  // latent optimisation iterations after encoding (reference 7.2)
+    bool mirror_average = false;  // also decode the mirror image and average (reconstruct_options)
 };
 
 int run_reconstruct(const reconstruct_args& args) {
@@ -401,6 +402,7 @@ int run_reconstruct(const reconstruct_args& args) {
     opt.fps = fps;
     opt.stride = args.stride;
     opt.refine_iterations = args.refine;
+    opt.mirror_average = args.mirror_average;
     reconstruction rec;
     prep_result r = reconstruct(m, prep, duration, opt, rec);
     if (!r) {
@@ -452,6 +454,7 @@ int run_reconstruct(const reconstruct_args& args) {
         j["window_frames"] = W;
         j["window_stride"] = args.stride;
         j["refine_iterations"] = args.refine;
+        j["mirror_average"] = args.mirror_average;  // true: every output frame was decoded twice
         j["window_starts"] = rec.window_starts;
         j["padded_frames"] = rec.padded_frames;
         nlohmann::json d;
@@ -838,6 +841,8 @@ int main(int argc, char** argv) {
     recon->add_option("--stride", ra.stride, "window stride in model frames, at most half a window (default 64)")->check(CLI::PositiveNumber);
     recon->add_option("--refine", ra.refine, "latent optimisation iterations on all frames after encoding (default 0)")
         ->check(CLI::Range(0u, 100000u));
+    recon->add_flag("--mirror-average", ra.mirror_average,
+                    "also encode and decode the left-right mirror image and average the two (twice the cost)");
     recon->add_option("--report", ra.report, "JSON report: decode time, errors, foot skating");
 
     sample_args sa;

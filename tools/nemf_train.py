@@ -54,6 +54,10 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   the architecture from DIR/train_report.json) on its validation clips, no training; it prints and writes
   (--out DIR2: DIR2/evaluation.json) the overall, per-clip and per-joint MPE / MRE. With --blob FILE it also
   converts the checkpoint and says whether the result is byte-identical to FILE (that FILE is this model).
+* evaluation of a converted model: --evaluate-blob BLOB (an f32 .nemf with encoders, e.g. models/default.nemf)
+  scores it on VALIDATION_CLIPS, encode then decode, plain and with the mirror image averaged in (each
+  window also encoded mirrored, its decode mirrored back and averaged: nemf reconstruct --mirror-average);
+  --out DIR2 writes DIR2/evaluation.json.
 * outputs in --out: nemf.pth, local_encoder.pth, global_encoder.pth, stats.npz, skeleton.json, loss_log.csv,
   train_report.json, and model.nemf (through tools/nemf_convert.py, encoders and statistics included).
 Deterministic under --seed on one machine (fixed thread count, seeded shuffling and sampling; the
@@ -544,6 +548,81 @@ METRIC_DEFINITIONS = {
 }
 
 
+def mirror_partners(names, pairs=None):
+    """partner[j]: the joint j mirrors onto (nemf_motion.CMU_MIRROR_PAIRS), itself when unpaired."""
+    partner = list(range(len(names)))
+    for a, b in (pairs or nm.CMU_MIRROR_PAIRS):
+        i, j = names.index(a), names.index(b)
+        partner[i], partner[j] = j, i
+    return partner
+
+
+@torch.no_grad()
+def validate_mirror_average(tr, val, val_mirror, names):
+    """MPE (cm) / MRE (deg), reference 8.1, of the average of each window's decode and the decode of its mirror
+    image mirrored back (what nemf reconstruct --mirror-average does within a window): root-frame rotations
+    averaged as quaternions (slerp 1/2), positions by FK of the average on the model's skeleton."""
+    tr.train_mode(False)
+    partner = mirror_partners(names)
+    M = torch.diag(torch.tensor([-1.0, 1.0, 1.0]))
+    mpe = mre = 0.0
+    n = len(val)
+    for s0 in range(0, n, 16):
+        idx = torch.arange(s0, min(n, s0 + 16))
+        b, bm = val.batch(idx), val_mirror.batch(idx)
+        G, _, _ = tr.decode(*tr.encode(b, False)[:2])
+        Gm, _, _ = tr.decode(*tr.encode(bm, False)[:2])
+        Gm = M @ Gm[:, :, partner] @ M
+        q = quat_slerp(mat_to_quat(G), mat_to_quat(Gm), torch.full(G.shape[:3], 0.5))
+        Ga = quat_to_mat(q)
+        pos = [torch.zeros(Ga.shape[0], WINDOW, 3)]
+        for j in range(1, tr.J):
+            p = tr.parents[j]
+            pos.append(pos[p] + Ga[:, :, p] @ tr.offsets[j])
+        pos = torch.stack(pos, dim=2)
+        m = idx.shape[0]
+        mpe += float((pos - b["pos_model"]).norm(dim=-1).mean()) * m
+        mre += float(geodesic(tr.local_rotations(Ga), tr.local_rotations(six_to_mat(b["rot"]))).mean()) * m
+    tr.train_mode(True)
+    return {"mpe_cm": 100 * mpe / n, "mre_deg": math.degrees(mre / n)}
+
+
+def evaluate_blob(args):
+    """--evaluate-blob BLOB: the validation numbers (reference 8.1) of a converted model on VALIDATION_CLIPS,
+    encode then decode (z = mu), plain and with the mirror image averaged in; no training."""
+    tensors, sk = read_init_blob(args)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    torch.use_deterministic_algorithms(True)
+    skeleton = {"names": list(sk["names"]), "parents": list(sk["parents"]),
+                "offsets": np.asarray(sk["offsets"], dtype=np.float64).tolist()}
+    stats = {"local_mean": tensors["lenc.input_mean"].numpy().ravel(), "local_std": tensors["lenc.input_std"].numpy().ravel(),
+             "global_mean": tensors["genc.input_mean"].numpy().ravel(),
+             "global_std": tensors["genc.input_std"].numpy().ravel()}
+    args.dropout = 0.0
+    tr = Trainer(args, skeleton, stats)
+    load_blob_weights(tr, tensors, args.init_logvar)
+    names = [n for n in VALIDATION_CLIPS if os.path.exists(os.path.join(args.data, n + ".bvh"))]
+    if not names:
+        sys.exit("nemf_train: none of the validation clips is under " + args.data)
+    clips = load_clips(args.data, names, ((1.0, False), (1.0, True)))
+    off = np.asarray(skeleton["offsets"])
+    val = WindowSet(clips, names, WINDOW // 2, args.global_input, model_offsets=off, parents=skeleton["parents"])
+    val_m = WindowSet(clips, [variant_name(n, 1.0, True) for n in names], WINDOW // 2, args.global_input,
+                      model_offsets=off, parents=skeleton["parents"])
+    v = tr.validate(val)
+    mv = validate_mirror_average(tr, val, val_m, skeleton["names"])
+    print("%s: %d validation windows of %d clips" % (args.init_blob, len(val), len(names)))
+    print("encode then decode: MPE %.4f cm, MRE %.4f deg; with the mirror image averaged in: MPE %.4f cm, MRE %.4f deg"
+          % (v["mpe_cm"], v["mre_deg"], mv["mpe_cm"], mv["mre_deg"]))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "evaluation.json"), "w") as f:
+            json.dump({"blob": args.init_blob, "validation_clips": names, "validation_windows": len(val),
+                       "validation": v, "mirror_average": mv, "metric_definitions": METRIC_DEFINITIONS}, f, indent=2)
+    return 0
+
+
 def evaluate(args, argv):
     """--evaluate DIR: the validation numbers of DIR's checkpoint, overall, per clip and per joint; no training."""
     d = args.evaluate
@@ -691,9 +770,15 @@ def main(argv=None):
     p.add_argument("--evaluate", default="", metavar="DIR",
                    help="evaluation only: score the checkpoint of training folder DIR on its validation clips")
     p.add_argument("--blob", default="", help="with --evaluate: check that DIR's checkpoint converts to this blob")
+    p.add_argument("--evaluate-blob", default="", metavar="BLOB",
+                   help="evaluation only: score a converted model (f32 .nemf with encoders) on the validation clips, "
+                        "plain and with its mirror image averaged in (nemf reconstruct --mirror-average)")
     args = p.parse_args(argv)
     if args.evaluate:
         return evaluate(args, argv)
+    if args.evaluate_blob:
+        args.init_blob = args.evaluate_blob
+        return evaluate_blob(args)
     if not args.out:
         p.error("--out is required for training")
     if args.smoke:

@@ -220,15 +220,16 @@ class CrossCheck(unittest.TestCase):
         if not path or not clip:
             self.skipTest("run by CTest's motion_features_crosscheck (NEMF_CPP_FEATURES unset)")
         fps = float(os.environ.get("NEMF_CPP_FEATURES_FPS", "30"))
+        mirror = os.environ.get("NEMF_CPP_FEATURES_MIRROR", "0") == "1"
         cpp = nm.read_features_text(path)
-        p, feats = nm.prepare_cmu(nm.read_bvh(clip), fps)
+        p, feats = nm.prepare_cmu(nm.read_bvh(clip), fps, mirror=mirror)
         diffs = nm.compare(feats, nm.normalisation_stats([feats]), cpp)
         diffs["floor_height"] = abs(feats["floor_height"] - float(cpp["floor_height"][0]))
         for k, v in diffs.items():
             print("  %-22s max abs diff %.3g" % (k, v))
         worst = max(diffs.values())
-        print("  C++ vs Python at %g fps, %d frames x %d joints: max abs difference %.3g"
-              % (fps, feats["pos"].shape[0], len(p.names), worst))
+        print("  C++ vs Python at %g fps%s, %d frames x %d joints: max abs difference %.3g"
+              % (fps, " (mirror image)" if mirror else "", feats["pos"].shape[0], len(p.names), worst))
         for k in nm.FEATURE_KEYS:
             self.assertEqual(cpp[k].shape, feats[k].shape, k)
         self.assertLessEqual(worst, 1e-5)

@@ -209,6 +209,23 @@ class TrainSmokeTest(unittest.TestCase):
             self.assertIn("inbetween_gap30_mpe_cm", report["best"])
             self.assertEqual(report["config"]["inbetween_fraction"], 0.5)
 
+    def test_evaluate_blob_reproduces_the_shipped_numbers(self):
+        # --evaluate-blob on models/default.nemf gives the MPE / MRE its report records (reference 8.1), and the
+        # mirror average is better on both (the figures of models/README.md).
+        model = os.path.join(HERE, "..", "..", "models", "default.nemf")
+        report = json.load(open(os.path.join(HERE, "..", "..", "models", "default_train_report.json")))
+        with tempfile.TemporaryDirectory() as d:
+            r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--evaluate-blob", model,
+                                "--data", DATA, "--threads", "1", "--out", d], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+            ev = json.load(open(os.path.join(d, "evaluation.json")))
+        want = report["reevaluated"]["validation"]
+        self.assertEqual(ev["validation_windows"], report["validation_windows"])
+        self.assertAlmostEqual(ev["validation"]["mpe_cm"], want["mpe_cm"], places=3)
+        self.assertAlmostEqual(ev["validation"]["mre_deg"], want["mre_deg"], places=3)
+        self.assertLess(ev["mirror_average"]["mpe_cm"], ev["validation"]["mpe_cm"])
+        self.assertLess(ev["mirror_average"]["mre_deg"], ev["validation"]["mre_deg"])
+
 
 if __name__ == "__main__":
     unittest.main()

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstddef>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "motion/bvh.hpp"
@@ -584,6 +585,68 @@ inline prep_result prepare_cmu(const bvh_clip& clip, prepared_clip& out, double 
     if (!(r = resample(raw, fps, rs))) return r;
     if (!(r = select_joints(rs, cmu_subset(), out.poses))) return r;
     scale_lengths(out.poses, cmu_unit_to_metres);
+    return compute_features(out.poses, out.features, opt);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Left-right mirror image (tools/nemf_motion.py's mirror_poses, the training tool's --mirror and
+// `nemf reconstruct --mirror-average`): the plane x = 0 of the world and of every body frame is flipped,
+// M = diag(-1, 1, 1); joint j takes its partner's rotation conjugated by M (R'_j = M R_p(j) M, still a
+// rotation) and translation M t_p(j). The offsets stay the clip's own, so features computed from the
+// result are those of a consistent motion on this skeleton (exactly the mirror image when the skeleton is
+// symmetric). The pairs must map the hierarchy onto itself.
+inline std::vector<std::pair<std::string, std::string>> cmu_mirror_pairs() {
+    return {{"LeftUpLeg", "RightUpLeg"}, {"LeftLeg", "RightLeg"},         {"LeftFoot", "RightFoot"},
+            {"LeftToeBase", "RightToeBase"}, {"LeftArm", "RightArm"}, {"LeftForeArm", "RightForeArm"},
+            {"LeftHand", "RightHand"}};
+}
+
+// partner[j] = the joint j mirrors onto (itself when unpaired); fails when a name is missing or the
+// pairing does not preserve the hierarchy.
+inline prep_result mirror_partners(const skeleton& skel, const std::vector<std::pair<std::string, std::string>>& pairs,
+                                   std::vector<std::size_t>& partner) {
+    const std::size_t J = skel.size();
+    partner.resize(J);
+    for (std::size_t j = 0; j < J; ++j) partner[j] = j;
+    for (const auto& pr : pairs) {
+        const int a = skel.find(pr.first), b = skel.find(pr.second);
+        if (a < 0 || b < 0) return prep_fail("mirror: the skeleton lacks " + (a < 0 ? pr.first : pr.second));
+        partner[static_cast<std::size_t>(a)] = static_cast<std::size_t>(b);
+        partner[static_cast<std::size_t>(b)] = static_cast<std::size_t>(a);
+    }
+    for (std::size_t j = 0; j < J; ++j) {
+        const int pj = skel.parents[j], pp = skel.parents[partner[j]];
+        if ((pj < 0) != (pp < 0) || (pj >= 0 && static_cast<std::size_t>(pp) != partner[static_cast<std::size_t>(pj)]))
+            return prep_fail("mirror: the pairs do not preserve the hierarchy at joint " + skel.names[j]);
+    }
+    return prep_result();
+}
+
+inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out,
+                                const std::vector<std::pair<std::string, std::string>>& pairs = cmu_mirror_pairs()) {
+    std::vector<std::size_t> partner;
+    const prep_result r = mirror_partners(in.skel, pairs, partner);
+    if (!r) return r;
+    out = in;
+    const std::size_t J = in.joints();
+    const double sign[3] = {-1.0, 1.0, 1.0};
+    for (std::size_t f = 0; f < in.frames; ++f)
+        for (std::size_t j = 0; j < J; ++j) {
+            const double* R = in.rot(f, partner[j]);
+            double* o = out.rot(f, j);
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) o[a * 3 + b] = sign[a] * R[a * 3 + b] * sign[b];
+            const double* t = in.trans(f, partner[j]);
+            for (int a = 0; a < 3; ++a) out.trans(f, j)[a] = sign[a] * t[a];
+        }
+    return prep_result();
+}
+
+// The mirror image of a prepared clip: mirror_poses, then its features (the floor estimated again; a
+// mirror in x leaves the heights as they are).
+inline prep_result mirror_prepared(const prepared_clip& in, prepared_clip& out, const feature_options& opt = {}) {
+    prep_result r = mirror_poses(in.poses, out.poses);
+    if (!r) return r;
     return compute_features(out.poses, out.features, opt);
 }
 

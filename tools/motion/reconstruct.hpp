@@ -132,6 +132,11 @@ struct reconstruct_options {
     std::uint32_t stride = 64;  // window stride in model frames
     bool blend = true;        // false: hard cuts at the middle of each overlap (for tests)
     std::uint32_t refine_iterations = 0;  // > 0: latent optimisation on all frames after encoding (reference §7.2)
+    // Also encode and decode the clip's left-right mirror image (mirror_prepared) and average each output
+    // frame with that decode mirrored back (rotations as quaternions, positions, root velocity and height
+    // linearly, the same window weights): two encodes and decodes per window, no optimisation. The errors
+    // of the two are partly independent, so the average is closer to the input (models/README.md).
+    bool mirror_average = false;
 };
 
 struct reconstruction {
@@ -291,6 +296,13 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
     if (f.frames < W) out.padded_frames = W - f.frames;
     const std::size_t K = out.window_starts.size();
 
+    prepared_clip mirror;
+    std::vector<std::size_t> partner;
+    if (opt.mirror_average) {
+        prep_result r = mirror_prepared(in, mirror);
+        if (r) r = mirror_partners(in.poses.skel, cmu_mirror_pairs(), partner);
+        if (!r) return r;
+    }
     // Accumulators.
     std::vector<double> wsum(N, 0.0), wbest(N, -1.0), qacc(N * J * 4, 0.0), racc(N * 4, 0.0), pacc(N * J * 3, 0.0),
         vacc(N * 3, 0.0), hacc(N, 0.0);
@@ -325,63 +337,72 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
             wts.push_back(w);
         }
         if (times.empty()) continue;
-        prep_result r = encode_window(m, f, s0, z_l, z_g);
-        if (!r) return r;
-        if (opt.refine_iterations > 0) {
-            r = refine_window(m, in, s0, opt.refine_iterations, z_l, z_g);
+        for (int pass = 0; pass < (opt.mirror_average ? 2 : 1); ++pass) {
+            const bool mirrored = pass == 1;
+            prep_result r = encode_window(m, mirrored ? mirror.features : f, s0, z_l, z_g);
             if (!r) return r;
-        }
-        latent_binding b;
-        const result rb = bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(),
-                               binding.size() * sizeof(float), b);
-        if (!rb) return prep_fail(std::string("bind: ") + rb.message);
-        const std::size_t n = times.size();
-        lq.assign(n * J, glm::quat());
-        lp.assign(n * J, glm::vec3(0.0f));
-        rr.assign(n, glm::mat3(1.0f));
-        gh.assign(n * a.global_out, 0.0f);
-        std::vector<unsigned char> ws(batch_workspace_size_bytes(m, n));
-        frame_outputs fo;
-        fo.local_quaternions = lq.data();
-        fo.positions = lp.data();
-        fo.root_orientation = rr.data();
-        fo.global_head = gh.data();
-        const auto t0 = std::chrono::steady_clock::now();
-        const status st = decode_frames(b, times.data(), n, ws.data(), ws.size(), fo);
-        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-        if (st != status::ok) return prep_fail(std::string("decode: ") + status_name(st));
-        out.decode_ms_total += ms;
-        out.frames_decoded += n;
-        out.decode_ms_per_frame.push_back(ms / static_cast<double>(n));
-        for (std::size_t q = 0; q < n; ++q) {
-            const std::size_t i = idx[q];
-            const double w = wts[q];
-            // Sign reference: the first window seen for this frame (accumulators start at 0, so the
-            // first add sets the hemisphere); later windows align to the running sum.
-            for (std::uint32_t j = 0; j < J; ++j) {
-                const glm::quat& g = lq[q * J + j];
-                const double qq[4] = {g.w, g.x, g.y, g.z};
-                double* acc = &qacc[(i * J + j) * 4];
-                if (wsum[i] == 0.0) {
-                    for (int c = 0; c < 4; ++c) acc[c] = w * qq[c];
-                } else {
-                    detail::quat_accumulate(acc, qq, w);
+            if (opt.refine_iterations > 0) {
+                r = refine_window(m, mirrored ? mirror : in, s0, opt.refine_iterations, z_l, z_g);
+                if (!r) return r;
+            }
+            latent_binding b;
+            const result rb = bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(),
+                                   binding.size() * sizeof(float), b);
+            if (!rb) return prep_fail(std::string("bind: ") + rb.message);
+            const std::size_t n = times.size();
+            lq.assign(n * J, glm::quat());
+            lp.assign(n * J, glm::vec3(0.0f));
+            rr.assign(n, glm::mat3(1.0f));
+            gh.assign(n * a.global_out, 0.0f);
+            std::vector<unsigned char> ws(batch_workspace_size_bytes(m, n));
+            frame_outputs fo;
+            fo.local_quaternions = lq.data();
+            fo.positions = lp.data();
+            fo.root_orientation = rr.data();
+            fo.global_head = gh.data();
+            const auto t0 = std::chrono::steady_clock::now();
+            const status st = decode_frames(b, times.data(), n, ws.data(), ws.size(), fo);
+            const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+            if (st != status::ok) return prep_fail(std::string("decode: ") + status_name(st));
+            out.decode_ms_total += ms;
+            out.frames_decoded += n;
+            out.decode_ms_per_frame.push_back(ms / static_cast<double>(n));
+            // The mirrored decode mirrored back: joint j takes its partner's outputs conjugated by
+            // M = diag(-1, 1, 1): quaternion (w, x, -y, -z), position and root velocity (-x, y, z).
+            const double sy = mirrored ? -1.0 : 1.0;
+            for (std::size_t q = 0; q < n; ++q) {
+                const std::size_t i = idx[q];
+                const double w = wts[q];
+                // Sign reference: the first window seen for this frame (accumulators start at 0, so the
+                // first add sets the hemisphere); later windows align to the running sum.
+                for (std::uint32_t j = 0; j < J; ++j) {
+                    const std::size_t src = q * J + (mirrored ? partner[j] : j);
+                    const glm::quat& g = lq[src];
+                    const double qq[4] = {g.w, g.x, sy * g.y, sy * g.z};
+                    double* acc = &qacc[(i * J + j) * 4];
+                    if (wsum[i] == 0.0) {
+                        for (int c = 0; c < 4; ++c) acc[c] = w * qq[c];
+                    } else {
+                        detail::quat_accumulate(acc, qq, w);
+                    }
+                    for (int c = 0; c < 3; ++c) pacc[(i * J + j) * 3 + c] += w * (c == 0 ? sy : 1.0) * lp[src][c];
                 }
-                for (int c = 0; c < 3; ++c) pacc[(i * J + j) * 3 + c] += w * lp[q * J + j][c];
+                double R[9], rq[4];
+                detail::mat3_to_rowmajor(rr[q], R);
+                m3::to_quat(R, rq);
+                rq[2] *= sy;
+                rq[3] *= sy;
+                if (wsum[i] == 0.0) {
+                    for (int c = 0; c < 4; ++c) racc[i * 4 + c] = w * rq[c];
+                } else {
+                    detail::quat_accumulate(&racc[i * 4], rq, w);
+                }
+                const float* g = gh.data() + q * a.global_out;
+                for (int c = 0; c < 3; ++c) vacc[i * 3 + c] += w * (c == 0 ? sy : 1.0) * g[s_vel->first + c];
+                hacc[i] += w * g[s_h->first];
+                wsum[i] += w;
+                if (w > wbest[i]) wbest[i] = w;
             }
-            double R[9], rq[4];
-            detail::mat3_to_rowmajor(rr[q], R);
-            m3::to_quat(R, rq);
-            if (wsum[i] == 0.0) {
-                for (int c = 0; c < 4; ++c) racc[i * 4 + c] = w * rq[c];
-            } else {
-                detail::quat_accumulate(&racc[i * 4], rq, w);
-            }
-            const float* g = gh.data() + q * a.global_out;
-            for (int c = 0; c < 3; ++c) vacc[i * 3 + c] += w * g[s_vel->first + c];
-            hacc[i] += w * g[s_h->first];
-            wsum[i] += w;
-            if (w > wbest[i]) wbest[i] = w;
         }
     }
     out.local_rot.assign(N * J * 9, 0.0);
