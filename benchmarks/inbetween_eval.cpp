@@ -6,7 +6,8 @@
 //   inbetween_eval --model models/default.nemf --data ../shared/data/mocap/cmu_mb
 //                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf] [--iters 600]
 //                  [--stride 64] [--max-windows N] [--gaps 10,20,30] [--every 5,10,15,20]
-//                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--json out.json] [--markdown out.md]
+//                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--mirror-average]
+//                  [--slerp-blend W] [--json out.json] [--markdown out.md]
 //
 // L2P normalisation: per joint coordinate std of the canonicalised world positions (LaFAN1's centring and
 // facing, see tools/motion/inbetween_tool.hpp) over the TRAINING clips' 128-frame windows (stride 64),
@@ -69,6 +70,7 @@ int main(int argc, char** argv) {
     std::vector<unsigned> gaps = {10, 20, 30}, intervals = {5, 10, 15, 20};
     nemf::energy_weights weights;
     float learning_rate = 0.1f, slerp_blend = 0.0f;
+    bool mirror_average = false;
     CLI::App app{"In-betweening evaluation on the validation clips (see the top of benchmarks/inbetween_eval.cpp)"};
     app.add_option("--model", model_path, "model blob");
     app.add_option("--data", data, "folder of the CMU BVH clips");
@@ -86,6 +88,7 @@ int main(int argc, char** argv) {
     app.add_option("--w-prior", weights.prior, "energy weight of the prior 0.5 |z|^2 / n")->check(CLI::NonNegativeNumber);
     app.add_option("--lr", learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
     app.add_option("--slerp-blend", slerp_blend, "nemf: weight of SLERP mixed into the hidden frames")->check(CLI::Range(0.0f, 1.0f));
+    app.add_flag("--mirror-average", mirror_average, "nemf: also in-between the mirror image and average it in");
     app.add_option("--json", json_out, "JSON output");
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
@@ -103,7 +106,10 @@ int main(int argc, char** argv) {
             std::cerr << "inbetween_eval: unknown method '" << s << "'\n";
             return 2;
         }
-        ms.push_back({m, lock, std::string(method_name(m)) + (lock ? "+lock" : "")});
+        const bool nemf = m == inbetween_method::nemf;
+        ms.push_back({m, lock, std::string(method_name(m)) + (nemf && mirror_average ? " mirror-average" : "") +
+                                   (nemf && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
+                                   (lock ? "+lock" : "")});
     }
     if (stride == 0) {
         std::cerr << "inbetween_eval: --stride must be positive\n";
@@ -183,6 +189,8 @@ int main(int argc, char** argv) {
     out["window_frames"] = W;
     out["stride"] = stride;
     out["iterations"] = iters;
+    out["mirror_average"] = mirror_average;
+    out["slerp_blend"] = slerp_blend;
     out["solver"] = {{"w_rot", weights.rotation}, {"w_pos", weights.position}, {"w_orient", weights.orientation}, {"w_trans", weights.translation}, {"w_prior", weights.prior}, {"learning_rate", learning_rate}};
     out["validation_clips"] = report["validation_clips"];
     out["validation_clips_skipped"] = val_skipped;
@@ -220,6 +228,7 @@ int main(int argc, char** argv) {
             is.solver.weights = weights;
             is.solver.learning_rate = learning_rate;
             is.slerp_blend = slerp_blend;
+            is.mirror_average = mirror_average;
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;

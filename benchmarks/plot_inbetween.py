@@ -26,7 +26,7 @@ def main():
         with open(path) as f:
             data = json.load(f)
         for r in data["results"]:
-            name = r["method"] + (f" ({r['iterations']} it)" if r["method"] == "nemf" else "")
+            name = r["method"] + (f" ({r['iterations']} it)" if r["method"].startswith("nemf") else "")
             rows[(r["mode"], r["value"], name)] = r
     methods = sorted({k[2] for k in rows})
     metrics = [("l2p", "L2P"), ("l2q", "L2Q"), ("npss", "NPSS"), ("foot_skating_cm", "foot skating (cm)")]

@@ -63,6 +63,9 @@ if(NOT last_out MATCHES "128 frames" OR NOT last_out MATCHES "L2P")
 endif()
 run(TRUE ${NEMF} inbetween ${model} ${clip} -o ${WORK}/inert.bvh --every 10 --method inertialization --start 1
     --frames 64 --report ${WORK}/inert.json)
+# NeMF with the mirror average (two solves, a few iterations each) and foot locking.
+run(TRUE ${NEMF} inbetween ${model} ${clip} -o ${WORK}/nemf_mirror.bvh --gap 30 --iters 5 --mirror-average --lock-feet
+    --report ${WORK}/nemf_mirror.json)
 
 execute_process(COMMAND ${PYTHON} -c [=[
 import json, math, sys
@@ -108,7 +111,7 @@ src = load(src_path)
 model_joints = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "RightUpLeg", "RightLeg", "RightFoot",
                 "RightToeBase", "LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head", "LeftArm", "LeftForeArm",
                 "LeftHand", "RightArm", "RightForeArm", "RightHand"]
-for name, rep in (("slerp", "slerp.json"), ("inert", "inert.json")):
+for name, rep in (("slerp", "slerp.json"), ("inert", "inert.json"), ("nemf_mirror", "nemf_mirror.json")):
     names, chans, n, ft, rows = load(work + "/" + name + ".bvh")
     r = json.load(open(work + "/" + rep))
     assert names == src[0] and chans == src[1], name
@@ -141,7 +144,9 @@ for name, rep in (("slerp", "slerp.json"), ("inert", "inert.json")):
         assert e[k] >= 0 and math.isfinite(e[k]), k
     assert e["l2p"] > 0 and e["l2q"] > 0
     assert e["observed_max_rotation_deg"] <= 0.01 and e["observed_max_position_mm"] <= 0.1, e
-    assert r["solve"]["total_ms"] > 0 and r["solve"]["energy_per_iteration"] == []
+    assert r["solve"]["total_ms"] > 0
+    assert (len(r["solve"]["energy_per_iteration"]) == 5) == (name == "nemf_mirror"), name
+    assert r["mirror_average"] == (name == "nemf_mirror"), name
 s = json.load(open(work + "/slerp.json"))
 assert s["mask"]["kind"] == "gap" and s["mask"]["hidden_count"] == 30 and 49 not in s["mask"]["observed"]
 assert s["mask"]["observed"][48] == 48 and s["mask"]["observed"][49] == 79

@@ -518,3 +518,55 @@ TEST_CASE("mirror_average: mirroring the input mirrors the output (06_11)") {
     CHECK(worst_trans < 1e-4);
     CHECK(moved > 1e-3);  // the average is not the plain decode
 }
+
+TEST_CASE("in-betweening with mirror_average: mirroring the window mirrors the result (07_05, gap 30)") {
+    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/07_05.bvh";
+    if (!file_exists(clip_path)) {
+        MESSAGE("skipped: " << clip_path << " is absent");
+        return;
+    }
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    bvh_clip clip;
+    REQUIRE(read_bvh_file(clip_path, clip).ok);
+    prepared_clip prep;
+    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    motion_window w, wm, back;
+    REQUIRE(cut_window(prep, 0, 128, w).ok);
+    REQUIRE(mirror_window(w, prep.poses.skel, wm).ok);
+    REQUIRE(mirror_window(wm, prep.poses.skel, back).ok);
+    CHECK(back.local_rot == w.local_rot);  // an involution, bit for bit
+    CHECK(back.root_rot == w.root_rot);
+    CHECK(back.trans == w.trans);
+    std::vector<std::uint8_t> observed(128);
+    REQUIRE(nemf::gap_mask(128, 30, observed.data()).ok());
+    inbetween_settings s;
+    s.method = inbetween_method::nemf;
+    s.solver.max_iterations = 5;
+    s.mirror_average = true;
+    inbetween_outcome a, b, plain;
+    prep_result r = run_inbetween(m, prep.poses.skel, w, observed, s, a);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    r = run_inbetween(m, prep.poses.skel, wm, observed, s, b);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    s.mirror_average = false;
+    r = run_inbetween(m, prep.poses.skel, w, observed, s, plain);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    motion_window bm;
+    REQUIRE(mirror_window(b.motion, prep.poses.skel, bm).ok);
+    double worst = 0.0, moved = 0.0;
+    for (std::size_t k = 0; k < a.motion.local_rot.size(); ++k) {
+        worst = std::max(worst, double(std::fabs(bm.local_rot[k] - a.motion.local_rot[k])));
+        moved = std::max(moved, double(std::fabs(plain.motion.local_rot[k] - a.motion.local_rot[k])));
+    }
+    for (std::size_t k = 0; k < a.motion.trans.size(); ++k) worst = std::max(worst, double(std::fabs(bm.trans[k] - a.motion.trans[k])));
+    MESSAGE("07_05 gap 30: the mirrored window's in-between mirrored back is " << worst << " from the window's; the average is "
+                                                                               << moved << " from the plain in-between");
+    CHECK(worst < 1e-4);
+    CHECK(moved > 1e-3);
+    for (std::size_t f = 0; f < 128; ++f)  // observed frames are the input's
+        if (observed[f])
+            for (int c = 0; c < 3; ++c) CHECK(a.motion.trans[f * 3 + c] == doctest::Approx(w.trans[f * 3 + c]).epsilon(1e-5));
+}

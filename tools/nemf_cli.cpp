@@ -5,7 +5,7 @@
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
-//                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet]
+//                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet] [--mirror-average]
 // Tools may do file I/O and print; the library headers never do.
 #include <algorithm>
 #include <cmath>
@@ -638,6 +638,7 @@ struct inbetween_args {
     double start = 0.0;
     unsigned frames = 0;  // 0: the model's clip length
     bool lock_feet = false;
+    bool mirror_average = false;  // nemf: also in-between the mirror image and average it in
 };
 
 int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_given) {
@@ -693,6 +694,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     settings.method = method;
     settings.solver.max_iterations = args.iters;
     settings.lock_feet = args.lock_feet;
+    settings.mirror_average = args.mirror_average;
     inbetween_outcome res;
     r = run_inbetween(m, prep.poses.skel, target, observed, settings, res);
     if (!r) {
@@ -744,6 +746,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         j["input"] = args.input;
         j["output"] = args.output;
         j["method"] = method_name(method);
+        j["mirror_average"] = args.mirror_average;  // true: the energy log is the unmirrored solve's
         j["fps"] = fps;
         j["frames"] = W;
         j["start_s"] = args.start;
@@ -877,6 +880,8 @@ int main(int argc, char** argv) {
     inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
     inb->add_flag("--lock-feet", ba.lock_feet, "hold feet in floor contact in place on the generated frames (two-bone IK)");
+    inb->add_flag("--mirror-average", ba.mirror_average,
+                  "nemf: also in-between the left-right mirror image and average the two (twice the cost)");
 
     try {
         app.parse(argc, argv);

@@ -131,6 +131,7 @@ struct inbetween_settings {
     solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
     bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
     float slerp_blend = 0.0f;  // nemf: weight of the SLERP in-between mixed into the hidden frames (0: none)
+    bool mirror_average = false;  // nemf: also in-between the window's mirror image and average it in (twice the cost)
 };
 
 // The CMU subset's legs (hip, knee, ankle, toe) for nemf::lock_feet; false when the skeleton lacks them.
@@ -222,6 +223,34 @@ inline result blend_motions(const motion_view& other, const std::uint8_t* observ
     return r;
 }
 
+// The left-right mirror image of a window (motion_prep's mirror_poses on its arrays: joint j takes its
+// partner's local rotation conjugated by M = diag(-1, 1, 1), the root orientation is conjugated, the root
+// translation mirrored); positions are FK of the result over `skel`. Mirroring twice gives the window back.
+inline prep_result mirror_window(const motion_window& in, const skeleton& skel, motion_window& out) {
+    std::vector<std::size_t> partner;
+    prep_result r = mirror_partners(skel, cmu_mirror_pairs(), partner);
+    if (!r) return r;
+    if (partner.size() != in.joints) return prep_fail("mirror_window: the skeleton and the window have different joints");
+    out = in;
+    const float s[3] = {-1.0f, 1.0f, 1.0f};
+    const std::size_t J = in.joints;
+    for (std::size_t f = 0; f < in.frames; ++f) {
+        for (std::size_t j = 0; j < J; ++j)
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b)
+                    out.local_rot[(f * J + j) * 9 + a * 3 + b] = s[a] * in.local_rot[(f * J + partner[j]) * 9 + a * 3 + b] * s[b];
+        for (int a = 0; a < 3; ++a) {
+            for (int b = 0; b < 3; ++b) out.root_rot[f * 9 + a * 3 + b] = s[a] * in.root_rot[f * 9 + a * 3 + b] * s[b];
+            out.trans[f * 3 + a] = s[a] * in.trans[f * 3 + a];
+        }
+    }
+    const fk_skeleton k = fk_skeleton_of(skel);
+    motion_span sp = out.span();
+    const result fr = motion_positions(k.parents.data(), k.offsets.data(), sp);
+    if (!fr) return prep_fail(std::string("mirror_window: ") + fr.message);
+    return prep_result();
+}
+
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
 // nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
 // (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
@@ -252,6 +281,31 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
         return prep_result();
     }
     // nemf
+    if (settings.mirror_average) {
+        // The window and its mirror image, each in-betweened on its own; the second is mirrored back and the
+        // two are averaged on the hidden frames (blend_motions, weight 1/2). Their errors are partly
+        // independent (README: In-betweening). Solving both from the inertialization in-between as well
+        // (four views) added less than 1 %.
+        inbetween_settings one = settings;
+        one.mirror_average = one.lock_feet = false;
+        motion_window mt, back;
+        inbetween_outcome om;
+        prep_result pr = mirror_window(target, skel, mt);
+        if (pr) pr = run_inbetween(m, skel, target, observed, one, out);
+        if (pr) pr = run_inbetween(m, skel, mt, observed, one, om);
+        if (pr) pr = mirror_window(om.motion, skel, back);
+        if (!pr) return pr;
+        motion_span span2 = out.motion.span();
+        const result br = blend_motions(back.view(false), observed.data(), 0.5f, span2, k.parents.data(), k.offsets.data());
+        if (!br) return prep_fail(std::string("blend_motions: ") + br.message);
+        if (settings.lock_feet) {
+            const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
+            if (!lr) return lr;
+        }
+        out.solve_ms += om.solve_ms;
+        out.total_ms = detail::ms_since(t0);
+        return prep_result();
+    }
     const architecture& a = m.arch();
     if (!m.has_skeleton() || m.skeleton().num_joints != target.joints)
         return prep_fail("the model's skeleton does not have the window's " + std::to_string(target.joints) + " joints");
