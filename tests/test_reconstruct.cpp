@@ -30,6 +30,21 @@ double mat_diff(const double* a, const double* b) {
 }
 bool file_exists(const std::string& p) { return std::ifstream(p).good(); }
 
+// The shipped model and one CMU clip prepared at 30 fps; false (with a message) when the clip is absent.
+bool load_model_and_clip(const char* clip_name, nemf_test::aligned_buffer& bytes, nemf::model& m, bvh_clip& clip,
+                         prepared_clip& prep) {
+    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/" + clip_name + ".bvh";
+    if (!file_exists(clip_path)) {
+        MESSAGE("skipped: " << clip_path << " is absent");
+        return false;
+    }
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    REQUIRE(read_bvh_file(clip_path, clip).ok);
+    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    return true;
+}
+
 // Mean joint speed (world, m/s) in the output frames within 2 model frames of the window boundaries
 // (each window's first and last frame and the middle of each overlap, where a hard cut switches),
 // against the clip's mean; returns near / all.
@@ -285,19 +300,11 @@ TEST_CASE("reconstruct a validation clip of the shipped model: BVH, seams, frame
 }
 
 TEST_CASE("a clip shorter than one window is padded") {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/02_01.bvh";
-    if (!file_exists(clip_path)) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return;
-    }
     nemf_test::aligned_buffer bytes;
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
     nemf::model m;
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     bvh_clip clip;
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
     prepared_clip prep;
-    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    if (!load_model_and_clip("02_01", bytes, m, clip, prep)) return;
     reconstruction rec;
     reconstruct_options o;
     o.fps = 60.0;
@@ -449,19 +456,11 @@ TEST_CASE("blend_motions mixes the hidden frames only (the in-betweening evaluat
 }
 
 TEST_CASE("mirror_average: mirroring the input mirrors the output (06_11)") {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/06_11.bvh";
-    if (!file_exists(clip_path)) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return;
-    }
     nemf_test::aligned_buffer bytes;
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
     nemf::model m;
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     bvh_clip clip;
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
     prepared_clip x, xm;
-    REQUIRE(prepare_cmu(clip, x, 30.0).ok);
+    if (!load_model_and_clip("06_11", bytes, m, clip, x)) return;
     REQUIRE(mirror_prepared(x, xm).ok);
     // The mirror of the mirror is the clip itself, bit for bit.
     pose_sequence back;
@@ -520,19 +519,11 @@ TEST_CASE("mirror_average: mirroring the input mirrors the output (06_11)") {
 }
 
 TEST_CASE("in-betweening with mirror_average: mirroring the window mirrors the result (07_05, gap 30)") {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/07_05.bvh";
-    if (!file_exists(clip_path)) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return;
-    }
     nemf_test::aligned_buffer bytes;
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
     nemf::model m;
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     bvh_clip clip;
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
     prepared_clip prep;
-    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    if (!load_model_and_clip("07_05", bytes, m, clip, prep)) return;
     motion_window w, wm, back;
     REQUIRE(cut_window(prep, 0, 128, w).ok);
     REQUIRE(mirror_window(w, prep.poses.skel, wm).ok);
