@@ -737,7 +737,8 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
                 met.l2p, met.l2q, met.npss, met.global_position_cm, met.foot_skating_cm, met.foot_skating_gt_cm,
                 met.observed_max_rotation_deg, met.observed_max_position_mm);
     if (method == inbetween_method::nemf && args.iters > 0)
-        std::printf("solve: %u iterations in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
+        std::printf("solve: %u iterations%s in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
+                    args.mirror_average ? " (and as many on the mirror image; the energies are the window's)" : "",
                     res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
 
     if (!args.report.empty()) {
