@@ -232,17 +232,12 @@ inline prep_result mirror_window(const motion_window& in, const skeleton& skel, 
     if (!r) return r;
     if (partner.size() != in.joints) return prep_fail("mirror_window: the skeleton and the window have different joints");
     out = in;
-    const float s[3] = {-1.0f, 1.0f, 1.0f};
     const std::size_t J = in.joints;
     for (std::size_t f = 0; f < in.frames; ++f) {
         for (std::size_t j = 0; j < J; ++j)
-            for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b)
-                    out.local_rot[(f * J + j) * 9 + a * 3 + b] = s[a] * in.local_rot[(f * J + partner[j]) * 9 + a * 3 + b] * s[b];
-        for (int a = 0; a < 3; ++a) {
-            for (int b = 0; b < 3; ++b) out.root_rot[f * 9 + a * 3 + b] = s[a] * in.root_rot[f * 9 + a * 3 + b] * s[b];
-            out.trans[f * 3 + a] = s[a] * in.trans[f * 3 + a];
-        }
+            mirror_rotation(&in.local_rot[(f * J + partner[j]) * 9], &out.local_rot[(f * J + j) * 9]);
+        mirror_rotation(&in.root_rot[f * 9], &out.root_rot[f * 9]);
+        mirror_vector(&in.trans[f * 3], &out.trans[f * 3]);
     }
     const fk_skeleton k = fk_skeleton_of(skel);
     motion_span sp = out.span();

@@ -622,6 +622,18 @@ inline prep_result mirror_partners(const skeleton& skel, const std::vector<std::
     return prep_result();
 }
 
+// M R M and M v for M = diag(-1, 1, 1): a row-major rotation and a vector as the mirror image sees them
+// (the entries with exactly one index 0 change sign; v's x does).
+template <class T>
+inline void mirror_rotation(const T* R, T* out) noexcept {
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) out[a * 3 + b] = ((a == 0) != (b == 0)) ? -R[a * 3 + b] : R[a * 3 + b];
+}
+template <class T>
+inline void mirror_vector(const T* v, T* out) noexcept {
+    out[0] = -v[0], out[1] = v[1], out[2] = v[2];
+}
+
 inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out,
                                 const std::vector<std::pair<std::string, std::string>>& pairs = cmu_mirror_pairs()) {
     std::vector<std::size_t> partner;
@@ -629,15 +641,10 @@ inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out,
     if (!r) return r;
     out = in;
     const std::size_t J = in.joints();
-    const double sign[3] = {-1.0, 1.0, 1.0};
     for (std::size_t f = 0; f < in.frames; ++f)
         for (std::size_t j = 0; j < J; ++j) {
-            const double* R = in.rot(f, partner[j]);
-            double* o = out.rot(f, j);
-            for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b) o[a * 3 + b] = sign[a] * R[a * 3 + b] * sign[b];
-            const double* t = in.trans(f, partner[j]);
-            for (int a = 0; a < 3; ++a) out.trans(f, j)[a] = sign[a] * t[a];
+            mirror_rotation(in.rot(f, partner[j]), out.rot(f, j));
+            mirror_vector(in.trans(f, partner[j]), out.trans(f, j));
         }
     return prep_result();
 }
