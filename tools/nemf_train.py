@@ -415,11 +415,15 @@ class Trainer:
         G = six_to_mat(local.reshape(B, WINDOW, self.J, 6))
         eye = torch.eye(3).expand(B, WINDOW, 1, 3, 3)
         G = torch.cat([eye, G[:, :, 1:]], dim=2)  # root := identity (root_transform)
-        pos = [torch.zeros(B, WINDOW, 3)]
+        return G, self.positions(G), glob
+
+    def positions(self, G):
+        """Root-frame joint positions (B, T, J, 3) of root-frame rotations G on the model's skeleton."""
+        pos = [torch.zeros(G.shape[0], G.shape[1], 3)]
         for j in range(1, self.J):
             p = self.parents[j]
             pos.append(pos[p] + G[:, :, p] @ self.offsets[j])
-        return G, torch.stack(pos, dim=2), glob
+        return torch.stack(pos, dim=2)
 
     def local_rotations(self, G):
         """Parent-relative rotations of joints 1.. (B, T, J-1, 3, 3): inv(G_parent) G."""
@@ -511,15 +515,12 @@ class Trainer:
         in-between (no solve): the 30 middle frames hidden ((128 - 30) // 2 on), and keyframes every 20."""
         self.train_mode(False)
         out = {}
-        for name, obs1 in (("inbetween_gap30_mpe_cm", None), ("inbetween_every20_mpe_cm", 20)):
-            obs1 = torch.ones(WINDOW, dtype=torch.bool)
-            if name.endswith("gap30_mpe_cm"):
-                e = (WINDOW - 30) // 2
-                obs1[e:e + 30] = False
-            else:
-                obs1[:] = False
-                obs1[0::20] = True
-                obs1[-1] = True
+        gap = torch.ones(WINDOW, dtype=torch.bool)
+        gap[(WINDOW - 30) // 2:(WINDOW - 30) // 2 + 30] = False
+        keys = torch.zeros(WINDOW, dtype=torch.bool)
+        keys[0::20] = True
+        keys[-1] = True
+        for name, obs1 in (("inbetween_gap30_mpe_cm", gap), ("inbetween_every20_mpe_cm", keys)):
             tot, cnt = 0.0, 0
             for s0 in range(0, len(val), 16):
                 b = val.batch(torch.arange(s0, min(len(val), s0 + 16)))
@@ -573,13 +574,8 @@ def validate_mirror_average(tr, val, val_mirror, names):
         G, _, _ = tr.decode(*tr.encode(b, False)[:2])
         Gm, _, _ = tr.decode(*tr.encode(bm, False)[:2])
         Gm = M @ Gm[:, :, partner] @ M
-        q = quat_slerp(mat_to_quat(G), mat_to_quat(Gm), torch.full(G.shape[:3], 0.5))
-        Ga = quat_to_mat(q)
-        pos = [torch.zeros(Ga.shape[0], WINDOW, 3)]
-        for j in range(1, tr.J):
-            p = tr.parents[j]
-            pos.append(pos[p] + Ga[:, :, p] @ tr.offsets[j])
-        pos = torch.stack(pos, dim=2)
+        Ga = quat_to_mat(quat_slerp(mat_to_quat(G), mat_to_quat(Gm), torch.full(G.shape[:3], 0.5)))
+        pos = tr.positions(Ga)
         m = idx.shape[0]
         mpe += float((pos - b["pos_model"]).norm(dim=-1).mean()) * m
         mre += float(geodesic(tr.local_rotations(Ga), tr.local_rotations(six_to_mat(b["rot"]))).mean()) * m
@@ -596,11 +592,8 @@ def evaluate_blob(args):
     torch.use_deterministic_algorithms(True)
     skeleton = {"names": list(sk["names"]), "parents": list(sk["parents"]),
                 "offsets": np.asarray(sk["offsets"], dtype=np.float64).tolist()}
-    stats = {"local_mean": tensors["lenc.input_mean"].numpy().ravel(), "local_std": tensors["lenc.input_std"].numpy().ravel(),
-             "global_mean": tensors["genc.input_mean"].numpy().ravel(),
-             "global_std": tensors["genc.input_std"].numpy().ravel()}
     args.dropout = 0.0
-    tr = Trainer(args, skeleton, stats)
+    tr = Trainer(args, skeleton, blob_stats(tensors))
     load_blob_weights(tr, tensors, args.init_logvar)
     names = [n for n in VALIDATION_CLIPS if os.path.exists(os.path.join(args.data, n + ".bvh"))]
     if not names:
@@ -705,6 +698,13 @@ def read_init_blob(args):
     args.encoder_channels = int(tensors["lenc.encoder.0.residual.0.weight"].shape[0])
     args.global_input = "orient" if tensors["genc.input_mean"].numel() == 6 else "orient_vel"
     return tensors, info["skeleton"]
+
+
+def blob_stats(tensors):
+    """The encoders' input statistics stored in a blob, as the Trainer takes them (float64 numpy)."""
+    return {key: tensors[name].numpy().astype(np.float64).ravel() for key, name in (
+        ("local_mean", "lenc.input_mean"), ("local_std", "lenc.input_std"),
+        ("global_mean", "genc.input_mean"), ("global_std", "genc.input_std"))}
 
 
 def load_blob_weights(tr, tensors, logvar_bias):
@@ -840,10 +840,10 @@ def main(argv=None):
         return m, s
     lm, ls = mean_std(all_l)
     gm, gs = mean_std(all_g)
-    if args.init_blob:  # the encoders were trained on the blob's statistics: keep them
-        lm, ls, gm, gs = (init_tensors[k].numpy().astype(np.float64).ravel() for k in
-                          ("lenc.input_mean", "lenc.input_std", "genc.input_mean", "genc.input_std"))
     stats = {"local_mean": lm, "local_std": ls, "global_mean": gm, "global_std": gs}
+    if args.init_blob:  # the encoders were trained on the blob's statistics: keep them
+        stats = blob_stats(init_tensors)
+        lm, ls, gm, gs = (stats[k] for k in ("local_mean", "local_std", "global_mean", "global_std"))
     np.savez(os.path.join(args.out, "stats.npz"), **stats)
     with open(os.path.join(args.out, "skeleton.json"), "w") as f:
         json.dump(skeleton, f)
