@@ -24,6 +24,17 @@ echo "== the shipped model"
 "$nemf" info "$model" | head -14
 echo "== reconstructing 05_01 (a walk the model never saw) at 60 fps"
 "$nemf" reconstruct "$model" "$data/05_01.bvh" -o "$out/05_01_reconstructed.bvh" --fps 60 --report "$out/05_01_report.json"
+echo "== the 8 validation clips (never trained on), encode then decode at the model's 30 fps: reference 8.1 errors"
+mkdir -p "$out/validation/plain" "$out/validation/mirror_stride32"
+for clip in $(/usr/bin/python3 -c 'import json; print(" ".join(json.load(open("models/default_train_report.json"))["validation_clips"]))'); do
+  "$nemf" reconstruct "$model" "$data/$clip.bvh" -o "$out/validation/plain/$clip.bvh" \
+    --report "$out/validation/plain/$clip.json" > /dev/null
+  "$nemf" reconstruct "$model" "$data/$clip.bvh" -o "$out/validation/mirror_stride32/$clip.bvh" --mirror-average --stride 32 \
+    --report "$out/validation/mirror_stride32/$clip.json" > /dev/null
+done
+/usr/bin/python3 tools/reconstruct_summary.py "$out"/validation/plain/*.json --label "plain: stride 64"
+/usr/bin/python3 tools/reconstruct_summary.py "$out"/validation/mirror_stride32/*.json --label "--mirror-average --stride 32"
+echo "   (the real-motion issue's goal: MPE <= 5 cm and MRE <= 8 deg)"
 echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02"
 "$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
 "$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
@@ -39,5 +50,5 @@ echo "== pictures"
 /usr/bin/python3 tools/plot_motion.py "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
 /usr/bin/python3 tools/plot_motion.py "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
   -o "$out/05_01_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
-echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, sample_1.bvh, sample_2.bvh,"
+echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, validation/*/CLIP.{bvh,json}, sample_1.bvh, sample_2.bvh,"
 echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01.png, samples.png, 05_01_inbetween.png"
