@@ -136,6 +136,9 @@ r = json.load(open(w + "/recon60.json"))
 for k in ("mpe_cm", "mre_deg", "moe_deg", "mte_cm", "fde_cm"):
     assert r["errors"][k] > 0, k
 assert 0 < r["errors"]["mpe_cm"] < 15 and r["errors"]["frames"] == 150, r["errors"]
+pj = r["errors"]["per_joint"]
+assert len(pj) == 21 and "Hips" in pj and "RightHand" in pj and pj["Hips"]["mre_deg"] == 0, pj.keys()
+assert abs(sum(v["mpe_cm"] for v in pj.values()) / 21 - r["errors"]["mpe_cm"]) < 1e-6
 assert r["decode"]["per_frame_ms"]["median"] > 0 and r["decode"]["total_ms"] > 0
 assert "reconstruction_cm" in r["foot_skating"] and "definition" in r["foot_skating"]
 assert r["mirror_average"] is False

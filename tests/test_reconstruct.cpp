@@ -209,6 +209,19 @@ TEST_CASE("reconstruct a validation clip of the shipped model: BVH, seams, frame
                       << met.foot_skating_cm << " cm (input " << met.foot_skating_input_cm << " cm)");
     CHECK(met.mpe_cm < 15.0);
     CHECK(met.mre_deg < 30.0);
+    {  // Per-joint errors: one per joint, the root's rotation error 0 (factored out), means = the overall numbers.
+        REQUIRE(met.mpe_per_joint_cm.size() == prep.poses.joints());
+        REQUIRE(met.mre_per_joint_deg.size() == prep.poses.joints());
+        double sp = 0.0, sr = 0.0;
+        for (std::size_t j = 0; j < met.mpe_per_joint_cm.size(); ++j) {
+            sp += met.mpe_per_joint_cm[j];
+            sr += met.mre_per_joint_deg[j];
+        }
+        const double nj = static_cast<double>(met.mpe_per_joint_cm.size());
+        CHECK(met.mre_per_joint_deg[0] == 0.0);
+        CHECK(sp / nj == doctest::Approx(met.mpe_cm).epsilon(1e-9));
+        CHECK(sr / (nj - 1.0) == doctest::Approx(met.mre_deg).epsilon(1e-9));
+    }
     {  // The trajectory convention: the input's own root velocity through the same integration gives its path back.
         reconstruction own = ground_truth_like(rec30, prep);
         const auto* rv = prep.features.find("root_vel");

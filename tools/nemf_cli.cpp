@@ -476,13 +476,18 @@ int run_reconstruct(const reconstruct_args& args) {
         e["moe_deg"] = met.moe_deg;
         e["mte_cm"] = met.mte_cm;
         e["fde_cm"] = met.fde_cm;
+        nlohmann::json pj = nlohmann::json::object();
+        for (std::size_t k = 0; k < met.mre_per_joint_deg.size(); ++k)
+            pj[prep.poses.skel.names[k]] = {{"mpe_cm", met.mpe_per_joint_cm[k]}, {"mre_deg", met.mre_per_joint_deg[k]}};
+        e["per_joint"] = pj;
         e["definition"] = "reference 8.1 against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
                           "of root-relative, orientation-free FK positions (all joints), gt = FK of the input's true local "
                           "rotations on the model's skeleton (reference 5.1: one skeleton); mpe_own_skeleton_cm the same "
                           "with gt = the input's positions on its own captured skeleton; MRE mean geodesic of local rotations "
                           "of joints 1..J-1; MOE geodesic of the world root orientation; MTE mean |root translation - gt| "
                           "(decoded root velocity integrated from the input's first root position); FDE mean over joints of "
-                          "the world position error at the last frame";
+                          "the world position error at the last frame; per_joint: MPE and MRE of each joint of the model's skeleton "
+                          "(their means are mpe_cm and, over joints 1..J-1, mre_deg)";
         j["errors"] = e;
         nlohmann::json fs;
         fs["reconstruction_cm"] = met.foot_skating_cm;

@@ -698,6 +698,9 @@ struct recon_metrics {
     double mpe_cm = 0, mpe_own_skeleton_cm = 0, mre_deg = 0, moe_deg = 0, mte_cm = 0, fde_cm = 0;
     double foot_skating_cm = 0, foot_skating_input_cm = 0;
     std::size_t frames = 0;
+    // Per joint (the model's joint order): MPE in cm (§8.1 truth) and MRE in degrees (joint 0: 0, its local
+    // rotation is factored out); the overall numbers are their means (MRE over joints 1..J-1).
+    std::vector<double> mpe_per_joint_cm, mre_per_joint_deg;
 };
 
 inline double geodesic_deg(const double* A, const double* B) noexcept {
@@ -745,6 +748,7 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
     std::vector<double> pos_model;  // the truth of MPE: true rotations on the model's skeleton
     fk_root_relative(rot->data.data(), T, rec.skeleton_parents, rec.skeleton_offsets, pos_model);
     double pe = 0, pe_own = 0, re = 0, oe = 0, te = 0, fe = 0;
+    std::vector<double> pe_j(J, 0.0), re_j(J, 0.0);
     for (std::size_t t = 0; t < T; ++t) {
         for (std::size_t j = 0; j < J; ++j) {
             double d2 = 0, o2 = 0;
@@ -755,8 +759,13 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
                 o2 += o * o;
             }
             pe += std::sqrt(d2);
+            pe_j[j] += std::sqrt(d2);
             pe_own += std::sqrt(o2);
-            if (j > 0) re += geodesic_deg(&rec.local_rot[(t * J + j) * 9], &rot->data[(t * J + j) * 9]);
+            if (j > 0) {
+                const double g = geodesic_deg(&rec.local_rot[(t * J + j) * 9], &rot->data[(t * J + j) * 9]);
+                re += g;
+                re_j[j] += g;
+            }
         }
         oe += geodesic_deg(&rec.root_rot[t * 9], in.poses.rot(t, 0));
         double d2 = 0;
@@ -787,6 +796,12 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
     out.mpe_cm = 100.0 * pe / double(T * J);
     out.mpe_own_skeleton_cm = 100.0 * pe_own / double(T * J);
     out.mre_deg = J > 1 ? re / double(T * (J - 1)) : 0.0;
+    out.mpe_per_joint_cm.resize(J);
+    out.mre_per_joint_deg.resize(J);
+    for (std::size_t j = 0; j < J; ++j) {
+        out.mpe_per_joint_cm[j] = 100.0 * pe_j[j] / double(T);
+        out.mre_per_joint_deg[j] = re_j[j] / double(T);
+    }
     out.moe_deg = oe / double(T);
     out.mte_cm = 100.0 * te / double(T);
     out.fde_cm = 100.0 * fe / double(J);
