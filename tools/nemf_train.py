@@ -764,6 +764,8 @@ def main(argv=None):
     p.add_argument("--inbetween-fraction", type=float, default=0.0,
                    help="fraction of each batch whose encoder input is the SLERP in-between of randomly hidden "
                         "frames (gaps of 5-45 frames or keyframes every 5-25), the target the whole window")
+    p.add_argument("--clip-balance", type=float, default=0.0,
+                   help="draw training windows with probability ~ (windows of their clip)^-A (0: every window alike)")
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="a few clips, a tiny model, a few iterations (CI)")
@@ -888,11 +890,21 @@ def main(argv=None):
                       "val_mpe_own_skeleton_cm", "val_inbetween_gap30_mpe_cm",
                       "val_inbetween_every20_mpe_cm"])
         it = 0
+        # --clip-balance a: window w drawn with probability proportional to (windows of its clip)^-a, so the
+        # short clips (one window each: most runs and dances) are not outweighed by the long ones; 0 is the
+        # plain shuffle of the windows (what models/default.nemf was trained with).
+        draw_weights = None
+        if args.clip_balance > 0:
+            per_clip = torch.bincount(train.clip_of)
+            draw_weights = per_clip[train.clip_of].double() ** (-args.clip_balance)
         while it < args.iterations and time.time() - start < budget:
-            if cursor + args.batch > n:
-                perm, cursor = torch.randperm(n, generator=gen), 0
-            idx = perm[cursor:cursor + args.batch]
-            cursor += args.batch
+            if draw_weights is not None:
+                idx = torch.multinomial(draw_weights, args.batch, replacement=True, generator=gen)
+            else:
+                if cursor + args.batch > n:
+                    perm, cursor = torch.randperm(n, generator=gen), 0
+                idx = perm[cursor:cursor + args.batch]
+                cursor += args.batch
             if args.lambda_seam > 0:
                 pidx, shift = train.partners(idx, gen)
                 b = train.batch(torch.cat([idx, pidx]))
@@ -977,7 +989,7 @@ def main(argv=None):
               "train_windows": len(train), "validation_windows": len(val),
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
-                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
+                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl", "clip_balance",
                                                          "lambda_local_rot", "kl_warmup", "global_input", "mirror",
                                                          "time_warp", "pad_short", "target_skeleton", "init",
                                                          "global_only", "lambda_seam", "init_blob", "init_logvar",
