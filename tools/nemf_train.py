@@ -219,6 +219,13 @@ class WindowSet:
         return out
 
 
+def window_draw_weights(clip_of, alpha):
+    """Unnormalised draw probability of each window: (number of windows of its clip)^-alpha. alpha 1 gives
+    every clip the same share of the draws, 0 every window the same."""
+    per_clip = torch.bincount(clip_of)
+    return per_clip[clip_of].double() ** (-float(alpha))
+
+
 def masked_mean(x, w):
     """Mean of x (B, T, ...) over its trailing axes, then the w-weighted (B, T) mean."""
     x = x.reshape(w.shape[0], w.shape[1], -1).mean(-1)
@@ -893,10 +900,7 @@ def main(argv=None):
         # --clip-balance a: window w drawn with probability proportional to (windows of its clip)^-a, so the
         # short clips (one window each: most runs and dances) are not outweighed by the long ones; 0 is the
         # plain shuffle of the windows (what models/default.nemf was trained with).
-        draw_weights = None
-        if args.clip_balance > 0:
-            per_clip = torch.bincount(train.clip_of)
-            draw_weights = per_clip[train.clip_of].double() ** (-args.clip_balance)
+        draw_weights = window_draw_weights(train.clip_of, args.clip_balance) if args.clip_balance > 0 else None
         while it < args.iterations and time.time() - start < budget:
             if draw_weights is not None:
                 idx = torch.multinomial(draw_weights, args.batch, replacement=True, generator=gen)

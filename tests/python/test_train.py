@@ -100,6 +100,23 @@ class TrainingInputsTest(unittest.TestCase):
         hidden = (~obs).sum(1)
         self.assertTrue(int(hidden.min()) >= 5 and int(hidden.max()) < W - 2)
 
+    def test_clip_balanced_draw_weights(self):
+        torch = self.nt.torch
+        clip_of = torch.tensor([1, 1, 1, 1, 2, 3, 3])  # clips of 4, 1 and 2 windows
+        w = self.nt.window_draw_weights(clip_of, 1.0)
+        share = [float(w[clip_of == c].sum() / w.sum()) for c in (1, 2, 3)]
+        for x in share:
+            self.assertAlmostEqual(x, 1.0 / 3.0, places=12)
+        w0 = self.nt.window_draw_weights(clip_of, 0.0)
+        self.assertTrue(bool((w0 == 1.0).all()))
+        w5 = self.nt.window_draw_weights(clip_of, 0.5)
+        self.assertAlmostEqual(float(w5[0]), 0.5, places=12)
+        self.assertAlmostEqual(float(w5[4]), 1.0, places=12)
+        gen = torch.Generator().manual_seed(3)
+        draws = torch.multinomial(w, 30000, replacement=True, generator=gen)
+        counts = torch.bincount(clip_of[draws], minlength=4)[1:].double() / 30000
+        self.assertTrue(bool(((counts - 1.0 / 3.0).abs() < 0.02).all()), counts)
+
 
 @unittest.skipUnless(os.path.isdir(DATA), "needs ../shared/data/mocap/cmu_mb beside the repository")
 class InbetweenInputsTest(unittest.TestCase):
