@@ -466,7 +466,65 @@ def mirror_poses(p, pairs=CMU_MIRROR_PAIRS, axis=0):
     return Poses(p.names, p.parents, p.offsets, p.fps, rot, trans)
 
 
-def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, **feature_options):
+def _geodesic_deg(A, B):
+    """Angle (degrees) of A^T B for stacks of rotation matrices."""
+    c = (np.einsum("...ij,...ij->...", A, B) - 1.0) * 0.5
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+# Joints that cannot turn half a turn about their own bone (ankles, wrists): untwist_half_turns' default.
+CMU_UNTWIST_JOINTS = ["LeftFoot", "RightFoot", "LeftHand", "RightHand"]
+
+
+def untwist_half_turns(p, joints=CMU_UNTWIST_JOINTS):
+    """Removes half turns about a joint's own bone that some captures carry (a foot turned about 180 deg about
+    its ankle-to-toe axis: the joint positions are the same either way, the rotations are not). For each of
+    `joints` with one child (axis: the child's offset) or none (axis: its own offset), and
+    for every frame, the local rotation is either kept or multiplied by T, the half turn about that axis.
+    A child that is a leaf (the toe under an ankle) turns with it: in these captures the whole end segment is
+    turned, its local rotation is ordinary. A child with descendants gets T^-1 (= T) in front of its local
+    rotation, so that it keeps its world rotation. Either way every joint position stays exactly as it was. The choice per frame minimises (a two-state Viterbi
+    pass) the sum over frames of the rotation's angle from the rest pose plus the angle between consecutive
+    frames' rotations, so a clip is changed only where a half turn makes the joint's rotation much smaller
+    and the motion no less continuous. Returns (poses, {joint name: frames changed})."""
+    rot = p.rot.copy()
+    J = len(p.names)
+    children = [[c for c in range(J) if p.parents[c] == j] for j in range(J)]
+    changed = {}
+    for j in sorted(p.names.index(n) for n in joints):
+        if j == 0 or len(children[j]) > 1:
+            continue
+        axis = np.asarray(p.offsets[children[j][0]] if children[j] else p.offsets[j], dtype=np.float64)
+        n = np.linalg.norm(axis)
+        if not n > 0:
+            continue
+        axis = axis / n
+        T = 2.0 * np.outer(axis, axis) - np.eye(3)
+        cand = np.stack([rot[:, j], rot[:, j] @ T], axis=1)          # (F, 2, 3, 3)
+        unary = _geodesic_deg(np.eye(3), cand)                       # (F, 2)
+        F_ = cand.shape[0]
+        cost = unary[0].copy()
+        back = np.zeros((F_, 2), dtype=np.int64)
+        for f in range(1, F_):
+            pair = _geodesic_deg(cand[f - 1][:, None], cand[f][None, :])   # (2 prev, 2 cur)
+            tot = cost[:, None] + pair
+            back[f] = np.argmin(tot, axis=0)
+            cost = tot[back[f], [0, 1]] + unary[f]
+        state = np.zeros(F_, dtype=np.int64)
+        state[-1] = int(np.argmin(cost))
+        for f in range(F_ - 1, 0, -1):
+            state[f - 1] = back[f, state[f]]
+        flip = state == 1
+        if flip.any():
+            rot[flip, j] = rot[flip, j] @ T
+            for c in children[j]:
+                if children[c]:  # a child with descendants keeps its world rotation (their positions depend on it)
+                    rot[flip, c] = T @ rot[flip, c]
+            changed[p.names[j]] = int(flip.sum())
+    return Poses(p.names, p.parents, p.offsets, p.fps, rot, p.trans), changed
+
+
+def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, untwist=False, **feature_options):
     """speed != 1 time-warps the clip (data augmentation): it is resampled at fps / speed frames per
     second of capture time and then played at fps, so speed 1.25 is 25 % faster."""
     p = to_poses(clip)
@@ -480,6 +538,8 @@ def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, **feature_options):
         p = Poses(p.names, p.parents, p.offsets, fps, p.rot, p.trans)
     p = select_joints(p, CMU_SUBSET)
     p = scale_lengths(p, CMU_UNIT_TO_METRES)
+    if untwist:  # training-data clean-up (untwist_half_turns); the C++ preparation has no such step
+        p, _ = untwist_half_turns(p)
     if mirror:
         p = mirror_poses(p)
     return p, compute_features(p, **feature_options)

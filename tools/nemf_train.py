@@ -93,15 +93,17 @@ def variant_name(name, speed, mirror):
     return name + ("" if speed == 1.0 else "@%gx" % speed) + ("~mirror" if mirror else "")
 
 
-def load_clips(data_dir, names, variants=((1.0, False),)):
+def load_clips(data_dir, names, variants=((1.0, False),), untwist=False):
     """variant name -> (poses, features) for the given clips under data_dir, each in every
-    (speed, mirror) variant; variants[0] should be (1.0, False), the clip as it is."""
+    (speed, mirror) variant; variants[0] should be (1.0, False), the clip as it is. untwist: the
+    training-data clean-up nemf_motion.untwist_half_turns (feet and hands)."""
     clips = {}
     names = sorted(names)
     for i, name in enumerate(names):
         bvh = nm.read_bvh(os.path.join(data_dir, name + ".bvh"))
         for speed, mirror in variants:
-            clips[variant_name(name, speed, mirror)] = nm.prepare_cmu(bvh, fps=FPS, speed=speed, mirror=mirror)
+            clips[variant_name(name, speed, mirror)] = nm.prepare_cmu(bvh, fps=FPS, speed=speed, mirror=mirror,
+                                                                     untwist=untwist)
         sys.stderr.write("\rpreparing clips %d/%d" % (i + 1, len(names)))
     sys.stderr.write("\n")
     return clips
@@ -771,6 +773,9 @@ def main(argv=None):
     p.add_argument("--inbetween-fraction", type=float, default=0.0,
                    help="fraction of each batch whose encoder input is the SLERP in-between of randomly hidden "
                         "frames (gaps of 5-45 frames or keyframes every 5-25), the target the whole window")
+    p.add_argument("--untwist", action="store_true",
+                   help="training clips only: remove half turns of feet and hands about their own bone "
+                        "(nemf_motion.untwist_half_turns; positions unchanged); validation clips stay as captured")
     p.add_argument("--clip-balance", type=float, default=0.0,
                    help="draw training windows with probability ~ (windows of their clip)^-A (0: every window alike)")
     p.add_argument("--val-every", type=int, default=250)
@@ -818,8 +823,8 @@ def main(argv=None):
     if args.smoke:
         val_names = val_names[:1]
         train_names = [n for n in train_names if n in ("02_05", "05_02", "06_13", "09_01")][:3]
-    clips = load_clips(args.data, train_names, variants)
-    clips.update(load_clips(args.data, val_names))
+    clips = load_clips(args.data, train_names, variants, untwist=args.untwist)
+    clips.update(load_clips(args.data, val_names))  # validation clips as captured, never cleaned
     poses = clips[train_names[0]][0]
     skeleton = {"names": poses.names, "parents": poses.parents, "offsets": np.asarray(poses.offsets).tolist(),
                 "up": "y"}
@@ -993,7 +998,7 @@ def main(argv=None):
               "train_windows": len(train), "validation_windows": len(val),
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
-                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl", "clip_balance",
+                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl", "clip_balance", "untwist",
                                                          "lambda_local_rot", "kl_warmup", "global_input", "mirror",
                                                          "time_warp", "pad_short", "target_skeleton", "init",
                                                          "global_only", "lambda_seam", "init_blob", "init_logvar",

@@ -194,6 +194,58 @@ class Prep(unittest.TestCase):
         with self.assertRaises(ValueError):
             nm.prepare_cmu(c, speed=0.0)
 
+    def test_untwist_half_turns(self):
+        # A chain root -> a -> b -> c (c a leaf): a carries a bend plus, on frames 5..14, a half turn about its
+        # bone (the offset of b); b's local rotation is ordinary. The clean-up removes exactly that half turn,
+        # keeps every position and leaves clean frames alone.
+        names, parents = ["root", "a", "b", "c"], [-1, 0, 1, 2]
+        offsets = np.array([[0, 0, 0], [0, -1, 0], [0, -1, 0.2], [0, -1, 0]], dtype=np.float64)
+        F = 20
+        axis = offsets[2] / np.linalg.norm(offsets[2])
+        T = 2.0 * np.outer(axis, axis) - np.eye(3)
+        rot = np.tile(np.eye(3), (F, 4, 1, 1))
+        for f in range(F):
+            rot[f, 1] = rx(20 + f) @ (T if 5 <= f < 15 else np.eye(3))
+            rot[f, 2] = rz(10 + f)
+            rot[f, 3] = rx(5)
+        trans = np.zeros((F, 4, 3))
+        p = nm.Poses(names, parents, offsets, 30.0, rot, trans)
+        q, changed = nm.untwist_half_turns(p, joints=["a"])
+        self.assertEqual(changed, {"a": 10})
+        for f in range(F):
+            np.testing.assert_allclose(q.rot[f, 1], rx(20 + f), atol=1e-12)
+        # b has a child, so it keeps its world rotation: its local rotation takes T in front.
+        np.testing.assert_allclose(q.rot[5:15, 2], T @ rot[5:15, 2], atol=1e-12)
+        np.testing.assert_allclose(q.rot[:5], rot[:5], atol=0)
+        np.testing.assert_allclose(nm.world_positions(q), nm.world_positions(p), atol=1e-12)
+        # A leaf child turns with its parent (the toe under a turned foot); a clean clip is not changed.
+        leaf = nm.Poses(names[:3], parents[:3], offsets[:3], 30.0, rot[:, :3].copy(), trans[:, :3])
+        lq, lc = nm.untwist_half_turns(leaf, joints=["a"])
+        self.assertEqual(lc, {"a": 10})
+        np.testing.assert_allclose(lq.rot[:, 2], rot[:, 2], atol=0)
+        np.testing.assert_allclose(nm.world_positions(lq), nm.world_positions(leaf), atol=1e-12)
+        clean = nm.Poses(names, parents, offsets, 30.0, q.rot, trans)
+        self.assertEqual(nm.untwist_half_turns(clean, joints=["a"])[1], {})
+
+    @need_mocap
+    def test_untwist_on_captured_clips(self):
+        # 05_05's feet are turned about 180 deg about the ankle-to-toe axis on most frames (models/README.md);
+        # 05_01 has no such frames. Positions stay exactly; the turned feet come back to ordinary angles.
+        c = nm.read_bvh(str(MOCAP / "cmu_mb" / "05_05.bvh"))
+        p, _ = nm.prepare_cmu(c)
+        q, changed = nm.untwist_half_turns(p)
+        self.assertGreater(changed.get("RightFoot", 0), 100)
+        np.testing.assert_allclose(nm.world_positions(q), nm.world_positions(p), atol=1e-9)
+        j = p.names.index("RightFoot")
+        before = np.median(nm._geodesic_deg(np.eye(3), p.rot[:, j]))
+        after = np.median(nm._geodesic_deg(np.eye(3), q.rot[:, j]))
+        self.assertGreater(before, 150.0)
+        self.assertLess(after, 60.0)
+        _, fq = nm.prepare_cmu(c, untwist=True)
+        np.testing.assert_allclose(fq["pos"], nm.compute_features(q)["pos"], atol=1e-12)
+        p1, _ = nm.prepare_cmu(nm.read_bvh(str(MOCAP / "cmu_mb" / "05_01.bvh")))
+        self.assertEqual(nm.untwist_half_turns(p1)[1], {})
+
     @need_mocap
     def test_cli_features(self):
         with tempfile.TemporaryDirectory() as d:
