@@ -13,6 +13,9 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   reconstruction does) and the padded frames are masked out of the loss (--no-pad-short skips them).
   Augmentation of the training clips only: --mirror adds the left-right mirror image of every clip
   (nemf_motion.mirror_poses), --time-warp S1,S2 adds copies played S times faster (nemf_motion.prepare_cmu).
+  --untwist removes the half turns of feet and hands about their own bone that some training captures carry
+  (nemf_motion.untwist_half_turns; validation clips stay as captured); --clip-balance A draws windows with
+  probability ~ (windows of their clip)^-A instead of shuffling all windows alike.
   --target-skeleton model computes the position targets by forward kinematics of the true rotations on the
   model's skeleton (the blob has one skeleton; CMU subjects differ by up to 6 cm in offsets), so that the
   rotation and position terms agree (the default, clip, is what models/default.nemf was trained with).
