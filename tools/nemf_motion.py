@@ -483,9 +483,9 @@ def untwist_half_turns(p, joints=CMU_UNTWIST_JOINTS):
     for every frame, the local rotation is either kept or multiplied by T, the half turn about that axis.
     A child that is a leaf (the toe under an ankle) turns with it: in these captures the whole end segment is
     turned, its local rotation is ordinary. A child with descendants gets T^-1 (= T) in front of its local
-    rotation, so that it keeps its world rotation. Either way every joint position stays exactly as it was. The choice per frame minimises (a two-state Viterbi
-    pass) the sum over frames of the rotation's angle from the rest pose plus the angle between consecutive
-    frames' rotations, so a clip is changed only where a half turn makes the joint's rotation much smaller
+    rotation, so that it keeps its world rotation. Either way every joint position stays exactly as it was.
+    The choice per frame minimises (a two-state Viterbi pass) the sum over frames of the rotation's angle
+    from the rest pose plus the angle between consecutive frames' rotations, so a clip is changed only where a half turn makes the joint's rotation much smaller
     and the motion no less continuous. Returns (poses, {joint name: frames changed})."""
     rot = p.rot.copy()
     J = len(p.names)

@@ -1001,8 +1001,8 @@ def main(argv=None):
               "train_windows": len(train), "validation_windows": len(val),
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
-                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl", "clip_balance", "untwist",
-                                                         "lambda_local_rot", "kl_warmup", "global_input", "mirror",
+                                                         "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
+                                                         "clip_balance", "untwist", "lambda_local_rot", "kl_warmup", "global_input", "mirror",
                                                          "time_warp", "pad_short", "target_skeleton", "init",
                                                          "global_only", "lambda_seam", "init_blob", "init_logvar",
                                                          "encoders_only", "inbetween_fraction")}}

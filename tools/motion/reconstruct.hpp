@@ -758,8 +758,9 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
                 d2 += d * d;
                 o2 += o * o;
             }
-            pe += std::sqrt(d2);
-            pe_j[j] += std::sqrt(d2);
+            const double dj = std::sqrt(d2);
+            pe += dj;
+            pe_j[j] += dj;
             pe_own += std::sqrt(o2);
             if (j > 0) {
                 const double g = geodesic_deg(&rec.local_rot[(t * J + j) * 9], &rot->data[(t * J + j) * 9]);
