@@ -7,7 +7,7 @@
 //                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf] [--iters 600]
 //                  [--stride 64] [--max-windows N] [--gaps 10,20,30] [--every 5,10,15,20]
 //                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--mirror-average]
-//                  [--slerp-blend W] [--json out.json] [--markdown out.md]
+//                  [--time-shifts N] [--shift-frames S] [--slerp-blend W] [--json out.json] [--markdown out.md]
 //
 // L2P normalisation: per joint coordinate std of the canonicalised world positions (LaFAN1's centring and
 // facing, see tools/motion/inbetween_tool.hpp) over the TRAINING clips' 128-frame windows (stride 64),
@@ -71,6 +71,7 @@ int main(int argc, char** argv) {
     nemf::energy_weights weights;
     float learning_rate = 0.1f, slerp_blend = 0.0f;
     bool mirror_average = false;
+    unsigned time_shifts = 1, shift_frames = 16;
     CLI::App app{"In-betweening evaluation on the validation clips (see the top of benchmarks/inbetween_eval.cpp)"};
     app.add_option("--model", model_path, "model blob");
     app.add_option("--data", data, "folder of the CMU BVH clips");
@@ -89,6 +90,8 @@ int main(int argc, char** argv) {
     app.add_option("--lr", learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
     app.add_option("--slerp-blend", slerp_blend, "nemf: weight of SLERP mixed into the hidden frames")->check(CLI::Range(0.0f, 1.0f));
     app.add_flag("--mirror-average", mirror_average, "nemf: also in-between the mirror image and average it in");
+    app.add_option("--time-shifts", time_shifts, "nemf: views shifted in time by 0, +S, -S, ... frames, averaged")->check(CLI::Range(1u, 64u));
+    app.add_option("--shift-frames", shift_frames, "nemf: the shift S of --time-shifts")->check(CLI::Range(1u, 100000u));
     app.add_option("--json", json_out, "JSON output");
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
@@ -108,6 +111,7 @@ int main(int argc, char** argv) {
         }
         const bool nemf = m == inbetween_method::nemf;
         ms.push_back({m, lock, std::string(method_name(m)) + (nemf && mirror_average ? " mirror-average" : "") +
+                                   (nemf && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
                                    (nemf && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
                                    (lock ? "+lock" : "")});
     }
@@ -191,6 +195,8 @@ int main(int argc, char** argv) {
     out["iterations"] = iters;
     out["mirror_average"] = mirror_average;
     out["slerp_blend"] = slerp_blend;
+    out["time_shift_views"] = time_shifts;
+    out["time_shift_frames"] = shift_frames;
     out["solver"] = {{"w_rot", weights.rotation}, {"w_pos", weights.position}, {"w_orient", weights.orientation}, {"w_trans", weights.translation}, {"w_prior", weights.prior}, {"learning_rate", learning_rate}};
     out["validation_clips"] = report["validation_clips"];
     out["validation_clips_skipped"] = val_skipped;
@@ -229,6 +235,8 @@ int main(int argc, char** argv) {
             is.solver.learning_rate = learning_rate;
             is.slerp_blend = slerp_blend;
             is.mirror_average = mirror_average;
+            is.time_shift_views = time_shifts;
+            is.time_shift_frames = shift_frames;
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;

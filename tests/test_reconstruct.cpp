@@ -574,3 +574,94 @@ TEST_CASE("in-betweening with mirror_average: mirroring the window mirrors the r
         if (observed[f])
             for (int c = 0; c < 3; ++c) CHECK(a.motion.trans[f * 3 + c] == doctest::Approx(w.trans[f * 3 + c]).epsilon(1e-5));
 }
+
+TEST_CASE("in-betweening with time shifts: a hidden run is averaged over the shifted views that hold it and its borders") {
+    nemf_test::aligned_buffer bytes;
+    nemf::model m;
+    bvh_clip clip;
+    prepared_clip prep;
+    if (!load_model_and_clip("07_05", bytes, m, clip, prep)) return;
+    motion_window w;
+    REQUIRE(cut_window(prep, 0, 128, w).ok);
+    std::vector<std::uint8_t> observed(128);
+    REQUIRE(nemf::gap_mask(128, 30, observed.data()).ok());  // hidden 49..78
+    inbetween_settings s;
+    s.method = inbetween_method::nemf;
+    s.solver.max_iterations = 5;
+    inbetween_outcome plain, far, two;
+    prep_result r = run_inbetween(m, prep.poses.skel, w, observed, s, plain);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    // Shifts of +-100 frames leave the gap and its borders (48..79) outside both views: nothing is averaged in.
+    s.time_shift_views = 3;
+    s.time_shift_frames = 100;
+    r = run_inbetween(m, prep.poses.skel, w, observed, s, far);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    CHECK(far.motion.local_rot == plain.motion.local_rot);
+    CHECK(far.motion.trans == plain.motion.trans);
+    // Two views (0 and +16): the gap is the midpoint of the plain in-between and that of the window moved
+    // 16 frames on (its last 16 frames repeat frame 127 and are hidden), moved back.
+    s.time_shift_views = 2;
+    s.time_shift_frames = 16;
+    r = run_inbetween(m, prep.poses.skel, w, observed, s, two);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    motion_window view = w;
+    std::vector<std::uint8_t> vo(128, 0);
+    for (std::uint32_t i = 0; i < 128; ++i) {
+        const std::uint32_t f = std::min(i + 16, 127u);
+        nemf::motion::detail::copy_window_frame(w, f, view, i);
+        vo[i] = f == i + 16 ? observed[f] : 0;
+    }
+    inbetween_settings single = s;
+    single.time_shift_views = 1;
+    inbetween_outcome shifted;
+    r = run_inbetween(m, prep.poses.skel, view, vo, single, shifted);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    motion_window expected = plain.motion, moved_back = plain.motion;
+    for (std::uint32_t f = 16; f < 128; ++f) nemf::motion::detail::copy_window_frame(shifted.motion, f - 16, moved_back, f);
+    const fk_skeleton k = fk_skeleton_of(prep.poses.skel);
+    nemf::motion_span span = expected.span();
+    REQUIRE(blend_motions(moved_back.view(false), observed.data(), 0.5f, span, k.parents.data(), k.offsets.data()).ok());
+    double worst = 0.0, moved = 0.0;
+    for (std::size_t i = 0; i < expected.local_rot.size(); ++i) {
+        worst = std::max(worst, double(std::fabs(two.motion.local_rot[i] - expected.local_rot[i])));
+        moved = std::max(moved, double(std::fabs(two.motion.local_rot[i] - plain.motion.local_rot[i])));
+    }
+    for (std::size_t i = 0; i < expected.trans.size(); ++i)
+        worst = std::max(worst, double(std::fabs(two.motion.trans[i] - expected.trans[i])));
+    MESSAGE("07_05 gap 30, views 0 and +16: " << worst << " from the midpoint computed here; " << moved << " from the plain in-between");
+    CHECK(worst < 1e-6);
+    CHECK(moved > 1e-3);
+    // Keyframes every 20 with three views (0, +16, -16): runs are averaged over different view sets, yet the
+    // observed frames stay the input's and the transitions are no faster than the input's fastest step.
+    REQUIRE(nemf::keyframe_mask(128, 20, observed.data()).ok());
+    s.time_shift_views = 3;
+    s.lock_feet = true;
+    inbetween_outcome keys;
+    r = run_inbetween(m, prep.poses.skel, w, observed, s, keys);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    std::vector<double> wi, wo;
+    nemf::motion::detail::world_positions(w, wi);
+    nemf::motion::detail::world_positions(keys.motion, wo);
+    const std::size_t J = w.joints;
+    auto step = [J](const std::vector<double>& p, std::size_t f) {
+        double mx = 0.0;
+        for (std::size_t j = 0; j < J; ++j) {
+            double d = 0.0;
+            for (std::size_t c = 0; c < 3; ++c) d += std::pow(p[((f + 1) * J + j) * 3 + c] - p[(f * J + j) * 3 + c], 2);
+            mx = std::max(mx, std::sqrt(d));
+        }
+        return mx;
+    };
+    double input_max = 0.0, transition = 0.0, observed_err = 0.0;
+    for (std::size_t f = 0; f + 1 < 128; ++f) {
+        input_max = std::max(input_max, step(wi, f));
+        if ((observed[f] != 0) != (observed[f + 1] != 0)) transition = std::max(transition, step(wo, f));
+    }
+    for (std::size_t f = 0; f < 128; ++f)
+        if (observed[f])
+            for (std::size_t i = 0; i < J * 3; ++i) observed_err = std::max(observed_err, std::fabs(wo[f * J * 3 + i] - wi[f * J * 3 + i]));
+    MESSAGE("07_05 every 20, three views: transition step " << transition << " m against the input's largest " << input_max
+                                                            << " m; observed frames within " << observed_err << " m");
+    CHECK(transition <= input_max);
+    CHECK(observed_err < 1e-4);
+}

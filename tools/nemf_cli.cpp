@@ -6,6 +6,7 @@
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
 //                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet] [--mirror-average]
+//                  [--time-shifts N] [--shift-frames S]
 // Tools may do file I/O and print; the library headers never do.
 #include <algorithm>
 #include <cmath>
@@ -644,6 +645,8 @@ struct inbetween_args {
     unsigned frames = 0;  // 0: the model's clip length
     bool lock_feet = false;
     bool mirror_average = false;  // nemf: also in-between the mirror image and average it in
+    unsigned time_shifts = 1;     // nemf: views shifted in time by 0, +S, -S, ... frames, averaged
+    unsigned shift_frames = 16;   // S
 };
 
 int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_given) {
@@ -700,6 +703,12 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     settings.solver.max_iterations = args.iters;
     settings.lock_feet = args.lock_feet;
     settings.mirror_average = args.mirror_average;
+    settings.time_shift_views = args.time_shifts;
+    settings.time_shift_frames = args.shift_frames;
+    if (args.time_shifts > 1 && args.shift_frames >= W) {
+        std::cerr << "nemf inbetween: --shift-frames must be below the window's " << W << " frames\n";
+        return 2;
+    }
     inbetween_outcome res;
     r = run_inbetween(m, prep.poses.skel, target, observed, settings, res);
     if (!r) {
@@ -743,7 +752,9 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
                 met.observed_max_rotation_deg, met.observed_max_position_mm);
     if (method == inbetween_method::nemf && args.iters > 0)
         std::printf("solve: %u iterations%s in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
-                    args.mirror_average ? " (and as many on the mirror image; the energies are the window's)" : "",
+                    args.mirror_average || args.time_shifts > 1
+                        ? " (and as many on each mirrored or time-shifted view; the energies are the window's)"
+                        : "",
                     res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
 
     if (!args.report.empty()) {
@@ -753,6 +764,8 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         j["output"] = args.output;
         j["method"] = method_name(method);
         j["mirror_average"] = args.mirror_average;  // true: the energy log is the unmirrored solve's
+        j["time_shift_views"] = method == inbetween_method::nemf ? args.time_shifts : 1u;  // >1: the energy log is view 0's
+        j["time_shift_frames"] = args.shift_frames;
         j["fps"] = fps;
         j["frames"] = W;
         j["start_s"] = args.start;
@@ -888,6 +901,12 @@ int main(int argc, char** argv) {
     inb->add_flag("--lock-feet", ba.lock_feet, "hold feet in floor contact in place on the generated frames (two-bone IK)");
     inb->add_flag("--mirror-average", ba.mirror_average,
                   "nemf: also in-between the left-right mirror image and average the two (twice the cost)");
+    inb->add_option("--time-shifts", ba.time_shifts,
+                    "nemf: in-between N views of the window shifted by 0, +S, -S, +2S, ... frames and average them "
+                    "(N times the cost; default 1)")
+        ->check(CLI::Range(1u, 64u));
+    inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 16)")
+        ->check(CLI::Range(1u, 100000u));
 
     try {
         app.parse(argc, argv);

@@ -132,6 +132,10 @@ struct inbetween_settings {
     bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
     float slerp_blend = 0.0f;  // nemf: weight of the SLERP in-between mixed into the hidden frames (0: none)
     bool mirror_average = false;  // nemf: also in-between the window's mirror image and average it in (twice the cost)
+    // nemf: in-between this many views of the window shifted in time by 0, +s, -s, +2s, -2s, ... frames
+    // (s = time_shift_frames) and average them (run_inbetween); 1: the window alone.
+    std::uint32_t time_shift_views = 1;
+    std::uint32_t time_shift_frames = 16;
 };
 
 // The CMU subset's legs (hip, knee, ankle, toe) for nemf::lock_feet; false when the skeleton lacks them.
@@ -246,6 +250,102 @@ inline prep_result mirror_window(const motion_window& in, const skeleton& skel, 
     return prep_result();
 }
 
+inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
+                                 const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                 inbetween_outcome& out);
+
+namespace detail {
+inline void copy_window_frame(const motion_window& from, std::uint32_t f, motion_window& to, std::uint32_t g) {
+    const std::size_t J = from.joints;
+    std::copy_n(&from.local_rot[f * J * 9], J * 9, &to.local_rot[g * J * 9]);
+    std::copy_n(&from.root_rot[std::size_t{f} * 9], 9, &to.root_rot[std::size_t{g} * 9]);
+    std::copy_n(&from.trans[std::size_t{f} * 3], 3, &to.trans[std::size_t{g} * 3]);
+    std::copy_n(&from.pos[f * J * 3], J * 3, &to.pos[g * J * 3]);
+}
+
+// The time-shift ensemble (inbetween_settings::time_shift_views). View k sees the window moved by s_k
+// frames (s = 0, +S, -S, +2S, ...): its frame i is the window's frame i + s_k; frames past either end of
+// the window repeat the end frame and are hidden (the model's window is as long as the input's, so a shift
+// leaves part of it without data, as the training padded short clips). Each view is in-betweened on its
+// own (with the mirror average when set), so the model places the hidden frames at another phase of its
+// window and the views' errors are partly independent (as the mirror image's are). Every hidden run (a
+// maximal stretch of hidden frames) is averaged over the views that contain it together with its bordering
+// observed frames: the weights are constant along a run, and at its borders every view equals the input
+// (honour_constraints), so the average stays continuous. Views that contain no run are not solved.
+inline prep_result run_time_shifted(const model& m, const skeleton& skel, const motion_window& target,
+                                    const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                    inbetween_outcome& out) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const long long W = target.frames, S = settings.time_shift_frames;
+    if (S < 1 || S >= W) return prep_fail("the time shift must be 1 to the window's frames - 1");
+    // Hidden runs [a, b] and the frames a view must contain to average a run: its borders.
+    struct run {
+        long long a, b, lo, hi;
+        std::uint32_t views;
+    };
+    std::vector<run> runs;
+    for (long long f = 0; f < W; ++f)
+        if (!observed[std::size_t(f)] && (f == 0 || observed[std::size_t(f - 1)])) {
+            long long b = f;
+            while (b + 1 < W && !observed[std::size_t(b + 1)]) ++b;
+            runs.push_back({f, b, std::max(f - 1, 0LL), std::min(b + 1, W - 1), 1});
+        }
+    inbetween_settings one = settings;
+    one.time_shift_views = 1;
+    one.lock_feet = false;
+    prep_result pr = run_inbetween(m, skel, target, observed, one, out);  // view 0: the window itself
+    if (!pr) return pr;
+    const fk_skeleton k = fk_skeleton_of(skel);
+    for (std::uint32_t v = 1; v < settings.time_shift_views; ++v) {
+        const long long s = (v % 2 ? 1 : -1) * S * ((v + 1) / 2);
+        if (s >= W || -s >= W) break;
+        const long long first = std::max(0LL, s), end = std::min(W, W + s);  // window frames the view holds
+        bool useful = false;
+        for (const run& r : runs) useful = useful || (r.lo >= first && r.hi < end);
+        if (!useful) continue;
+        motion_window view;
+        view.resize(target.frames, target.joints);
+        view.fps = target.fps;
+        view.first_frame = target.first_frame + s;
+        std::vector<std::uint8_t> vo(target.frames, 0);
+        for (long long i = 0; i < W; ++i) {
+            const long long f = std::min(std::max(i + s, 0LL), W - 1);
+            copy_window_frame(target, std::uint32_t(f), view, std::uint32_t(i));
+            vo[std::size_t(i)] = f == i + s ? observed[std::size_t(f)] : 0;
+        }
+        inbetween_outcome vr;
+        pr = run_inbetween(m, skel, view, vo, one, vr);
+        if (!pr) return prep_fail("time-shifted view " + std::to_string(s) + ": " + pr.message);
+        out.solve_ms += vr.solve_ms;
+        motion_window mapped = out.motion;
+        for (long long f = first; f < end; ++f) copy_window_frame(vr.motion, std::uint32_t(f - s), mapped, std::uint32_t(f));
+        // Runs with the same number of views so far take this one at the same weight: one blend per count.
+        for (std::uint32_t c = 1; c <= v; ++c) {
+            std::vector<std::uint8_t> keep(target.frames, 1);
+            bool any = false;
+            for (const run& r : runs)
+                if (r.views == c && r.lo >= first && r.hi < end) {
+                    for (long long f = r.a; f <= r.b; ++f) keep[std::size_t(f)] = 0;
+                    any = true;
+                }
+            if (!any) continue;
+            motion_span span = out.motion.span();
+            const result br = blend_motions(mapped.view(false), keep.data(), 1.0f / float(c + 1), span, k.parents.data(),
+                                            k.offsets.data());
+            if (!br) return prep_fail(std::string("blend_motions: ") + br.message);
+        }
+        for (run& r : runs)
+            if (r.lo >= first && r.hi < end) ++r.views;
+    }
+    if (settings.lock_feet) {
+        pr = lock_cmu_feet(skel, observed, out.motion);
+        if (!pr) return pr;
+    }
+    out.total_ms = ms_since(t0);
+    return prep_result();
+}
+}  // namespace detail
+
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
 // nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
 // (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
@@ -276,6 +376,7 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
         return prep_result();
     }
     // nemf
+    if (settings.time_shift_views > 1) return detail::run_time_shifted(m, skel, target, observed, settings, out);
     if (settings.mirror_average) {
         // The window and its mirror image, each in-betweened on its own; the second is mirrored back and the
         // two are averaged on the hidden frames (blend_motions, weight 1/2). Their errors are partly
