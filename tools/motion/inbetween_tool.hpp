@@ -177,12 +177,18 @@ struct aligned_bytes {
     std::vector<unsigned char> storage;
     unsigned char* data = nullptr;
     std::size_t size = 0;
+    // Zero-filled when it grows; reused as it is otherwise (the library's workspaces are scratch), so the
+    // views of one in-between (mirror image, time shifts) do not pay for fresh pages again.
     void resize(std::size_t n) {
-        storage.assign(n + 64, 0);
+        if (storage.size() < n + 64) storage.assign(n + 64, 0);
         const auto a = reinterpret_cast<std::uintptr_t>(storage.data());
         data = storage.data() + (64 - a % 64) % 64;
         size = n;
     }
+};
+// The solver's and the window decoder's workspaces, shared by the views of one in-between.
+struct inbetween_scratch {
+    aligned_bytes solver, decode;
 };
 inline double ms_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -250,11 +256,11 @@ inline prep_result mirror_window(const motion_window& in, const skeleton& skel, 
     return prep_result();
 }
 
-inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
-                                 const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
-                                 inbetween_outcome& out);
-
 namespace detail {
+inline prep_result run_inbetween_with(const model& m, const skeleton& skel, const motion_window& target,
+                                      const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                      inbetween_outcome& out, inbetween_scratch& scratch);
+
 inline void copy_window_frame(const motion_window& from, std::uint32_t f, motion_window& to, std::uint32_t g) {
     const std::size_t J = from.joints;
     std::copy_n(&from.local_rot[f * J * 9], J * 9, &to.local_rot[g * J * 9]);
@@ -274,7 +280,7 @@ inline void copy_window_frame(const motion_window& from, std::uint32_t f, motion
 // (honour_constraints), so the average stays continuous. Views that contain no run are not solved.
 inline prep_result run_time_shifted(const model& m, const skeleton& skel, const motion_window& target,
                                     const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
-                                    inbetween_outcome& out) {
+                                    inbetween_outcome& out, inbetween_scratch& scratch) {
     const auto t0 = std::chrono::steady_clock::now();
     const long long W = target.frames, S = settings.time_shift_frames;
     if (S < 1 || S >= W) return prep_fail("the time shift must be 1 to the window's frames - 1");
@@ -293,7 +299,7 @@ inline prep_result run_time_shifted(const model& m, const skeleton& skel, const 
     inbetween_settings one = settings;
     one.time_shift_views = 1;
     one.lock_feet = false;
-    prep_result pr = run_inbetween(m, skel, target, observed, one, out);  // view 0: the window itself
+    prep_result pr = run_inbetween_with(m, skel, target, observed, one, out, scratch);  // view 0: the window itself
     if (!pr) return pr;
     const fk_skeleton k = fk_skeleton_of(skel);
     for (std::uint32_t v = 1; v < settings.time_shift_views; ++v) {
@@ -314,7 +320,7 @@ inline prep_result run_time_shifted(const model& m, const skeleton& skel, const 
             vo[std::size_t(i)] = f == i + s ? observed[std::size_t(f)] : 0;
         }
         inbetween_outcome vr;
-        pr = run_inbetween(m, skel, view, vo, one, vr);
+        pr = run_inbetween_with(m, skel, view, vo, one, vr, scratch);
         if (!pr) return prep_fail("time-shifted view " + std::to_string(s) + ": " + pr.message);
         out.solve_ms += vr.solve_ms;
         motion_window mapped = out.motion;
@@ -346,14 +352,10 @@ inline prep_result run_time_shifted(const model& m, const skeleton& skel, const 
 }
 }  // namespace detail
 
-// Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
-// nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
-// (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
-// the clip and the model do not pull on the rotations) -> decode_window (horizontal root anchored at the
-// first observed frame's target) -> honour_constraints. Output positions are FK over `skel`.
-inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
-                                 const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
-                                 inbetween_outcome& out) {
+namespace detail {
+inline prep_result run_inbetween_with(const model& m, const skeleton& skel, const motion_window& target,
+                                      const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                      inbetween_outcome& out, inbetween_scratch& scratch) {
     out = inbetween_outcome();
     if (observed.size() != target.frames) return prep_fail("the mask has a different length than the window");
     const fk_skeleton k = fk_skeleton_of(skel);
@@ -376,7 +378,7 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
         return prep_result();
     }
     // nemf
-    if (settings.time_shift_views > 1) return detail::run_time_shifted(m, skel, target, observed, settings, out);
+    if (settings.time_shift_views > 1) return run_time_shifted(m, skel, target, observed, settings, out, scratch);
     if (settings.mirror_average) {
         // The window and its mirror image, each in-betweened on its own; the second is mirrored back and the
         // two are averaged on the hidden frames (blend_motions, weight 1/2). Their errors are partly
@@ -387,8 +389,8 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
         motion_window mt, back;
         inbetween_outcome om;
         prep_result pr = mirror_window(target, skel, mt);
-        if (pr) pr = run_inbetween(m, skel, target, observed, one, out);
-        if (pr) pr = run_inbetween(m, skel, mt, observed, one, om);
+        if (pr) pr = run_inbetween_with(m, skel, target, observed, one, out, scratch);
+        if (pr) pr = run_inbetween_with(m, skel, mt, observed, one, om, scratch);
         if (pr) pr = mirror_window(om.motion, skel, back);
         if (!pr) return pr;
         motion_span span2 = out.motion.span();
@@ -425,7 +427,7 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
     out.energy.assign(opt.max_iterations, 0.0f);
     opt.energy_log = out.energy.empty() ? nullptr : out.energy.data();
     opt.energy_log_capacity = static_cast<std::uint32_t>(out.energy.size());
-    detail::aligned_bytes ws;
+    aligned_bytes& ws = scratch.solver;
     if (opt.max_iterations > 0) {
         ws.resize(solver_workspace_size_bytes(m, target.frames));
         if (ws.size == 0) return prep_fail("the model cannot be solved over this window (solver_workspace_size_bytes is 0)");
@@ -440,7 +442,7 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
     while (anchor_frame < target.frames && !observed[anchor_frame]) ++anchor_frame;
     if (anchor_frame == target.frames) return prep_fail("no frame is observed");
     const float* anchor = &target.trans[std::size_t{anchor_frame} * 3];
-    detail::aligned_bytes dw;
+    aligned_bytes& dw = scratch.decode;
     dw.resize(decode_window_size_bytes(m, target.frames));
     if (dw.size == 0) return prep_fail("decode_window_size_bytes is 0 for this model and window");
     r = decode_window(m, out.z_l.data(), out.z_g.data(), anchor_frame, anchor, dw.data, dw.size, span);
@@ -457,6 +459,20 @@ inline prep_result run_inbetween(const model& m, const skeleton& skel, const mot
     }
     out.total_ms = detail::ms_since(t0);
     return prep_result();
+}
+
+}  // namespace detail
+
+// Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
+// nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
+// (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
+// the clip and the model do not pull on the rotations) -> decode_window (horizontal root anchored at the
+// first observed frame's target) -> honour_constraints. Output positions are FK over `skel`.
+inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
+                                 const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
+                                 inbetween_outcome& out) {
+    detail::inbetween_scratch scratch;
+    return detail::run_inbetween_with(m, skel, target, observed, settings, out, scratch);
 }
 
 // The window as a reconstruction (for reconstruction_to_bvh): frames at w.fps.
