@@ -59,6 +59,7 @@ class BlobDecoder:
         self.root_transform = bool(a["flags"] & nemf_blob.ARCH_FLAG_ROOT_TRANSFORM)
         self.copies = list(a["joint_copies"])
         self.seg = {s["meaning"]: s for s in a["segments"]}
+        self.relu_margin = float("inf")  # smallest |ReLU input| seen since it was last reset (cmd_golden)
 
     def frame_t(self, frames):
         k = torch.arange(frames, dtype=self.dtype)
@@ -97,6 +98,7 @@ class BlobDecoder:
                 y = F.layer_norm(y, (a["hidden"],), self.t["mlp.%d.norm_layer.weight" % i],
                                  self.t["mlp.%d.norm_layer.bias" % i], eps=float(np.float32(a["layer_norm_eps"])))
             if layer["flags"] & nemf_blob.LAYER_RELU:
+                self.relu_margin = min(self.relu_margin, float(y.detach().abs().min()))
                 y = torch.relu(y)
             h = y
             if i == a["local_head_layer"]:
@@ -236,7 +238,23 @@ def cmd_golden(args):
     ]
     cases = []
     for frames, kind, weights, keep_pos in settings:
-        target, zs_l, zs_g = synthetic_target(dec, frames, rng, dtype)
+        # A point where the energy is differentiable to float32 precision: the C++ side decodes in float32,
+        # so a ReLU input within float32 rounding of 0 (the energy's kink) can switch sides there and move the
+        # gradient by far more than rounding. Such draws (1e-5 of margin on LayerNorm outputs of order 1) are
+        # drawn again; the margin is printed.
+        for attempt in range(50):
+            target, zs_l, zs_g = synthetic_target(dec, frames, rng, dtype)
+            z_l = (zs_l + torch.tensor(rng.normal(0, 0.5, zs_l.shape), dtype=dtype)).float().double()
+            z_g = (zs_g + torch.tensor(rng.normal(0, 0.5, zs_g.shape), dtype=dtype)).float().double()
+            dec.relu_margin = float("inf")
+            with torch.no_grad():
+                dec.heads(dec.frame_t(frames), z_l, z_g)
+            if dec.relu_margin >= 1e-5:
+                break
+        else:
+            raise SystemExit("golden: no draw with every ReLU input at least 1e-5 from 0 in 50 tries")
+        z_l.requires_grad_(True)
+        z_g.requires_grad_(True)
         if not keep_pos:
             target["positions"] = None
         mask = np.zeros(frames, dtype=bool)
@@ -249,8 +267,6 @@ def cmd_golden(args):
             mask[-1] = True
         else:
             mask[:] = True
-        z_l = (zs_l + torch.tensor(rng.normal(0, 0.5, zs_l.shape), dtype=dtype)).float().double().requires_grad_(True)
-        z_g = (zs_g + torch.tensor(rng.normal(0, 0.5, zs_g.shape), dtype=dtype)).float().double().requires_grad_(True)
         # The C++ side reads float32 inputs: round the target to float32 here too.
         tgt = {k: (None if v is None else v.float().double()) for k, v in target.items()}
         e = energy(dec, tgt, torch.tensor(mask), z_l, z_g, weights)
@@ -263,8 +279,9 @@ def cmd_golden(args):
             "z_l": z_l.detach().numpy(), "z_g": z_g.detach().numpy(), "energy": float(e),
             "grad_z_l": z_l.grad.numpy(), "grad_z_g": z_g.grad.numpy(),
         })
-        print("case %-8s frames %3d energy %.6f |grad| %.4g" % (
-            kind, frames, float(e), math.sqrt(float((z_l.grad ** 2).sum() + (z_g.grad ** 2).sum()))))
+        print("case %-8s frames %3d energy %.6f |grad| %.4g, smallest |ReLU input| %.3g (draw %d)" % (
+            kind, frames, float(e), math.sqrt(float((z_l.grad ** 2).sum() + (z_g.grad ** 2).sum())), dec.relu_margin,
+            attempt + 1))
     write_golden(args.out, cases)
     print("wrote", args.out)
 
