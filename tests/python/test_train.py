@@ -236,7 +236,9 @@ class TrainSmokeTest(unittest.TestCase):
                                 "--data", DATA, "--threads", "1", "--out", d], capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr[-2000:])
             ev = json.load(open(os.path.join(d, "evaluation.json")))
-        want = report["reevaluated"]["validation"]
+        # The report's `reevaluated` block when it has one (a model scored again after a metric changed),
+        # else what the training measured (`best`), as tests/CMakeLists.txt reads it for model_default.
+        want = report["reevaluated"]["validation"] if "reevaluated" in report else report["best"]
         self.assertEqual(ev["validation_windows"], report["validation_windows"])
         self.assertAlmostEqual(ev["validation"]["mpe_cm"], want["mpe_cm"], places=3)
         self.assertAlmostEqual(ev["validation"]["mre_deg"], want["mre_deg"], places=3)
