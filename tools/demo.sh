@@ -40,7 +40,7 @@ echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02
 "$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
 "$nemf" interpolate "$model" "$data/05_01.bvh" "$data/06_02.bvh" -o "$out/interpolate_05_01_06_02.bvh" --steps 3
 echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF latent optimisation and SLERP"
-"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_nemf.bvh" --gap 30 --iters 50 --mirror-average --lock-feet \
+"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_nemf.bvh" --gap 30 --iters 25 --mirror-average --time-shifts 3 --shift-frames 24 --lock-feet \
   --report "$out/05_01_inbetween_nemf.json"
 "$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
   --report "$out/05_01_inbetween_slerp.json"
