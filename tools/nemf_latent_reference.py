@@ -59,7 +59,6 @@ class BlobDecoder:
         self.root_transform = bool(a["flags"] & nemf_blob.ARCH_FLAG_ROOT_TRANSFORM)
         self.copies = list(a["joint_copies"])
         self.seg = {s["meaning"]: s for s in a["segments"]}
-        self.relu_margin = float("inf")  # smallest |ReLU input| seen since it was last reset (cmd_golden)
 
     def frame_t(self, frames):
         k = torch.arange(frames, dtype=self.dtype)
@@ -75,7 +74,9 @@ class BlobDecoder:
             cols += [torch.sin(f), torch.cos(f)]
         return torch.stack(cols, dim=-1)
 
-    def heads(self, t, z_l, z_g):
+    def heads(self, t, z_l, z_g, relu_inputs=None):
+        """Local and global head outputs; with a list `relu_inputs`, each ReLU's smallest |input| is
+        appended to it (cmd_golden's differentiability margin; nothing is computed otherwise)."""
         a = self.arch
         T = t.shape[0]
         pe = self.pe(t)
@@ -98,7 +99,8 @@ class BlobDecoder:
                 y = F.layer_norm(y, (a["hidden"],), self.t["mlp.%d.norm_layer.weight" % i],
                                  self.t["mlp.%d.norm_layer.bias" % i], eps=float(np.float32(a["layer_norm_eps"])))
             if layer["flags"] & nemf_blob.LAYER_RELU:
-                self.relu_margin = min(self.relu_margin, float(y.detach().abs().min()))
+                if relu_inputs is not None:
+                    relu_inputs.append(float(y.detach().abs().min()))
                 y = torch.relu(y)
             h = y
             if i == a["local_head_layer"]:
@@ -246,10 +248,11 @@ def cmd_golden(args):
             target, zs_l, zs_g = synthetic_target(dec, frames, rng, dtype)
             z_l = (zs_l + torch.tensor(rng.normal(0, 0.5, zs_l.shape), dtype=dtype)).float().double()
             z_g = (zs_g + torch.tensor(rng.normal(0, 0.5, zs_g.shape), dtype=dtype)).float().double()
-            dec.relu_margin = float("inf")
+            relu_inputs = []
             with torch.no_grad():
-                dec.heads(dec.frame_t(frames), z_l, z_g)
-            if dec.relu_margin >= 1e-5:
+                dec.heads(dec.frame_t(frames), z_l, z_g, relu_inputs)
+            relu_margin = min(relu_inputs, default=float("inf"))
+            if relu_margin >= 1e-5:
                 break
         else:
             raise SystemExit("golden: no draw with every ReLU input at least 1e-5 from 0 in 50 tries")
@@ -280,7 +283,7 @@ def cmd_golden(args):
             "grad_z_l": z_l.grad.numpy(), "grad_z_g": z_g.grad.numpy(),
         })
         print("case %-8s frames %3d energy %.6f |grad| %.4g, smallest |ReLU input| %.3g (draw %d)" % (
-            kind, frames, float(e), math.sqrt(float((z_l.grad ** 2).sum() + (z_g.grad ** 2).sum())), dec.relu_margin,
+            kind, frames, float(e), math.sqrt(float((z_l.grad ** 2).sum() + (z_g.grad ** 2).sum())), relu_margin,
             attempt + 1))
     write_golden(args.out, cases)
     print("wrote", args.out)

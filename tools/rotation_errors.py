@@ -63,17 +63,10 @@ def bone_axes(p):
     return axes
 
 
-def prepare_truth(clip, fps):
-    p = nm.to_poses(clip)
-    if p.frames < 2:
-        raise ValueError("the truth needs the T-pose frame and at least one more")
-    return nm.select_joints(nm.resample(nm.drop_frames(p, 1), fps), nm.CMU_SUBSET)
-
-
 def rotation_errors(truth_clip, recon_clip):
     """{joint: {mre_deg, twist_deg, swing_deg, twist_bias_deg}} over the frames both have, and that count."""
     recon = nm.select_joints(nm.to_poses(recon_clip), nm.CMU_SUBSET)
-    truth = prepare_truth(truth_clip, recon.fps)
+    truth, _ = nm.prepare_cmu(truth_clip, fps=recon.fps)  # as reconstruct prepares it (metres: axes unchanged)
     T = min(truth.frames, recon.frames)
     if T < 1:
         raise ValueError("no frames to compare")

@@ -350,9 +350,7 @@ inline prep_result run_time_shifted(const model& m, const skeleton& skel, const 
     out.total_ms = ms_since(t0);
     return prep_result();
 }
-}  // namespace detail
 
-namespace detail {
 inline prep_result run_inbetween_with(const model& m, const skeleton& skel, const motion_window& target,
                                       const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
                                       inbetween_outcome& out, inbetween_scratch& scratch) {
