@@ -44,6 +44,11 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   the encoder input that nemf inbetween builds, the SLERP in-between of randomly hidden frames (gaps of 5-45
   frames, or keyframes every 5-25; slerp_inputs, tested against nemf_motion), with the whole true window
   as the target: the encoders learn to fill gaps, and reconstruction keeps the other 1 - F.
+* speed: training steps decode with decoder_forward_folded (each block's product split by input columns:
+  the PE columns once per time grid, the latent columns once per window; the same function as the
+  reference forward, to float rounding), and with --bf16 its products in bfloat16 (float32 accumulation,
+  float32 master weights, LayerNorm and losses; validation, conversion and the runtime stay float32):
+  2.3x the iterations per second of the reference forward on this machine's AVX512-BF16 core.
 * every --val-every iterations: validation MPE (cm) and MRE (degrees) of encode-then-decode on the
   validation windows (z = mu), and the root travel ratio; the best validation loss is kept (the validation
   loss uses the same position targets as training). MPE is reference §8.1 (§5.1: prediction and truth on
@@ -152,6 +157,44 @@ def fk_positions(rotmat, parents, offsets):
             G[:, j] = G[:, a] @ rotmat[:, j]
             pos[:, j] = pos[:, a] + G[:, a] @ offsets[j]
     return pos
+
+
+def decoder_forward_folded(dec, t, z_l, z_g, dtype=torch.float32):
+    """The field's forward (ref.NeuralMotionField.forward, same parameters and outputs) for a batch that
+    shares one time grid, computed faster for training. Each block's product is split by input columns:
+    the PE columns once for the T frames, the latent columns once per window, and only the h columns per
+    frame, which halves the arithmetic and skips the concatenations. dtype bfloat16 runs the products in
+    bfloat16 (float32 accumulation; weights kept in float32, LayerNorm, ReLU and everything after the heads
+    in float32), about 1.5x faster again on CPUs with AVX512-BF16. t: (B, T, 1) with the same times in
+    every row (only row 0 is read)."""
+    pe = dec.positional_encoding(t[:1])  # (1, T, P)
+    P, H = pe.shape[-1], dec.hidden
+
+    def product(x, w, b=None):
+        return F.linear(x.to(dtype), w.to(dtype), None if b is None else b.to(dtype)).float()
+
+    def block(i, h, z):
+        m = dec.mlp[i]
+        w = m.fc.weight
+        off = 0 if i == 0 else H
+        x = product(pe, w[:, off:off + P]) + product(z, w[:, off + P:], m.fc.bias).unsqueeze(1)
+        if h is not None:
+            x = product(h, w[:, :H]) + x
+        if m.norm_layer is not None:
+            x = m.norm_layer(x)
+        return m.activation(x)
+
+    h = block(0, None, z_l)
+    for i in range(1, dec.local_layer + 1):
+        h = block(i, h, z_l)
+    head = dec.local_linear[0]
+    local = product(h, head.weight, head.bias)
+    zz = torch.cat([z_l, z_g], dim=-1)
+    g = h
+    for i in range(dec.local_layer + 1, dec.num_layers):
+        g = block(i, g, zz)
+    head = dec.global_linear[0]
+    return local, product(g, head.weight, head.bias)
 
 
 class WindowSet:
@@ -423,7 +466,14 @@ class Trainer:
 
     def decode(self, z_l, z_g):
         B = z_l.shape[0]
-        local, glob = self.decoder(self.t.expand(B, -1, -1), z_l, z_g)
+        t = self.t.expand(B, -1, -1)
+        if self.decoder.training and z_l is not None and z_g is not None:
+            # training steps: the folded products (--bf16: in bfloat16); validation and conversion use the
+            # reference forward in float32, as the blob's decoders do
+            dtype = torch.bfloat16 if self.args.bf16 else torch.float32
+            local, glob = decoder_forward_folded(self.decoder, t, z_l, z_g, dtype)
+        else:
+            local, glob = self.decoder(t, z_l, z_g)
         G = six_to_mat(local.reshape(B, WINDOW, self.J, 6))
         eye = torch.eye(3).expand(B, WINDOW, 1, 3, 3)
         G = torch.cat([eye, G[:, :, 1:]], dim=2)  # root := identity (root_transform)
@@ -781,6 +831,8 @@ def main(argv=None):
                         "(nemf_motion.untwist_half_turns; positions unchanged); validation clips stay as captured")
     p.add_argument("--clip-balance", type=float, default=0.0,
                    help="draw training windows with probability ~ (windows of their clip)^-A (0: every window alike)")
+    p.add_argument("--bf16", action="store_true",
+                   help="training steps run the decoder's products in bfloat16 (validation stays float32)")
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="a few clips, a tiny model, a few iterations (CI)")

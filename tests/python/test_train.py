@@ -22,6 +22,35 @@ class TrainingInputsTest(unittest.TestCase):
         import nemf_train
         self.np, self.nt = np, nemf_train
 
+    def test_folded_decoder_forward_matches_the_reference(self):
+        import torch
+        import nemf_reference as ref
+        torch.manual_seed(3)
+        dec = ref.NeuralMotionField(64, 48, 16, 7, 6 * 5, 18)
+        # non-zero LayerNorm affine parameters, so that every parameter takes part
+        for m in dec.mlp:
+            m.norm_layer.weight.data.uniform_(0.5, 1.5)
+            m.norm_layer.bias.data.uniform_(-0.2, 0.2)
+        B, T = 3, 40
+        t = (torch.arange(T, dtype=torch.float32) / T * 2 - 1).reshape(1, T, 1).expand(B, -1, -1)
+        z_l, z_g = torch.randn(B, 48), torch.randn(B, 16)
+        want_l, want_g = dec(t, z_l, z_g)
+        got_l, got_g = self.nt.decoder_forward_folded(dec, t, z_l, z_g)
+        self.assertLess(float((got_l - want_l).abs().max()), 1e-5)
+        self.assertLess(float((got_g - want_g).abs().max()), 1e-5)
+        # the gradients agree too (what training uses)
+        g_ref = torch.autograd.grad((want_l.square().sum() + want_g.sum()), list(dec.parameters()))
+        got_l, got_g = self.nt.decoder_forward_folded(dec, t, z_l, z_g)
+        g_fold = torch.autograd.grad((got_l.square().sum() + got_g.sum()), list(dec.parameters()))
+        for a, b in zip(g_ref, g_fold):
+            self.assertLess(float((a - b).abs().max()), 1e-4 * (1 + float(a.abs().max())))
+        # bfloat16 products: close to float32 (8-bit mantissas, float32 accumulation), not equal
+        bl, bg = self.nt.decoder_forward_folded(dec, t, z_l, z_g, torch.bfloat16)
+        self.assertEqual(bl.dtype, torch.float32)
+        err = float((bl - want_l).abs().max()) / float(want_l.abs().max())
+        self.assertGreater(err, 0.0)
+        self.assertLess(err, 0.05)
+
     def test_heading_velocity_removes_the_yaw(self):
         # The cases of tests/test_reconstruct.cpp (C++ window_features with 9 global channels).
         np = self.np
