@@ -1038,6 +1038,14 @@ def main(argv=None):
         torch.save(tr.lenc.state_dict(), os.path.join(args.out, "local_encoder.pth"))
         torch.save(tr.genc.state_dict(), os.path.join(args.out, "global_encoder.pth"))
 
+    # The last iterate too (DIR/last/*.pth, usable with --init DIR/last), with its validation in the report:
+    # the best validation loss includes the global terms, which stage 2 retrains, so a later iterate with
+    # lower MPE / MRE can lose to an earlier one (build/train_s11: best loss at 11,250 of 21,903 iterations).
+    last = dict(tr.validate(val), iteration=it)
+    os.makedirs(os.path.join(args.out, "last"), exist_ok=True)
+    for mod, name in ((tr.decoder, "nemf.pth"), (tr.lenc, "local_encoder.pth"), (tr.genc, "global_encoder.pth")):
+        torch.save(mod.state_dict(), os.path.join(args.out, "last", name))
+
     load = lambda name: torch.load(os.path.join(args.out, name), map_location="cpu")  # noqa: E731
     conv = nemf_convert.build(load("nemf.pth"), WINDOW, FPS, skeleton, load("local_encoder.pth"),
                               load("global_encoder.pth"), WINDOW, joint_copies=[],
@@ -1046,7 +1054,7 @@ def main(argv=None):
     with open(blob_path, "wb") as f:
         f.write(conv.blob)
     report = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + (argv or sys.argv[1:])),
-              "iterations": it, "training_minutes": round(minutes, 2), "best": best,
+              "iterations": it, "training_minutes": round(minutes, 2), "best": best, "last": last,
               "metric_definitions": METRIC_DEFINITIONS,
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,
               "padded_clips": padded, "variants": [variant_name("", sp, mi) or "as captured" for sp, mi in variants],
@@ -1057,7 +1065,7 @@ def main(argv=None):
                                                          "clip_balance", "untwist", "lambda_local_rot", "kl_warmup", "global_input", "mirror",
                                                          "time_warp", "pad_short", "target_skeleton", "init",
                                                          "global_only", "lambda_seam", "init_blob", "init_logvar",
-                                                         "encoders_only", "inbetween_fraction")}}
+                                                         "encoders_only", "inbetween_fraction", "bf16")}}
     with open(os.path.join(args.out, "train_report.json"), "w") as f:
         json.dump(report, f, indent=2)
     print("trained %d iterations in %.1f min; best validation (iteration %d): MPE %.2f cm (own skeleton %.2f cm), "

@@ -199,9 +199,9 @@ class InbetweenInputsTest(unittest.TestCase):
 
 @unittest.skipUnless(os.path.isdir(DATA), "needs ../shared/data/mocap/cmu_mb beside the repository")
 class TrainSmokeTest(unittest.TestCase):
-    def run_smoke(self, out, seed):
+    def run_smoke(self, out, seed, extra=()):
         r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--smoke", "--out", out,
-                            "--seed", str(seed), "--data", DATA], capture_output=True, text=True)
+                            "--seed", str(seed), "--data", DATA] + list(extra), capture_output=True, text=True)
         self.assertEqual(r.returncode, 0, r.stderr[-2000:])
         with open(os.path.join(out, "loss_log.csv")) as f:
             rows = list(csv.reader(f))
@@ -218,8 +218,19 @@ class TrainSmokeTest(unittest.TestCase):
             for name in ("nemf.pth", "local_encoder.pth", "global_encoder.pth", "stats.npz", "skeleton.json",
                          "model.nemf", "train_report.json"):
                 self.assertTrue(os.path.exists(os.path.join(d, "a", name)), name)
+            for name in ("nemf.pth", "local_encoder.pth", "global_encoder.pth"):
+                self.assertTrue(os.path.exists(os.path.join(d, "a", "last", name)), name)
             report = json.load(open(os.path.join(d, "a", "train_report.json")))
             self.assertEqual(report["iterations"], 4)
+            self.assertEqual(report["last"]["iteration"], 4)
+            self.assertIn("mre_deg", report["last"])
+            self.assertFalse(report["config"]["bf16"])
+            # --bf16 trains too, deterministically, and differently from float32 products
+            e = self.run_smoke(os.path.join(d, "e"), 5, ["--bf16"])
+            f = self.run_smoke(os.path.join(d, "f"), 5, ["--bf16"])
+            self.assertEqual(strip(e), strip(f))
+            self.assertNotEqual(strip(e), strip(a))
+            self.assertTrue(json.load(open(os.path.join(d, "e", "train_report.json")))["config"]["bf16"])
             self.assertTrue(set(report["validation_clips"]).isdisjoint(report["train_clips"]))
             import sys
             sys.path.insert(0, TOOLS)
