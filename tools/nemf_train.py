@@ -446,6 +446,17 @@ class Trainer:
         self.child = torch.arange(1, J)
         self.parent = torch.tensor(self.parents[1:], dtype=torch.long)
 
+    CHECKPOINT = (("decoder", "nemf.pth"), ("lenc", "local_encoder.pth"), ("genc", "global_encoder.pth"))
+
+    def save_checkpoint(self, folder):
+        os.makedirs(folder, exist_ok=True)
+        for attr, name in self.CHECKPOINT:
+            torch.save(getattr(self, attr).state_dict(), os.path.join(folder, name))
+
+    def load_checkpoint(self, folder):
+        for attr, name in self.CHECKPOINT:
+            getattr(self, attr).load_state_dict(torch.load(os.path.join(folder, name), map_location="cpu"))
+
     def train_mode(self, on):
         for m in (self.decoder, self.lenc, self.genc):
             m.train(on)
@@ -467,7 +478,7 @@ class Trainer:
     def decode(self, z_l, z_g):
         B = z_l.shape[0]
         t = self.t.expand(B, -1, -1)
-        if self.decoder.training and z_l is not None and z_g is not None:
+        if self.decoder.training:
             # training steps: the folded products (--bf16: in bfloat16); validation and conversion use the
             # reference forward in float32, as the blob's decoders do
             dtype = torch.bfloat16 if self.args.bf16 else torch.float32
@@ -704,10 +715,8 @@ def evaluate(args, argv):
     val = WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(skeleton["offsets"]),
                     parents=skeleton["parents"])
     tr = Trainer(args, skeleton, stats)
+    tr.load_checkpoint(d)
     load = lambda name: torch.load(os.path.join(d, name), map_location="cpu")  # noqa: E731
-    tr.decoder.load_state_dict(load("nemf.pth"))
-    tr.lenc.load_state_dict(load("local_encoder.pth"))
-    tr.genc.load_state_dict(load("global_encoder.pth"))
     blob_identical = None
     if args.blob:
         conv = nemf_convert.build(load("nemf.pth"), WINDOW, FPS, skeleton, load("local_encoder.pth"),
@@ -930,8 +939,7 @@ def main(argv=None):
         tr.opt = torch.optim.Adam(list(tr.lenc.parameters()) + list(tr.genc.parameters()), lr=args.lr,
                                   weight_decay=args.weight_decay)
     if args.init:
-        for mod, name in ((tr.decoder, "nemf.pth"), (tr.lenc, "local_encoder.pth"), (tr.genc, "global_encoder.pth")):
-            mod.load_state_dict(torch.load(os.path.join(args.init, name), map_location="cpu"))
+        tr.load_checkpoint(args.init)
     if args.global_only:
         for prm in list(tr.lenc.parameters()) + list(tr.decoder.parameters()):
             prm.requires_grad_(False)
@@ -957,6 +965,7 @@ def main(argv=None):
                       "val_mpe_own_skeleton_cm", "val_inbetween_gap30_mpe_cm",
                       "val_inbetween_every20_mpe_cm"])
         it = 0
+        last = None  # the validation of the newest iterate, when it was validated
         # --clip-balance a: window w drawn with probability proportional to (windows of its clip)^-a, so the
         # short clips (one window each: most runs and dances) are not outweighed by the long ones; 0 is the
         # plain shuffle of the windows (what models/default.nemf was trained with).
@@ -1013,15 +1022,14 @@ def main(argv=None):
                   [float(terms[k]) for k in ("rot", "local_rot", "root", "pos", "root_vel", "height", "contacts", "kl")]
             if it % args.val_every == 0 or it == args.iterations:
                 v = tr.validate(val)
+                last = dict(v, iteration=it)
                 row += [v["loss"], v["mpe_cm"], v["mre_deg"], v["root_travel_ratio"], v["mpe_own_skeleton_cm"]]
                 ib = tr.validate_inbetween(val)
                 v.update(ib)
                 row += [ib["inbetween_gap30_mpe_cm"], ib["inbetween_every20_mpe_cm"]]
                 if best is None or v["loss"] < best["loss"]:
                     best = dict(v, iteration=it)
-                    torch.save(tr.decoder.state_dict(), os.path.join(args.out, "nemf.pth"))
-                    torch.save(tr.lenc.state_dict(), os.path.join(args.out, "local_encoder.pth"))
-                    torch.save(tr.genc.state_dict(), os.path.join(args.out, "global_encoder.pth"))
+                    tr.save_checkpoint(args.out)
             log.writerow(row)
             elapsed = time.time() - start
             done = max(it / args.iterations, elapsed / budget)
@@ -1031,20 +1039,15 @@ def main(argv=None):
                 "%.2f cm" % best["mpe_cm"] if best else "-", elapsed))
     sys.stderr.write("\n")
     minutes = (time.time() - start) / 60
-    if best is None:  # the budget ended before the first validation
-        v = tr.validate(val)
-        best = dict(v, iteration=it)
-        torch.save(tr.decoder.state_dict(), os.path.join(args.out, "nemf.pth"))
-        torch.save(tr.lenc.state_dict(), os.path.join(args.out, "local_encoder.pth"))
-        torch.save(tr.genc.state_dict(), os.path.join(args.out, "global_encoder.pth"))
-
     # The last iterate too (DIR/last/*.pth, usable with --init DIR/last), with its validation in the report:
     # the best validation loss includes the global terms, which stage 2 retrains, so a later iterate with
     # lower MPE / MRE can lose to an earlier one (build/train_s11: best loss at 11,250 of 21,903 iterations).
-    last = dict(tr.validate(val), iteration=it)
-    os.makedirs(os.path.join(args.out, "last"), exist_ok=True)
-    for mod, name in ((tr.decoder, "nemf.pth"), (tr.lenc, "local_encoder.pth"), (tr.genc, "global_encoder.pth")):
-        torch.save(mod.state_dict(), os.path.join(args.out, "last", name))
+    if last is None or last["iteration"] != it:  # the time budget ended between validations
+        last = dict(tr.validate(val), iteration=it)
+    tr.save_checkpoint(os.path.join(args.out, "last"))
+    if best is None:  # the budget ended before the first validation
+        best = dict(last)
+        tr.save_checkpoint(args.out)
 
     load = lambda name: torch.load(os.path.join(args.out, name), map_location="cpu")  # noqa: E731
     conv = nemf_convert.build(load("nemf.pth"), WINDOW, FPS, skeleton, load("local_encoder.pth"),
