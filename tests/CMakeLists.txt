@@ -21,8 +21,15 @@ endif()
 
 # A test executable `name` from `source`, with extra compile DEFINITIONS and OPTIONS (the variants of
 # speed_tests.cmake: NEMF_FORCE_SCALAR, -mno-avx512f).
+# `source` is found in lib/ (the headers' tests) or tools/ (the tools' tests).
 function(nemf_test_target name source)
   cmake_parse_arguments(PARSE_ARGV 2 arg "" "" "DEFINITIONS;OPTIONS")
+  foreach(layer lib tools)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/${source})
+      set(source ${layer}/${source})
+      break()
+    endif()
+  endforeach()
   add_executable(${name} ${source} $<TARGET_OBJECTS:nemf_test_main>)
   target_link_libraries(${name} PRIVATE nemf::nemf doctest::doctest nemf_dev_flags)
   target_compile_definitions(${name} PRIVATE NEMF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NEMF_GOLDEN_DIR="${NEMF_GOLDEN_DIR}"
@@ -93,7 +100,7 @@ endif()
 if(TARGET nemf_cli)
   add_test(NAME cli COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON}
                             -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/cli_work
-                            -DGOLDEN=${NEMF_GOLDEN_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.cmake)
+                            -DGOLDEN=${NEMF_GOLDEN_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli_test.cmake)
   if(NEMF_GENERATE_GOLDEN)
     set_tests_properties(cli PROPERTIES FIXTURES_REQUIRED golden_paper)
   endif()
@@ -126,7 +133,7 @@ if(NEMF_BUILD_FUZZERS)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "NEMF_BUILD_FUZZERS needs clang (CXX=clang++-14)")
   endif()
-  add_executable(fuzz_blob fuzz_blob.cpp)
+  add_executable(fuzz_blob lib/fuzz_blob.cpp)
   target_link_libraries(fuzz_blob PRIVATE nemf::nemf)
   target_compile_options(fuzz_blob PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1)
   target_link_options(fuzz_blob PRIVATE -fsanitize=fuzzer,address,undefined)
@@ -136,7 +143,7 @@ if(NEMF_BUILD_FUZZERS)
   add_test(NAME fuzz_blob
            COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
                    $<TARGET_FILE:fuzz_blob> -max_total_time=${NEMF_FUZZ_SECONDS} -seed=1 -max_len=16384
-                   -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_corpus)
+                   -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work ${CMAKE_CURRENT_SOURCE_DIR}/lib/fuzz_corpus)
   set_tests_properties(fuzz_blob PROPERTIES TIMEOUT 300)
 endif()
 
@@ -186,10 +193,10 @@ if(TARGET nemf_motion AND EXISTS ${NEMF_DEFAULT_REPORT} AND EXISTS ${PROJECT_SOU
                        ENVIRONMENT "${expected_env};NEMF_VALIDATION_CLIPS=${val_clips_escaped}")
 endif()
 
-# Test groups kept in their own files (motion I/O and preparation; kernels and precisions).
-include(${CMAKE_CURRENT_SOURCE_DIR}/motion_tests.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/speed_tests.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/precision_tests.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/inbetween_tests.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/solver_tests.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/fixed_point_tests.cmake OPTIONAL)
+# Test groups kept in their own files: the headers' (lib/) and the tools' (tools/).
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/speed_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/precision_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/inbetween_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/solver_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/fixed_point_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/tools/motion_tests.cmake)

@@ -27,7 +27,7 @@ if(TARGET nemf_motion)
   endif()
 
   # Cross-check: C++ writes the features of one clip, the Python twin computes and compares them.
-  add_executable(motion_features_dump motion_features_dump.cpp)
+  add_executable(motion_features_dump tools/motion_features_dump.cpp)
   target_link_libraries(motion_features_dump PRIVATE nemf_motion nemf_dev_flags)
   if(NEMF_NO_EXCEPTIONS)
     target_compile_options(motion_features_dump PRIVATE -fno-exceptions -fno-rtti)
@@ -59,7 +59,7 @@ if(TARGET nemf_motion)
 endif()
 
 if(NEMF_BUILD_FUZZERS AND TARGET nemf_motion)
-  add_executable(fuzz_bvh fuzz_bvh.cpp)
+  add_executable(fuzz_bvh tools/fuzz_bvh.cpp)
   target_link_libraries(fuzz_bvh PRIVATE nemf_motion)
   target_compile_options(fuzz_bvh PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1)
   target_link_options(fuzz_bvh PRIVATE -fsanitize=fuzzer,address,undefined)
@@ -67,7 +67,7 @@ if(NEMF_BUILD_FUZZERS AND TARGET nemf_motion)
   add_test(NAME fuzz_bvh
            COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
                    $<TARGET_FILE:fuzz_bvh> -max_total_time=${NEMF_FUZZ_SECONDS} -seed=1 -max_len=4096
-                   -dict=${CMAKE_CURRENT_SOURCE_DIR}/fuzz_bvh.dict
-                   -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_corpus_bvh)
+                   -dict=${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_bvh.dict
+                   -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh ${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_corpus_bvh)
   set_tests_properties(fuzz_bvh PROPERTIES TIMEOUT 300)
 endif()

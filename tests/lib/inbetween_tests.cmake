@@ -10,6 +10,6 @@ if(TARGET nemf_cli AND TARGET nemf_motion)
   add_test(NAME inbetween_cli
            COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
                    -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/inbetween_cli_work
-                   -P ${CMAKE_CURRENT_SOURCE_DIR}/inbetween_cli_test.cmake)
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/inbetween_cli_test.cmake)
   set_tests_properties(inbetween_cli PROPERTIES TIMEOUT 600)
 endif()
