@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "nemf/nemf.hpp"
+#include "decode_support.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
     // Exactly `size` bytes at a 64-aligned address, so ASan sees every read past the end.
@@ -35,7 +36,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         nemf::fixed::binding fb;
         if (nemf::fixed::bind(m, zq_l.data(), zq_l.size(), zq_g.data(), zq_g.size(), fmem.data(), fmem.size() * 4, fb))
             for (std::int32_t t : {-(1 << 24), 12345, 0x7FFFFFFF})
-                nemf::fixed::decode_heads(fb, t, fws.data(), fws.size(), fl.data(), fg.data());
+                nemf_test::fixed_heads_one(fb, t, fws.data(), fws.size(), fl.data(), fg.data());
     }
     std::vector<float> z_l(a.z_l_size, 0.5f), z_g(a.z_g_size, -0.5f);
     std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float));
@@ -60,9 +61,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::vector<unsigned char> wsb(nemf::batch_workspace_size_bytes(m, 16));
     std::vector<float> lb(3 * std::size_t{a.local_out}), gb(3 * std::size_t{a.global_out});
     float* gp = a.has_global_head() ? gb.data() : nullptr;
-    nemf::decode_heads_batch(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp);
+    nemf_test::heads_clip(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp);
     nemf::decode_options dyn;
     dyn.activations = nemf::activation_arithmetic::dynamic_int8;
-    nemf::decode_heads_batch(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp, dyn);
+    nemf_test::heads_clip(b, ts, 3, wsb.data(), wsb.size(), lb.data(), gp, dyn);
     return 0;
 }

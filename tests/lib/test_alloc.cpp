@@ -13,6 +13,7 @@
 #include "nemf/nemf.hpp"
 #include "nemf/solver.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 namespace {
 std::atomic<long> g_allocations{0};
@@ -137,11 +138,11 @@ TEST_CASE("the integer-only decoder (single and batched) makes no heap allocatio
                                               binding.size() * 4, b);
     int ok = 0;
     for (std::int64_t i = 0; i < 300; ++i)
-        ok += nemf::fixed::decode_heads(b, nemf::fixed::frame_to_t(m, i, 3), ws.data(), ws.size(), local.data(),
+        ok += nemf_test::fixed_heads_one(b, nemf::fixed::frame_to_t(m, i, 3), ws.data(), ws.size(), local.data(),
                                         global.data()) == nemf::status::ok;
     for (std::int64_t i = 0; i < 50; ++i) tb[i] = nemf::fixed::frame_to_t(m, i, 2);
     for (int k = 0; k < 3; ++k)  // 50 frames in passes of as many as the 64 KB workspace holds
-        ok += nemf::fixed::decode_heads_batch(b, tb.data(), tb.size(), ws.data(), ws.size(), local_b.data(),
+        ok += nemf_test::fixed_heads_clip(b, tb.data(), tb.size(), ws.data(), ws.size(), local_b.data(),
                                               global_b.data()) == nemf::status::ok;
     const long during = g_allocations.load() - before;
     CHECK(r.ok());
@@ -179,13 +180,13 @@ TEST_CASE("the batched decode calls make no heap allocation") {
     ok = ok && nemf::bind(m, z_g.data(), 16, z_l.data(), 8, binding.data() + 4096, 4096 * 4, b[1]).ok();
     for (std::size_t i = 0; i < frames; ++i) who[i] = b[i % 2];
     const std::size_t ws_bytes = nemf::batch_workspace_size_bytes(m, 128);
-    ok = ok && nemf::decode_frames(b[0], t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
-    ok = ok && nemf::decode_frames_characters(who, t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
-    ok = ok && nemf::decode_heads_batch(b[0], t.data(), frames, ws.data(), ws_bytes, local.data(), global.data()) ==
+    ok = ok && nemf_test::frames_clip(b[0], t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
+    ok = ok && nemf_test::frames_characters(who, t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
+    ok = ok && nemf_test::heads_clip(b[0], t.data(), frames, ws.data(), ws_bytes, local.data(), global.data()) ==
                    nemf::status::ok;
-    ok = ok && nemf::decode_heads_characters(who, t.data(), frames, ws.data(), ws_bytes, local.data(), nullptr) ==
+    ok = ok && nemf_test::heads_characters(who, t.data(), frames, ws.data(), ws_bytes, local.data(), nullptr) ==
                    nemf::status::ok;
-    ok = ok && nemf::decode_frames(b[1], t.data() + 50, 100, ws.data(), ws_bytes,
+    ok = ok && nemf_test::frames_clip(b[1], t.data() + 50, 100, ws.data(), ws_bytes,
                                    nemf::frame_outputs_at(out, m.arch(), 50)) == nemf::status::ok;
     const long during = g_allocations.load() - before;
     CHECK(ok);
@@ -215,8 +216,8 @@ TEST_CASE("the batched calls with 8-bit dynamic activations make no heap allocat
 
     const long before = g_allocations.load();
     bool ok = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * 4, b).ok();
-    ok = ok && nemf::decode_frames(b, t.data(), frames, ws.data(), ws_bytes, out, dyn) == nemf::status::ok;
-    ok = ok && nemf::decode_heads_batch(b, t.data(), frames, ws.data(), ws_bytes, local.data(), global.data(), dyn) ==
+    ok = ok && nemf_test::frames_clip(b, t.data(), frames, ws.data(), ws_bytes, out, dyn) == nemf::status::ok;
+    ok = ok && nemf_test::heads_clip(b, t.data(), frames, ws.data(), ws_bytes, local.data(), global.data(), dyn) ==
                    nemf::status::ok;
     const long during = g_allocations.load() - before;
     CHECK(ok);

@@ -9,6 +9,7 @@
 
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 using nemf_test::aligned_buffer;
 
@@ -130,15 +131,15 @@ TEST_CASE("format v3: every decode path gives the same bits as the v1 / v2 layou
             o.batch.resize(frames * w);
             aligned_buffer ws1(nemf::workspace_size_bytes(m)), wsb(nemf::batch_workspace_size_bytes(m, frames));
             for (std::size_t f = 0; f < frames; ++f)
-                REQUIRE(nemf::decode_heads(b, t[f], ws1.data(), ws1.size(), o.single.data() + f * a.local_out,
+                REQUIRE(nemf_test::heads_one(b, t[f], ws1.data(), ws1.size(), o.single.data() + f * a.local_out,
                                            o.single.data() + frames * a.local_out + f * a.global_out) == nemf::status::ok);
-            REQUIRE(nemf::decode_heads_batch(b, t.data(), frames, wsb.data(), wsb.size(), o.batch.data(),
+            REQUIRE(nemf_test::heads_clip(b, t.data(), frames, wsb.data(), wsb.size(), o.batch.data(),
                                              o.batch.data() + frames * a.local_out) == nemf::status::ok);
             if (m.weight_precision() == nemf::dtype::i8) {
                 nemf::decode_options opt;
                 opt.activations = nemf::activation_arithmetic::dynamic_int8;
                 o.dynamic.resize(frames * w);
-                REQUIRE(nemf::decode_heads_batch(b, t.data(), frames, wsb.data(), wsb.size(), o.dynamic.data(),
+                REQUIRE(nemf_test::heads_clip(b, t.data(), frames, wsb.data(), wsb.size(), o.dynamic.data(),
                                                  o.dynamic.data() + frames * a.local_out, opt) == nemf::status::ok);
             }
         };
@@ -245,8 +246,8 @@ TEST_CASE("skipping the global head leaves the local head unchanged") {
     REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b).ok());
     aligned_buffer ws(nemf::workspace_size_bytes(m));
     std::vector<float> l1(a.local_out), l2(a.local_out), g(a.global_out);
-    REQUIRE(nemf::decode_heads(b, 0.7f, ws.data(), ws.size(), l1.data(), g.data()) == nemf::status::ok);
-    REQUIRE(nemf::decode_heads(b, 0.7f, ws.data(), ws.size(), l2.data(), nullptr) == nemf::status::ok);
+    REQUIRE(nemf_test::heads_one(b, 0.7f, ws.data(), ws.size(), l1.data(), g.data()) == nemf::status::ok);
+    REQUIRE(nemf_test::heads_one(b, 0.7f, ws.data(), ws.size(), l2.data(), nullptr) == nemf::status::ok);
     CHECK(l1 == l2);
 }
 
@@ -263,7 +264,7 @@ TEST_CASE("one model and one binding serve several threads, each with its own wo
     auto worker = [&](int id) {
         aligned_buffer ws(nemf::workspace_size_bytes(m));
         for (int i = 0; i < frames; ++i)
-            nemf::decode_heads(b, nemf::frame_to_t(m, i), ws.data(), ws.size(), results[id].data() + i * a.local_out, nullptr);
+            nemf_test::heads_one(b, nemf::frame_to_t(m, i), ws.data(), ws.size(), results[id].data() + i * a.local_out, nullptr);
     };
     std::thread t0(worker, 0), t1(worker, 1);
     t0.join();

@@ -19,6 +19,7 @@
 #include "nemf/fixed_point.hpp"
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 using namespace nemf_test;
 
@@ -97,7 +98,7 @@ std::size_t mismatches_against_golden(const std::string& blob_path, const std::s
                                                   binding_mem.data(), binding_mem.size(), b);
         REQUIRE_MESSAGE(br.ok(), br.message);
         for (std::size_t f = 0; f < c.t.size(); ++f) {
-            REQUIRE(nemf::fixed::decode_heads(b, c.t[f], ws.data(), ws.size(), local.data(),
+            REQUIRE(nemf_test::fixed_heads_one(b, c.t[f], ws.data(), ws.size(), local.data(),
                                               g.global_out ? global.data() : nullptr) == nemf::status::ok);
             for (std::uint32_t o = 0; o < g.local_out; ++o, ++compared)
                 if (local[o] != c.local[f * g.local_out + o]) {
@@ -117,7 +118,7 @@ std::size_t mismatches_against_golden(const std::string& blob_path, const std::s
             CAPTURE(pass);
             std::vector<unsigned char> bws(pass == 1 ? nemf::fixed::workspace_size_bytes(m) : nemf::fixed::batch_workspace_size_bytes(m, pass));
             std::vector<std::int32_t> bl(n * g.local_out), bg(n * g.global_out + 1);
-            REQUIRE(nemf::fixed::decode_heads_batch(b, c.t.data(), n, bws.data(), bws.size(), bl.data(),
+            REQUIRE(nemf_test::fixed_heads_clip(b, c.t.data(), n, bws.data(), bws.size(), bl.data(),
                                                     g.global_out ? bg.data() : nullptr) == nemf::status::ok);
             std::size_t batch_bad = 0;
             for (std::size_t k = 0; k < n * g.local_out; ++k) batch_bad += bl[k] != c.local[k];
@@ -202,10 +203,10 @@ void integer_against_float(const std::string& fixed_path, const std::string& ref
         REQUIRE(nemf::bind(rm, zl.data(), zl.size(), zg.data(), zg.size(), rbm.data(), rbm.size(), rbind).ok());
         for (std::int64_t k = 0; k < a.clip_length; ++k) {
             const std::int32_t tq = nemf::fixed::frame_to_t(fm, k);
-            REQUIRE(nemf::fixed::decode_heads(fbind, tq, fws.data(), fws.size(), li.data(), gi.data()) == nemf::status::ok);
+            REQUIRE(nemf_test::fixed_heads_one(fbind, tq, fws.data(), fws.size(), li.data(), gi.data()) == nemf::status::ok);
             const float t = static_cast<float>(nemf::fixed::to_double(tq, nemf::fixed::t_exponent));
-            REQUIRE(nemf::decode_heads(rbind, t, rws.data(), rws.size(), lf.data(), gf.data()) == nemf::status::ok);
-            REQUIRE(nemf::decode_heads(qbind, t, rws.data(), rws.size(), lq.data(), gq.data()) == nemf::status::ok);
+            REQUIRE(nemf_test::heads_one(rbind, t, rws.data(), rws.size(), lf.data(), gf.data()) == nemf::status::ok);
+            REQUIRE(nemf_test::heads_one(qbind, t, rws.data(), rws.size(), lq.data(), gq.data()) == nemf::status::ok);
             for (std::uint32_t j = 0; j + 6 <= a.local_out; j += 6) {
                 float d6i[6], d6f[6];
                 double norm = 0;
@@ -301,32 +302,32 @@ TEST_CASE("fixed point: API errors") {
     CHECK(nemf::fixed::bind(m, zl.data(), zl.size(), zg.data(), zg.size(), mem.data() + 1, mem.size() - 1, fb).code == nemf::status::misaligned_buffer);
     CHECK(nemf::fixed::bind(m, zl.data(), zl.size(), zg.data(), zg.size(), mem.data(), 8, fb).code == nemf::status::buffer_too_small);
     std::vector<std::int32_t> local(m.arch().local_out), global(m.arch().global_out);
-    CHECK(nemf::fixed::decode_heads(fb, 0, ws.data(), ws.size(), local.data(), global.data()) == nemf::status::binding_mismatch);
+    CHECK(nemf_test::fixed_heads_one(fb, 0, ws.data(), ws.size(), local.data(), global.data()) == nemf::status::binding_mismatch);
     REQUIRE(nemf::fixed::bind(m, zl.data(), zl.size(), zg.data(), zg.size(), mem.data(), mem.size(), fb).ok());
     CHECK(fb.is_bound_to(m));
-    CHECK(nemf::fixed::decode_heads(fb, 0, ws.data(), ws.size() - 1, local.data(), global.data()) == nemf::status::buffer_too_small);
-    CHECK(nemf::fixed::decode_heads(fb, 0, nullptr, ws.size(), local.data(), global.data()) == nemf::status::null_argument);
-    CHECK(nemf::fixed::decode_heads(fb, 0, ws.data(), ws.size(), nullptr, global.data()) == nemf::status::null_argument);
+    CHECK(nemf_test::fixed_heads_one(fb, 0, ws.data(), ws.size() - 1, local.data(), global.data()) == nemf::status::buffer_too_small);
+    CHECK(nemf_test::fixed_heads_one(fb, 0, nullptr, ws.size(), local.data(), global.data()) == nemf::status::null_argument);
+    CHECK(nemf_test::fixed_heads_one(fb, 0, ws.data(), ws.size(), nullptr, global.data()) == nemf::status::null_argument);
     // Extreme t and latents saturate instead of overflowing (UBSan stage checks there is no UB).
     for (std::int32_t t : {INT32_MIN, INT32_MAX, 0, -(1 << 24)}) {
-        CHECK(nemf::fixed::decode_heads(fb, t, ws.data(), ws.size(), local.data(), global.data()) == nemf::status::ok);
+        CHECK(nemf_test::fixed_heads_one(fb, t, ws.data(), ws.size(), local.data(), global.data()) == nemf::status::ok);
     }
     std::vector<std::int16_t> zmax(m.arch().z_l_size, 32767), zmin(m.arch().z_g_size, -32768);
     REQUIRE(nemf::fixed::bind(m, zmax.data(), zmax.size(), zmin.data(), zmin.size(), mem.data(), mem.size(), fb).ok());
-    CHECK(nemf::fixed::decode_heads(fb, INT32_MAX, ws.data(), ws.size(), local.data(), nullptr) == nemf::status::ok);
+    CHECK(nemf_test::fixed_heads_one(fb, INT32_MAX, ws.data(), ws.size(), local.data(), nullptr) == nemf::status::ok);
     // The batched call: the same checks, and nothing to do for no frames.
     const std::int32_t ts[3] = {0, 1 << 20, -(1 << 23)};
     std::vector<std::int32_t> local3(3 * m.arch().local_out);
-    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 3, ws.data(), ws.size() - 1, local3.data(), nullptr) == nemf::status::buffer_too_small);
-    CHECK(nemf::fixed::decode_heads_batch(fb, nullptr, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::null_argument);
-    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 0, nullptr, 0, nullptr, nullptr) == nemf::status::ok);
-    CHECK(nemf::fixed::decode_heads_batch(fb, ts, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::ok);
+    CHECK(nemf_test::fixed_heads_clip(fb, ts, 3, ws.data(), ws.size() - 1, local3.data(), nullptr) == nemf::status::buffer_too_small);
+    CHECK(nemf_test::fixed_heads_clip(fb, nullptr, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::null_argument);
+    CHECK(nemf_test::fixed_heads_clip(fb, ts, 0, nullptr, 0, nullptr, nullptr) == nemf::status::ok);
+    CHECK(nemf_test::fixed_heads_clip(fb, ts, 3, ws.data(), ws.size(), local3.data(), nullptr) == nemf::status::ok);
     CHECK(nemf::fixed::batch_workspace_size_bytes(m, 1000) == nemf::fixed::batch_workspace_size_bytes(m, 128));
     CHECK(nemf::fixed::batch_workspace_size_bytes(m, 0) == nemf::fixed::workspace_size_bytes(m));
     CHECK(nemf::fixed::batch_workspace_size_bytes(pm, 4) == 0);
     // A workspace at an odd address works (the call aligns it).
     std::vector<unsigned char> ws2(ws.size() + 1);
-    CHECK(nemf::fixed::decode_heads(fb, 0, ws2.data() + 1, ws.size(), local.data(), nullptr) == nemf::status::ok);
+    CHECK(nemf_test::fixed_heads_one(fb, 0, ws2.data() + 1, ws.size(), local.data(), nullptr) == nemf::status::ok);
 }
 
 TEST_CASE("fixed point: corrupt FXPT sections are refused") {

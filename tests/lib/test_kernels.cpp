@@ -15,6 +15,7 @@
 
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 namespace k = nemf::kernels;
 using nemf_test::aligned_buffer;
@@ -603,7 +604,7 @@ TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_head
         aligned_buffer ws(nemf::batch_workspace_size_bytes(m, frames_per_pass) + 3);
         frame_arrays batch(a, count);
         // An odd workspace address: the calls align it themselves.
-        REQUIRE(nemf::decode_frames(clip.b, t.data(), count, ws.data() + 3, ws.size() - 3, batch.out) == nemf::status::ok);
+        REQUIRE(nemf_test::frames_clip(clip.b, t.data(), count, ws.data() + 3, ws.size() - 3, batch.out) == nemf::status::ok);
         double d = 0, dh = 0;
         bool same_as_single = true, same_as_reference = true;
         for (std::size_t i = 0; i < count; ++i) {
@@ -626,9 +627,9 @@ TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_head
         }
 
         std::vector<float> local(count * a.local_out), global(count * a.global_out), local_only(count * a.local_out);
-        REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), count, ws.data(), ws.size(), local.data(), global.data()) ==
+        REQUIRE(nemf_test::heads_clip(clip.b, t.data(), count, ws.data(), ws.size(), local.data(), global.data()) ==
                 nemf::status::ok);
-        REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), count, ws.data(), ws.size(), local_only.data(), nullptr) ==
+        REQUIRE(nemf_test::heads_clip(clip.b, t.data(), count, ws.data(), ws.size(), local_only.data(), nullptr) ==
                 nemf::status::ok);
         CHECK(local == batch.local);
         CHECK(global == batch.global);
@@ -636,7 +637,7 @@ TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_head
     }
     // decode_heads is the batch of one.
     std::vector<float> l1(a.local_out), g1(a.global_out);
-    REQUIRE(nemf::decode_heads(clip.b, t[17], ws1.data(), ws1.size(), l1.data(), g1.data()) == nemf::status::ok);
+    REQUIRE(nemf_test::heads_one(clip.b, t[17], ws1.data(), ws1.size(), l1.data(), g1.data()) == nemf::status::ok);
     CHECK(std::memcmp(l1.data(), &single.local[17 * a.local_out], a.local_out * 4) == 0);
     CHECK(std::memcmp(g1.data(), &single.global[17 * a.global_out], a.global_out * 4) == 0);
 }
@@ -660,7 +661,7 @@ TEST_CASE("decode_frames_characters decodes many bindings of one model at once")
     for (std::size_t i = 0; i < count; ++i)
         REQUIRE(nemf::decode_frame(who[i], t[i], ws.data(), ws.size(), nemf::frame_outputs_at(single.out, a, i)) ==
                 nemf::status::ok);
-    REQUIRE(nemf::decode_frames_characters(who.data(), t.data(), count, ws.data(), ws.size(), many.out) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_characters(who.data(), t.data(), count, ws.data(), ws.size(), many.out) == nemf::status::ok);
     double d = 0, dh = 0;
     for (std::size_t i = 0; i < count; ++i) d = std::max(d, many.diff(single, i, i, a)), dh = std::max(dh, many.head_diff(single, i, i, a));
     INFO("max |characters - single| = " << d << " (heads " << dh << ")");
@@ -674,12 +675,12 @@ TEST_CASE("decode_frames_characters decodes many bindings of one model at once")
         for (std::size_t i = 0; i < count; ++i)
             if ((i * 5) % clips.size() == c) tc.push_back(t[i]), idx.push_back(i);
         frame_arrays alone(a, tc.size());
-        REQUIRE(nemf::decode_frames(clips[c].b, tc.data(), tc.size(), ws.data(), ws.size(), alone.out) == nemf::status::ok);
+        REQUIRE(nemf_test::frames_clip(clips[c].b, tc.data(), tc.size(), ws.data(), ws.size(), alone.out) == nemf::status::ok);
         for (std::size_t k = 0; k < idx.size(); ++k) same = same && alone.same_frame(many, k, idx[k], a);
     }
     CHECK(same);
     std::vector<float> local(count * a.local_out), global(count * a.global_out);
-    REQUIRE(nemf::decode_heads_characters(who.data(), t.data(), count, ws.data(), ws.size(), local.data(),
+    REQUIRE(nemf_test::heads_characters(who.data(), t.data(), count, ws.data(), ws.size(), local.data(),
                                           global.data()) == nemf::status::ok);
     CHECK(local == many.local);
     CHECK(global == many.global);
@@ -695,7 +696,7 @@ TEST_CASE("a batch split into frame ranges over caller threads gives the same fr
     for (std::size_t i = 0; i < count; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.5);
     frame_arrays whole(a, count), split(a, count);
     aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
-    REQUIRE(nemf::decode_frames(clip.b, t.data(), count, ws.data(), ws.size(), whole.out) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(clip.b, t.data(), count, ws.data(), ws.size(), whole.out) == nemf::status::ok);
     const int threads = 3;
     std::vector<aligned_buffer> wss(threads, aligned_buffer(nemf::batch_workspace_size_bytes(m, 32)));
     std::vector<nemf::status> st(threads, nemf::status::bad_argument);
@@ -703,7 +704,7 @@ TEST_CASE("a batch split into frame ranges over caller threads gives the same fr
     for (int i = 0; i < threads; ++i) {
         const std::size_t first = count * i / threads, last = count * (i + 1) / threads;
         pool.emplace_back([&, i, first, last] {
-            st[i] = nemf::decode_frames(clip.b, t.data() + first, last - first, wss[i].data(), wss[i].size(),
+            st[i] = nemf_test::frames_clip(clip.b, t.data() + first, last - first, wss[i].data(), wss[i].size(),
                                         nemf::frame_outputs_at(split.out, a, first));
         });
     }
@@ -724,31 +725,31 @@ TEST_CASE("the batched calls check their arguments") {
     aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 8));
     std::vector<float> t = {0.0f, 0.5f, -0.25f}, local(3 * a.local_out), global(3 * a.global_out);
     using nemf::status;
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr) == status::null_argument);
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), nemf::workspace_size_bytes(m) - 65, local.data(),
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr) == status::null_argument);
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 3, ws.data(), nemf::workspace_size_bytes(m) - 65, local.data(),
                                    nullptr) == status::buffer_too_small);
-    CHECK(nemf::decode_heads_batch(clip.b, nullptr, 3, ws.data(), ws.size(), local.data(), nullptr) == status::null_argument);
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 0, ws.data(), ws.size(), local.data(), nullptr) == status::ok);
+    CHECK(nemf_test::heads_clip(clip.b, nullptr, 3, ws.data(), ws.size(), local.data(), nullptr) == status::null_argument);
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 0, ws.data(), ws.size(), local.data(), nullptr) == status::ok);
     nemf::latent_binding unbound;
-    CHECK(nemf::decode_heads_batch(unbound, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
+    CHECK(nemf_test::heads_clip(unbound, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
           status::binding_mismatch);
     t[2] = std::numeric_limits<float>::infinity();
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr) ==
           status::non_finite_input);
     t[2] = 0.1f;
     nemf::frame_outputs out;
     out.local_head = local.data();
-    CHECK(nemf::decode_frames(clip.b, t.data(), 3, ws.data(), ws.size(), out) == status::ok);
+    CHECK(nemf_test::frames_clip(clip.b, t.data(), 3, ws.data(), ws.size(), out) == status::ok);
     // Bindings of two different models cannot share a call.
     small_model other;
     bound_clip foreign(other.m, 1);
     const nemf::latent_binding mixed[3] = {clip.b, foreign.b, clip.b};
-    CHECK(nemf::decode_heads_characters(mixed, t.data(), 3, ws.data(), ws.size(), local.data(), global.data()) ==
+    CHECK(nemf_test::heads_characters(mixed, t.data(), 3, ws.data(), ws.size(), local.data(), global.data()) ==
           status::binding_mismatch);
-    CHECK(nemf::decode_frames_characters(mixed, t.data(), 3, ws.data(), ws.size(), out) == status::binding_mismatch);
-    CHECK(nemf::decode_frames_characters(nullptr, t.data(), 3, ws.data(), ws.size(), out) == status::null_argument);
-    CHECK(nemf::decode_frames_characters(mixed, t.data(), 0, ws.data(), ws.size(), out) == status::ok);
-    CHECK(nemf::decode_heads_characters(mixed, nullptr, 0, nullptr, 0, nullptr, nullptr) == status::ok);
+    CHECK(nemf_test::frames_characters(mixed, t.data(), 3, ws.data(), ws.size(), out) == status::binding_mismatch);
+    CHECK(nemf_test::frames_characters(nullptr, t.data(), 3, ws.data(), ws.size(), out) == status::null_argument);
+    CHECK(nemf_test::frames_characters(mixed, t.data(), 0, ws.data(), ws.size(), out) == status::ok);
+    CHECK(nemf_test::heads_characters(mixed, nullptr, 0, nullptr, 0, nullptr, nullptr) == status::ok);
     CHECK(nemf::batch_workspace_size_bytes(nemf::model{}, 4) == 0);
     CHECK(nemf::batch_workspace_size_bytes(m, 1000) == nemf::batch_workspace_size_bytes(m, 128));
 }
@@ -766,20 +767,20 @@ TEST_CASE("dynamic_int8: frames are independent of their batch, characters and t
     dyn.activations = nemf::activation_arithmetic::dynamic_int8;
     aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128)), ws16(nemf::batch_workspace_size_bytes(m, 16));
     frame_arrays all(a, frames), one(a, frames), split(a, frames), flt(a, frames), chars(a, frames);
-    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), all.out, dyn) == nemf::status::ok);
-    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), flt.out) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(clip.b, t.data(), frames, ws.data(), ws.size(), all.out, dyn) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(clip.b, t.data(), frames, ws.data(), ws.size(), flt.out) == nemf::status::ok);
     for (std::size_t f = 0; f < frames; ++f)  // one frame per call, the 16-frame workspace
-        REQUIRE(nemf::decode_frames(clip.b, t.data() + f, 1, ws16.data(), ws16.size(), nemf::frame_outputs_at(one.out, a, f),
+        REQUIRE(nemf_test::frames_clip(clip.b, t.data() + f, 1, ws16.data(), ws16.size(), nemf::frame_outputs_at(one.out, a, f),
                                     dyn) == nemf::status::ok);
     for (std::size_t first = 0; first < frames; first += 37)  // uneven ranges, as threads would take them
-        REQUIRE(nemf::decode_frames(clip.b, t.data() + first, std::min<std::size_t>(37, frames - first), ws16.data(),
+        REQUIRE(nemf_test::frames_clip(clip.b, t.data() + first, std::min<std::size_t>(37, frames - first), ws16.data(),
                                     ws16.size(), nemf::frame_outputs_at(split.out, a, first), dyn) == nemf::status::ok);
     std::vector<nemf::latent_binding> who(frames);
     for (std::size_t i = 0; i < frames; ++i) who[i] = i % 2 ? other.b : clip.b;
-    REQUIRE(nemf::decode_frames_characters(who.data(), t.data(), frames, ws.data(), ws.size(), chars.out, dyn) ==
+    REQUIRE(nemf_test::frames_characters(who.data(), t.data(), frames, ws.data(), ws.size(), chars.out, dyn) ==
             nemf::status::ok);
     frame_arrays other_all(a, frames);
-    REQUIRE(nemf::decode_frames(other.b, t.data(), frames, ws.data(), ws.size(), other_all.out, dyn) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(other.b, t.data(), frames, ws.data(), ws.size(), other_all.out, dyn) == nemf::status::ok);
     std::size_t differ = 0, float_same = 0;
     double max_head = 0;
     for (std::size_t f = 0; f < frames; ++f) {
@@ -796,26 +797,26 @@ TEST_CASE("dynamic_int8: frames are independent of their batch, characters and t
     CHECK(max_head > 0);
     CHECK(max_head < 0.05);
     std::vector<float> local(frames * a.local_out), global(frames * a.global_out);
-    REQUIRE(nemf::decode_heads_batch(clip.b, t.data(), frames, ws.data(), ws.size(), local.data(), global.data(), dyn) ==
+    REQUIRE(nemf_test::heads_clip(clip.b, t.data(), frames, ws.data(), ws.size(), local.data(), global.data(), dyn) ==
             nemf::status::ok);
     CHECK(std::memcmp(local.data(), all.local.data(), local.size() * 4) == 0);
     CHECK(std::memcmp(global.data(), all.global.data(), global.size() * 4) == 0);
-    REQUIRE(nemf::decode_heads_characters(who.data(), t.data(), frames, ws.data(), ws.size(), local.data(), global.data(),
+    REQUIRE(nemf_test::heads_characters(who.data(), t.data(), frames, ws.data(), ws.size(), local.data(), global.data(),
                                           dyn) == nemf::status::ok);
     CHECK(std::memcmp(local.data(), chars.local.data(), local.size() * 4) == 0);
 
     using nemf::status;
     // Passes of whole vector lanes: the single-frame workspace is too small for this mode.
     aligned_buffer ws1(nemf::workspace_size_bytes(m));
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 1, ws1.data(), ws1.size(), local.data(), nullptr, dyn) ==
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 1, ws1.data(), ws1.size(), local.data(), nullptr, dyn) ==
           status::buffer_too_small);
-    CHECK(nemf::decode_frames(clip.b, t.data(), 3, ws1.data(), ws1.size(), all.out, dyn) == status::buffer_too_small);
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr, dyn) == status::null_argument);
+    CHECK(nemf_test::frames_clip(clip.b, t.data(), 3, ws1.data(), ws1.size(), all.out, dyn) == status::buffer_too_small);
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 3, nullptr, 0, local.data(), nullptr, dyn) == status::null_argument);
     nemf::decode_options bogus;
     bogus.activations = static_cast<nemf::activation_arithmetic>(7);
-    CHECK(nemf::decode_heads_batch(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr, bogus) ==
+    CHECK(nemf_test::heads_clip(clip.b, t.data(), 3, ws.data(), ws.size(), local.data(), nullptr, bogus) ==
           status::bad_argument);
-    CHECK(nemf::decode_frames_characters(who.data(), t.data(), 3, ws.data(), ws.size(), all.out, bogus) == status::bad_argument);
+    CHECK(nemf_test::frames_characters(who.data(), t.data(), 3, ws.data(), ws.size(), all.out, bogus) == status::bad_argument);
 }
 
 TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batched results within float rounding") {
@@ -830,8 +831,8 @@ TEST_CASE("dynamic_int8 on a float model multiplies in float: the float32 batche
     dyn.activations = nemf::activation_arithmetic::dynamic_int8;
     aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 64));
     frame_arrays d(a, frames), f32(a, frames);
-    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), d.out, dyn) == nemf::status::ok);
-    REQUIRE(nemf::decode_frames(clip.b, t.data(), frames, ws.data(), ws.size(), f32.out) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(clip.b, t.data(), frames, ws.data(), ws.size(), d.out, dyn) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(clip.b, t.data(), frames, ws.data(), ws.size(), f32.out) == nemf::status::ok);
     double worst = 0;
     for (std::size_t f = 0; f < frames; ++f) worst = std::max(worst, d.head_diff(f32, f, f, a));
     // h and PE as two products instead of one: the same terms summed in another order (measured 4e-7).
@@ -851,7 +852,7 @@ TEST_CASE("batched decode matches the committed golden outputs (small fixture)")
         nemf::latent_binding b;
         REQUIRE(nemf::bind(m, c.z_l.data(), c.z_l.size(), c.z_g.data(), c.z_g.size(), mem.data(), mem.size() * 4, b).ok());
         frame_arrays fa(a, c.t.size());
-        REQUIRE(nemf::decode_frames(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
+        REQUIRE(nemf_test::frames_clip(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
         for (std::size_t i = 0; i < c.local.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.local[i]) - c.local[i]));
         for (std::size_t i = 0; i < c.global.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.global[i]) - c.global[i]));
         for (std::size_t i = 0; i < c.t.size() * a.num_joints; ++i)
@@ -882,7 +883,7 @@ TEST_CASE("golden paper, batched: decode_frames of the paper-size model matches 
         nemf::latent_binding b;
         REQUIRE(nemf::bind(m, c.z_l.data(), c.z_l.size(), c.z_g.data(), c.z_g.size(), mem.data(), mem.size() * 4, b).ok());
         frame_arrays fa(a, c.t.size());
-        REQUIRE(nemf::decode_frames(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
+        REQUIRE(nemf_test::frames_clip(b, c.t.data(), c.t.size(), ws.data(), ws.size(), fa.out) == nemf::status::ok);
         for (std::size_t i = 0; i < c.local.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.local[i]) - c.local[i]));
         for (std::size_t i = 0; i < c.global.size(); ++i) max_head = std::max(max_head, std::fabs(double(fa.global[i]) - c.global[i]));
         for (std::size_t i = 0; i < c.t.size() * a.num_joints; ++i)

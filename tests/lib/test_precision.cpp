@@ -20,6 +20,7 @@
 
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 #ifndef NEMF_PRECISION_DIR
 #define NEMF_PRECISION_DIR "."
@@ -132,7 +133,7 @@ accuracy measure(const nemf::model& m, const nemf_test::golden& g, bool batched,
         out.positions = pos.data();
         if (batched) {
             aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
-            REQUIRE(nemf::decode_frames(b, ts.data(), n, ws.data(), ws.size(), out, options) == nemf::status::ok);
+            REQUIRE(nemf_test::frames_clip(b, ts.data(), n, ws.data(), ws.size(), out, options) == nemf::status::ok);
         } else {
             aligned_buffer ws(nemf::workspace_size_bytes(m));
             for (std::size_t f = 0; f < n; ++f)

@@ -16,6 +16,7 @@
 #include "nemf/nemf.hpp"
 #include "nemf/solver.hpp"
 #include "test_support.hpp"
+#include "decode_support.hpp"
 
 namespace {
 
@@ -353,7 +354,7 @@ TEST_CASE("decode_window agrees with decode_frames and integrate_root_trajectory
     out.root_orientation = root.data();
     out.global_head = global.data();
     nemf_test::aligned_buffer fws(nemf::batch_workspace_size_bytes(lm.m, F));
-    REQUIRE(nemf::decode_frames(b, t.data(), F, fws.data(), fws.size(), out) == nemf::status::ok);
+    REQUIRE(nemf_test::frames_clip(b, t.data(), F, fws.data(), fws.size(), out) == nemf::status::ok);
     double worst_rot = 0.0, worst_pos = 0.0;
     for (std::uint32_t f = 0; f < F; ++f)
         for (std::uint32_t j = 0; j < J; ++j) {
