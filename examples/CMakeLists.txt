@@ -1,0 +1,7 @@
+# Example programs, built and run by the tests (added from the top-level CMakeLists.txt only when
+# NEMF_BUILD_TESTS is on). Each one uses only the public API through the nemf::nemf target.
+add_executable(nemf_example_minimal minimal_decode/main.cpp)
+target_link_libraries(nemf_example_minimal PRIVATE nemf::nemf nemf_dev_flags)
+
+# The shipped model, decoded at 30 fps: the program fails (non-zero) on any error result.
+add_test(NAME example_minimal_decode COMMAND nemf_example_minimal ${PROJECT_SOURCE_DIR}/models/default.nemf)
