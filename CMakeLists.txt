@@ -100,9 +100,10 @@ check_required_components(nemf)
     DESTINATION ${NEMF_CMAKE_DIR})
 endif()
 
-# Motion I/O (BVH) and preparation for the tools and tests: not part of nemf::nemf, never installed.
-if(NEMF_BUILD_TOOLS OR NEMF_BUILD_TESTS)
-  include(${CMAKE_CURRENT_SOURCE_DIR}/tools/motion/motion.cmake OPTIONAL)
+# Motion I/O (BVH) and preparation for the tools, tests and benchmarks: not part of nemf::nemf, never
+# installed. Each of the three options works alone and in any combination (tests/tools/build_options_test.cmake).
+if(NEMF_BUILD_TOOLS OR NEMF_BUILD_TESTS OR NEMF_BUILD_BENCHMARKS)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/tools/motion/motion.cmake)
 endif()
 
 if(NEMF_BUILD_TOOLS)

@@ -99,7 +99,15 @@ int main(int argc, char** argv) {
         std::vector<unsigned char> ws(nemf::workspace_size_bytes(m));
         nemf::latent_binding b;
         nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b);
-        nemf::decode_heads(b, t[5], ws.data(), ws.size(), local.data(), a.has_global_head() ? glob.data() : nullptr);
+        nemf::decode_job job;
+        job.bindings = &b;
+        job.t = &t[5];
+        job.count = 1;
+        job.workspace = ws.data();
+        job.workspace_bytes = ws.size();
+        job.outputs.local_head = local.data();
+        job.outputs.global_head = a.has_global_head() ? glob.data() : nullptr;
+        job.run();
         d.run(&t[5], 1);
         double err = 0;
         for (std::uint32_t k = 0; k < a.local_out; ++k) err = std::max(err, double(std::fabs(local[k] - d.local(k, 0))));

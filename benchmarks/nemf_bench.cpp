@@ -3,9 +3,9 @@
 //   nemf_bench --probe [--smoke]
 //   nemf_bench --model FILE --name NAME [--smoke] [--runs N]
 //   nemf_bench --model FILE --sizes      (latent sizes and naive per-frame work, for the ORT driver)
-// Batch 1 is one decode_heads call per frame; batch 128 one decode_heads_batch call over 128 t of one
-// clip. "poses" records add the post-processing (decode_frame(s) with quaternions and positions);
-// "characters" decodes 128 frames of 8 different bindings in one decode_heads_characters call.
+// Batch 1 is one one-frame decode_job (heads only) per frame; batch 128 one decode_job over 128 t of one
+// clip. "poses" records add the post-processing (decode_frame, and a decode_job with quaternions and
+// positions); "characters" decodes 128 frames of 8 different bindings in one decode_job.
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -231,23 +231,34 @@ int main(int argc, char** argv) {
     char extra[128];
     std::snprintf(extra, sizeof extra, ", \"kernels\": \"%s\", \"bind_ms\": %.4f", nemf::kernels::backend_name, bind_ms);
 
+    // One decode_job shape for every record: one clip (one binding) or one binding per frame.
+    nemf::decode_job heads;
+    heads.bindings = &b;
+    heads.workspace = ws.data();
+    heads.workspace_bytes = ws.size();
+    heads.outputs.local_head = local.data();
+    heads.outputs.global_head = gp;
     const bench::stats s1 = time_runs(runs, frames1, [&] {
-        for (int i = 0; i < frames1; ++i)
-            ok &= nemf::decode_heads(b, t[i], ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
+        nemf::decode_job one = heads;
+        one.count = 1;
+        for (int i = 0; i < frames1; ++i) {
+            one.t = &t[i];
+            ok &= one.run() == nemf::status::ok;
+        }
     });
     std::printf("%s\n", bench::json_record("nemf", name, "heads", 1, s1, w.folded_bytes, w.folded_flops, extra, prec).c_str());
-    const bench::stats sb = time_runs(runs, batch, [&] {
-        ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp) == nemf::status::ok;
-    });
+    heads.t = t.data();
+    heads.count = std::size_t(batch);
+    const bench::stats sb = time_runs(runs, batch, [&] { ok &= heads.run() == nemf::status::ok; });
     std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
     // Many characters in one call: frame f belongs to character f % 8.
     std::vector<nemf::latent_binding> who(batch);
     for (int i = 0; i < batch; ++i) who[i] = bs[i % characters];
-    const bench::stats sc = time_runs(runs, batch, [&] {
-        ok &= nemf::decode_heads_characters(who.data(), t.data(), batch, ws.data(), ws.size(), local.data(), gp) ==
-              nemf::status::ok;
-    });
+    nemf::decode_job crowd = heads;
+    crowd.bindings = who.data();
+    crowd.binding_count = std::size_t(batch);
+    const bench::stats sc = time_runs(runs, batch, [&] { ok &= crowd.run() == nemf::status::ok; });
     std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra, prec).c_str());
 
     // int8 weights with 8-bit activations quantized per frame (activation_arithmetic::dynamic_int8).
@@ -257,9 +268,9 @@ int main(int argc, char** argv) {
     const std::string dprec_label = (int16_head ? "int8-int16head-dynamic" : "int8-dynamic") + suffix;
     const char* dprec = dprec_label.c_str();
     if (int8) {
-        const bench::stats sd = time_runs(runs, batch, [&] {
-            ok &= nemf::decode_heads_batch(b, t.data(), batch, ws.data(), ws.size(), local.data(), gp, dyn) == nemf::status::ok;
-        });
+        nemf::decode_job dheads = heads;
+        dheads.options = dyn;
+        const bench::stats sd = time_runs(runs, batch, [&] { ok &= dheads.run() == nemf::status::ok; });
         std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, sd, w.folded_bytes, w.folded_flops, extra, dprec).c_str());
         std::fprintf(stderr, "nemf %s int8 weights, 8-bit dynamic activations: batch %d %.4f ms/frame\n", name, batch, sd.median);
     }
@@ -277,14 +288,14 @@ int main(int argc, char** argv) {
                 ok &= nemf::decode_frame(b, t[i], ws.data(), ws.size(), out) == nemf::status::ok;
         });
         std::printf("%s\n", bench::json_record("nemf", name, "poses", 1, p1, w.folded_bytes, w.folded_flops, extra, prec).c_str());
-        const bench::stats pb = time_runs(runs, batch, [&] {
-            ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out) == nemf::status::ok;
-        });
+        nemf::decode_job poses = heads;
+        poses.outputs = out;
+        const bench::stats pb = time_runs(runs, batch, [&] { ok &= poses.run() == nemf::status::ok; });
         std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pb, w.folded_bytes, w.folded_flops, extra, prec).c_str());
         if (int8) {
-            const bench::stats pd = time_runs(runs, batch, [&] {
-                ok &= nemf::decode_frames(b, t.data(), batch, ws.data(), ws.size(), out, dyn) == nemf::status::ok;
-            });
+            nemf::decode_job dposes = poses;
+            dposes.options = dyn;
+            const bench::stats pd = time_runs(runs, batch, [&] { ok &= dposes.run() == nemf::status::ok; });
             std::printf("%s\n", bench::json_record("nemf", name, "poses", batch, pd, w.folded_bytes, w.folded_flops, extra, dprec).c_str());
         }
     }
@@ -300,10 +311,18 @@ int main(int argc, char** argv) {
         if (!nemf::fixed::bind(m, zq_l.data(), zq_l.size(), zq_g.data(), zq_g.size(), fmem.data(), fmem.size() * 4, fb)) return 1;
         std::vector<std::int32_t> tq(frames1);
         for (int i = 0; i < frames1; ++i) tq[i] = nemf::fixed::frame_to_t(m, i);
+        nemf::fixed::decode_job fone;
+        fone.bindings = &fb;
+        fone.count = 1;
+        fone.workspace = fws.data();
+        fone.workspace_bytes = fws.size();
+        fone.outputs.local_head = fl.data();
+        fone.outputs.global_head = global ? fg.data() : nullptr;
         const bench::stats f1 = time_runs(runs, frames1, [&] {
-            for (int i = 0; i < frames1; ++i)
-                ok &= nemf::fixed::decode_heads(fb, tq[i], fws.data(), fws.size(), fl.data(), global ? fg.data() : nullptr) ==
-                      nemf::status::ok;
+            for (int i = 0; i < frames1; ++i) {
+                fone.t = &tq[i];
+                ok &= fone.run() == nemf::status::ok;
+            }
         });
         char fprec[32];
         std::snprintf(fprec, sizeof fprec, "%s-integer%s", nemf::dtype_name(m.weight_precision()), suffix.c_str());
@@ -312,10 +331,15 @@ int main(int argc, char** argv) {
         std::vector<std::int32_t> tqb(batch), flb(std::size_t(batch) * a.local_out), fgb(std::size_t(batch) * a.global_out + 1);
         for (int i = 0; i < batch; ++i) tqb[i] = nemf::fixed::frame_to_t(m, i);
         std::vector<unsigned char> fwsb(nemf::fixed::batch_workspace_size_bytes(m, batch));
-        const bench::stats fb128 = time_runs(runs, batch, [&] {
-            ok &= nemf::fixed::decode_heads_batch(fb, tqb.data(), batch, fwsb.data(), fwsb.size(), flb.data(),
-                                                  global ? fgb.data() : nullptr) == nemf::status::ok;
-        });
+        nemf::fixed::decode_job fbatch;
+        fbatch.bindings = &fb;
+        fbatch.t = tqb.data();
+        fbatch.count = std::size_t(batch);
+        fbatch.workspace = fwsb.data();
+        fbatch.workspace_bytes = fwsb.size();
+        fbatch.outputs.local_head = flb.data();
+        fbatch.outputs.global_head = global ? fgb.data() : nullptr;
+        const bench::stats fb128 = time_runs(runs, batch, [&] { ok &= fbatch.run() == nemf::status::ok; });
         std::printf("%s\n", bench::json_record("nemf", name, "heads", batch, fb128, w.folded_bytes, w.folded_flops, extra, fprec).c_str());
         std::fprintf(stderr, "nemf %s %s integer-only: batch 1 %.4f ms/frame, batch %d %.4f ms/frame\n", name, prec,
                      f1.median, batch, fb128.median);

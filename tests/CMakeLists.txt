@@ -107,6 +107,22 @@ if(TARGET nemf_cli)
   endif()
 endif()
 
+# Every combination of the build options configures and builds (tests/tools/build_options_test.cmake).
+# On in the plain host build only (the other test stages build the same sources again).
+if(CMAKE_CROSSCOMPILING OR NEMF_SANITIZE OR NEMF_NO_EXCEPTIONS OR NEMF_BUILD_FUZZERS)
+  set(NEMF_BUILD_OPTION_TESTS_DEFAULT OFF)
+else()
+  set(NEMF_BUILD_OPTION_TESTS_DEFAULT ON)
+endif()
+option(NEMF_BUILD_OPTION_TESTS "Configure and build the corners of NEMF_BUILD_TESTS/TOOLS/BENCHMARKS"
+       ${NEMF_BUILD_OPTION_TESTS_DEFAULT})
+if(NEMF_BUILD_OPTION_TESTS)
+  add_test(NAME build_options
+           COMMAND ${CMAKE_COMMAND} -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/build_options
+                   -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/build_options_test.cmake)
+  set_tests_properties(build_options PROPERTIES TIMEOUT 1200)
+endif()
+
 # Consumers: add_subdirectory and find_package after install (nlohmann_json's tests/cmake_* idea).
 option(NEMF_CONSUMER_TESTS "Build and run the consumer projects" ON)
 if(NEMF_CONSUMER_TESTS)
@@ -150,10 +166,15 @@ if(NEMF_BUILD_FUZZERS)
 endif()
 
 # Every public header compiles on its own, and twice (ACL's validate_includes): built, not run.
+# The umbrella header nemf.hpp includes every public header (checked when configuring).
 file(GLOB NEMF_PUBLIC_HEADERS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/nemf/*.hpp)
+file(READ ${PROJECT_SOURCE_DIR}/include/nemf/nemf.hpp NEMF_UMBRELLA)
 set(NEMF_HEADER_CHECKS "")
 foreach(h ${NEMF_PUBLIC_HEADERS})
   get_filename_component(stem ${h} NAME_WE)
+  if(NOT stem STREQUAL "nemf" AND NOT NEMF_UMBRELLA MATCHES "#include \"nemf/${stem}.hpp\"")
+    message(FATAL_ERROR "include/nemf/nemf.hpp does not include the public header nemf/${stem}.hpp")
+  endif()
   set(src ${CMAKE_CURRENT_BINARY_DIR}/header_check/${stem}.cpp)
   file(CONFIGURE OUTPUT ${src} CONTENT "#include \"nemf/${stem}.hpp\"\n#include \"nemf/${stem}.hpp\"\n")
   list(APPEND NEMF_HEADER_CHECKS ${src})

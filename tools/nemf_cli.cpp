@@ -465,7 +465,7 @@ int run_reconstruct(const reconstruct_args& args) {
                                          : *std::max_element(rec.decode_ms_per_frame.begin(), rec.decode_ms_per_frame.end())}};
         d["total_ms"] = rec.decode_ms_total;
         d["frames_decoded"] = rec.frames_decoded;
-        d["definition"] = "nemf::decode_frames (batched, one thread) per window: wall time / frames decoded in that window; "
+        d["definition"] = "nemf::decode_job (batched, one thread) per window: wall time / frames decoded in that window; "
                           "median and max over the windows; overlapping windows decode the overlap twice";
         j["decode"] = d;
         nlohmann::json e;

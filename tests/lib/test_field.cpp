@@ -236,6 +236,111 @@ TEST_CASE("decode_frame checks its arguments and honours the overrides") {
     CHECK(nemf::decode_frame(unbound, 0.0f, ws.data(), ws.size(), out) == nemf::status::binding_mismatch);
 }
 
+TEST_CASE("decode_job: validate() refuses every invalid job and run() writes nothing then") {
+    small_fixture f;
+    const nemf::model& m = f.model();
+    const auto& a = m.arch();
+    std::vector<float> z_l(a.z_l_size, 0.3f), z_g(a.z_g_size, 0.5f);
+    std::vector<float> mem(nemf::binding_size_bytes(m) / sizeof(float)), mem2(mem.size());
+    nemf::latent_binding b[2];
+    REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem.data(), mem.size() * 4, b[0]).ok());
+    REQUIRE(nemf::bind(m, z_g.data(), 0, z_g.data(), z_g.size(), mem2.data(), mem2.size() * 4, b[1]).code ==
+            nemf::status::bad_latent_size);
+    REQUIRE(nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), mem2.data(), mem2.size() * 4, b[1]).ok());
+    aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 16));
+    const float t[2] = {-0.5f, 0.25f};
+    std::vector<glm::vec3> pos(2 * a.num_joints, glm::vec3(7.0f));
+    nemf::decode_job good;
+    good.bindings = b;
+    good.t = t;
+    good.count = 2;
+    good.workspace = ws.data();
+    good.workspace_bytes = ws.size();
+    good.outputs.positions = pos.data();
+    CHECK(good.validate() == nemf::status::ok);
+
+    auto refused = [&](nemf::decode_job j, nemf::status expected) {
+        std::fill(pos.begin(), pos.end(), glm::vec3(7.0f));
+        CHECK(j.validate() == expected);
+        CHECK(j.run() == expected);
+        CHECK(std::all_of(pos.begin(), pos.end(), [](const glm::vec3& p) { return p == glm::vec3(7.0f); }));
+    };
+    nemf::decode_job j = good;
+    j.bindings = nullptr;
+    refused(j, nemf::status::null_argument);
+    j = good;
+    j.t = nullptr;
+    refused(j, nemf::status::null_argument);
+    j = good;
+    j.workspace = nullptr;
+    refused(j, nemf::status::null_argument);
+    j = good;
+    j.workspace_bytes = nemf::workspace_size_bytes(m) - 65;
+    refused(j, nemf::status::buffer_too_small);
+    j = good;
+    const float bad_t[2] = {0.0f, std::nanf("")};
+    j.t = bad_t;
+    refused(j, nemf::status::non_finite_input);
+    j = good;
+    j.binding_count = 3;  // neither 1 nor count
+    refused(j, nemf::status::bad_argument);
+    j = good;
+    j.options.activations = static_cast<nemf::activation_arithmetic>(7);
+    refused(j, nemf::status::bad_argument);
+    j = good;
+    nemf::latent_binding unbound[2];
+    j.bindings = unbound;
+    refused(j, nemf::status::binding_mismatch);
+    j = good;
+    unbound[0] = b[0];
+    j.bindings = unbound;
+    j.binding_count = 2;  // the second character is not bound
+    refused(j, nemf::status::binding_mismatch);
+    j = good;
+    glm::mat3 root[2];
+    j.outputs.root_orientation = root;  // the small fixture predicts no root orientation
+    if (a.find_segment(nemf::channel_meaning::root_orientation_6d) == nullptr) refused(j, nemf::status::bad_argument);
+    j = good;
+    std::vector<float> glob(2 * a.global_out + 1);
+    j.outputs.global_head = glob.data();
+    if (!a.has_global_head()) refused(j, nemf::status::bad_argument);
+
+    // An empty job is valid and writes nothing.
+    j = good;
+    j.count = 0;
+    refused(j, nemf::status::ok);
+
+    // A job and its frames() halves give the same bits (the halves are one-frame passes here, as is a
+    // one-frame job: compare with those).
+    CHECK(good.run() == nemf::status::ok);
+    const std::vector<glm::vec3> whole = pos;
+    std::vector<glm::vec3> split(pos.size());
+    nemf::decode_job g2 = good;
+    g2.outputs.positions = split.data();
+    g2.workspace_bytes = nemf::workspace_size_bytes(m);  // one frame per pass
+    CHECK(g2.frames(0, 1).run() == nemf::status::ok);
+    CHECK(g2.frames(1, 1).run() == nemf::status::ok);
+    std::vector<glm::vec3> single(pos.size());
+    for (std::size_t k = 0; k < 2; ++k) {
+        nemf::frame_outputs o;
+        o.positions = single.data() + k * a.num_joints;
+        CHECK(nemf::decode_frame(b[0], t[k], ws.data(), ws.size(), o) == nemf::status::ok);
+    }
+    CHECK(split == single);
+    for (std::size_t k = 0; k < pos.size(); ++k) CHECK(whole[k].x == doctest::Approx(single[k].x).epsilon(1e-5));
+    // frames() outside the job is empty.
+    CHECK(good.frames(2, 1).count == 0);
+    CHECK(good.frames(1, 1).count == 1);
+    // One binding per frame: frames() offsets the bindings too.
+    nemf::decode_job crowd = good;
+    crowd.binding_count = 2;
+    crowd.bindings = b;
+    const nemf::decode_job second = crowd.frames(1, 1);
+    CHECK(second.bindings == b + 1);
+    CHECK(second.t == t + 1);
+    CHECK(second.outputs.positions == pos.data() + a.num_joints);
+}
+
 TEST_CASE("skipping the global head leaves the local head unchanged") {
     small_fixture f;
     const nemf::model& m = f.model();

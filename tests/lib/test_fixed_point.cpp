@@ -75,7 +75,7 @@ bool read_fixed_golden(const std::string& path, fixed_golden& g) {
 
 nemf::result create(const aligned_buffer& b, nemf::model& m) { return nemf::model::create(b.data(), b.size(), m); }
 
-// Runs every golden case through fixed::bind / fixed::decode_heads; returns the number of int32
+// Runs every golden case through fixed::bind / fixed::decode_job; returns the number of int32
 // outputs that differ from the reference (and checks there were outputs at all).
 std::size_t mismatches_against_golden(const std::string& blob_path, const std::string& golden_path) {
     aligned_buffer blob;
@@ -111,7 +111,7 @@ std::size_t mismatches_against_golden(const std::string& blob_path, const std::s
                     ++bad;
                 }
         }
-        // decode_heads_batch over all of the case's t: in passes of 1 (the minimal workspace), of 5 (a
+        // One fixed::decode_job over all of the case's t: in passes of 1 (the minimal workspace), of 5 (a
         // remainder pass and the kernels' partial frame blocks) and of every frame at once.
         const std::size_t n = c.t.size();
         for (std::size_t pass : {std::size_t{1}, std::size_t{5}, n}) {
@@ -124,7 +124,7 @@ std::size_t mismatches_against_golden(const std::string& blob_path, const std::s
             for (std::size_t k = 0; k < n * g.local_out; ++k) batch_bad += bl[k] != c.local[k];
             for (std::size_t k = 0; k < n * g.global_out; ++k) batch_bad += bg[k] != c.global[k];
             compared += n * (g.local_out + g.global_out);
-            if (batch_bad) MESSAGE("decode_heads_batch, passes of ", pass, ": ", batch_bad, " outputs differ from the reference");
+            if (batch_bad) MESSAGE("decode_job, passes of ", pass, ": ", batch_bad, " outputs differ from the reference");
             bad += batch_bad;
         }
     }
@@ -150,7 +150,7 @@ TEST_CASE("fixed point generated: the shipped model (int8, int16) decodes to the
 
 namespace {
 // Mean and max angle (degrees) between the local head's rows-6D rotations of the integer path and of
-// the float decoder (decode_heads of field.hpp) on `reference`, over a 128-frame grid and a few latents.
+// the float decoder (field.hpp's decode_job) on `reference`, over a 128-frame grid and a few latents.
 // float_mean_deg: the same for the float decoder on the fixed blob's own (int8 / int16) weights, for comparison.
 void integer_against_float(const std::string& fixed_path, const std::string& reference_path, double& mean_deg, double& max_deg,
                            double& float_mean_deg) {

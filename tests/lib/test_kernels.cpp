@@ -579,7 +579,7 @@ struct frame_arrays {
 constexpr double kBatchHeadTolerance = 1e-5;
 constexpr double kBatchTolerance = 1e-4;
 
-TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_heads frame by frame") {
+TEST_CASE("decode_job over many frames equals one-frame jobs frame by frame") {
     small_model sm;
     const nemf::model& m = sm.m;
     const auto& a = m.arch();
@@ -635,14 +635,14 @@ TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_head
         CHECK(global == batch.global);
         CHECK(local_only == batch.local);
     }
-    // decode_heads is the batch of one.
+    // A one-frame job is the batch of one.
     std::vector<float> l1(a.local_out), g1(a.global_out);
     REQUIRE(nemf_test::heads_one(clip.b, t[17], ws1.data(), ws1.size(), l1.data(), g1.data()) == nemf::status::ok);
     CHECK(std::memcmp(l1.data(), &single.local[17 * a.local_out], a.local_out * 4) == 0);
     CHECK(std::memcmp(g1.data(), &single.global[17 * a.global_out], a.global_out * 4) == 0);
 }
 
-TEST_CASE("decode_frames_characters decodes many bindings of one model at once") {
+TEST_CASE("decode_job with one binding per frame decodes many characters of one model at once") {
     small_model sm;
     const nemf::model& m = sm.m;
     const auto& a = m.arch();
@@ -667,7 +667,7 @@ TEST_CASE("decode_frames_characters decodes many bindings of one model at once")
     INFO("max |characters - single| = " << d << " (heads " << dh << ")");
     CHECK(dh <= kBatchHeadTolerance);
     CHECK(d <= kBatchTolerance);
-    // Each character alone through decode_frames gives the same bits as the mixed call.
+    // Each character alone through a one-clip job gives the same bits as the mixed call.
     bool same = true;
     for (std::size_t c = 0; c < clips.size(); ++c) {
         std::vector<float> tc;
@@ -864,7 +864,7 @@ TEST_CASE("batched decode matches the committed golden outputs (small fixture)")
     CHECK(max_pos <= 1e-5);
 }
 
-TEST_CASE("golden paper, batched: decode_frames of the paper-size model matches the PyTorch reference") {
+TEST_CASE("golden paper, batched: a decode_job over the paper-size model matches the PyTorch reference") {
     nemf_test::aligned_buffer bytes;
     if (!nemf_test::read_file(nemf_test::generated_path("paper.nemf"), bytes)) {
         MESSAGE("no generated paper.nemf in " << NEMF_GOLDEN_DIR << ": skipped");

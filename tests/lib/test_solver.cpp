@@ -328,7 +328,7 @@ TEST_CASE("time budget, early stopping and the reference's step schedule") {
     CHECK(rep.best_energy == rep.initial_energy);
 }
 
-TEST_CASE("decode_window agrees with decode_frames and integrate_root_trajectory") {
+TEST_CASE("decode_window agrees with decode_job and integrate_root_trajectory") {
     loaded_model lm;
     REQUIRE(lm.load(default_model_path()));
     const nemf::architecture& a = lm.m.arch();

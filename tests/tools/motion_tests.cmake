@@ -21,11 +21,6 @@ if(TARGET nemf_motion)
   add_test(NAME reconstruct COMMAND test_reconstruct)
   set_tests_properties(reconstruct PROPERTIES TIMEOUT 900)
 
-  # `nemf reconstruct` includes "motion/reconstruct.hpp": the tool needs the motion headers.
-  if(TARGET nemf_cli)
-    target_link_libraries(nemf_cli PRIVATE nemf_motion)
-  endif()
-
   # Cross-check: C++ writes the features of one clip, the Python twin computes and compares them.
   add_executable(motion_features_dump tools/motion_features_dump.cpp)
   target_link_libraries(motion_features_dump PRIVATE nemf_motion nemf_dev_flags)

@@ -1,7 +1,7 @@
 // Integer-only nemf example for microcontrollers without an FPU (Cortex-M0+, or any core built with
 // -mfloat-abi=soft): the model is a const array in flash with int8 weights and an FXPT section
 // (tools/nemf_fixed.py), every byte of RAM is a static buffer, and the per-frame decode
-// (nemf::fixed::decode_heads, include/nemf/fixed_point.hpp) is integer arithmetic only.
+// (nemf::fixed::decode_job, include/nemf/fixed_point.hpp) is integer arithmetic only.
 // Built by tools/firmware/build.sh, which prints code size and RAM and lists any soft-float routine
 // the decode loop would call (none).
 #include <cstddef>
@@ -49,9 +49,17 @@ int main() {
         return 1;
     }
     std::int32_t sum = 0;
+    nemf::fixed::decode_job job;  // one frame per run
+    job.bindings = &clip;
+    job.count = 1;
+    job.workspace = workspace;
+    job.workspace_bytes = sizeof(workspace);
+    job.outputs.local_head = local_head;
+    job.outputs.global_head = global_head;
     for (std::int64_t frame = 0; frame < 30; ++frame) {  // one second at the model's 30 fps
-        const nemf::status s = nemf::fixed::decode_heads(clip, nemf::fixed::frame_to_t(model, frame), workspace,
-                                                         sizeof(workspace), local_head, global_head);
+        const std::int32_t t = nemf::fixed::frame_to_t(model, frame);
+        job.t = &t;
+        const nemf::status s = job.run();
         if (s != nemf::status::ok) {
             nemf_status = static_cast<std::uint32_t>(s);
             return 1;

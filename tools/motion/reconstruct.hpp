@@ -153,7 +153,7 @@ struct reconstruction {
     std::vector<double> root_vel;    // frames x 3 (m/s), blended decoder output
     std::vector<int> skeleton_parents;       // J: the model's skeleton, on which `pos` is the FK
     std::vector<double> skeleton_offsets;    // J x 3 metres (the blob's float offsets); the MPE truth uses it too
-    std::vector<double> decode_ms_per_frame;  // one entry per window: decode_frames time / frames decoded
+    std::vector<double> decode_ms_per_frame;  // one entry per window: decode_job time / frames decoded
     double decode_ms_total = 0.0;
     std::size_t frames_decoded = 0;
     // World joint positions (R_root pos + trans): frames x J x 3.
@@ -361,7 +361,14 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
             fo.root_orientation = rr.data();
             fo.global_head = gh.data();
             const auto t0 = std::chrono::steady_clock::now();
-            const status st = decode_frames(b, times.data(), n, ws.data(), ws.size(), fo);
+            decode_job job;
+            job.bindings = &b;
+            job.t = times.data();
+            job.count = n;
+            job.workspace = ws.data();
+            job.workspace_bytes = ws.size();
+            job.outputs = fo;
+            const status st = job.run();
             const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
             if (st != status::ok) return prep_fail(std::string("decode: ") + status_name(st));
             out.decode_ms_total += ms;
@@ -579,7 +586,14 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
     fo.root_orientation = rr.data();
     fo.global_head = gh.data();
     const auto t0 = std::chrono::steady_clock::now();
-    const status st = decode_frames(b, times.data(), frames, ws.data(), ws.size(), fo);
+    decode_job job;
+    job.bindings = &b;
+    job.t = times.data();
+    job.count = frames;
+    job.workspace = ws.data();
+    job.workspace_bytes = ws.size();
+    job.outputs = fo;
+    const status st = job.run();
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     if (st != status::ok) return prep_fail(std::string("decode: ") + status_name(st));
     out.fps = fps;
