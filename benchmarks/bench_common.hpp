@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "nemf/memory.hpp"
 #include "nemf/nemf.hpp"
 
 namespace bench {
@@ -50,8 +51,8 @@ struct loaded_model {
             std::fclose(f);
             return false;
         }
-        storage.resize(static_cast<std::size_t>(n) + 64);
-        unsigned char* p = storage.data() + (64 - reinterpret_cast<std::uintptr_t>(storage.data()) % 64) % 64;
+        storage.resize(static_cast<std::size_t>(n) + nemf::cache_line_bytes);
+        auto* p = static_cast<unsigned char*>(nemf::align_up(storage.data()));
         const std::size_t got = std::fread(p, 1, static_cast<std::size_t>(n), f);
         std::fclose(f);
         const nemf::result r = nemf::model::create(p, got, m);
@@ -61,7 +62,7 @@ struct loaded_model {
 };
 
 // Work of one frame of the naive network (z concatenated every layer, what generic runtimes run, f32)
-// and of nemf's z-folded one (reference §1.6, §2.1) in the blob's storage precision (element size of
+// and of nemf's z-folded one (the authors' src/nemf/neural_motion.py) in the blob's storage precision (element size of
 // each weight matrix, plus 4 bytes per row scale for int8 / int16): weights read (bytes) and FLOPs
 // (2 per MAC; f32 FMAs in every precision).
 struct frame_work {

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <vector>
 
+#include "bench_common.hpp"
 #include "nemf/nemf.hpp"
 
 int main(int argc, char** argv) {
@@ -17,24 +18,12 @@ int main(int argc, char** argv) {
     const int frames = argc > 2 ? std::atoi(argv[2]) : 128;
     const int runs = argc > 3 ? std::atoi(argv[3]) : 9;
     if (frames < 1 || runs < 1) return 2;
-    std::FILE* f = std::fopen(argv[1], "rb");
-    if (!f) {
-        std::fprintf(stderr, "cannot open %s\n", argv[1]);
+    bench::loaded_model loaded;
+    if (!loaded.load(argv[1])) {
+        std::fprintf(stderr, "cannot load %s\n", argv[1]);
         return 1;
     }
-    std::fseek(f, 0, SEEK_END);
-    const long n = std::ftell(f);
-    std::fseek(f, 0, SEEK_SET);
-    std::vector<unsigned char> storage(static_cast<std::size_t>(n) + 64);
-    unsigned char* p = storage.data() + (64 - reinterpret_cast<std::uintptr_t>(storage.data()) % 64) % 64;
-    const std::size_t got = std::fread(p, 1, static_cast<std::size_t>(n), f);
-    std::fclose(f);
-    nemf::model m;
-    const nemf::result r = nemf::model::create(p, got, m);
-    if (!r) {
-        std::fprintf(stderr, "invalid model: %s\n", r.message);
-        return 1;
-    }
+    const nemf::model& m = loaded.m;
     const auto& a = m.arch();
     std::vector<float> z_l(a.z_l_size, 0.1f), z_g(a.z_g_size, -0.1f), mem(nemf::binding_size_bytes(m) / 4);
     std::vector<unsigned char> ws(nemf::workspace_size_bytes(m));

@@ -1,7 +1,7 @@
-// In-betweening evaluation (issue 5, item 6; reference §7.3 / §8.4): SLERP, inertialization and NeMF on
+// In-betweening evaluation (issue 5, item 6; the authors' src/application.py / the authors' src/evaluation.py): SLERP, inertialization and NeMF on
 // the shipped model's validation clips (never trained on), 128-frame windows at a stride, gaps 10 / 20 / 30
 // and keyframe intervals 5 / 10 / 15 / 20: L2P, L2Q, NPSS (LaFAN1, Harvey et al. 2020), foot skating
-// (reference §8.2) and time per solve. JSON and a markdown table out; benchmarks/plot_inbetween.py draws it.
+// (the authors' src/evaluation.py) and time per solve. JSON and a markdown table out; benchmarks/plot_inbetween.py draws it.
 //
 //   inbetween_eval --model models/default.nemf --data ../shared/data/mocap/cmu_mb
 //                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf] [--iters 600]

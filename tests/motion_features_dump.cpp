@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
     std::string text;
     mo::features_to_text(prep.features, &stats, text);
     text += "floor_height 1\n";
-    mo::detail::put_number(text, prep.features.floor_height, 17);
+    mo::impl::put_number(text, prep.features.floor_height, 17);
     text += "\n";
     const std::string out = argv[2];
     const std::size_t slash = out.find_last_of('/');

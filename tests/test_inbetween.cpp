@@ -307,7 +307,7 @@ TEST_CASE("every method keeps observed frames equal to the input and has no velo
 }
 
 TEST_CASE("inertial offset: Bollo's quintic meets its boundary conditions and never overshoots") {
-    using nemf::inbetween_detail::inertial_offset;
+    using nemf::inertial_offset;
     const double t1 = 30.0;
     for (double x0 : {0.1, 1.0, 3.0})
         for (double v0 : {0.0, -0.01, -0.05}) {

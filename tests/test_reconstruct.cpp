@@ -608,7 +608,7 @@ TEST_CASE("in-betweening with time shifts: a hidden run is averaged over the shi
     std::vector<std::uint8_t> vo(128, 0);
     for (std::uint32_t i = 0; i < 128; ++i) {
         const std::uint32_t f = std::min(i + 16, 127u);
-        nemf::motion::detail::copy_window_frame(w, f, view, i);
+        nemf::motion::impl::copy_window_frame(w, f, view, i);
         vo[i] = f == i + 16 ? observed[f] : 0;
     }
     inbetween_settings single = s;
@@ -617,7 +617,7 @@ TEST_CASE("in-betweening with time shifts: a hidden run is averaged over the shi
     r = run_inbetween(m, prep.poses.skel, view, vo, single, shifted);
     REQUIRE_MESSAGE(r.ok, r.message);
     motion_window expected = plain.motion, moved_back = plain.motion;
-    for (std::uint32_t f = 16; f < 128; ++f) nemf::motion::detail::copy_window_frame(shifted.motion, f - 16, moved_back, f);
+    for (std::uint32_t f = 16; f < 128; ++f) nemf::motion::impl::copy_window_frame(shifted.motion, f - 16, moved_back, f);
     const fk_skeleton k = fk_skeleton_of(prep.poses.skel);
     nemf::motion_span span = expected.span();
     REQUIRE(blend_motions(moved_back.view(false), observed.data(), 0.5f, span, k.parents.data(), k.offsets.data()).ok());
@@ -640,8 +640,8 @@ TEST_CASE("in-betweening with time shifts: a hidden run is averaged over the shi
     r = run_inbetween(m, prep.poses.skel, w, observed, s, keys);
     REQUIRE_MESSAGE(r.ok, r.message);
     std::vector<double> wi, wo;
-    nemf::motion::detail::world_positions(w, wi);
-    nemf::motion::detail::world_positions(keys.motion, wo);
+    nemf::motion::impl::world_positions(w, wi);
+    nemf::motion::impl::world_positions(keys.motion, wo);
     const std::size_t J = w.joints;
     auto step = [J](const std::vector<double>& p, std::size_t f) {
         double mx = 0.0;

@@ -148,3 +148,50 @@ TEST_CASE("geodesic_loss: the reference's clamp and its gradient") {
         }
     }
 }
+
+TEST_CASE("raw-array quaternions: float and double agree, round-trip, w >= 0") {
+    std::mt19937 rng(11);
+    for (int i = 0; i < 200; ++i) {
+        float m[9];
+        nemf::rot::from_glm(random_rotation(rng), m);
+        double md[9], qd[4], back[9];
+        for (int k = 0; k < 9; ++k) md[k] = m[k];
+        float qf[4];
+        nemf::rot::quat_from_matrix(m, qf);
+        nemf::rot::quat_from_matrix(md, qd);
+        CHECK(qd[0] >= 0.0);
+        for (int k = 0; k < 4; ++k) CHECK(std::fabs(qf[k] - qd[k]) < 1e-6);
+        nemf::rot::matrix_from_quat(qd, back);
+        for (int k = 0; k < 9; ++k) CHECK(std::fabs(back[k] - md[k]) < 1e-6);
+        const glm::quat g = nemf::matrix_to_quat(nemf::rot::to_glm(m));  // the GLM edge is the float path
+        CHECK(std::fabs(g.w - qf[0]) < 1e-7f);
+        CHECK(std::fabs(g.x - qf[1]) < 1e-7f);
+        CHECK(std::fabs(g.y - qf[2]) < 1e-7f);
+        CHECK(std::fabs(g.z - qf[3]) < 1e-7f);
+    }
+}
+
+TEST_CASE("quat_slerp: shortest arc, exact ends, constant speed, linear above the threshold") {
+    auto about_z = [](double angle, double* q) {
+        q[0] = std::cos(0.5 * angle), q[1] = 0.0, q[2] = 0.0, q[3] = std::sin(0.5 * angle);
+    };
+    double a[4], b[4], out[4], want[4];
+    about_z(0.0, a);
+    about_z(2.0, b);
+    for (double u : {0.0, 0.25, 0.5, 1.0}) {
+        nemf::rot::quat_slerp(a, b, u, out);
+        about_z(2.0 * u, want);
+        for (int k = 0; k < 4; ++k) CHECK(std::fabs(out[k] - want[k]) < 1e-12);
+    }
+    // b and -b are the same rotation: the result takes the short way either way.
+    const double nb[4] = {-b[0], -b[1], -b[2], -b[3]};
+    nemf::rot::quat_slerp(a, nb, 0.5, out);
+    about_z(1.0, want);
+    for (int k = 0; k < 4; ++k) CHECK(std::fabs(out[k] - want[k]) < 1e-12);
+    // Below the threshold's arc the normalised lerp is used and stays within 3e-9 rad of the slerp.
+    const double tiny = 0.9 * 2.0 * std::acos(nemf::rot::slerp_linear_above);  // rotation angle
+    about_z(tiny, b);
+    CHECK(a[0] * b[0] + a[3] * b[3] > nemf::rot::slerp_linear_above);
+    nemf::rot::quat_slerp(a, b, 0.3, out);
+    CHECK(std::fabs(2.0 * std::atan2(out[3], out[0]) - 0.3 * tiny) < 3e-9);
+}

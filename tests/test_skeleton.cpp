@@ -135,3 +135,30 @@ TEST_CASE("forward_kinematics_backward and global_to_local_backward match finite
         CHECK(dGl[i] == doctest::Approx(fd).epsilon(1e-2).scale(1.0));
     }
 }
+
+TEST_CASE("joint_pose equals forward_kinematics joint by joint (joint 0 taken as the identity)") {
+    std::mt19937 rng(5);
+    std::normal_distribution<float> n;
+    float local[4 * 9], global[4 * 9], pos[4 * 3];
+    for (int j = 0; j < 4; ++j) {
+        float d6[6];
+        for (float& v : d6) v = n(rng);
+        nemf::rot::matrix_from_6d(d6, local + 9 * j);
+    }
+    nemf::rot::set_identity(local);  // joint_pose is root-frame FK
+    nemf::fk::forward_kinematics(parents, offsets, 4, local, global, pos);
+    for (std::uint32_t j = 0; j < 4; ++j) {
+        float gf[9], pf[3];
+        double gd[9], pd[3];
+        nemf::fk::joint_pose(parents, offsets, local, j, gf, pf);
+        nemf::fk::joint_pose(parents, offsets, local, j, gd, pd);
+        for (int i = 0; i < 9; ++i) {
+            CHECK(std::fabs(gf[i] - global[9 * j + i]) < 1e-6f);  // the same fk_step recurrence in float
+            CHECK(std::fabs(gd[i] - global[9 * j + i]) < 1e-5);
+        }
+        for (int k = 0; k < 3; ++k) {
+            CHECK(std::fabs(pf[k] - pos[3 * j + k]) < 1e-6f);
+            CHECK(std::fabs(pd[k] - pos[3 * j + k]) < 1e-5);
+        }
+    }
+}

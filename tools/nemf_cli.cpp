@@ -21,6 +21,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "motion/aligned_bytes.hpp"
 #include "motion/bvh.hpp"
 #include "motion/inbetween_tool.hpp"
 #include "motion/motion_prep.hpp"
@@ -30,11 +31,7 @@
 namespace {
 
 // A whole file in 64-aligned memory (the blob is used in place from here).
-struct blob_file {
-    std::vector<unsigned char> storage;
-    unsigned char* data = nullptr;
-    std::size_t size = 0;
-};
+using blob_file = nemf::motion::aligned_bytes;
 
 bool read_blob(const std::string& path, blob_file& out, std::string& error) {
     std::ifstream in(path, std::ios::binary | std::ios::ate);
@@ -47,10 +44,7 @@ bool read_blob(const std::string& path, blob_file& out, std::string& error) {
         error = "cannot read '" + path + "'";
         return false;
     }
-    out.size = static_cast<std::size_t>(n);
-    out.storage.assign(out.size + 64, 0);
-    const auto addr = reinterpret_cast<std::uintptr_t>(out.storage.data());
-    out.data = out.storage.data() + (64 - addr % 64) % 64;
+    out.resize(static_cast<std::size_t>(n));
     in.seekg(0);
     if (!in.read(reinterpret_cast<char*>(out.data), n)) {
         error = "cannot read '" + path + "'";

@@ -1,4 +1,4 @@
-// nemf: the encoders (reference §3): a window of per-frame features -> the latent mean mu.
+// nemf: the encoders (the authors' code, src/nemf/prior.py): a window of per-frame features -> the latent mean mu.
 //
 // The blob stores each encoder as a short program over channel-major buffers (weights_format.md §7),
 // validated by model::create. encode() runs it in caller memory: no allocation, no exceptions.
@@ -12,6 +12,7 @@
 #include "nemf/blob.hpp"
 #include "nemf/error.hpp"
 #include "nemf/layers.hpp"
+#include "nemf/memory.hpp"
 
 namespace nemf {
 
@@ -19,8 +20,8 @@ namespace nemf {
 inline std::size_t encoder_workspace_size_bytes(const model& m, encoder_id id) noexcept {
     if (!m.valid() || !m.encoder(id).present) return 0;
     const encoder_program& p = m.encoder(id);
-    const std::size_t per_buffer = (static_cast<std::size_t>(p.buffer_floats) + 15) / 16 * 16;
-    return std::size_t{p.num_buffers} * per_buffer * sizeof(float) + 64;
+    const std::size_t per_buffer = round_floats(p.buffer_floats);
+    return std::size_t{p.num_buffers} * per_buffer * sizeof(float) + cache_line_bytes;
 }
 
 namespace detail {
@@ -89,9 +90,8 @@ inline status encode(const model& m, encoder_id id, const float* features, std::
     if (workspace_bytes < encoder_workspace_size_bytes(m, id)) return status::buffer_too_small;
     if (!layers::all_finite(features, static_cast<std::uint32_t>(feature_count))) return status::non_finite_input;
 
-    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
-    float* base = reinterpret_cast<float*>(static_cast<unsigned char*>(workspace) + (64 - addr % 64) % 64);
-    const std::size_t per_buffer = (static_cast<std::size_t>(p.buffer_floats) + 15) / 16 * 16;
+    float* base = static_cast<float*>(align_up(workspace));
+    const std::size_t per_buffer = round_floats(p.buffer_floats);
     auto buffer = [&](std::uint32_t b) { return base + std::size_t{b} * per_buffer; };
 
     // Standardise and transpose into buffer 0 (channel-major).

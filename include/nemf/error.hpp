@@ -162,4 +162,13 @@ inline message_writer fail(result& r, status code) noexcept {
 }
 
 }  // namespace detail
+
+// A failed result with `code` and `message` (copied, cut to result::message_capacity - 1 characters;
+// null gives an empty message), for callers that report their own errors in nemf's result type.
+inline result make_error(status code, const char* message) noexcept {
+    result r;
+    detail::fail(r, code).text(message);
+    return r;
+}
+
 }  // namespace nemf

@@ -1,5 +1,5 @@
 // nemf: reverse-mode gradients of the decoder f(t; z) with respect to the latents (for latent
-// optimisation, reference §7.1). Weights are constants here: only dE/dz_l and dE/dz_g are formed.
+// optimisation, the authors' code, src/application.py). Weights are constants here: only dE/dz_l and dE/dz_g are formed.
 //
 // A "tape" in caller memory holds one forward pass over `frames` times of one clip, feature-major
 // (frames in the vector lanes, as field.hpp's batched path): the positional encoding, every block's
@@ -20,13 +20,12 @@
 #include "nemf/field.hpp"
 #include "nemf/kernels.hpp"
 #include "nemf/layers.hpp"
+#include "nemf/memory.hpp"
 
 namespace nemf {
 namespace tape {
 
 namespace detail {
-constexpr std::size_t round16(std::size_t n) noexcept { return (n + 15) / 16 * 16; }
-
 // dx[c * ldx + f] (+)= sum_o W[o, c] * dy[o * ldy + f] for R columns c, all frame vectors: the
 // transposed register block of kernels.hpp (dense_t_block with Transposed = true).
 template <class S, int R, int FV>
@@ -90,18 +89,18 @@ struct tape_layout {
         layers = a.num_layers;
         hidden_rows = std::size_t{a.hidden} * lanes;
         std::size_t o = 0;
-        pe = o, o += detail::round16(std::size_t{a.pe_width()} * lanes);
+        pe = o, o += round_floats(std::size_t{a.pe_width()} * lanes);
         act = o, o += hidden_rows * layers;
         xhat = o, o += hidden_rows * layers;
         rstd = o, o += lanes * layers;
-        local = o, o += detail::round16(std::size_t{a.local_out} * lanes);
-        global = o, o += detail::round16(std::size_t{a.global_out} * lanes);
-        d_local = o, o += detail::round16(std::size_t{a.local_out} * lanes);
-        d_global = o, o += detail::round16(std::size_t{a.global_out} * lanes);
+        local = o, o += round_floats(std::size_t{a.local_out} * lanes);
+        global = o, o += round_floats(std::size_t{a.global_out} * lanes);
+        d_local = o, o += round_floats(std::size_t{a.local_out} * lanes);
+        d_global = o, o += round_floats(std::size_t{a.global_out} * lanes);
         d_a = o, o += hidden_rows;
         d_b = o, o += hidden_rows;
         lane_tmp = o, o += 2 * lanes;
-        row_sum = o, o += detail::round16(a.hidden);
+        row_sum = o, o += round_floats(a.hidden);
         std::uint32_t rows = a.hidden > a.local_out ? a.hidden : a.local_out;
         rows = rows > a.global_out ? rows : a.global_out;
         weight_tile = o, o += std::size_t{rows} * weight_tile_columns;  // non-f32 weights, as f32 columns

@@ -78,7 +78,7 @@ inline void matrix_from_6d_backward(const float* d6, const float* dm, float* g6)
     for (int k = 0; k < 3; ++k) g6[k] += floor1 ? gb1[k] / n1 : (gb1[k] - b1[k] * b1g) / n1;
 }
 
-// The reference's geodesic loss on row-major matrices (reference §6.2): theta = acos(c) with
+// The reference's geodesic loss on row-major matrices (the authors' code, src/nemf/losses.py): theta = acos(c) with
 // c = (trace(A B^T) - 1) / 2 clamped to [-1 + 1e-7, 1 - 1e-7] (so identical rotations give 4.88e-4 rad).
 // When ga is non-null, adds scale * dtheta/dA to it (zero where the clamp is active, as in PyTorch).
 inline float geodesic_loss(const float* a, const float* b, float scale, float* ga) noexcept {
@@ -138,6 +138,72 @@ inline void inverse(const float* a, float* out) noexcept {
     out[8] = (a[0] * a[4] - a[1] * a[3]) * inv;
 }
 
+// Quaternions on raw arrays, w-first (w, x, y, z), in the arithmetic of T (float or double): the one
+// implementation behind matrix_to_quat / quat_to_matrix, the in-betweening baselines and the tools.
+
+// Row-major rotation matrix -> unit quaternion with w >= 0 (Shepperd's method: the largest of
+// trace, m00, m11, m22 picks the branch, so it is stable for every angle).
+template <class T>
+inline void quat_from_matrix(const T* m, T* q) noexcept {
+    const T tr = m[0] + m[4] + m[8];
+    T w, x, y, z;
+    if (tr > T(0)) {
+        const T s = std::sqrt(tr + T(1)) * T(2);
+        w = T(0.25) * s, x = (m[7] - m[5]) / s, y = (m[2] - m[6]) / s, z = (m[3] - m[1]) / s;
+    } else if (m[0] > m[4] && m[0] > m[8]) {
+        const T s = std::sqrt(T(1) + m[0] - m[4] - m[8]) * T(2);
+        w = (m[7] - m[5]) / s, x = T(0.25) * s, y = (m[1] + m[3]) / s, z = (m[2] + m[6]) / s;
+    } else if (m[4] > m[8]) {
+        const T s = std::sqrt(T(1) + m[4] - m[0] - m[8]) * T(2);
+        w = (m[2] - m[6]) / s, x = (m[1] + m[3]) / s, y = T(0.25) * s, z = (m[5] + m[7]) / s;
+    } else {
+        const T s = std::sqrt(T(1) + m[8] - m[0] - m[4]) * T(2);
+        w = (m[3] - m[1]) / s, x = (m[2] + m[6]) / s, y = (m[5] + m[7]) / s, z = T(0.25) * s;
+    }
+    const T n = std::sqrt(w * w + x * x + y * y + z * z) * (w < T(0) ? T(-1) : T(1));
+    q[0] = w / n, q[1] = x / n, q[2] = y / n, q[3] = z / n;
+}
+
+// Unit quaternion -> row-major rotation matrix, computed in T and stored as Out.
+template <class T, class Out>
+inline void matrix_from_quat(const T* q, Out* m) noexcept {
+    const T w = q[0], x = q[1], y = q[2], z = q[3];
+    m[0] = static_cast<Out>(T(1) - T(2) * (y * y + z * z));
+    m[1] = static_cast<Out>(T(2) * (x * y - w * z));
+    m[2] = static_cast<Out>(T(2) * (x * z + w * y));
+    m[3] = static_cast<Out>(T(2) * (x * y + w * z));
+    m[4] = static_cast<Out>(T(1) - T(2) * (x * x + z * z));
+    m[5] = static_cast<Out>(T(2) * (y * z - w * x));
+    m[6] = static_cast<Out>(T(2) * (x * z - w * y));
+    m[7] = static_cast<Out>(T(2) * (y * z + w * x));
+    m[8] = static_cast<Out>(T(1) - T(2) * (x * x + y * y));
+}
+
+// Dot product at or above which quat_slerp interpolates linearly (then normalises): the quaternions are
+// at most acos(0.99999) = 0.256 degrees apart on the unit sphere (0.51 degrees of rotation), where
+// sin(theta) is small to divide by and the normalised lerp is within 3e-9 rad of the slerp.
+constexpr double slerp_linear_above = 0.99999;
+
+// Shortest-arc spherical interpolation of unit quaternions (double), u in [0, 1]: b is negated when
+// a . b < 0, the result is normalised. out may alias neither input.
+inline void quat_slerp(const double* a, const double* b_in, double u, double* out) noexcept {
+    double b[4] = {b_in[0], b_in[1], b_in[2], b_in[3]};
+    double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    if (d < 0.0) {
+        for (double& v : b) v = -v;
+        d = -d;
+    }
+    double wa = 1.0 - u, wb = u;
+    if (d < slerp_linear_above) {
+        const double th = std::acos(d), s = std::sin(th);
+        wa = std::sin((1.0 - u) * th) / s;
+        wb = std::sin(u * th) / s;
+    }
+    for (int k = 0; k < 4; ++k) out[k] = wa * a[k] + wb * b[k];
+    const double n = std::sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3]);
+    for (int k = 0; k < 4; ++k) out[k] /= n;
+}
+
 inline glm::mat3 to_glm(const float* m) noexcept {
     glm::mat3 g;
     for (int r = 0; r < 3; ++r)
@@ -167,53 +233,24 @@ inline void matrix_to_rotation_6d(const glm::mat3& r, float* d6) noexcept {
     }
 }
 
-// Rotation matrix -> unit quaternion with w >= 0 (Shepperd's method, stable for every angle).
+// Rotation matrix -> unit quaternion with w >= 0 (rot::quat_from_matrix in float).
 inline glm::quat matrix_to_quat(const glm::mat3& g) noexcept {
-    float m[9];
+    float m[9], wxyz[4];
     rot::from_glm(g, m);
-    const float tr = m[0] + m[4] + m[8];
-    float w, x, y, z;
-    if (tr > 0.0f) {
-        const float s = std::sqrt(tr + 1.0f) * 2.0f;
-        w = 0.25f * s;
-        x = (m[7] - m[5]) / s;
-        y = (m[2] - m[6]) / s;
-        z = (m[3] - m[1]) / s;
-    } else if (m[0] > m[4] && m[0] > m[8]) {
-        const float s = std::sqrt(1.0f + m[0] - m[4] - m[8]) * 2.0f;
-        w = (m[7] - m[5]) / s;
-        x = 0.25f * s;
-        y = (m[1] + m[3]) / s;
-        z = (m[2] + m[6]) / s;
-    } else if (m[4] > m[8]) {
-        const float s = std::sqrt(1.0f + m[4] - m[0] - m[8]) * 2.0f;
-        w = (m[2] - m[6]) / s;
-        x = (m[1] + m[3]) / s;
-        y = 0.25f * s;
-        z = (m[5] + m[7]) / s;
-    } else {
-        const float s = std::sqrt(1.0f + m[8] - m[0] - m[4]) * 2.0f;
-        w = (m[3] - m[1]) / s;
-        x = (m[2] + m[6]) / s;
-        y = (m[5] + m[7]) / s;
-        z = 0.25f * s;
-    }
-    const float n = std::sqrt(w * w + x * x + y * y + z * z);
-    const float sign = w < 0.0f ? -1.0f : 1.0f;
+    rot::quat_from_matrix(m, wxyz);
     glm::quat q;
-    q.w = sign * w / n;
-    q.x = sign * x / n;
-    q.y = sign * y / n;
-    q.z = sign * z / n;
+    q.w = wxyz[0];
+    q.x = wxyz[1];
+    q.y = wxyz[2];
+    q.z = wxyz[3];
     return q;
 }
 
-// Unit quaternion -> rotation matrix.
+// Unit quaternion -> rotation matrix (rot::matrix_from_quat in float).
 inline glm::mat3 quat_to_matrix(const glm::quat& q) noexcept {
-    const float w = q.w, x = q.x, y = q.y, z = q.z;
-    const float m[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
-                        2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                        2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+    const float wxyz[4] = {q.w, q.x, q.y, q.z};
+    float m[9];
+    rot::matrix_from_quat(wxyz, m);
     return rot::to_glm(m);
 }
 

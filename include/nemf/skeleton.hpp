@@ -1,4 +1,5 @@
-// nemf: skeleton, global <-> local rotations and forward kinematics (reference §1.5, §6.1).
+// nemf: skeleton, global <-> local rotations and forward kinematics (the authors' code, src/nemf/fk.py
+// and the decode step of src/nemf/generative.py).
 //
 // Joints are in topological order (parents[j] < j, parents[0] = -1). Rotations act on column
 // vectors; a joint's global rotation is G_j = G_parent(j) * L_j. The root offset is taken as 0, so
@@ -29,6 +30,19 @@ inline void global_to_local(const std::int32_t* parents, std::uint32_t num_joint
     }
 }
 
+// One forward-kinematics step in the arithmetic of T (float or double), the one recurrence every FK in
+// nemf runs: the child's global rotation g = gp * l and position p = pp + gp * o, from the parent's
+// global rotation gp (row-major 9) and position pp, the child's local rotation l and offset o.
+template <class T>
+inline void fk_step(const T* gp, const T* pp, const float* l, const float* o, T* g, T* p) noexcept {
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c)
+            g[3 * r + c] = gp[3 * r] * T(l[c]) + gp[3 * r + 1] * T(l[3 + c]) + gp[3 * r + 2] * T(l[6 + c]);
+    T step[3];
+    for (int r = 0; r < 3; ++r) step[r] = gp[3 * r] * T(o[0]) + gp[3 * r + 1] * T(o[1]) + gp[3 * r + 2] * T(o[2]);
+    for (int k = 0; k < 3; ++k) p[k] = pp[k] + step[k];
+}
+
 // Forward kinematics: global rotations (row-major float[9] per joint) and positions (float[3]
 // per joint) from local rotations. `global` must not alias `local`; children read their parent's
 // global rotation from it, so it is always required.
@@ -36,12 +50,30 @@ inline void forward_kinematics(const std::int32_t* parents, const float* offsets
                                const float* local, float* global, float* positions) noexcept {
     rot::copy(local, global);
     positions[0] = positions[1] = positions[2] = 0.0f;
-    float step[3];
     for (std::uint32_t j = 1; j < num_joints; ++j) {
-        const std::int32_t p = parents[j];
-        rot::multiply(global + 9 * p, local + 9 * j, global + 9 * j);
-        rot::transform(global + 9 * p, offsets + 3 * j, step);
-        for (int k = 0; k < 3; ++k) positions[3 * j + k] = positions[3 * p + k] + step[k];
+        const std::size_t p = static_cast<std::size_t>(parents[j]);
+        fk_step(global + 9 * p, positions + 3 * p, local + 9 * j, offsets + 3 * j, global + 9 * j, positions + 3 * j);
+    }
+}
+
+// Global rotation g (row-major 9) and position p of joint j alone, in T, without scratch memory: the
+// fk_step recurrence down the path from the root to j, with joint 0's rotation taken as the identity
+// (root-frame FK: the root orientation removed) and the root at the origin. Joints in topological
+// order (0 <= parents[k] < k for k > 0); costs depth(j)^2 / 2 parent look-ups.
+template <class T>
+inline void joint_pose(const std::int32_t* parents, const float* offsets, const float* local, std::uint32_t j, T* g,
+                       T* p) noexcept {
+    for (int i = 0; i < 9; ++i) g[i] = (i % 4 == 0) ? T(1) : T(0);
+    p[0] = p[1] = p[2] = T(0);
+    std::uint32_t depth = 0;
+    for (std::uint32_t k = j; k > 0; k = static_cast<std::uint32_t>(parents[k])) ++depth;
+    T gp[9], pp[3];
+    while (depth-- > 0) {  // the ancestor `depth` steps above j, root side first
+        std::uint32_t k = j;
+        for (std::uint32_t i = 0; i < depth; ++i) k = static_cast<std::uint32_t>(parents[k]);
+        for (int i = 0; i < 9; ++i) gp[i] = g[i];
+        for (int i = 0; i < 3; ++i) pp[i] = p[i];
+        fk_step(gp, pp, local + 9 * std::size_t{k}, offsets + 3 * std::size_t{k}, g, p);
     }
 }
 
@@ -114,7 +146,7 @@ inline status forward_kinematics(const skeleton_view& skeleton, const glm::mat3*
     return status::ok;
 }
 
-// Root translation from the decoder's per-frame root velocity and height (reference §4.3,
+// Root translation from the decoder's per-frame root velocity and height (the authors' code, src/utils.py
 // compute_trajectory): the horizontal axes integrate by forward Euler with the previous frame's velocity,
 // p[t] = p[t-1] + v[t-1] * dt, from the origin's horizontal coordinates; the up coordinate of every frame,
 // frame 0 included, is the predicted height. velocity: frames x 3 (world, m/s); height: frames; out:

@@ -76,7 +76,7 @@ struct parse_options {
     std::size_t max_name_length = 256;
 };
 
-namespace detail {
+namespace impl {
 
 inline bool ieq(std::string_view a, std::string_view b) noexcept {
     if (a.size() != b.size()) return false;
@@ -210,15 +210,15 @@ inline bool channel_from_name(std::string_view t, channel& c) noexcept {
     return false;
 }
 
-}  // namespace detail
+}  // namespace impl
 
 // Parses a whole BVH file held in memory. On failure `out` is left in an unspecified but valid state.
 inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, const parse_options& opt = {}) {
-    using detail::error_at;
-    using detail::got;
-    using detail::ieq;
+    using impl::error_at;
+    using impl::got;
+    using impl::ieq;
     out = bvh_clip();
-    detail::lexer lx(data, size);
+    impl::lexer lx(data, size);
     std::string_view t = lx.next();
     if (!ieq(t, "HIERARCHY")) return error_at(lx.line(), "expected HIERARCHY, got " + got(t));
 
@@ -241,28 +241,28 @@ inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, c
             std::string_view name = lx.next_on_line();
             if (name.empty() || name == "{") return error_at(name_line, "joint without a name");
             if (name.size() > opt.max_name_length) return error_at(name_line, "joint name too long");
-            if (out.find(name) >= 0) return error_at(name_line, "duplicate joint name '" + detail::printable(name) + "'");
+            if (out.find(name) >= 0) return error_at(name_line, "duplicate joint name '" + impl::printable(name) + "'");
             bvh_joint j;
             j.name = std::string(name);
             j.parent = stack.empty() ? -1 : stack.back();
             j.first_channel = channels_total;
             t = lx.next();
-            if (t != "{") return error_at(lx.line(), "expected '{' after joint '" + detail::printable(name) + "', got " + got(t));
+            if (t != "{") return error_at(lx.line(), "expected '{' after joint '" + impl::printable(name) + "', got " + got(t));
             t = lx.next();
             if (!ieq(t, "OFFSET")) return error_at(lx.line(), "expected OFFSET, got " + got(t));
             for (double& v : j.offset) {
                 t = lx.next();
-                if (!detail::parse_double(t, v)) return error_at(lx.line(), "bad OFFSET value " + got(t));
+                if (!impl::parse_double(t, v)) return error_at(lx.line(), "bad OFFSET value " + got(t));
             }
             t = lx.next();
             if (ieq(t, "CHANNELS")) {
                 t = lx.next();
                 std::size_t n = 0;
-                if (!detail::parse_size(t, n) || n > 6) return error_at(lx.line(), "bad CHANNELS count " + got(t) + " (0 to 6)");
+                if (!impl::parse_size(t, n) || n > 6) return error_at(lx.line(), "bad CHANNELS count " + got(t) + " (0 to 6)");
                 for (std::size_t k = 0; k < n; ++k) {
                     t = lx.next();
                     channel c;
-                    if (!detail::channel_from_name(t, c)) return error_at(lx.line(), "unknown channel " + got(t));
+                    if (!impl::channel_from_name(t, c)) return error_at(lx.line(), "unknown channel " + got(t));
                     for (channel e : j.channels)
                         if (e == c) return error_at(lx.line(), "repeated channel " + got(t));
                     j.channels.push_back(c);
@@ -287,7 +287,7 @@ inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, c
             double e[3];
             for (double& v : e) {
                 t = lx.next();
-                if (!detail::parse_double(t, v)) return error_at(lx.line(), "bad End Site OFFSET value " + got(t));
+                if (!impl::parse_double(t, v)) return error_at(lx.line(), "bad End Site OFFSET value " + got(t));
             }
             if (!j.has_end_site) {  // a second End Site under one joint is accepted, not kept
                 j.has_end_site = true;
@@ -321,7 +321,7 @@ inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, c
     }
     std::size_t frames = 0;
     const std::size_t frames_line = lx.line();
-    if (!detail::parse_size(count, frames)) return error_at(frames_line, "bad frame count " + got(count));
+    if (!impl::parse_size(count, frames)) return error_at(frames_line, "bad frame count " + got(count));
     t = lx.next();
     if (!ieq(t, "Frame")) return error_at(lx.line(), "expected 'Frame Time:', got " + got(t));
     t = lx.next();
@@ -333,7 +333,7 @@ inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, c
     } else {
         return error_at(lx.line(), "expected 'Time:', got " + got(t));
     }
-    if (!detail::parse_double(ft, out.frame_time) || out.frame_time < 0.0)
+    if (!impl::parse_double(ft, out.frame_time) || out.frame_time < 0.0)
         return error_at(lx.line(), "bad frame time " + got(ft));
     const std::size_t nc = channels_total;
     if (frames > 0 && nc == 0) return error_at(motion_line, "frames given but the hierarchy has no channels");
@@ -358,7 +358,7 @@ inline bvh_result parse_bvh(const char* data, std::size_t size, bvh_clip& out, c
         while (!v.empty()) {
             if (k == nc) return error_at(frame_line, "frame " + std::to_string(f) + " has more than " + std::to_string(nc) + " values");
             double x;
-            if (!detail::parse_double(v, x)) return error_at(frame_line, "bad motion value " + got(v));
+            if (!impl::parse_double(v, x)) return error_at(frame_line, "bad motion value " + got(v));
             out.motion.push_back(x);
             ++k;
             v = lx.next_on_line();
@@ -404,13 +404,13 @@ struct write_options {
     const char* newline = "\n";
 };
 
-namespace detail {
+namespace impl {
 inline void put_number(std::string& s, double v, int precision) {
     char buf[64];
     const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, precision);
     s.append(buf, r.ec == std::errc() ? static_cast<std::size_t>(r.ptr - buf) : 0);
 }
-}  // namespace detail
+}  // namespace impl
 
 // Checks that the clip is consistent (parents before children, channel columns contiguous, motion
 // size = frames x channels, finite values) and appends the BVH text to `out`.
@@ -445,7 +445,7 @@ inline bvh_result write_bvh(const bvh_clip& clip, std::string& out, const write_
         out += "OFFSET";
         for (int k = 0; k < 3; ++k) {
             out += ' ';
-            detail::put_number(out, v[k], opt.precision);
+            impl::put_number(out, v[k], opt.precision);
         }
         out += nl;
     };
@@ -500,13 +500,13 @@ inline bvh_result write_bvh(const bvh_clip& clip, std::string& out, const write_
     out += "Frames: " + std::to_string(clip.num_frames);
     out += nl;
     out += "Frame Time: ";
-    detail::put_number(out, clip.frame_time, opt.precision);
+    impl::put_number(out, clip.frame_time, opt.precision);
     out += nl;
     for (std::size_t f = 0; f < clip.num_frames; ++f) {
         const double* row = clip.motion.data() + f * col;
         for (std::size_t k = 0; k < col; ++k) {
             if (k) out += ' ';
-            detail::put_number(out, row[k], opt.precision);
+            impl::put_number(out, row[k], opt.precision);
         }
         out += nl;
     }

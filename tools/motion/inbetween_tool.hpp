@@ -1,6 +1,6 @@
 // nemf tools: the tool side of in-betweening (issue 5) — a W-frame window cut from a prepared CMU
 // clip, the three methods (slerp, inertialization, nemf) behind one call, the window as a BVH, and the
-// LaFAN1 benchmark metrics (Harvey et al. 2020) plus foot skating (reference §8.2) on hidden frames.
+// LaFAN1 benchmark metrics (Harvey et al. 2020) plus foot skating (the authors' src/evaluation.py) on hidden frames.
 // Tool code: it allocates, never throws, does no file I/O.
 //
 // Conventions: a motion_window is frame-major float memory at the model's fps, in the layout of
@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "motion/aligned_bytes.hpp"
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "nemf/inbetween.hpp"
@@ -93,9 +94,9 @@ inline prep_result cut_window(const prepared_clip& in, long long first, std::uin
     return prep_result();
 }
 
-// Reference §5.3 features of a window (as prepare_cmu computes them for a clip): the window becomes a
+// the authors' src/datasets/amass.py features of a window (as prepare_cmu computes them for a clip): the window becomes a
 // pose sequence over `skel` (root: its world rotation and translation; other joints: their local
-// rotation and OFFSET) and goes through compute_features. Used to encode a SLERP in-between (§7.3 step 4).
+// rotation and OFFSET) and goes through compute_features. Used to encode a SLERP in-between (as the authors' src/application.py does).
 inline prep_result features_of_window(const skeleton& skel, const motion_window& w, motion_features& out) {
     if (skel.size() != w.joints) return prep_fail("skeleton and window joint counts differ");
     pose_sequence s;
@@ -150,7 +151,7 @@ inline bool cmu_feet(const skeleton& skel, std::vector<foot_joints>& out) {
     return true;
 }
 
-// nemf::lock_feet with the CMU legs, y up, reference §8.2's contact heights.
+// nemf::lock_feet with the CMU legs, y up, the authors' src/evaluation.py's contact heights.
 inline prep_result lock_cmu_feet(const skeleton& skel, const std::vector<std::uint8_t>& observed, motion_window& w) {
     std::vector<foot_joints> feet;
     if (!cmu_feet(skel, feet)) return prep_fail("the skeleton lacks the CMU leg joints (…UpLeg, …Leg, …Foot, …ToeBase)");
@@ -172,20 +173,7 @@ struct inbetween_outcome {
     std::vector<float> z_l, z_g;
 };
 
-namespace detail {
-struct aligned_bytes {
-    std::vector<unsigned char> storage;
-    unsigned char* data = nullptr;
-    std::size_t size = 0;
-    // Zero-filled when it grows; reused as it is otherwise (the library's workspaces are scratch), so the
-    // views of one in-between (mirror image, time shifts) do not pay for fresh pages again.
-    void resize(std::size_t n) {
-        if (storage.size() < n + 64) storage.assign(n + 64, 0);
-        const auto a = reinterpret_cast<std::uintptr_t>(storage.data());
-        data = storage.data() + (64 - a % 64) % 64;
-        size = n;
-    }
-};
+namespace impl {
 // The solver's and the window decoder's workspaces, shared by the views of one in-between.
 struct inbetween_scratch {
     aligned_bytes solver, decode;
@@ -193,45 +181,10 @@ struct inbetween_scratch {
 inline double ms_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
-}  // namespace detail
+}  // namespace impl
 
-// Mixes `other` into the hidden frames of `motion`: every local rotation and the root orientation
-// become slerp(motion, other, weight) (w-first quaternions, shortest arc), the root translation the
-// linear mix; observed frames are left as they are. Positions (when motion.positions is set) are
-// recomputed by forward kinematics on the hidden frames. Two in-betweens whose errors are not fully
-// correlated average to a smaller error than either (a shrinkage of the learned one towards SLERP);
-// benchmarks/inbetween_eval --slerp-blend measures it (an experiment: it also halves the generated motion).
-inline result blend_motions(const motion_view& other, const std::uint8_t* observed, float weight, motion_span& motion,
-                            const std::int32_t* parents = nullptr, const float* offsets = nullptr) noexcept {
-    using namespace nemf::inbetween_detail;
-    result r;
-    if (!check_inputs(r, other, observed, motion, parents, offsets, true)) return r;
-    if (!(weight >= 0.0f && weight <= 1.0f)) {
-        nemf::detail::fail(r, status::bad_argument).text("the blend weight must be in [0, 1]");
-        return r;
-    }
-    const std::uint32_t F = motion.frames, J = motion.joints;
-    double qa[4], qb[4], q[4];
-    for (std::uint32_t f = 0; f < F; ++f) {
-        if (observed[f]) continue;
-        for (std::uint32_t j = 0; j <= J; ++j) {
-            float* m = j < J ? motion.local_rotations + (std::size_t{f} * J + j) * 9 : motion.root_orientation + std::size_t{f} * 9;
-            const float* o = j < J ? other.local_rotations + (std::size_t{f} * J + j) * 9 : other.root_orientation + std::size_t{f} * 9;
-            quat_from_matrix(m, qa);
-            quat_from_matrix(o, qb);
-            quat_slerp(qa, qb, weight, q);
-            matrix_from_quat(q, m);
-        }
-        for (std::size_t k = 0; k < 3; ++k) {
-            float& p = motion.root_translation[std::size_t{f} * 3 + k];
-            p = static_cast<float>((1.0 - weight) * double(p) + weight * double(other.root_translation[std::size_t{f} * 3 + k]));
-        }
-        if (motion.positions)
-            frame_positions(parents, offsets, J, motion.local_rotations + std::size_t{f} * J * 9,
-                            motion.positions + std::size_t{f} * J * 3);
-    }
-    return r;
-}
+// blend_motions is the library call nemf::blend_motions (nemf/inbetween.hpp), also named nemf::motion::blend_motions.
+using nemf::blend_motions;
 
 // The left-right mirror image of a window (motion_prep's mirror_poses on its arrays: joint j takes its
 // partner's local rotation conjugated by M = diag(-1, 1, 1), the root orientation is conjugated, the root
@@ -256,7 +209,7 @@ inline prep_result mirror_window(const motion_window& in, const skeleton& skel, 
     return prep_result();
 }
 
-namespace detail {
+namespace impl {
 inline prep_result run_inbetween_with(const model& m, const skeleton& skel, const motion_window& target,
                                       const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
                                       inbetween_outcome& out, inbetween_scratch& scratch);
@@ -372,7 +325,7 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
             const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
             if (!lr) return lr;
         }
-        out.total_ms = detail::ms_since(t0);
+        out.total_ms = impl::ms_since(t0);
         return prep_result();
     }
     // nemf
@@ -399,7 +352,7 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
             if (!lr) return lr;
         }
         out.solve_ms += om.solve_ms;
-        out.total_ms = detail::ms_since(t0);
+        out.total_ms = impl::ms_since(t0);
         return prep_result();
     }
     const architecture& a = m.arch();
@@ -432,7 +385,7 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         const auto ts = std::chrono::steady_clock::now();
         r = solve_latents(m, target.view(false), observed.data(), opt, out.z_l.data(), out.z_g.data(), ws.data, ws.size,
                           out.report);
-        out.solve_ms = detail::ms_since(ts);
+        out.solve_ms = impl::ms_since(ts);
         if (!r) return prep_fail(std::string("solve_latents: ") + r.message);
         out.energy.resize(std::min<std::size_t>(out.energy.size(), out.report.iterations));
     }
@@ -455,11 +408,11 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         const prep_result lr = lock_cmu_feet(skel, observed, out.motion);
         if (!lr) return lr;
     }
-    out.total_ms = detail::ms_since(t0);
+    out.total_ms = impl::ms_since(t0);
     return prep_result();
 }
 
-}  // namespace detail
+}  // namespace impl
 
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
 // nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
@@ -469,8 +422,8 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
 inline prep_result run_inbetween(const model& m, const skeleton& skel, const motion_window& target,
                                  const std::vector<std::uint8_t>& observed, const inbetween_settings& settings,
                                  inbetween_outcome& out) {
-    detail::inbetween_scratch scratch;
-    return detail::run_inbetween_with(m, skel, target, observed, settings, out, scratch);
+    impl::inbetween_scratch scratch;
+    return impl::run_inbetween_with(m, skel, target, observed, settings, out, scratch);
 }
 
 // The window as a reconstruction (for reconstruction_to_bvh): frames at w.fps.
@@ -507,7 +460,7 @@ inline reconstruction window_as_reconstruction(const motion_window& w) {
 //   cumulative sums (EMD) per channel, averaged with the ground truth's total power as weights
 //   (npss_sums accumulates over windows for a power-weighted pooled value, as the batch in LaFAN1).
 // * Evaluated frames: L2P, L2Q, position errors on the hidden frames; NPSS on the hidden frames in
-//   order (gap mode) or on the whole window (keyframe mode); foot skating as reference §8.4: hidden
+//   order (gap mode) or on the whole window (keyframe mode); foot skating as the authors' src/evaluation.py: hidden
 //   frames for gaps, all frames for keyframes.
 struct position_normaliser {
     std::vector<double> mean, std;  // J x 3
@@ -537,7 +490,7 @@ inline std::uint32_t reference_frame(const std::vector<std::uint8_t>& observed) 
     return f == 0 ? 0u : f - 1;
 }
 
-namespace detail {
+namespace impl {
 inline void mat_mul(const double* a, const double* b, double* out) { m3::mul(a, b, out); }
 
 // Angle between two rotations in degrees, accurate for small angles (acos of the trace is not):
@@ -610,7 +563,7 @@ inline void canonical_positions(const motion_window& w, const canonical_transfor
     out.assign(wp.size(), 0.0);
     for (std::size_t i = 0; i < wp.size() / 3; ++i) t.apply(&wp[3 * i], &out[3 * i]);
 }
-}  // namespace detail
+}  // namespace impl
 
 // Per-joint-coordinate mean and std (population) of canonicalised world positions over windows.
 inline prep_result normaliser_from_windows(const std::vector<const motion_window*>& windows, std::uint32_t ref,
@@ -623,7 +576,7 @@ inline prep_result normaliser_from_windows(const std::vector<const motion_window
     std::vector<double> p;
     for (const motion_window* w : windows) {
         if (std::size_t{w->joints} * 3 != n) return prep_fail("windows with different joint counts");
-        detail::canonical_positions(*w, detail::canonical_of(*w, std::min(ref, w->frames - 1)), p);
+        impl::canonical_positions(*w, impl::canonical_of(*w, std::min(ref, w->frames - 1)), p);
         for (std::size_t i = 0; i < p.size(); ++i) {
             sum[i % n] += p[i];
             sq[i % n] += p[i] * p[i];
@@ -672,7 +625,7 @@ inline npss_sums npss_of(const std::vector<double>& gt, const std::vector<double
     return s;
 }
 
-// Foot skating (reference §8.2, y up, the recon_metrics definition) of world positions over the frames
+// Foot skating (the authors' src/evaluation.py, y up, the recon_metrics definition) of world positions over the frames
 // flagged in `use`, velocities by estimate_linear_velocity over the whole window.
 inline double foot_skating_on(const std::vector<double>& world, std::size_t frames, std::size_t J, const std::vector<int>& feet,
                               double floor, double fps, const std::vector<std::uint8_t>& use, std::size_t& used) {
@@ -709,22 +662,22 @@ inline prep_result inbetween_metrics_of(const motion_window& gt, const motion_wi
     std::vector<std::uint8_t> hidden(T);
     for (std::size_t f = 0; f < T; ++f) hidden[f] = observed[f] ? 0 : 1;
     const std::uint32_t ref = reference_frame(observed);
-    const detail::canonical_transform ct = detail::canonical_of(gt, ref);
+    const impl::canonical_transform ct = impl::canonical_of(gt, ref);
     std::vector<double> pg, pp, wg, wp, rg, rp;
-    detail::canonical_positions(gt, ct, pg);
-    detail::canonical_positions(pred, ct, pp);
-    detail::world_positions(gt, wg);
-    detail::world_positions(pred, wp);
-    detail::world_rotations(gt, skel.parents, rg);
-    detail::world_rotations(pred, skel.parents, rp);
+    impl::canonical_positions(gt, ct, pg);
+    impl::canonical_positions(pred, ct, pp);
+    impl::world_positions(gt, wg);
+    impl::world_positions(pred, wp);
+    impl::world_rotations(gt, skel.parents, rg);
+    impl::world_rotations(pred, skel.parents, rp);
     // Quaternions: gt continuous in time, pred signed nearest gt.
     std::vector<double> qg(T * J * 4), qp(T * J * 4);
     for (std::size_t f = 0; f < T; ++f)
         for (std::size_t j = 0; j < J; ++j) {
             double* a = &qg[(f * J + j) * 4];
             double* b = &qp[(f * J + j) * 4];
-            m3::to_quat(&rg[(f * J + j) * 9], a);
-            m3::to_quat(&rp[(f * J + j) * 9], b);
+            rot::quat_from_matrix(&rg[(f * J + j) * 9], a);
+            rot::quat_from_matrix(&rp[(f * J + j) * 9], b);
             if (f > 0) {
                 const double* prev = &qg[((f - 1) * J + j) * 4];
                 if (a[0] * prev[0] + a[1] * prev[1] + a[2] * prev[2] + a[3] * prev[3] < 0.0)
@@ -739,7 +692,7 @@ inline prep_result inbetween_metrics_of(const motion_window& gt, const motion_wi
         if (!hidden[f]) {
             for (std::size_t j = 0; j < J; ++j) {
                 out.observed_max_rotation_deg = std::max(
-                    out.observed_max_rotation_deg, detail::angle_deg(&rg[(f * J + j) * 9], &rp[(f * J + j) * 9]));
+                    out.observed_max_rotation_deg, impl::angle_deg(&rg[(f * J + j) * 9], &rp[(f * J + j) * 9]));
                 for (int c = 0; c < 3; ++c)
                     out.observed_max_position_mm =
                         std::max(out.observed_max_position_mm, 1000.0 * std::fabs(wg[(f * J + j) * 3 + c] - wp[(f * J + j) * 3 + c]));

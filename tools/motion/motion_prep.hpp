@@ -1,4 +1,4 @@
-// nemf tools: motion preparation for training and evaluation (reference §5), in double precision.
+// nemf tools: motion preparation for training and evaluation (the authors' src/datasets/amass.py), in double precision.
 // tools/nemf_motion.py is the Python twin; tests/python/test_motion.py and the motion_features
 // CTest entries check that both give the same features. See tools/motion/README.md.
 //
@@ -8,7 +8,7 @@
 //            --resample(30)-------> slerp of local rotations, linear translations, at t = i / 30 s
 //            --select_joints------> the documented subset; constant joints folded exactly
 //            --scale(0.0254/0.45)-> metres
-//            --compute_features---> reference §5.3 features; normalisation_stats(): §5.4
+//            --compute_features---> the authors' src/datasets/amass.py features; normalisation_stats(): the authors' src/datasets/amass.py
 //
 // Matrices are row-major double[9] acting on column vectors; global = parent * local.
 #pragma once
@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "motion/bvh.hpp"
+#include "nemf/rotations.hpp"
 
 namespace nemf {
 namespace motion {
@@ -48,55 +49,6 @@ inline void axis_rotation(int axis, double deg, double* m) noexcept {
     m[3 * i + j] = -s;
     m[3 * j + i] = s;
     m[3 * j + j] = c;
-}
-// Unit quaternion (w, x, y, z), w >= 0, from a rotation matrix (Shepperd's method).
-inline void to_quat(const double* m, double* q) noexcept {
-    const double tr = m[0] + m[4] + m[8];
-    double w, x, y, z;
-    if (tr > 0.0) {
-        const double s = std::sqrt(tr + 1.0) * 2.0;
-        w = 0.25 * s, x = (m[7] - m[5]) / s, y = (m[2] - m[6]) / s, z = (m[3] - m[1]) / s;
-    } else if (m[0] > m[4] && m[0] > m[8]) {
-        const double s = std::sqrt(1.0 + m[0] - m[4] - m[8]) * 2.0;
-        w = (m[7] - m[5]) / s, x = 0.25 * s, y = (m[1] + m[3]) / s, z = (m[2] + m[6]) / s;
-    } else if (m[4] > m[8]) {
-        const double s = std::sqrt(1.0 + m[4] - m[0] - m[8]) * 2.0;
-        w = (m[2] - m[6]) / s, x = (m[1] + m[3]) / s, y = 0.25 * s, z = (m[5] + m[7]) / s;
-    } else {
-        const double s = std::sqrt(1.0 + m[8] - m[0] - m[4]) * 2.0;
-        w = (m[3] - m[1]) / s, x = (m[2] + m[6]) / s, y = (m[5] + m[7]) / s, z = 0.25 * s;
-    }
-    const double n = std::sqrt(w * w + x * x + y * y + z * z) * (w < 0.0 ? -1.0 : 1.0);
-    q[0] = w / n, q[1] = x / n, q[2] = y / n, q[3] = z / n;
-}
-inline void from_quat(const double* q, double* m) noexcept {
-    const double w = q[0], x = q[1], y = q[2], z = q[3];
-    m[0] = 1 - 2 * (y * y + z * z), m[1] = 2 * (x * y - w * z), m[2] = 2 * (x * z + w * y);
-    m[3] = 2 * (x * y + w * z), m[4] = 1 - 2 * (x * x + z * z), m[5] = 2 * (y * z - w * x);
-    m[6] = 2 * (x * z - w * y), m[7] = 2 * (y * z + w * x), m[8] = 1 - 2 * (x * x + y * y);
-}
-// Shortest-arc slerp of unit quaternions; nlerp when they are within ~1.8 degrees (dot > 0.9999).
-inline void slerp(const double* a, const double* b_in, double u, double* out) noexcept {
-    double b[4] = {b_in[0], b_in[1], b_in[2], b_in[3]};
-    double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
-    if (d < 0.0) {
-        for (double& v : b) v = -v;
-        d = -d;
-    }
-    double wa, wb;
-    if (d > 0.9999) {
-        wa = 1.0 - u, wb = u;
-    } else {
-        const double th = std::acos(d), s = std::sin(th);
-        wa = std::sin((1.0 - u) * th) / s, wb = std::sin(u * th) / s;
-    }
-    double n = 0.0;
-    for (int k = 0; k < 4; ++k) {
-        out[k] = wa * a[k] + wb * b[k];
-        n += out[k] * out[k];
-    }
-    n = std::sqrt(n);
-    for (int k = 0; k < 4; ++k) out[k] /= n;
 }
 }  // namespace m3
 
@@ -229,10 +181,10 @@ inline prep_result resample(const pose_sequence& in, double fps, pose_sequence& 
                 for (int c = 0; c < 3; ++c) T[c] = in.trans(k, j)[c];
                 continue;
             }
-            m3::to_quat(in.rot(k, j), qa);
-            m3::to_quat(in.rot(k + 1, j), qb);
-            m3::slerp(qa, qb, u, q);
-            m3::from_quat(q, R);
+            rot::quat_from_matrix(in.rot(k, j), qa);
+            rot::quat_from_matrix(in.rot(k + 1, j), qb);
+            rot::quat_slerp(qa, qb, u, q);
+            rot::matrix_from_quat(q, R);
             for (int c = 0; c < 3; ++c) T[c] = (1.0 - u) * in.trans(k, j)[c] + u * in.trans(k + 1, j)[c];
         }
     }
@@ -355,7 +307,7 @@ inline void world_positions(const pose_sequence& s, std::vector<double>& pos) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Features (reference §5.3), one array per key, frames x per_frame values, row-major.
+// Features (the authors' src/datasets/amass.py), one array per key, frames x per_frame values, row-major.
 struct feature_array {
     std::string name;
     std::vector<std::size_t> shape;  // per-frame shape, e.g. {J, 6}
@@ -399,7 +351,7 @@ struct feature_options {
     double floor_height = 0.0;              // used when estimate_floor is false
 };
 
-// estimate_linear_velocity (§5.3): forward difference at frame 0, central in the middle, backward
+// estimate_linear_velocity (the authors' src/datasets/amass.py): forward difference at frame 0, central in the middle, backward
 // at the end; x is frames x n. One frame gives zeros.
 inline void linear_velocity(const std::vector<double>& x, std::size_t frames, std::size_t n, double dt, std::vector<double>& v) {
     v.assign(frames * n, 0.0);
@@ -526,7 +478,7 @@ inline prep_result compute_features(const pose_sequence& s, motion_features& out
     return prep_result();
 }
 
-// Normalisation statistics (reference §5.4): per key, per channel, mean and population std over
+// Normalisation statistics (the authors' src/datasets/amass.py): per key, per channel, mean and population std over
 // every frame of every clip; a std of exactly 0 becomes 1. Accumulated in double, two passes.
 struct feature_stats {
     std::vector<feature_array> mean, std;  // data: one frame's worth (prod(shape) values)
@@ -666,7 +618,7 @@ inline void features_to_text(const motion_features& f, const feature_stats* stat
         out += "\n";
         const std::size_t n = a.per_frame();
         for (std::size_t i = 0; i < a.data.size(); ++i) {
-            detail::put_number(out, a.data[i], 17);
+            impl::put_number(out, a.data[i], 17);
             out += (i % n == n - 1) ? "\n" : " ";
         }
     };

@@ -33,7 +33,7 @@ namespace nemf {
 namespace motion {
 
 // ---------------------------------------------------------------------------------------------
-// Encoder input of one window (reference §5.3 features, the layout the training tool uses): local
+// Encoder input of one window (the authors' src/datasets/amass.py features, the layout the training tool uses): local
 // per frame and joint [pos 3, velocity 3, global_xform 6, angular 3]; global per frame root_orient 6,
 // then (global_channels 9) the root velocity in the heading frame: root_vel rotated about y by minus
 // the yaw of the root's forward axis (body +z: world column 2 of R, R's rows 0, 1 from the rows-6D and
@@ -131,7 +131,7 @@ struct reconstruct_options {
     double fps = 0.0;         // output frame rate (0: the model's)
     std::uint32_t stride = 64;  // window stride in model frames
     bool blend = true;        // false: hard cuts at the middle of each overlap (for tests)
-    std::uint32_t refine_iterations = 0;  // > 0: latent optimisation on all frames after encoding (reference §7.2)
+    std::uint32_t refine_iterations = 0;  // > 0: latent optimisation on all frames after encoding (the authors' src/application.py)
     // Also encode and decode the clip's left-right mirror image (mirror_prepared) and average each output
     // frame with that decode mirrored back (rotations as quaternions, positions, root velocity and height
     // linearly, the same window weights): two encodes and decodes per window, no optimisation. The errors
@@ -168,7 +168,7 @@ struct reconstruction {
     }
 };
 
-namespace detail {
+namespace impl {
 inline void quat_accumulate(double* acc, const double* q, double w) noexcept {
     const double d = acc[0] * q[0] + acc[1] * q[1] + acc[2] * q[2] + acc[3] * q[3];
     const double s = d < 0.0 ? -w : w;
@@ -181,13 +181,13 @@ inline void quat_normalise_to_matrix(double* acc, double* m) noexcept {
         return;
     }
     for (int k = 0; k < 4; ++k) acc[k] /= n;
-    m3::from_quat(acc, m);
+    rot::matrix_from_quat(acc, m);
 }
 inline void mat3_to_rowmajor(const glm::mat3& g, double* m) noexcept {  // glm is column-major: g[c][r]
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) m[3 * r + c] = static_cast<double>(g[c][r]);
 }
-}  // namespace detail
+}  // namespace impl
 
 // The whole clip `in` (prepared at the model's fps) through the model, decoded at opt.fps over the
 // input's duration (`duration_s`: the time of the input's last frame after its first; output frames
@@ -246,8 +246,8 @@ inline prep_result make_window_target(const prepared_clip& in, long long start, 
     return prep_result();
 }
 
-// Latent optimisation of one window on all its (observed) frames, reference §7.2: Adam from the
-// encoders' z with the energy of §7.1 (include/nemf/solver.hpp).
+// Latent optimisation of one window on all its (observed) frames, the authors' src/application.py: Adam from the
+// encoders' z with the energy of the authors' src/application.py (include/nemf/solver.hpp).
 inline prep_result refine_window(const model& m, const prepared_clip& in, long long start, std::uint32_t iterations,
                                  std::vector<float>& z_l, std::vector<float>& z_g, solver_report* report = nullptr) {
     window_target t;
@@ -383,19 +383,19 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
                     if (wsum[i] == 0.0) {
                         for (int c = 0; c < 4; ++c) acc[c] = w * qq[c];
                     } else {
-                        detail::quat_accumulate(acc, qq, w);
+                        impl::quat_accumulate(acc, qq, w);
                     }
                     for (int c = 0; c < 3; ++c) pacc[(i * J + j) * 3 + c] += w * (c == 0 ? sy : 1.0) * lp[src][c];
                 }
                 double R[9], rq[4];
-                detail::mat3_to_rowmajor(rr[q], R);
-                m3::to_quat(R, rq);
+                impl::mat3_to_rowmajor(rr[q], R);
+                rot::quat_from_matrix(R, rq);
                 rq[2] *= sy;
                 rq[3] *= sy;
                 if (wsum[i] == 0.0) {
                     for (int c = 0; c < 4; ++c) racc[i * 4 + c] = w * rq[c];
                 } else {
-                    detail::quat_accumulate(&racc[i * 4], rq, w);
+                    impl::quat_accumulate(&racc[i * 4], rq, w);
                 }
                 const float* g = gh.data() + q * a.global_out;
                 for (int c = 0; c < 3; ++c) vacc[i * 3 + c] += w * (c == 0 ? sy : 1.0) * g[s_vel->first + c];
@@ -414,11 +414,11 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
         const double ws = wsum[i];
         if (!(ws > 0.0)) return prep_fail("output frame " + std::to_string(i) + " is covered by no window");
         for (std::uint32_t j = 0; j < J; ++j) {
-            detail::quat_normalise_to_matrix(&qacc[(i * J + j) * 4], &out.local_rot[(i * J + j) * 9]);
+            impl::quat_normalise_to_matrix(&qacc[(i * J + j) * 4], &out.local_rot[(i * J + j) * 9]);
             for (int c = 0; c < 3; ++c) out.pos[(i * J + j) * 3 + c] = pacc[(i * J + j) * 3 + c] / ws;
         }
         m3::identity(&out.local_rot[i * J * 9]);  // the root's local rotation is factored out
-        detail::quat_normalise_to_matrix(&racc[i * 4], &out.root_rot[i * 9]);
+        impl::quat_normalise_to_matrix(&racc[i * 4], &out.root_rot[i * 9]);
         for (int c = 0; c < 3; ++c) {
             out.root_vel[i * 3 + c] = vacc[i * 3 + c] / ws;
             vel[i * 3 + c] = static_cast<float>(out.root_vel[i * 3 + c]);
@@ -596,11 +596,11 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
     out.root_vel.assign(frames * 3, 0.0);
     for (std::size_t i = 0; i < frames; ++i) {
         for (std::uint32_t j = 0; j < J; ++j) {
-            detail::mat3_to_rowmajor(lr[i * J + j], &out.local_rot[(i * J + j) * 9]);
+            impl::mat3_to_rowmajor(lr[i * J + j], &out.local_rot[(i * J + j) * 9]);
             for (int c = 0; c < 3; ++c) out.pos[(i * J + j) * 3 + c] = lp[i * J + j][c];
         }
         m3::identity(&out.local_rot[i * J * 9]);
-        detail::mat3_to_rowmajor(rr[i], &out.root_rot[i * 9]);
+        impl::mat3_to_rowmajor(rr[i], &out.root_rot[i * 9]);
         const float* g = gh.data() + i * a.global_out;
         for (int c = 0; c < 3; ++c) {
             vel[i * 3 + c] = g[s_vel->first + c];
@@ -681,14 +681,14 @@ inline void fk_root_relative(const double* local_rot, std::size_t frames, const 
 }
 
 // ---------------------------------------------------------------------------------------------
-// Metrics (reference §8.1 / §8.2) of a reconstruction at the model's fps against the prepared input
-// (same frames). MPE (§8.1 with §5.1: prediction and truth on ONE skeleton): root-relative,
+// Metrics (the authors' src/evaluation.py) of a reconstruction at the model's fps against the prepared input
+// (same frames). MPE (the authors' src/evaluation.py with the authors' src/datasets/amass.py: prediction and truth on ONE skeleton): root-relative,
 // root-orientation-free positions; the truth is the FK of the input's true local rotations (features
 // `rotmat`) on the model's skeleton (`reconstruction::skeleton_offsets`, the one `pos` comes from).
 // mpe_own_skeleton_cm: the same against the input's positions on its own captured skeleton (features
 // `pos`), which adds the offset differences between subjects. MRE over the local rotations of
 // joints 1..J-1; MOE the root orientation; MTE the root translation; FDE the world joint positions of
-// the last frame (truth: the input's own skeleton, unchanged). Foot skating (§8.2, y up): feet
+// the last frame (truth: the input's own skeleton, unchanged). Foot skating (the authors' src/evaluation.py, y up): feet
 // LeftFoot, RightFoot, LeftToeBase, RightToeBase; v the
 // horizontal (x, z) displacement per frame of the world position (estimate_linear_velocity * dt), h
 // the height above the input's estimated floor, contact h < 0.08 m (ankles) / 0.04 m (toes), skating
@@ -698,7 +698,7 @@ struct recon_metrics {
     double mpe_cm = 0, mpe_own_skeleton_cm = 0, mre_deg = 0, moe_deg = 0, mte_cm = 0, fde_cm = 0;
     double foot_skating_cm = 0, foot_skating_input_cm = 0;
     std::size_t frames = 0;
-    // Per joint (the model's joint order): MPE in cm (§8.1 truth) and MRE in degrees (joint 0: 0, its local
+    // Per joint (the model's joint order): MPE in cm (the authors' src/evaluation.py truth) and MRE in degrees (joint 0: 0, its local
     // rotation is factored out); the overall numbers are their means (MRE over joints 1..J-1).
     std::vector<double> mpe_per_joint_cm, mre_per_joint_deg;
 };
