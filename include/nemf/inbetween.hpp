@@ -49,13 +49,12 @@ inline motion_view as_view(const motion_span& s) noexcept {
     return v;
 }
 
-
 // ---------------------------------------------------------------------------------------------
 // Observation masks, the classic baselines and the constraint step.
 //
 // A mask is `frames` bytes, non-zero = observed (the frame's target is known and must be met).
-// Every function below allocates nothing, throws nothing and validates its input, answering a
-// `result` that names what was wrong. The rotation arithmetic runs in double on w-first unit
+// Every function below allocates nothing and throws nothing; those answering a `result` validate
+// their input and name what was wrong. The rotation arithmetic runs in double on w-first unit
 // quaternions (rot::quat_from_matrix, w >= 0 after conversion; rot::quat_slerp, shortest arcs).
 //
 // Output positions: when `out.positions` is set, the caller must pass the skeleton (`parents`,

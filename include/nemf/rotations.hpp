@@ -20,9 +20,9 @@
 namespace nemf {
 namespace rot {
 
-// 6D (rows) -> row-major 3x3, exactly as the reference's rotation_6d_to_matrix: Gram-Schmidt on
-// the first row then the second, each normalised with max(|v|, 1e-12) (F.normalize's eps), third
-// row = b1 x b2.
+// 6D (rows) -> row-major 3x3, exactly as rotation_6d_to_matrix of the authors' code (src/rotations.py):
+// Gram-Schmidt on the first row then the second, each normalised with max(|v|, 1e-12) (F.normalize's
+// eps), third row = b1 x b2.
 inline void matrix_from_6d(const float* d6, float* m) noexcept {
     constexpr float eps = 1e-12f;
     const float a1x = d6[0], a1y = d6[1], a1z = d6[2];
@@ -78,8 +78,8 @@ inline void matrix_from_6d_backward(const float* d6, const float* dm, float* g6)
     for (int k = 0; k < 3; ++k) g6[k] += floor1 ? gb1[k] / n1 : (gb1[k] - b1[k] * b1g) / n1;
 }
 
-// The reference's geodesic loss on row-major matrices (the authors' code, src/nemf/losses.py): theta = acos(c) with
-// c = (trace(A B^T) - 1) / 2 clamped to [-1 + 1e-7, 1 - 1e-7] (so identical rotations give 4.88e-4 rad).
+// The geodesic loss of the authors' code (src/nemf/losses.py) on row-major matrices: theta = acos(c)
+// with c = (trace(A B^T) - 1) / 2 clamped to [-1 + 1e-7, 1 - 1e-7] (so identical rotations give 4.88e-4 rad).
 // When ga is non-null, adds scale * dtheta/dA to it (zero where the clamp is active, as in PyTorch).
 inline float geodesic_loss(const float* a, const float* b, float scale, float* ga) noexcept {
     float tr = 0.0f;
@@ -114,7 +114,7 @@ inline void transform(const float* a, const float* v, float* out) noexcept {
     for (int r = 0; r < 3; ++r) out[r] = a[3 * r] * v[0] + a[3 * r + 1] * v[1] + a[3 * r + 2] * v[2];
 }
 
-// General 3x3 inverse (the reference uses torch.linalg.inv, not a transpose). A singular matrix
+// General 3x3 inverse (the authors' code uses torch.linalg.inv, not a transpose). A singular matrix
 // (impossible for Gram-Schmidt output) yields the transpose instead of dividing by zero.
 inline void inverse(const float* a, float* out) noexcept {
     const float c00 = a[4] * a[8] - a[5] * a[7];

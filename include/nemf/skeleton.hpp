@@ -19,7 +19,7 @@ namespace nemf {
 namespace fk {
 
 // Local rotations from global ones: L_0 = G_0, L_j = inverse(G_parent) * G_j (a general inverse,
-// as the reference). Row-major float[9] per joint; `local` must not alias `global`.
+// as the authors' code). Row-major float[9] per joint; `local` must not alias `global`.
 inline void global_to_local(const std::int32_t* parents, std::uint32_t num_joints, const float* global,
                             float* local) noexcept {
     rot::copy(global, local);
@@ -31,10 +31,11 @@ inline void global_to_local(const std::int32_t* parents, std::uint32_t num_joint
 }
 
 // One forward-kinematics step in the arithmetic of T (float or double), the one recurrence every FK in
-// nemf runs: the child's global rotation g = gp * l and position p = pp + gp * o, from the parent's
-// global rotation gp (row-major 9) and position pp, the child's local rotation l and offset o.
-template <class T>
-inline void fk_step(const T* gp, const T* pp, const float* l, const float* o, T* g, T* p) noexcept {
+// nemf and its tools runs: the child's global rotation g = gp * l and position p = pp + gp * o, from the
+// parent's global rotation gp (row-major 9) and position pp, the child's local rotation l and offset o
+// (stored as S). g and p must not alias gp, pp, l or o.
+template <class T, class S>
+inline void fk_step(const T* gp, const T* pp, const S* l, const S* o, T* g, T* p) noexcept {
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c)
             g[3 * r + c] = gp[3 * r] * T(l[c]) + gp[3 * r + 1] * T(l[3 + c]) + gp[3 * r + 2] * T(l[6 + c]);
@@ -137,11 +138,15 @@ inline status forward_kinematics(const skeleton_view& skeleton, const glm::mat3*
         return status::null_argument;
     global[0] = local[0];
     positions[0] = glm::vec3(0.0f);
+    float gp[9], l[9], g[9], p[3];
     for (std::uint32_t j = 1; j < skeleton.num_joints; ++j) {
-        const std::int32_t p = skeleton.parents[j];
-        const glm::vec3 o(skeleton.offsets[3 * j], skeleton.offsets[3 * j + 1], skeleton.offsets[3 * j + 2]);
-        global[j] = global[p] * local[j];
-        positions[j] = positions[p] + global[p] * o;
+        const std::size_t k = static_cast<std::size_t>(skeleton.parents[j]);
+        const float pp[3] = {positions[k].x, positions[k].y, positions[k].z};
+        rot::from_glm(global[k], gp);
+        rot::from_glm(local[j], l);
+        fk::fk_step(gp, pp, l, skeleton.offsets + 3 * std::size_t{j}, g, p);
+        global[j] = rot::to_glm(g);
+        positions[j] = glm::vec3(p[0], p[1], p[2]);
     }
     return status::ok;
 }

@@ -27,12 +27,13 @@
 
 namespace nemf {
 
-// Energy of the authors' latent optimisation (src/application.py) on the observed frames (means over observed frames, joints, axes):
+// Energy of the authors' latent optimisation (src/application.py) on the observed frames (means over
+// observed frames, joints, axes):
 //   rotation    * mean geodesic(decoded root-frame global joint rotations, target's)   [radians]
 // + position    * mean |decoded root-relative positions - target's|                   [metres, L1]
 // + orientation * mean geodesic(decoded root orientation, target's)                   [radians]
 // + translation * mean |decoded root translation - target's|                          [metres, L1]
-// + prior * 0.5 * (|z_l|^2 + |z_g|^2) / (z_l_size + z_g_size)     (0 in the reference)
+// + prior * 0.5 * (|z_l|^2 + |z_g|^2) / (z_l_size + z_g_size)     (0 in the authors' code)
 // The decoded root translation integrates the decoded root velocity (forward Euler, dt = 1 / fps)
 // with the decoded height on the up axis, its horizontal part anchored at the target's first
 // observed frame.
@@ -48,8 +49,8 @@ enum class stop_reason : std::uint8_t { iterations = 0, time_budget = 1, converg
 
 struct solver_options {
     energy_weights weights;
-    std::uint32_t max_iterations = 600;       // Adam steps (the reference: 600)
-    float learning_rate = 0.1f;               // StepLR(step 200, gamma 0.7) as the reference
+    std::uint32_t max_iterations = 600;       // Adam steps (the authors' code: 600)
+    float learning_rate = 0.1f;               // StepLR(step 200, gamma 0.7) as the authors' code
     std::uint32_t lr_step = 200;
     float lr_gamma = 0.7f;
     float beta1 = 0.9f, beta2 = 0.999f, adam_eps = 1e-8f;
@@ -90,8 +91,8 @@ inline result latent_energy(const model& m, const motion_view& target, const std
                             std::size_t workspace_bytes, float& energy, float* grad_z_l, float* grad_z_g) noexcept;
 
 // Adam on (z_l, z_g) from their initial values (in: the initialisation, e.g. the encoders applied
-// to a SLERP in-between, as src/application.py of the authors' code; out: the best latents seen, also when the budget runs out or
-// a later step fails). The learning rate follows StepLR(lr_step, lr_gamma) as the reference.
+// to a SLERP in-between, as the authors' code does in src/application.py; out: the best latents seen,
+// also when the budget runs out or a later step fails). The learning rate follows StepLR(lr_step, lr_gamma) as the authors' code.
 // Allocates nothing, throws nothing, touches only the model, the target, the options and the workspace.
 inline result solve_latents(const model& m, const motion_view& target, const std::uint8_t* observed,
                             const solver_options& opt, float* z_l, float* z_g, void* workspace,

@@ -22,6 +22,7 @@
 
 #include "motion/bvh.hpp"
 #include "nemf/rotations.hpp"
+#include "nemf/skeleton.hpp"
 
 namespace nemf {
 namespace motion {
@@ -288,7 +289,6 @@ inline void world_positions(const pose_sequence& s, std::vector<double>& pos) {
     const std::size_t J = s.joints();
     pos.assign(s.frames * J * 3, 0.0);
     std::vector<double> G(J * 9);
-    double v[3];
     for (std::size_t f = 0; f < s.frames; ++f) {
         double* P = pos.data() + f * J * 3;
         for (std::size_t j = 0; j < J; ++j) {
@@ -299,9 +299,7 @@ inline void world_positions(const pose_sequence& s, std::vector<double>& pos) {
                 continue;
             }
             const std::size_t q = static_cast<std::size_t>(p);
-            m3::mul(&G[9 * q], s.rot(f, j), &G[9 * j]);
-            m3::apply(&G[9 * q], s.trans(f, j), v);
-            for (int c = 0; c < 3; ++c) P[3 * j + c] = P[3 * q + c] + v[c];
+            fk::fk_step(&G[9 * q], &P[3 * q], s.rot(f, j), s.trans(f, j), &G[9 * j], &P[3 * j]);
         }
     }
 }
@@ -405,9 +403,7 @@ inline prep_result compute_features(const pose_sequence& s, motion_features& out
                 P[3 * j] = P[3 * j + 1] = P[3 * j + 2] = 0.0;
             } else {
                 const std::size_t q = static_cast<std::size_t>(p);
-                m3::mul(&G[9 * q], L + 9 * j, &G[9 * j]);
-                m3::apply(&G[9 * q], &s.skel.offsets[3 * j], v);
-                for (int c = 0; c < 3; ++c) P[3 * j + c] = P[3 * q + c] + v[c];
+                fk::fk_step(&G[9 * q], &P[3 * q], L + 9 * j, &s.skel.offsets[3 * j], &G[9 * j], &P[3 * j]);
             }
             rotation_to_6d(&G[9 * j], &gx[(f * J + j) * 6]);
             m3::apply(Rr, P + 3 * j, v);  // world = R_root * pos + trans

@@ -664,7 +664,6 @@ inline void fk_root_relative(const double* local_rot, std::size_t frames, const 
     const std::size_t J = parents.size();
     pos.assign(frames * J * 3, 0.0);
     std::vector<double> G(J * 9);
-    double v[3];
     for (std::size_t t = 0; t < frames; ++t)
         for (std::size_t j = 0; j < J; ++j) {
             const double* R = local_rot + (t * J + j) * 9;
@@ -674,9 +673,7 @@ inline void fk_root_relative(const double* local_rot, std::size_t frames, const 
                 continue;
             }
             const std::size_t pa = static_cast<std::size_t>(a);
-            m3::mul(&G[pa * 9], R, &G[j * 9]);
-            m3::apply(&G[pa * 9], &offsets[j * 3], v);
-            for (int c = 0; c < 3; ++c) pos[(t * J + j) * 3 + c] = pos[(t * J + pa) * 3 + c] + v[c];
+            fk::fk_step(&G[pa * 9], &pos[(t * J + pa) * 3], R, &offsets[j * 3], &G[j * 9], &pos[(t * J + j) * 3]);
         }
 }
 

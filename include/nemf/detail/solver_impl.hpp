@@ -319,7 +319,7 @@ inline std::size_t solver_workspace_size_bytes(const model& m, std::uint32_t fra
     result r;
     detail::solver_channels ch;
     if (!detail::check_solver_model(m, frames, r, ch)) return 0;
-    return detail::solver_layout(m.arch(), frames).total * sizeof(float) + 64;
+    return detail::solver_layout(m.arch(), frames).total * sizeof(float) + cache_line_bytes;
 }
 
 namespace detail {
