@@ -188,10 +188,10 @@ TEST_CASE("quat_slerp: shortest arc, exact ends, constant speed, linear above th
     nemf::rot::quat_slerp(a, nb, 0.5, out);
     about_z(1.0, want);
     for (int k = 0; k < 4; ++k) CHECK(std::fabs(out[k] - want[k]) < 1e-12);
-    // Below the threshold's arc the normalised lerp is used and stays within 3e-9 rad of the slerp.
+    // Below the threshold's arc the normalised lerp is used and stays within 1e-7 rad of the slerp.
     const double tiny = 0.9 * 2.0 * std::acos(nemf::rot::slerp_linear_above);  // rotation angle
     about_z(tiny, b);
     CHECK(a[0] * b[0] + a[3] * b[3] > nemf::rot::slerp_linear_above);
     nemf::rot::quat_slerp(a, b, 0.3, out);
-    CHECK(std::fabs(2.0 * std::atan2(out[3], out[0]) - 0.3 * tiny) < 3e-9);
+    CHECK(std::fabs(2.0 * std::atan2(out[3], out[0]) - 0.3 * tiny) < 1e-7);
 }

@@ -179,10 +179,11 @@ inline void matrix_from_quat(const T* q, Out* m) noexcept {
     m[8] = static_cast<Out>(T(1) - T(2) * (x * x + y * y));
 }
 
-// Dot product at or above which quat_slerp interpolates linearly (then normalises): the quaternions are
-// at most acos(0.99999) = 0.256 degrees apart on the unit sphere (0.51 degrees of rotation), where
-// sin(theta) is small to divide by and the normalised lerp is within 3e-9 rad of the slerp.
-constexpr double slerp_linear_above = 0.99999;
+// Dot product above which quat_slerp interpolates linearly (then normalises): the quaternions are less
+// than acos(0.9999) = 0.81 degrees apart on the unit sphere (1.62 degrees of rotation), where sin(theta)
+// is small to divide by and the normalised lerp is within 1e-7 rad of the slerp. The Python twins
+// (tools/nemf_motion.py, tools/nemf_train.py) use the same threshold.
+constexpr double slerp_linear_above = 0.9999;
 
 // Shortest-arc spherical interpolation of unit quaternions (double), u in [0, 1]: b is negated when
 // a . b < 0, the result is normalised. out may alias neither input.
@@ -194,7 +195,7 @@ inline void quat_slerp(const double* a, const double* b_in, double u, double* ou
         d = -d;
     }
     double wa = 1.0 - u, wb = u;
-    if (d < slerp_linear_above) {
+    if (!(d > slerp_linear_above)) {
         const double th = std::acos(d), s = std::sin(th);
         wa = std::sin((1.0 - u) * th) / s;
         wb = std::sin(u * th) / s;
