@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "nemf/memory.hpp"
+
 namespace nemf_test {
 
 #ifndef NEMF_SOURCE_DIR
@@ -27,8 +29,7 @@ public:
     explicit aligned_buffer(std::size_t n) { resize(n); }
     void resize(std::size_t n) {
         storage_.assign(n + 64, 0);
-        const auto addr = reinterpret_cast<std::uintptr_t>(storage_.data());
-        offset_ = static_cast<std::size_t>((64 - addr % 64) % 64);
+        offset_ = nemf::align_padding(storage_.data());
         size_ = n;
     }
     unsigned char* data() { return storage_.data() + offset_; }

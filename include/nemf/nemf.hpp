@@ -13,6 +13,7 @@
 
 #include "nemf/version.hpp"
 #include "nemf/error.hpp"
+#include "nemf/memory.hpp"
 #include "nemf/precision.hpp"
 #include "nemf/blob.hpp"
 #include "nemf/kernels.hpp"

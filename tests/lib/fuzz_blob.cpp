@@ -14,8 +14,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
     // Exactly `size` bytes at a 64-aligned address, so ASan sees every read past the end.
     std::vector<unsigned char> storage(size + 64);
-    const auto addr = reinterpret_cast<std::uintptr_t>(storage.data());
-    unsigned char* p = storage.data() + (64 - addr % 64) % 64;
+    auto* p = static_cast<unsigned char*>(nemf::align_up(storage.data()));
     if (size) std::memcpy(p, data, size);
     std::vector<unsigned char> exact(p, p + size);  // tight copy: reads beyond size hit the redzone
     unsigned char* bytes = exact.data();

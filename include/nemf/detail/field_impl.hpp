@@ -10,13 +10,12 @@
 #include "nemf/field.hpp"
 #include "nemf/kernels.hpp"
 #include "nemf/layers.hpp"
+#include "nemf/memory.hpp"
 #include "nemf/rotations.hpp"
 #include "nemf/skeleton.hpp"
 
 namespace nemf {
 namespace detail {
-constexpr std::size_t round_floats(std::size_t n) noexcept { return (n + 15) / 16 * 16; }  // 64-byte steps
-
 // Frames one pass of the batched network evaluation handles at most: the activations of a pass
 // (about 0.5 MB at hidden 1024) stay in L2 while each block of weight rows streams past them.
 constexpr std::size_t batch_pass_frames = 128;
@@ -67,25 +66,21 @@ struct workspace_layout {
 
 inline float* align_workspace(void* workspace, std::size_t bytes, std::size_t floats_needed) noexcept {
     if (workspace == nullptr) return nullptr;
-    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
-    const std::size_t pad = (64 - addr % 64) % 64;
+    const std::size_t pad = align_padding(workspace);
     if (bytes < pad || (bytes - pad) / sizeof(float) < floats_needed) return nullptr;
-    return reinterpret_cast<float*>(static_cast<unsigned char*>(workspace) + pad);
+    return static_cast<float*>(align_up(workspace));
 }
 
 // Frames per pass of a request for `frames` (1, or a multiple of lane_multiple, at most 128).
 constexpr std::size_t pass_capacity(std::size_t frames) noexcept {
     return frames <= 1 ? 1
-                       : (frames >= batch_pass_frames
-                              ? batch_pass_frames
-                              : (frames + kernels::lane_multiple - 1) / kernels::lane_multiple * kernels::lane_multiple);
+                       : (frames >= batch_pass_frames ? batch_pass_frames : round_up(frames, kernels::lane_multiple));
 }
 
 // Frames per pass a workspace of `bytes` holds (0 if not even one).
 inline std::size_t workspace_capacity(const workspace_layout& lay, const void* workspace, std::size_t bytes) noexcept {
     if (workspace == nullptr) return 0;
-    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
-    const std::size_t pad = (64 - addr % 64) % 64;
+    const std::size_t pad = align_padding(workspace);
     if (bytes < pad) return 0;
     const std::size_t floats = (bytes - pad) / sizeof(float);
     for (std::size_t c = batch_pass_frames; c >= kernels::lane_multiple; c -= kernels::lane_multiple)
@@ -457,11 +452,11 @@ inline frame_outputs frame_outputs_at(const frame_outputs& out, const architectu
 
 inline std::size_t workspace_size_bytes(const model& m) noexcept {
     if (!m.valid()) return 0;
-    return detail::workspace_layout(m.arch()).total(1) * sizeof(float) + 64;
+    return detail::workspace_layout(m.arch()).total(1) * sizeof(float) + cache_line_bytes;
 }
 inline std::size_t batch_workspace_size_bytes(const model& m, std::size_t frames) noexcept {
     if (!m.valid()) return 0;
-    return detail::workspace_layout(m.arch()).total(detail::pass_capacity(frames)) * sizeof(float) + 64;
+    return detail::workspace_layout(m.arch()).total(detail::pass_capacity(frames)) * sizeof(float) + cache_line_bytes;
 }
 
 inline status decode_job::validate() const noexcept { return detail::validate_job(*this, nullptr, nullptr); }

@@ -8,6 +8,7 @@
 #include "nemf/error.hpp"
 #include "nemf/fixed_point.hpp"
 #include "nemf/kernels.hpp"
+#include "nemf/memory.hpp"
 
 namespace nemf {
 namespace fixed {
@@ -337,8 +338,7 @@ inline status decode_job::run() const noexcept {
     const status s = detail::validate_job(*this, &mp, &cap);
     if (s != status::ok || mp == nullptr) return s;
     const architecture& a = mp->arch();
-    const auto addr = reinterpret_cast<std::uintptr_t>(workspace);
-    auto* base = static_cast<unsigned char*>(workspace) + (8 - addr % 8) % 8;
+    auto* base = static_cast<unsigned char*>(align_up(workspace, 8));  // int64 rows
     std::int32_t* global = outputs.global_head != nullptr && a.has_global_head() ? outputs.global_head : nullptr;
     // Characters: one pass per frame (each frame has its own constants); one clip: passes of cap frames.
     const std::size_t step = binding_count != 1 ? 1 : cap;
