@@ -1,4 +1,4 @@
-// Tests of include/nemf/blob.hpp: the committed v1 fixture, every rejection path, truncations and
+// Tests of include/nemf/blob.hpp: the committed v1, v2 and v3 fixtures, every rejection path, truncations and
 // random corruptions (never a crash or an out-of-bounds read: this file also runs under ASan/UBSan).
 #include <doctest/doctest.h>
 
@@ -21,9 +21,10 @@ using nemf_test::section_offset;
 
 namespace {
 
-aligned_buffer load_small() {
+// A committed fixture of tests/fixtures.
+aligned_buffer load_fixture(const char* name) {
     aligned_buffer b;
-    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v1.nemf"), b));
+    REQUIRE_MESSAGE(nemf_test::read_file(nemf_test::fixture_path(name), b), name);
     return b;
 }
 
@@ -47,6 +48,15 @@ nemf::result create(const aligned_buffer& b, bool checksum = true) {
     nemf::validate_options o;
     o.verify_checksum = checksum;
     return nemf::model::create(b.data(), b.size(), m, o);
+}
+
+// Validates a copy of `base` changed by `change(copy)`, resealed unless `seal` is false.
+template <class Change>
+nemf::result edited(const aligned_buffer& base, Change&& change, bool seal = true) {
+    aligned_buffer b = base;
+    change(b);
+    if (seal) reseal(b);
+    return create(b);
 }
 
 bool contains(const nemf::result& r, const char* text) { return std::string(r.message).find(text) != std::string::npos; }
@@ -90,6 +100,49 @@ bool decodes_finite_or_refuses(const nemf::model& m, std::mt19937& rng) {
     return true;
 }
 
+struct corruption_counts {
+    int trials = 0, checksum_rejected = 0, structure_rejected = 0, accepted = 0, bad_decodes = 0;
+};
+
+// `trials` random corruptions of `good`, each different from it: one bit, one byte, or a burst of 1..16
+// bytes, half of the bursts in the first `head` bytes. Each is validated with the checksum and without it;
+// the blobs accepted without it are decoded.
+corruption_counts corrupt_randomly(const aligned_buffer& good, unsigned seed, std::size_t head, int trials) {
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
+    std::uniform_int_distribution<int> byte(0, 255), len(1, 16), kind(0, 3);
+    corruption_counts c;
+    c.trials = trials;
+    for (int i = 0; i < trials; ++i) {
+        aligned_buffer b = good;
+        const int k = kind(rng);
+        std::size_t at = pos(rng);
+        if (k == 0) {
+            b.data()[at] = static_cast<unsigned char>(b.data()[at] ^ (1u << (byte(rng) % 8)));  // one bit
+        } else {
+            if (k == 3) at %= head;
+            const int n = k == 1 ? 1 : len(rng);
+            for (int j = 0; j < n && at + std::size_t(j) < b.size(); ++j) b.data()[at + j] = static_cast<unsigned char>(byte(rng));
+        }
+        if (std::memcmp(b.data(), good.data(), good.size()) == 0) {
+            --i;
+            continue;
+        }
+        if (!create(b, true).ok()) ++c.checksum_rejected;
+        // Without the checksum the structural checks must hold on their own.
+        nemf::model m;
+        nemf::validate_options o;
+        o.verify_checksum = false;
+        if (!nemf::model::create(b.data(), b.size(), m, o).ok()) {
+            ++c.structure_rejected;
+            continue;
+        }
+        ++c.accepted;
+        if (!decodes_finite_or_refuses(m, rng)) ++c.bad_decodes;
+    }
+    return c;
+}
+
 }  // namespace
 
 TEST_CASE("CRC-32 is zlib's") {
@@ -99,7 +152,7 @@ TEST_CASE("CRC-32 is zlib's") {
 }
 
 TEST_CASE("the committed v1 fixture validates and describes the small generative model") {
-    aligned_buffer b = load_small();
+    aligned_buffer b = load_fixture("small_v1.nemf");
     nemf::model m;
     const nemf::result r = nemf::model::create(b.data(), b.size(), m);
     REQUIRE_MESSAGE(r.ok(), r.message);
@@ -140,13 +193,8 @@ TEST_CASE("the committed v1 fixture validates and describes the small generative
 }
 
 TEST_CASE("each kind of bad blob gets its own code and a message") {
-    aligned_buffer good = load_small();
-    auto edit = [&](auto&& change, bool seal = true) {
-        aligned_buffer b = good;
-        change(b);
-        if (seal) reseal(b);
-        return create(b);
-    };
+    const aligned_buffer good = load_fixture("small_v1.nemf");
+    auto edit = [&](auto&& change, bool seal = true) { return edited(good, change, seal); };
     nemf::result r;
 
     nemf::model m;
@@ -208,7 +256,7 @@ TEST_CASE("each kind of bad blob gets its own code and a message") {
 }
 
 TEST_CASE("every truncation is rejected") {
-    aligned_buffer good = load_small();
+    const aligned_buffer good = load_fixture("small_v1.nemf");
     std::size_t rejected = 0, restructured = 0;
     for (std::size_t n = 0; n < good.size(); ++n) {
         nemf::model m;
@@ -229,61 +277,29 @@ TEST_CASE("every truncation is rejected") {
     CHECK(restructured == good.size() / 64 - 1);
 }
 
-TEST_CASE("10,000 random corruptions: rejected, or decoded to finite numbers") {
-    aligned_buffer good = load_small();
-    std::mt19937 rng(12345);
-    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
-    std::uniform_int_distribution<int> byte(0, 255), len(1, 16), kind(0, 3);
-    int checksum_rejected = 0, structure_rejected = 0, accepted = 0, bad_decodes = 0;
-    const int trials = 10000;
-    for (int i = 0; i < trials; ++i) {
-        aligned_buffer b = good;
-        const int k = kind(rng);
-        std::size_t at = pos(rng);
-        if (k == 0) {
-            b.data()[at] = static_cast<unsigned char>(b.data()[at] ^ (1u << (byte(rng) % 8)));  // one bit
-        } else if (k == 1) {
-            b.data()[at] = static_cast<unsigned char>(byte(rng));  // one byte
-        } else {
-            // a burst of bytes, half of the time in the first 4 KB where the tables live
-            if (k == 3) at %= 4096;
-            const int n = len(rng);
-            for (int j = 0; j < n && at + std::size_t(j) < b.size(); ++j) b.data()[at + j] = static_cast<unsigned char>(byte(rng));
-        }
-        if (std::memcmp(b.data(), good.data(), good.size()) == 0) {
-            --i;
-            continue;
-        }
-        if (!create(b, true).ok()) ++checksum_rejected;
-        // Without the checksum the structural checks must hold on their own.
-        nemf::model m;
-        nemf::validate_options o;
-        o.verify_checksum = false;
-        if (!nemf::model::create(b.data(), b.size(), m, o).ok()) {
-            ++structure_rejected;
-            continue;
-        }
-        ++accepted;
-        if (!decodes_finite_or_refuses(m, rng)) ++bad_decodes;
+TEST_CASE("10,000 random corruptions of the v1 and v2 fixtures: rejected, or decoded to finite numbers") {
+    // The tables (and, in v2, the first tensors and their scales) lie in the first `head` bytes.
+    const struct {
+        const char* name;
+        unsigned seed;
+        std::size_t head;
+    } fixtures[] = {{"small_v1.nemf", 12345u, 4096}, {"small_v2_int8.nemf", 54321u, 8192}};
+    for (const auto& f : fixtures) {
+        const std::string name = f.name;
+        CAPTURE(name);
+        const corruption_counts c = corrupt_randomly(load_fixture(f.name), f.seed, f.head, 10000);
+        MESSAGE(name << ": " << c.trials << " corruptions; rejected with checksum " << c.checksum_rejected
+                       << "; without checksum: rejected " << c.structure_rejected << ", accepted " << c.accepted
+                       << " (decoding non-finite: " << c.bad_decodes << ")");
+        CHECK(c.checksum_rejected == c.trials);
+        CHECK(c.bad_decodes == 0);
     }
-    MESSAGE("corruptions: " << trials << "; rejected with checksum " << checksum_rejected << "; without checksum: rejected "
-                            << structure_rejected << ", accepted " << accepted << " (decoding non-finite: " << bad_decodes << ")");
-    CHECK(checksum_rejected == trials);
-    CHECK(bad_decodes == 0);
 }
 
 // ---- Format version 2: weights in f16 / bf16 / int8 / int16 (weights_format.md §5.2) -------------------
 
-namespace {
-aligned_buffer load_small_v2() {
-    aligned_buffer b;
-    REQUIRE(nemf_test::read_file(nemf_test::fixture_path("small_v2_int8.nemf"), b));
-    return b;
-}
-}  // namespace
-
 TEST_CASE("the committed v2 fixture (int8 weights) validates; its scales and dtypes are described") {
-    aligned_buffer b = load_small_v2();
+    aligned_buffer b = load_fixture("small_v2_int8.nemf");
     nemf::model m;
     const nemf::result r = nemf::model::create(b.data(), b.size(), m);
     REQUIRE_MESSAGE(r.ok(), r.message);
@@ -306,7 +322,7 @@ TEST_CASE("the committed v2 fixture (int8 weights) validates; its scales and dty
     CHECK(m.global_head_weights().scales != nullptr);
     CHECK(m.parameter_count() == 27574);
     // The v1 fixture: f32 weights, the float pointers are the views' data.
-    aligned_buffer b1 = load_small();
+    aligned_buffer b1 = load_fixture("small_v1.nemf");
     nemf::model m1;
     REQUIRE(nemf::model::create(b1.data(), b1.size(), m1).ok());
     CHECK(m1.weight_precision() == nemf::dtype::f32);
@@ -315,13 +331,8 @@ TEST_CASE("the committed v2 fixture (int8 weights) validates; its scales and dty
 }
 
 TEST_CASE("v2 blobs: bad scales, dtypes and sizes get their own code and message") {
-    aligned_buffer good = load_small_v2();
-    auto edit = [&](auto&& change) {
-        aligned_buffer b = good;
-        change(b);
-        reseal(b);
-        return create(b);
-    };
+    const aligned_buffer good = load_fixture("small_v2_int8.nemf");
+    auto edit = [&](auto&& change) { return edited(good, change); };
     const std::uint64_t w = tensor_entry(good, "mlp.2.fc.weight");
     const std::uint64_t scales = get_u64(good.data() + w + 88);
     REQUIRE(scales != 0);
@@ -376,46 +387,9 @@ TEST_CASE("v2 blobs: bad scales, dtypes and sizes get their own code and message
     CHECK(r.code == nemf::status::non_finite_weights);
 }
 
-TEST_CASE("10,000 random corruptions of the v2 fixture: rejected, or decoded to finite numbers") {
-    aligned_buffer good = load_small_v2();
-    std::mt19937 rng(54321);
-    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
-    std::uniform_int_distribution<int> byte(0, 255), len(1, 16), kind(0, 3);
-    int accepted = 0, rejected = 0, bad_decodes = 0;
-    for (int i = 0; i < 10000; ++i) {
-        aligned_buffer b = good;
-        const int k = kind(rng);
-        std::size_t at = pos(rng);
-        if (k == 0) {
-            b.data()[at] = static_cast<unsigned char>(b.data()[at] ^ (1u << (byte(rng) % 8)));
-        } else {
-            if (k == 3) at %= 8192;  // the tables, the first tensors and their scales
-            const int n = k == 1 ? 1 : len(rng);
-            for (int j = 0; j < n && at + std::size_t(j) < b.size(); ++j) b.data()[at + j] = static_cast<unsigned char>(byte(rng));
-        }
-        nemf::model m;
-        nemf::validate_options o;
-        o.verify_checksum = false;
-        if (!nemf::model::create(b.data(), b.size(), m, o).ok()) {
-            ++rejected;
-            continue;
-        }
-        ++accepted;
-        if (!decodes_finite_or_refuses(m, rng)) ++bad_decodes;
-    }
-    MESSAGE("v2 corruptions without checksum: rejected " << rejected << ", accepted " << accepted << " (decoding non-finite: "
-                                                         << bad_decodes << ")");
-    CHECK(bad_decodes == 0);
-}
-
 // ---- Format version 3: latent columns stored apart (weights_format.md §4.1, layer flag bit 2) ---------
 
 namespace {
-aligned_buffer load_fixture(const char* name) {
-    aligned_buffer b;
-    REQUIRE(nemf_test::read_file(nemf_test::fixture_path(name), b));
-    return b;
-}
 constexpr std::uint64_t layer_record(std::uint32_t i) { return 72 + 8 * std::uint64_t(i); }
 }  // namespace
 
@@ -460,22 +434,19 @@ TEST_CASE("the committed v3 fixtures hold the v1 / v2 matrices with the latent c
 }
 
 TEST_CASE("v3: flag bit 2 is refused before version 3, without a latent, or with h / PE after a latent") {
-    const aligned_buffer v1 = load_small(), v3 = load_fixture("small_v3.nemf");
+    const aligned_buffer v1 = load_fixture("small_v1.nemf"), v3 = load_fixture("small_v3.nemf");
     const std::uint64_t arch1 = section_offset(v1, nemf::blob_layout::kind_arch);
     const std::uint64_t arch3 = section_offset(v3, nemf::blob_layout::kind_arch);
-    // A copy of `base` changed by `change` (given the copy's bytes and its ARCH offset), resealed, validated.
-    auto edited = [](const aligned_buffer& base, std::uint64_t arch, auto&& change) {
-        aligned_buffer b = base;
-        change(b.data(), b.data() + arch);
-        reseal(b);
-        return create(b);
+    // `base` changed by `change` (given the copy's bytes and its ARCH record), resealed, validated.
+    auto edit = [](const aligned_buffer& base, std::uint64_t arch, auto&& change) {
+        return edited(base, [&](aligned_buffer& b) { change(b.data(), b.data() + arch); });
     };
     // a v1 blob cannot set it
-    nemf::result r = edited(v1, arch1, [](unsigned char*, unsigned char* a) { a[layer_record(3) + 4] |= 4u; });
+    nemf::result r = edit(v1, arch1, [](unsigned char*, unsigned char* a) { a[layer_record(3) + 4] |= 4u; });
     CHECK(r.code == nemf::status::bad_architecture);
     CHECK_MESSAGE(contains(r, "needs format version 3"), r.message);
     // nor a v3 blob relabelled as v2
-    r = edited(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 2); });
+    r = edit(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 2); });
     CHECK(r.code == nemf::status::bad_architecture);
     CHECK_MESSAGE(contains(r, "version 2"), r.message);
     // PE after the latent: [z_l, PE]
@@ -483,21 +454,21 @@ TEST_CASE("v3: flag bit 2 is refused before version 3, without a latent, or with
         a[layer_record(0)] = 3;
         a[layer_record(0) + 1] = 2;
     };
-    r = edited(v3, arch3, swap_inputs);
+    r = edit(v3, arch3, swap_inputs);
     CHECK(r.code == nemf::status::bad_architecture);
     CHECK_MESSAGE(contains(r, "after a latent"), r.message);
     // the same order without the flag is a valid architecture (the tensor shapes still match)
-    r = edited(v1, arch1, swap_inputs);
+    r = edit(v1, arch1, swap_inputs);
     CHECK_MESSAGE(r.ok(), r.message);
     // the flag on a block without a latent: [PE]
-    r = edited(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(0) + 1] = 0; });
+    r = edit(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(0) + 1] = 0; });
     CHECK(r.code == nemf::status::bad_architecture);
     CHECK_MESSAGE(contains(r, "takes no latent"), r.message);
     // unknown flag bits stay refused
-    r = edited(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(5) + 4] |= 8u; });
+    r = edit(v3, arch3, [](unsigned char*, unsigned char* a) { a[layer_record(5) + 4] |= 8u; });
     CHECK(r.code == nemf::status::bad_architecture);
     // a version after 3 is not read
-    r = edited(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 4); });
+    r = edit(v3, arch3, [](unsigned char* p, unsigned char*) { put_u32(p + 8, 4); });
     CHECK(r.code == nemf::status::unsupported_version);
     CHECK_MESSAGE(contains(r, "1..3"), r.message);
 }
