@@ -1,4 +1,4 @@
-// nemf::detail: the reader of the LENC / GENC encoder programs (weights_format.md §7), §8 step 7.
+// nemf::detail: the reader of the LENC / GENC encoder programs (weights_format.md §7): step 7 of §8.
 // Included by nemf/blob.hpp after detail/blob_sections.hpp.
 //
 // The reader checks every index and shape against the tensor table and simulates the program's buffer

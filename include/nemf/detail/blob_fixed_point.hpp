@@ -1,5 +1,5 @@
-// nemf::detail: the reader of the FXPT section, the integer-only decoder's parameters (weights_format.md §10),
-// §8 step 7a. Included by nemf/blob.hpp after detail/blob_sections.hpp.
+// nemf::detail: the reader of the FXPT section, the integer-only decoder's parameters (weights_format.md §10):
+// step 7a of §8. Included by nemf/blob.hpp after detail/blob_sections.hpp.
 //
 // Every offset, exponent and shift is checked here so that the integer decoder can run without checks and
 // without any overflow (fixed_point.hpp says why each bound holds).

@@ -2,9 +2,9 @@
 // (detail/blob_create.hpp) calls in turn; the encoder programs' and FXPT's readers are in blob_encoder.hpp
 // and blob_fixed_point.hpp. Included by nemf/blob.hpp after its declarations.
 //
-// Each reader checks its part completely before it writes anything the decoder reads, returns false after
-// filling `r` with the status and message of the first rule broken, and reads only bytes that the earlier
-// steps proved to be inside the blob.
+// Each reader returns false after filling `r` with the status and message of the first rule its part breaks
+// (model::create then discards the model it was filling), and reads only bytes that it or the earlier steps
+// proved to lie inside the blob.
 #pragma once
 
 #include <cmath>
@@ -72,7 +72,7 @@ struct tensor_table {
     }
 };
 
-// §8 steps 1 and 2: the buffer and the header.
+// weights_format.md §8 steps 1 and 2: the buffer and the header.
 inline bool read_header(const void* data, std::size_t size, blob_header& h, result& r) noexcept {
     using namespace blob_layout;
     if (data == nullptr) return fail(r, status::null_argument).text("blob pointer is null"), false;
@@ -123,7 +123,7 @@ inline bool read_header(const void* data, std::size_t size, blob_header& h, resu
     return true;
 }
 
-// §8 step 3: the checksum, unless the caller trusts its bytes.
+// weights_format.md §8 step 3: the checksum, unless the caller trusts its bytes.
 inline bool verify_checksum(const blob_header& h, const validate_options& options, result& r) noexcept {
     if (!options.verify_checksum) return true;
     const std::uint32_t actual = blob_checksum(h.bytes, static_cast<std::size_t>(h.total));
@@ -137,7 +137,7 @@ inline bool verify_checksum(const blob_header& h, const validate_options& option
     return true;
 }
 
-// §8 step 4 (weights_format.md §3): the section table; finds the sections this reader knows.
+// weights_format.md §8 step 4 (weights_format.md §3): the section table; finds the sections this reader knows.
 inline bool read_section_table(const blob_header& h, blob_sections& out, result& r) noexcept {
     using namespace blob_layout;
     if (h.section_count < 1 || h.section_count > max_sections)
@@ -262,7 +262,8 @@ inline bool read_layer_record(const unsigned char* a, std::uint32_t i, architect
     return true;
 }
 
-// weights_format.md §4.2: segment record i; inside its head, no overlap with an earlier one, meanings unique.
+// weights_format.md §4.2: segment record i: inside its head, of the width its meaning needs, overlapping
+// no earlier segment of its head, its meaning (unless unused) not repeated.
 inline bool read_segment_record(const unsigned char* a, std::uint32_t i, architecture& arch, result& r) noexcept {
     auto bad = [&](const char* what) -> message_writer {
         return fail(r, status::bad_architecture).text("ARCH.").text(what);
@@ -298,7 +299,7 @@ inline bool read_segment_record(const unsigned char* a, std::uint32_t i, archite
     return true;
 }
 
-// §8 step 5, first part (weights_format.md §4): the ARCH record, 488 bytes at `a`.
+// weights_format.md §8 step 5, first part (weights_format.md §4): the ARCH record, 488 bytes at `a`.
 inline bool read_architecture(const unsigned char* a, architecture& arch, result& r) noexcept {
     using namespace blob_layout;
     const std::uint32_t kind = load_u32(a + 0);
@@ -500,7 +501,7 @@ inline bool read_tensor_entry(const blob_header& h, const unsigned char* tens, s
     return true;
 }
 
-// §8 step 5, second part (weights_format.md §5): the TENS section and every entry of it.
+// weights_format.md §8 step 5, second part (weights_format.md §5): the TENS section and every entry of it.
 inline bool read_tensor_table(const blob_header& h, section_span tens, const validate_options& options,
                               tensor_table& out, result& r) noexcept {
     using namespace blob_layout;
@@ -581,7 +582,7 @@ inline bool find_weights(const tensor_table& tt, const char* name, std::uint32_t
     return true;
 }
 
-// §8 step 5, last part (weights_format.md §5.1): every tensor the decoder needs, with the shape the
+// weights_format.md §8 step 5, last part (weights_format.md §5.1): every tensor the decoder needs, with the shape the
 // architecture implies; fills the blocks' views in `a` (splitting them at latent_col for flag bit 2).
 inline bool read_decoder_tensors(const tensor_table& tt, std::uint32_t version, architecture& a, decoder_tensors& d,
                                  result& r) noexcept {
@@ -630,7 +631,7 @@ inline bool read_decoder_tensors(const tensor_table& tt, std::uint32_t version, 
     return true;
 }
 
-// §8 step 6 (weights_format.md §6): the SKEL section, whose joint count must be ARCH's.
+// weights_format.md §8 step 6 (weights_format.md §6): the SKEL section, whose joint count must be ARCH's.
 inline bool read_skeleton(section_span skel, const architecture& a, skeleton_view& out, result& r) noexcept {
     using namespace blob_layout;
     auto bad = [&]() -> message_writer { return fail(r, status::bad_skeleton).text("SKEL: "); };
