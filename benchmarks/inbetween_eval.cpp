@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
         "coordinate divided by its std over the training clips' 128-frame windows (stride 64) canonicalised the same way";
     out["definitions"] = "tools/motion/inbetween_tool.hpp (inbetween_metrics_of); L2P/L2Q mean over windows of the mean over "
                          "hidden frames; NPSS power-weighted over all windows and channels (LaFAN1's batch); foot skating "
-                         "reference 8.2 (y up) on hidden frames for gaps and all frames for keyframes, mean over windows";
+                         "foot skating as the authors' src/evaluation.py (y up) on hidden frames for gaps and all frames for keyframes, mean over windows";
     nlohmann::json rows = nlohmann::json::array();
     std::string md = "| setting | method | L2P | L2Q | NPSS | foot skating cm (GT) | ms per solve (median) |\n"
                      "|---|---|---|---|---|---|---|\n";

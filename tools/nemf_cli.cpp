@@ -369,7 +369,7 @@ struct reconstruct_args {
     std::string model, input, output, report;
     double fps = 0.0;
     unsigned stride = 64;
-    unsigned refine = 0;  // latent optimisation iterations after encoding (reference 7.2)
+    unsigned refine = 0;  // latent optimisation iterations after encoding (the authors' motion reconstruction, src/application.py)
     bool mirror_average = false;  // also decode the mirror image and average (reconstruct_options)
 };
 
@@ -475,9 +475,9 @@ int run_reconstruct(const reconstruct_args& args) {
         for (std::size_t k = 0; k < met.mre_per_joint_deg.size(); ++k)
             pj[prep.poses.skel.names[k]] = {{"mpe_cm", met.mpe_per_joint_cm[k]}, {"mre_deg", met.mre_per_joint_deg[k]}};
         e["per_joint"] = pj;
-        e["definition"] = "reference 8.1 against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
+        e["definition"] = "the paper's reconstruction metrics (the authors' src/evaluation.py) against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
                           "of root-relative, orientation-free FK positions (all joints), gt = FK of the input's true local "
-                          "rotations on the model's skeleton (reference 5.1: one skeleton); mpe_own_skeleton_cm the same "
+                          "rotations on the model's skeleton (the authors train on one skeleton); mpe_own_skeleton_cm the same "
                           "with gt = the input's positions on its own captured skeleton; MRE mean geodesic of local rotations "
                           "of joints 1..J-1; MOE geodesic of the world root orientation; MTE mean |root translation - gt| "
                           "(decoded root velocity integrated from the input's first root position); FDE mean over joints of "
@@ -488,7 +488,7 @@ int run_reconstruct(const reconstruct_args& args) {
         fs["reconstruction_cm"] = met.foot_skating_cm;
         fs["input_cm"] = met.foot_skating_input_cm;
         fs["floor_height_m"] = prep.features.floor_height;
-        fs["definition"] = "reference 8.2 with y up: feet LeftFoot, RightFoot, LeftToeBase, RightToeBase; v = horizontal (x, z) "
+        fs["definition"] = "foot skating as the authors' src/evaluation.py, with y up: feet LeftFoot, RightFoot, LeftToeBase, RightToeBase; v = horizontal (x, z) "
                            "norm of estimate_linear_velocity(world position) * dt; h = y - floor (the input's 5th-percentile "
                            "toe height); contact h < 0.08 m (ankles) / 0.04 m (toes); s = v * (2 - 2^clamp(h/thr, 0, 1)) * "
                            "100 cm on contact, 0 elsewhere; mean over frames x feet; the mask in the feet's own order";
@@ -601,7 +601,7 @@ int run_interpolate(const interpolate_args& args) {
     const double* ob = pb.features.find("trans")->data.data();
     bvh_clip all;
     for (unsigned i = 1; i <= args.steps; ++i) {
-        const float u = float(i) / float(args.steps + 1);  // endpoints excluded (reference 7.4)
+        const float u = float(i) / float(args.steps + 1);  // endpoints excluded (as the authors' latent interpolation, src/application.py)
         std::vector<float> zl(zla.size()), zg(zga.size());
         for (std::size_t k = 0; k < zl.size(); ++k) zl[k] = (1.0f - u) * zla[k] + u * zlb[k];
         for (std::size_t k = 0; k < zg.size(); ++k) zg[k] = (1.0f - u) * zga[k] + u * zgb[k];
@@ -811,7 +811,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
             "), positions canonicalised as LaFAN1 (root mean horizontal position to 0, root facing at the last observed frame "
             "before the first hidden one turned to +z); L2Q = the same norm over joints of global w-first quaternions (ground "
             "truth continuous in time, prediction signed nearest it); NPSS on the global quaternions of the hidden frames (gap) "
-            "or the whole window (every); foot skating reference 8.2 with y up on hidden frames (gap) or all frames (every); "
+            "or the whole window (every); foot skating (the authors' src/evaluation.py) with y up on hidden frames (gap) or all frames (every); "
             "global/local position errors: mean |error| over hidden frames and joints of world / root-relative positions";
         j["errors"] = e;
         std::ofstream o(args.report);
@@ -870,7 +870,7 @@ int main(int argc, char** argv) {
     sample->add_option("--seconds", sa.seconds, "duration (default: one clip length)")->check(CLI::PositiveNumber);
 
     interpolate_args ia;
-    CLI::App* interp = app.add_subcommand("interpolate", "Decode latent interpolations between two BVH clips (reference 7.4)");
+    CLI::App* interp = app.add_subcommand("interpolate", "Decode latent interpolations between two BVH clips (He et al. 2022: latent interpolation)");
     interp->add_option("MODEL", ia.model, "model blob (.nemf) with encoders")->required();
     interp->add_option("A", ia.a, "first BVH clip")->required();
     interp->add_option("B", ia.b, "second BVH clip")->required();

@@ -1,4 +1,5 @@
-// nemf: the neural motion field decoder f(t; z) (He et al. 2022, §3.1 and §3.3).
+// nemf: the neural motion field decoder f(t; z) (He et al., NeurIPS 2022: the generative NeMF decoder; the
+// authors' code: src/nemf/neural_motion.py, Architecture.decode in src/nemf/generative.py).
 //
 // Three objects, all in caller memory:
 //   model           the validated blob (blob.hpp), read-only and shared by every thread;

@@ -46,6 +46,45 @@ constexpr std::int64_t phase_multiplier = 1367130551;  // 2^33 / (2 pi): t (Q24)
 // sin(pi/2 x) on [0, 1] ~ x (c1 + x^2 (c3 + x^2 (c5 + x^2 (c7 + x^2 c9)))), Q30, max error 5e-9.
 constexpr std::int64_t sin_coefficients[5] = {1686629674, -693597876, 85564855, -5016767, 161942};
 
+// The integer arithmetic of every step, exact and the same on every platform (the reference
+// tools/nemf_fixed.py uses the same rules): v / 2^s rounded half up, a / b rounded half away from zero,
+// floor(sqrt(v)), and sin of a phase in 2^-32 turns as Q30 (an odd polynomial, |error| < 1e-7).
+constexpr std::int64_t round_shift(std::int64_t v, std::int32_t s) noexcept {
+    return s <= 0 ? v : (v + (std::int64_t{1} << (s - 1))) >> s;
+}
+constexpr std::int64_t div_round(std::int64_t a, std::int64_t b) noexcept {
+    return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
+}
+inline std::uint64_t isqrt(std::uint64_t v) noexcept {
+    std::uint64_t root = 0, bit = std::uint64_t{1} << 62;
+    while (bit > v) bit >>= 2;
+    while (bit != 0) {
+        if (v >= root + bit) {
+            v -= root + bit;
+            root = (root >> 1) + bit;
+        } else {
+            root >>= 1;
+        }
+        bit >>= 2;
+    }
+    return root;
+}
+// sin(pi/2 x), x in Q30 within [0, 2^30], as Q30.
+inline std::int64_t sin_quarter(std::int64_t x) noexcept {
+    const std::int64_t x2 = round_shift(x * x, 30);
+    std::int64_t p = sin_coefficients[4];
+    for (int k = 3; k >= 0; --k) p = sin_coefficients[k] + round_shift(p * x2, 30);
+    const std::int64_t s = round_shift(p * x, 30);
+    return s < 0 ? 0 : (s > (std::int64_t{1} << 30) ? (std::int64_t{1} << 30) : s);
+}
+// sin of a phase in 2^-32 turns, Q30.
+inline std::int64_t sin_turns(std::uint32_t phase) noexcept {
+    const std::uint32_t quadrant = phase >> 30;
+    const std::int64_t f = phase & 0x3FFFFFFFu;
+    const std::int64_t s = sin_quarter((quadrant & 1u) ? (std::int64_t{1} << 30) - f : f);
+    return quadrant >= 2 ? -s : s;
+}
+
 // Bytes of caller memory a binding needs (one int32 per hidden unit and block). 0 if the model has
 // no FXPT section.
 inline std::size_t binding_size_bytes(const model& m) noexcept;

@@ -27,7 +27,7 @@ inline void dense_accumulate(const weight_view& w, std::uint32_t col, const floa
     kernels::gemv_accumulate(w.columns(col, n), x, y);
 }
 
-// Positional encoding of the reference (§1.3): [sin(t 2^0), cos(t 2^0), ..., sin(t 2^(n-1)),
+// Positional encoding of t as the authors' PositionalEncoding (src/nemf/neural_motion.py): [sin(t 2^0), cos(t 2^0), ..., sin(t 2^(n-1)),
 // cos(t 2^(n-1))], interleaved, no pi, no raw t. n = 0 gives the raw t (width 1).
 inline void positional_encoding(float t, std::uint32_t bandwidth, float* out) noexcept {
     if (bandwidth == 0) {

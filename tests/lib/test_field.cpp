@@ -162,7 +162,7 @@ TEST_CASE("golden single motion: basic decoder with seeded random weights") {
     compare_with_golden("single motion", nemf_test::generated_path("basic.nemf"), nemf_test::generated_path("basic.golden"));
 }
 
-TEST_CASE("t mapping follows reference 1.2") {
+TEST_CASE("t mapping follows the authors' t = 2 k / clip_length - 1") {
     small_fixture f;
     const nemf::model& m = f.model();
     REQUIRE(m.arch().clip_length == 128);
@@ -218,7 +218,7 @@ TEST_CASE("decode_frame checks its arguments and honours the overrides") {
     out.root_orientation = &root;
     REQUIRE(nemf::decode_frame(b, 0.25f, ws.data(), ws.size(), out) == nemf::status::ok);
 
-    // Reference §9.7: root forced to identity puts joint 0 at the origin; the hands copy the wrists.
+    // The authors' Architecture.decode: root forced to identity puts joint 0 at the origin; the hands copy the wrists.
     CHECK(pos[0] == glm::vec3(0.0f));
     CHECK(rots[0] == glm::mat3(1.0f));
     CHECK(rots[22] == rots[20]);

@@ -267,18 +267,18 @@ TEST_CASE("fixed point: frame_to_t and the fixed-point helpers") {
     CHECK(nemf::fixed::frame_to_t(m, 1, 2) == -(1 << 24) + (1 << 24) / 128);
     CHECK(nemf::fixed::frame_to_t(m, 1, 0) == 0);  // bad denominator
     for (std::uint64_t v : {0ull, 1ull, 2ull, 3ull, 4ull, 15ull, 16ull, 17ull, 1ull << 40, (1ull << 62) + 12345, ~0ull}) {
-        const std::uint64_t r = nemf::fixed::detail::isqrt(v);
+        const std::uint64_t r = nemf::fixed::isqrt(v);
         CHECK(r * r <= v);                // r < 2^32: no overflow
         CHECK(v / (r + 1) < r + 1);       // (r + 1)^2 > v without computing it
     }
-    CHECK(nemf::fixed::detail::div_round(7, 2) == 4);
-    CHECK(nemf::fixed::detail::div_round(-7, 2) == -4);
-    CHECK(nemf::fixed::detail::round_shift(-3, 1) == -1);  // -1.5 rounds half up
+    CHECK(nemf::fixed::div_round(7, 2) == 4);
+    CHECK(nemf::fixed::div_round(-7, 2) == -4);
+    CHECK(nemf::fixed::round_shift(-3, 1) == -1);  // -1.5 rounds half up
     // The polynomial sine against std::sin over a full turn.
     double worst = 0;
     for (std::uint32_t k = 0; k < 4096; ++k) {
         const std::uint32_t phase = k * (1u << 20) + 12345u;
-        const double s = nemf::fixed::to_double(nemf::fixed::detail::sin_turns(phase), 30);
+        const double s = nemf::fixed::to_double(nemf::fixed::sin_turns(phase), 30);
         worst = std::fmax(worst, std::fabs(s - std::sin(double(phase) / 4294967296.0 * 6.283185307179586)));
     }
     CHECK(worst < 1e-7);

@@ -56,7 +56,7 @@ void matrix_from_6d(const float* d6, double* m) {
     for (int i = 0; i < 3; ++i) m[i] = a1[i], m[3 + i] = a2[i], m[6 + i] = b3[i];
 }
 
-// Parent-relative rotations (row-major, J x 9) of one frame's local head, post-processed as reference §1.5.
+// Parent-relative rotations (row-major, J x 9) of one frame's local head, post-processed as the authors' Architecture.decode.
 void reference_local_rotations(const nemf::model& m, const float* local_head, std::vector<double>& local) {
     const nemf::architecture& a = m.arch();
     const std::uint32_t J = a.num_joints;

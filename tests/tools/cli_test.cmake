@@ -19,7 +19,7 @@ endfunction()
 
 set(small ${SOURCE}/tests/fixtures/small_v1.nemf)
 
-# info on the paper-size model: the parameter count of reference §2.1.
+# info on the paper-size model: its parameter count, computed from the layer shapes.
 run(TRUE ${NEMF} info ${GOLDEN}/paper.nemf)
 if(NOT last_out MATCHES "parameters +23,151,766\n")
   message(FATAL_ERROR "paper model does not report 23,151,766 parameters")

@@ -1,4 +1,4 @@
-// Writes the prepared features (reference §5.3) and normalisation statistics (§5.4) of one CMU clip
+// Writes the prepared features (the authors' encoder inputs) and normalisation statistics of one CMU clip
 // in motion_prep.hpp's text exchange format, for the Python cross-check (test_motion.CrossCheck).
 // The optional frame rate (e.g. 45) exercises slerp between source frames, which 120 -> 30 never
 // needs; a fourth argument "mirror" dumps the left-right mirror image (mirror_prepared). Exit 77 (CTest:

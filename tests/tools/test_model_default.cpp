@@ -1,7 +1,7 @@
 // The shipped model end to end in C++: BVH -> features (tools/motion) -> encode -> bind -> decode_frame,
 // on the validation clips the training tool held out. The mean position error must equal the one the
 // training tool measured in PyTorch for the saved checkpoint (models/default_train_report.json), which
-// ties the C++ encoders, decoder and FK to the trained network. MPE is reference §8.1 (truth: FK of the
+// ties the C++ encoders, decoder and FK to the trained network. MPE is the paper's metric (truth: FK of the
 // clip's true local rotations on the model's skeleton, reconstruct.hpp's fk_root_relative); when the
 // report has it, the MPE against each clip's own captured skeleton (features `pos`) is checked too.
 #include <doctest/doctest.h>

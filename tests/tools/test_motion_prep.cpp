@@ -1,6 +1,6 @@
 // Tests of tools/motion/motion_prep.hpp: Euler channel order, resampling, the CMU helper joints,
 // exact subset folding (FK of the subset reproduces the full skeleton's world positions), the
-// unit factor, the reference §5.3 features and §5.4 statistics.
+// unit factor, the encoder features and their normalisation statistics.
 #include <doctest/doctest.h>
 
 #include <algorithm>

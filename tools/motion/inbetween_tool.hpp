@@ -477,7 +477,7 @@ struct inbetween_metrics {
     double l2p = 0.0, l2q = 0.0, npss = 0.0;
     npss_sums npss_parts;
     double global_position_cm = 0.0;   // mean over hidden frames and joints of |world position error|
-    double local_position_cm = 0.0;    // the same on root-relative FK positions (reference 8.1's MPE)
+    double local_position_cm = 0.0;    // the same on root-relative FK positions (the paper's MPE)
     double foot_skating_cm = 0.0, foot_skating_gt_cm = 0.0;
     std::size_t foot_skating_frames = 0;
     double observed_max_rotation_deg = 0.0, observed_max_position_mm = 0.0;  // observed frames vs target

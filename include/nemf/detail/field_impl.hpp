@@ -293,7 +293,7 @@ inline needed_heads heads_for(const architecture& a, const frame_outputs& out) n
     return h;
 }
 
-// Post-processing of one frame from its head rows (the authors' decode, He et al. 2022 §3.1): writes
+// Post-processing of one frame from its head rows (the authors' Architecture.decode): writes
 // entry `f` of the outputs.
 inline status post_process(const model& m, const float* local, const float* global, const needed_heads& h, float* ws,
                            const workspace_layout& lay, const frame_outputs& out, std::size_t f) noexcept {

@@ -14,45 +14,8 @@ namespace nemf {
 namespace fixed {
 
 namespace detail {
-constexpr std::int64_t round_shift(std::int64_t v, std::int32_t s) noexcept {
-    return s <= 0 ? v : (v + (std::int64_t{1} << (s - 1))) >> s;
-}
 constexpr std::int64_t clamp(std::int64_t v, std::int64_t limit) noexcept { return v > limit ? limit : (v < -limit ? -limit : v); }
-// a / b for b > 0, rounded half away from zero.
-constexpr std::int64_t div_round(std::int64_t a, std::int64_t b) noexcept {
-    return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
-}
-// floor(sqrt(v)), bit by bit.
-inline std::uint64_t isqrt(std::uint64_t v) noexcept {
-    std::uint64_t root = 0, bit = std::uint64_t{1} << 62;
-    while (bit > v) bit >>= 2;
-    while (bit != 0) {
-        if (v >= root + bit) {
-            v -= root + bit;
-            root = (root >> 1) + bit;
-        } else {
-            root >>= 1;
-        }
-        bit >>= 2;
-    }
-    return root;
-}
-// sin(pi/2 x), x in Q30 within [0, 2^30], as Q30.
-inline std::int64_t sin_quarter(std::int64_t x) noexcept {
-    const std::int64_t x2 = round_shift(x * x, 30);
-    std::int64_t p = sin_coefficients[4];
-    for (int k = 3; k >= 0; --k) p = sin_coefficients[k] + round_shift(p * x2, 30);
-    const std::int64_t s = round_shift(p * x, 30);
-    return s < 0 ? 0 : (s > (std::int64_t{1} << 30) ? (std::int64_t{1} << 30) : s);
-}
-// sin of a phase in 2^-32 turns, Q30.
-inline std::int64_t sin_turns(std::uint32_t phase) noexcept {
-    const std::uint32_t quadrant = phase >> 30;
-    const std::int64_t f = phase & 0x3FFFFFFFu;
-    const std::int64_t s = sin_quarter((quadrant & 1u) ? (std::int64_t{1} << 30) - f : f);
-    return quadrant >= 2 ? -s : s;
-}
-// PE(t) in Q30: [sin(t 2^0), cos(t 2^0), ...] (He et al. 2022, §3.1), or the raw t when bandwidth is 0.
+// PE(t) in Q30: [sin(t 2^0), cos(t 2^0), ...] (He et al., NeurIPS 2022: the positional encoding of t), or the raw t when bandwidth is 0.
 inline void positional_encoding(std::int32_t t, std::uint32_t bandwidth, std::int64_t* out) noexcept {
     if (bandwidth == 0) {
         out[0] = std::int64_t{t} * (std::int64_t{1} << (pe_exponent - t_exponent));
@@ -123,7 +86,7 @@ inline std::int32_t frame_to_t(const model& m, std::int64_t numerator, std::int6
     numerator = numerator > lim ? lim : (numerator < -lim ? -lim : numerator);
     if (denominator > lim) denominator = lim;
     const std::int64_t den = denominator * m.arch().clip_length;
-    const std::int64_t t = detail::div_round(numerator * (std::int64_t{2} << t_exponent), den) - (std::int64_t{1} << t_exponent);
+    const std::int64_t t = div_round(numerator * (std::int64_t{2} << t_exponent), den) - (std::int64_t{1} << t_exponent);
     return static_cast<std::int32_t>(detail::clamp(t, 0x7FFFFFFF));
 }
 
