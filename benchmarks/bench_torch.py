@@ -1,11 +1,11 @@
 #!/usr/bin/env -S /usr/bin/python3
-"""PyTorch peer of benchmarks/run: the reference decoder (tools/nemf_reference.py) on the same weights,
+"""PyTorch peer of benchmarks/run: the reference decoder (nemf_tools.reference) on the same weights,
 one thread, f32, no_grad; batch 1 (one forward per frame) and batch 128 (one forward over 128 t of one
 clip). Prints one JSON record per measurement on stdout.
 
-    /usr/bin/python3 benchmarks/bench_torch.py --pth FILE --name NAME [--smoke] [--runs N] [--onnx OUT.onnx]
+    PYTHONPATH=tools/python /usr/bin/python3 benchmarks/bench_torch.py --pth FILE --name NAME [--smoke] [--runs N] [--onnx OUT.onnx]
 
---onnx also exports the same graph for the ONNX Runtime peer (tools/nemf_export_onnx.py).
+--onnx also exports the same graph for the ONNX Runtime peer (nemf_tools.export_onnx).
 """
 
 import argparse
@@ -15,11 +15,9 @@ import statistics
 import sys
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tools"))
+import torch
 
-import torch  # noqa: E402
-
-import nemf_export_onnx as exp  # noqa: E402
+from nemf_tools import export_onnx as exp
 
 
 def work(arch, sd_shapes):

@@ -3,17 +3,14 @@
 Runtime peers of benchmarks/run can run a model whose training checkpoint is not at hand (the shipped
 models/default.nemf): the tensor names of the blob are the state_dict keys (weights_format.md §5.1).
 
-    /usr/bin/python3 benchmarks/blob_to_pth.py MODEL.nemf -o MODEL.pth
+    PYTHONPATH=tools/python /usr/bin/python3 benchmarks/blob_to_pth.py MODEL.nemf -o MODEL.pth
 """
-import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tools"))
+import numpy as np
+import torch
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-
-import nemf_blob as nb  # noqa: E402
+from nemf_tools import blob as nb
 
 
 def main(argv):

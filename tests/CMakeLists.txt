@@ -10,6 +10,9 @@ set(NEMF_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with PyTorch (Debian's
 set(NEMF_GOLDEN_DIR "${CMAKE_CURRENT_BINARY_DIR}/golden" CACHE PATH "Where generated golden models and outputs live")
 option(NEMF_GENERATE_GOLDEN "Generate the paper-size and single-motion golden fixtures with PyTorch" ON)
 option(NEMF_PYTHON_TESTS "Run the Python tool tests" ON)
+# The Python tools are the package tools/python/nemf_tools: `${NEMF_PYTHON_TOOLS} -m nemf_tools.NAME ARGS`.
+set(NEMF_PYTHON_PATH ${PROJECT_SOURCE_DIR}/tools/python)
+set(NEMF_PYTHON_TOOLS ${CMAKE_COMMAND} -E env PYTHONPATH=${NEMF_PYTHON_PATH} ${NEMF_PYTHON})
 
 add_library(nemf_test_main OBJECT test_main.cpp)
 target_link_libraries(nemf_test_main PUBLIC doctest::doctest)
@@ -58,13 +61,13 @@ add_test(NAME encoder COMMAND test_encoder)
 # during the run, never committed.
 if(NEMF_GENERATE_GOLDEN)
   add_test(NAME golden_generate_paper
-           COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/make_golden.py --config paper --seed 1
+           COMMAND ${NEMF_PYTHON_TOOLS} -m nemf_tools.golden --config paper --seed 1
                    --out-dir ${NEMF_GOLDEN_DIR} --name paper)
   add_test(NAME golden_generate_single_motion
-           COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/make_golden.py --config basic --seed 2
+           COMMAND ${NEMF_PYTHON_TOOLS} -m nemf_tools.golden --config basic --seed 2
                    --out-dir ${NEMF_GOLDEN_DIR} --name basic)
   add_test(NAME golden_generate_encoders
-           COMMAND ${NEMF_PYTHON} ${PROJECT_SOURCE_DIR}/tools/make_encoder_golden.py --seed 3
+           COMMAND ${NEMF_PYTHON_TOOLS} -m nemf_tools.encoder_golden --seed 3
                    --out-dir ${NEMF_GOLDEN_DIR} --name encoders)
   set_tests_properties(golden_generate_encoders PROPERTIES FIXTURES_SETUP golden_encoders TIMEOUT 600)
   set_tests_properties(encoder PROPERTIES FIXTURES_REQUIRED golden_encoders)
@@ -85,7 +88,7 @@ if(NOT NEMF_SANITIZE)
 endif()
 
 if(NEMF_PYTHON_TESTS)
-  add_test(NAME python_tools COMMAND ${NEMF_PYTHON} -m unittest discover -s ${PROJECT_SOURCE_DIR}/tests/python -v)
+  add_test(NAME python_tools COMMAND ${NEMF_PYTHON_TOOLS} -m unittest discover -s ${PROJECT_SOURCE_DIR}/tests/tools/python -v)
   set_tests_properties(python_tools PROPERTIES TIMEOUT 900)
 endif()
 
@@ -97,6 +100,7 @@ if(TARGET nemf_cli)
   if(NEMF_GENERATE_GOLDEN)
     set_tests_properties(cli PROPERTIES FIXTURES_REQUIRED golden_paper)
   endif()
+  set_tests_properties(cli PROPERTIES ENVIRONMENT PYTHONPATH=${NEMF_PYTHON_PATH})  # its training step
 endif()
 
 # Consumers: add_subdirectory and find_package after install (nlohmann_json's tests/cmake_* idea).
@@ -158,7 +162,7 @@ if(TARGET nemf_motion AND EXISTS ${NEMF_DEFAULT_REPORT} AND EXISTS ${PROJECT_SOU
   file(READ ${NEMF_DEFAULT_REPORT} report)
   set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${NEMF_DEFAULT_REPORT})
   # MPE of reference 8.1 (truth on the model's skeleton) and the own-skeleton one: from the report's
-  # `reevaluated` block (tools/nemf_train.py --evaluate) when it has one, else from the training's `best`.
+  # `reevaluated` block (nemf_tools.train --evaluate) when it has one, else from the training's `best`.
   string(JSON expected_mpe ERROR_VARIABLE no_reevaluated GET "${report}" reevaluated validation mpe_cm)
   if(no_reevaluated)
     string(JSON expected_mpe GET "${report}" best mpe_cm)

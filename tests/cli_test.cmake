@@ -87,7 +87,7 @@ endif()
 
 # A model from the training tool (smoke mode, real CMU clips) is a valid blob with both encoders.
 if(EXISTS ${SOURCE}/../shared/data/mocap/cmu_mb)
-  run(TRUE ${PYTHON} ${SOURCE}/tools/nemf_train.py --smoke --out ${WORK}/train)
+  run(TRUE ${PYTHON} -m nemf_tools.train --smoke --out ${WORK}/train)
   run(TRUE ${NEMF} info ${WORK}/train/model.nemf)
   if(NOT last_out MATCHES "local encoder  128 frames x 315 features -> 8" OR NOT last_out MATCHES "global encoder 128 frames x 9 features -> 4")
     message(FATAL_ERROR "trained model lacks its encoders")

@@ -51,8 +51,8 @@ if(TARGET nemf_motion)
       add_test(NAME motion_features_crosscheck_${variant}fps
                COMMAND ${CMAKE_COMMAND} -E env NEMF_CPP_FEATURES=${features} NEMF_CPP_FEATURES_CLIP=${NEMF_MOTION_CLIP}
                        NEMF_CPP_FEATURES_FPS=${fps} NEMF_CPP_FEATURES_MIRROR=${mirror_env}
-                       ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
-               WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+                       PYTHONPATH=${NEMF_PYTHON_PATH} ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
+               WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/tools/python)
       set_tests_properties(motion_features_crosscheck_${variant}fps PROPERTIES FIXTURES_REQUIRED motion_features_${variant} TIMEOUT 300)
     endif()
   endforeach()

@@ -4,6 +4,7 @@
 # and draw them. Everything lands in demo_out/; the errors and the per-frame decode cost are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export PYTHONPATH="$PWD/tools/python${PYTHONPATH:+:$PYTHONPATH}"  # the nemf_tools package
 source tools/deps.sh
 nemf_install_deps "${NEMF_BASE_DEPS[@]}" python3-matplotlib
 
@@ -32,8 +33,8 @@ for clip in $(/usr/bin/python3 -c 'import json; print(" ".join(json.load(open("m
   "$nemf" reconstruct "$model" "$data/$clip.bvh" -o "$out/validation/mirror_stride32/$clip.bvh" --mirror-average --stride 32 \
     --report "$out/validation/mirror_stride32/$clip.json" > /dev/null
 done
-/usr/bin/python3 tools/reconstruct_summary.py "$out"/validation/plain/*.json --label "plain: stride 64"
-/usr/bin/python3 tools/reconstruct_summary.py "$out"/validation/mirror_stride32/*.json --label "--mirror-average --stride 32"
+/usr/bin/python3 -m nemf_tools.summary "$out"/validation/plain/*.json --label "plain: stride 64"
+/usr/bin/python3 -m nemf_tools.summary "$out"/validation/mirror_stride32/*.json --label "--mirror-average --stride 32"
 echo "   (the real-motion issue's goal: MPE <= 5 cm and MRE <= 8 deg)"
 echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02"
 "$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
@@ -45,10 +46,10 @@ echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF late
 "$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
   --report "$out/05_01_inbetween_slerp.json"
 echo "== pictures"
-/usr/bin/python3 tools/plot_motion.py "$data/05_01.bvh" "$out/05_01_reconstructed.bvh" -o "$out/05_01.png" \
+/usr/bin/python3 -m nemf_tools.plot "$data/05_01.bvh" "$out/05_01_reconstructed.bvh" -o "$out/05_01.png" \
   --labels "05_01 input,reconstruction (60 fps)" --seconds 4.9
-/usr/bin/python3 tools/plot_motion.py "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
-/usr/bin/python3 tools/plot_motion.py "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
+/usr/bin/python3 -m nemf_tools.plot "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
+/usr/bin/python3 -m nemf_tools.plot "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
   -o "$out/05_01_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
 echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, validation/*/CLIP.{bvh,json}, sample_1.bvh, sample_2.bvh,"
 echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01.png, samples.png, 05_01_inbetween.png"

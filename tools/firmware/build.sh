@@ -8,14 +8,15 @@
 #   bash tools/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+export PYTHONPATH="$PWD/tools/python${PYTHONPATH:+:$PYTHONPATH}"  # the nemf_tools package
 model=${1:-tests/fixtures/small_v3.nemf}
 fixed_model=${2:-tests/fixtures/small_v2_int8_fxpt.nemf}
 out=build/firmware
 mkdir -p "$out/deps"
 # Only GLM on the include path: -I/usr/include would drag the host's libc headers in.
 ln -sfn /usr/include/glm "$out/deps/glm"
-/usr/bin/python3 tools/firmware/blob_to_c.py "$model" -o "$out/model_data.h"
-/usr/bin/python3 tools/firmware/blob_to_c.py "$fixed_model" -o "$out/model_data_fixed.h"
+/usr/bin/python3 -m nemf_tools.blob_to_c "$model" -o "$out/model_data.h"
+/usr/bin/python3 -m nemf_tools.blob_to_c "$fixed_model" -o "$out/model_data_fixed.h"
 common=(-std=c++17 -O2 -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections -Wall -Wextra
         -Iinclude -isystem "$out/deps" -I"$out" --specs=nosys.specs -Wl,--gc-sections)
 for cpu in m4 m7; do

@@ -3,21 +3,18 @@
 import copy
 import io
 import os
-import sys
 import tempfile
 import unittest
 from contextlib import redirect_stderr
-from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
-TOOLS = REPO / "tools"
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
+import tool_runner
 
-import nemf_motion as nm  # noqa: E402
-import rotation_errors as re_  # noqa: E402
+REPO = tool_runner.REPO
+
+from nemf_tools import motion as nm
+from nemf_tools import rotation_errors as re_
 
 CLIP = REPO.parent / "shared" / "data" / "mocap" / "cmu_mb" / "05_01.bvh"
 

@@ -1,14 +1,13 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Build a seeded reference NeMF decoder, convert it to a .nemf blob and write golden outputs.
 
-    /usr/bin/python3 tools/make_golden.py --config {paper,basic,small} --seed S --out-dir DIR [--name NAME]
-                                          [--no-checkpoint] [--norm-init {default,random}] [--precision {f64,f32}]
-                                          [--report-f64] [--weights P] [--dense-grid N] [--cases C]
+    /usr/bin/python3 -m nemf_tools.golden --config {paper,basic,small} --seed S --out-dir DIR [--name NAME]
+                                          [--no-checkpoint] [--norm-init {default,random}] [--arithmetic {f64,f32}]
+                                          [--report-f64] [--precision P] [--dense-grid N] [--cases C]
                                           [--all-precisions] [--calibrate {none,bias,gptq}]
-    /usr/bin/python3 tools/make_golden.py --from-blob MODEL.nemf --seed S --out-dir DIR --name NAME ...
+    /usr/bin/python3 -m nemf_tools.golden --from-blob MODEL.nemf --seed S --out-dir DIR --name NAME ...
 
 Writes DIR/NAME.pth (torch.save of the state_dict; skipped with --no-checkpoint), DIR/NAME.nemf (through
-nemf_convert.convert_state_dict, skeleton smpl-male, clip_length 128, fps 30) and DIR/NAME.golden.
+convert.convert_state_dict, skeleton smpl-male, clip_length 128, fps 30) and DIR/NAME.golden.
 
 Configurations (all bandwidth 7, LayerNorm, 11 blocks, local head on block 7):
     paper  hidden 1024, z_l 1024, z_g 256, local 144, global 6   3 cases x 200 t
@@ -26,25 +25,25 @@ Golden format (little-endian, no padding):
     per case: f32 z_l[z_l_size]; f32 z_g[z_g_size]; u32 num_t; f32 t[num_t]; f32 local[num_t][local_out];
               f32 global[num_t][global_out]; f32 positions[num_t][J][3]
 local/global are the raw head outputs of the reference (eval, no_grad, one batched call per case), run by
-default in float64 from the float32 weights, t and z (--precision f64), i.e. the network's exact values;
+default in float64 from the float32 weights, t and z (--arithmetic f64), i.e. the network's exact values;
 positions come from decode_pose (rows-6D, root := I, hands := wrists, global_to_local, FK) on the SMPL male
 skeleton, root at the origin, body frame.
 
 Storage precisions (weights_format.md §5.2):
-    --weights P        write NAME.nemf with the decoder weight matrices stored in P (f16, bf16, int16, int8;
+    --precision P      write NAME.nemf with the decoder weight matrices stored in P (f16, bf16, int16, int8;
                        nemf_convert --precision) and make the golden outputs from THOSE stored weights
                        (dequantized into the reference), i.e. the exact values of the quantized network.
     --all-precisions   also write NAME.f16.nemf, NAME.bf16.nemf, NAME.int16.nemf and NAME.int8.nemf
-                       (nemf_quantize.requantize of NAME.nemf); the golden stays the f32 network's, so the
+                       (quantize.requantize of NAME.nemf); the golden stays the f32 network's, so the
                        accuracy of each precision against f32 can be measured on it.
     --dense-grid N     every case is the dense grid t = k / N * 2 - 1, k = 0..N-1 (the training window at
                        N / 128 times the training frame rate) instead of the mixed t values; --cases C sets
                        the number of latents (z ~ N(0, I), seeded).
-    --calibrate M      how int8 / int16 integers are chosen, for --weights and --all-precisions alike
-                       (tools/nemf_calibrate.py, default gptq): gptq = error-compensating rounding on
-                       calibration activations (t ~ U[-1, 1), z ~ N(0, I) from nemf_calibrate's fixed seed,
+    --calibrate M      how int8 / int16 integers are chosen, for --precision and --all-precisions alike
+                       (nemf_tools.calibrate, default gptq): gptq = error-compensating rounding on
+                       calibration activations (t ~ U[-1, 1), z ~ N(0, I) from calibrate's fixed seed,
                        never the golden's latents) plus bias correction; bias = round to nearest plus bias
-                       correction; none = plain round to nearest (nemf_blob.quantize; the quantizer of the
+                       correction; none = plain round to nearest (blob.quantize; the quantizer of the
                        committed fixture tests/fixtures/small_v2_int8.*).
     --from-blob FILE   the reference is an f32 blob's own network (architecture, tensors, skeleton, joint
                        copies from the blob; e.g. the shipped models/default.nemf, whose checkpoint is not in
@@ -59,17 +58,14 @@ import struct
 import sys
 import time
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-import nemf_blob as nb  # noqa: E402
-import nemf_convert  # noqa: E402
-import nemf_quantize  # noqa: E402
-import nemf_reference as ref  # noqa: E402
+from . import blob as nb
+from . import convert as nemf_convert
+from . import quantize as nemf_quantize
+from . import reference as ref
 
 GOLDEN_MAGIC = b"NMFG"
 GOLDEN_VERSION = 1
@@ -280,30 +276,30 @@ def read_golden(path_or_bytes):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="make_golden.py", description=__doc__.split("\n")[1],
+    p = argparse.ArgumentParser(prog="nemf_tools.golden", description=__doc__.split("\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", choices=sorted(CONFIGS), help="a seeded configuration (or --from-blob)")
     p.add_argument("--from-blob", default=None, help="reference = this f32 blob's network (no checkpoint written)")
-    p.add_argument("--weights", choices=sorted(nb.PRECISIONS), default="f32",
+    p.add_argument("--precision", choices=sorted(nb.PRECISIONS), default="f32",
                    help="storage precision of NAME.nemf's weight matrices; the golden is that stored network's")
     p.add_argument("--all-precisions", action="store_true",
                    help="also write NAME.{f16,bf16,int16,int8}.nemf (the golden stays the f32 network's)")
     p.add_argument("--calibrate", choices=("none", "bias", "gptq"), default="gptq",
-                   help="int8 / int16: how the integers are chosen (tools/nemf_calibrate.py; default gptq)")
+                   help="int8 / int16: how the integers are chosen (nemf_tools.calibrate; default gptq)")
     p.add_argument("--dense-grid", type=int, default=0, help="cases are the dense grid of N t values in [-1, 1)")
     p.add_argument("--cases", type=int, default=None, help="number of latents (default: the config's)")
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--int16-head", action="store_true",
-                   help="with --weights int8: the local head and the block it reads in int16 (nemf_convert.py --int16-head)")
+                   help="with --precision int8: the local head and the block it reads in int16 (nemf_tools.convert --int16-head)")
     p.add_argument("--latent-columns", choices=("inline", "apart"), default="inline",
-                   help="blob layout of the seeded model (nemf_convert.py --latent-columns); default inline "
+                   help="blob layout of the seeded model (nemf_tools.convert --latent-columns); default inline "
                         "(format v1 / v2, what the committed v1 / v2 fixtures are); apart: format v3")
     p.add_argument("--out-dir", required=True)
     p.add_argument("--name", default=None, help="file stem (default: the config name)")
     p.add_argument("--no-checkpoint", action="store_true", help="do not write NAME.pth")
     p.add_argument("--norm-init", choices=("default", "random"), default=None,
                    help="LayerNorm affine initialisation (default: random for small, default otherwise)")
-    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+    p.add_argument("--arithmetic", choices=("f64", "f32"), default="f64",
                    help="arithmetic of the reference run that makes the golden outputs (default f64)")
     p.add_argument("--report-f64", action="store_true",
                    help="also run the reference in float64 and print the largest float32 deviation")
@@ -328,7 +324,7 @@ def main(argv=None):
             print("make_golden: --from-blob needs an f32 blob", file=sys.stderr)
             return 2
         model, c, pose = model_from_blob(info)
-        blob = src if args.weights == "f32" else nemf_quantize.requantize(src, args.weights, args.calibrate,
+        blob = src if args.precision == "f32" else nemf_quantize.requantize(src, args.precision, args.calibrate,
                                                                            int16_head=args.int16_head,
                                                                            **calibration)
         with open(blob_path, "wb") as f:
@@ -344,7 +340,7 @@ def main(argv=None):
             print("wrote %s (%d bytes)" % (pth, os.path.getsize(pth)))
 
         try:
-            conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.weights,
+            conv = nemf_convert.build(sd, CLIP_LENGTH, FPS, "smpl-male", precision=args.precision,
                                       calibrate=args.calibrate, calibration=calibration,
                                       latent_columns=args.latent_columns, int16_head=args.int16_head)
         except nemf_convert.ConversionError as e:
@@ -354,13 +350,13 @@ def main(argv=None):
         with open(blob_path, "wb") as f:
             f.write(blob)
         print("wrote %s (%d bytes, %s parameters, weights %s)" % (blob_path, len(blob),
-                                                                  format(conv.parameter_count, ","), args.weights))
-    if args.weights != "f32":
+                                                                  format(conv.parameter_count, ","), args.precision))
+    if args.precision != "f32":
         load_stored_weights(model, blob)  # the golden is the stored (quantized) network's exact output
     if args.all_precisions:
-        if args.weights != "f32":
-            p.error("--all-precisions needs --weights f32")
-        # int8_int16head: int8 with the local head and the block it reads in int16 (nemf_convert.py --int16-head)
+        if args.precision != "f32":
+            p.error("--all-precisions needs --precision f32")
+        # int8_int16head: int8 with the local head and the block it reads in int16 (nemf_tools.convert --int16-head)
         for stem, prec, head in (("f16", "f16", False), ("bf16", "bf16", False), ("int16", "int16", False),
                                  ("int8", "int8", False), ("int8_int16head", "int8", True)):
             qpath = os.path.join(args.out_dir, "%s.%s.nemf" % (name, stem))
@@ -374,7 +370,7 @@ def main(argv=None):
     # The golden outputs are the reference network's exact values: the same float32 weights, t and z
     # evaluated in float64 (then stored as float32). A float32 PyTorch run is itself off by up to
     # ~9e-6 m on positions of the paper model (--report-f64), so it is a poor yardstick for 1e-5.
-    if args.precision == "f64":
+    if args.arithmetic == "f64":
         cases = compute_cases(copy.deepcopy(model).double(), c, args.seed, dtype=torch.float64, **grid)
         for case in cases:
             for k in ("local", "global", "positions"):

@@ -1,12 +1,11 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Calibrated int8 / int16 quantization of the nemf decoder's weight matrices (weights_format.md §5.2).
 
 The blob format fixes only the stored values (integers with one f32 scale per row, f32 biases); within it
-a writer may choose the integers, the scales and the biases. Plain round-to-nearest (``nemf_blob.quantize``,
+a writer may choose the integers, the scales and the biases. Plain round-to-nearest (``blob.quantize``,
 ``method="none"``) rounds every weight independently. This module uses calibration activations instead:
 
     samples   N points (t, z_l, z_g): t ~ U[-1, 1), z_l, z_g ~ N(0, I) (the prior), from a torch generator
-              seeded with ``seed`` (default CALIBRATION_SEED; make_golden.py's evaluation latents come from
+              seeded with ``seed`` (default CALIBRATION_SEED; nemf_tools.golden's evaluation latents come from
               other seeds). Every sample has its own latent, so the z columns of the Hessian are estimated
               from N latents, not from a few clips.
     network   the decoder of the architecture dict, run in float64 twice: the f32 network (the target) and
@@ -37,9 +36,9 @@ a writer may choose the integers, the scales and the biases. Plain round-to-near
                      clipped scales: choosing per row alpha * max|W| / Q, alpha in 0.8-1.0, by the round-to-
                      nearest output error under H picked alpha = 1 for every row of the paper model: at 8
                      bits the max-abs grid is already the best one.)
-      method "none"  plain round to nearest, biases unchanged (= nemf_blob.quantize).
+      method "none"  plain round to nearest, biases unchanged (= blob.quantize).
 The integers stay in [-Q, Q] (Q = 127 / 32767) and every scale finite and > 0, so the result is an
-ordinary §5.2 blob; only the tensors nemf_blob.weight_tensor_names lists and their biases change.
+ordinary §5.2 blob; only the tensors blob.weight_tensor_names lists and their biases change.
 
 Deterministic for given weights, arguments and torch thread count (float64 throughout).
 
@@ -51,30 +50,26 @@ tests/test_precision.cpp uses, for the tools' reports and the Python tests. Requ
 """
 
 import math
-import os
 import sys
 import time
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 
-import nemf_blob as nb  # noqa: E402
+from . import blob as nb
 
 METHODS = ("none", "bias", "gptq")
 DEFAULT_METHOD = "gptq"
-CALIBRATION_SEED = 20240613   # not one of make_golden.py's seeds (its latents: generator seed * 2 + 2)
+CALIBRATION_SEED = 20240613   # not one of nemf_tools.golden's seeds (its latents: generator seed * 2 + 2)
 DEFAULT_SAMPLES = 8192
 DEFAULT_DAMP = 0.1
 _QMAX = {"int8": 127, "int16": 32767}
 
 
 # ----------------------------------------------------------------------------------------------------
-# The decoder of an architecture dict, in torch (the same network as tools/nemf_reference.py).
+# The decoder of an architecture dict, in torch (the same network as nemf_tools.reference).
 
 def positional_encoding(t, bandwidth):
     """t (N,) -> (N, 2n) interleaved [sin(t 2^0), cos(t 2^0), ...], or t itself (N, 1) for n = 0."""
@@ -168,7 +163,7 @@ def gptq(W, H, scales, qmax, block=128, act_order=True):
 
 
 def max_abs_scales(W, qmax):
-    """The f32 per-row scales of nemf_blob.quantize (max |W[r, :]| / Q; 1 for an all-zero row)."""
+    """The f32 per-row scales of blob.quantize (max |W[r, :]| / Q; 1 for an all-zero row)."""
     scales = (W.abs().amax(dim=1) / qmax).to(torch.float32)
     scales[~(scales >= np.finfo(np.float32).tiny)] = 1.0
     return scales
@@ -207,8 +202,8 @@ def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples
                         seed=CALIBRATION_SEED, damp=DEFAULT_DAMP, log=None, int16_tensors=()):
     """(name, array) list (the converter's / a blob's f32 tensors) -> the same list with the decoder weight
     matrices as int8 / int16 StoredTensors chosen by ``method`` (see the module docstring) and their
-    biases corrected. precision other than int8 / int16, or method "none": nemf_blob.quantize_tensors.
-    int16_tensors: names of matrices stored in int16 whatever ``precision`` says (nemf_blob.int16_head_tensors).
+    biases corrected. precision other than int8 / int16, or method "none": quantize.quantize_tensors.
+    int16_tensors: names of matrices stored in int16 whatever ``precision`` says (blob.int16_head_tensors).
     log: optional callable(str) for progress lines."""
     if method not in METHODS:
         raise ValueError("unknown calibration method %r (choose %s)" % (method, ", ".join(METHODS)))
@@ -290,7 +285,7 @@ def local_rotations(arch, parents, local):
 def rotation_accuracy(arch, skeleton, f32_tensors, q_tensors, cases):
     """MRE (deg) and MPE (cm) of the decoder with q_tensors (name -> array, dequantized) against f32_tensors
     over cases [(t (T,), z_l, z_g)], evaluated in float64. Returns dict mre_deg, max_re_deg, mpe_cm."""
-    import nemf_reference as ref
+    from . import reference as ref
     parents = list(skeleton["parents"])
     offsets = np.asarray(skeleton["offsets"], dtype=np.float64)
     J = arch["num_joints"]
@@ -319,12 +314,12 @@ def rotation_accuracy(arch, skeleton, f32_tensors, q_tensors, cases):
 def main(argv=None):
     """Accuracy of a quantized blob against its f32 original on latents of a seed of your choice:
 
-        /usr/bin/python3 tools/nemf_calibrate.py F32.nemf QUANTIZED.nemf [--latents 16] [--grid 256] [--seed 99]
+        /usr/bin/python3 -m nemf_tools.calibrate F32.nemf QUANTIZED.nemf [--latents 16] [--grid 256] [--seed 99]
 
     prints MRE (deg), its maximum and MPE (cm) over a dense t-grid (t = k / grid * 2 - 1) for --latents latents
     z ~ N(0, I) drawn from numpy's default_rng(seed): the test's metric on latents it never used."""
     import argparse
-    p = argparse.ArgumentParser(prog="nemf_calibrate.py", description=main.__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="nemf_tools.calibrate", description=main.__doc__.split("\n")[0])
     p.add_argument("reference", help="the f32 blob")
     p.add_argument("quantized", help="the same model in another storage precision")
     p.add_argument("--latents", type=int, default=16)

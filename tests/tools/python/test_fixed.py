@@ -7,28 +7,26 @@ fixtures regenerate byte for byte, the arithmetic helpers are right, bad input i
 import math
 import os
 import subprocess
-import sys
 import tempfile
 import unittest
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-TOOLS = REPO / "tools"
+import tool_runner
+
+REPO = tool_runner.REPO
 FIXTURES = REPO / "tests" / "fixtures"
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import nemf_blob as nb  # noqa: E402
-import nemf_fixed as fx  # noqa: E402
+from nemf_tools import blob as nb
+from nemf_tools import fixed as fx
 
 
 class FixtureTest(unittest.TestCase):
     def test_committed_int8_fixture_regenerates_byte_for_byte(self):
         with tempfile.TemporaryDirectory() as d:
             out, gold = os.path.join(d, "f.nemf"), os.path.join(d, "f.fxgolden")
-            r = subprocess.run(["/usr/bin/python3", str(TOOLS / "nemf_fixed.py"), str(FIXTURES / "small_v2_int8.nemf"),
+            r = subprocess.run([*tool_runner.command("fixed"), str(FIXTURES / "small_v2_int8.nemf"),
                                 "-o", out, "--golden", gold], capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(Path(out).read_bytes(), (FIXTURES / "small_v2_int8_fxpt.nemf").read_bytes())

@@ -1,7 +1,6 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Draw BVH motions side by side: onion-skin skeleton frames and the root trajectory seen from above.
 
-    /usr/bin/python3 tools/plot_motion.py A.bvh [B.bvh ...] -o OUT.png [--labels "ground truth,reconstruction"]
+    /usr/bin/python3 -m nemf_tools.plot A.bvh [B.bvh ...] -o OUT.png [--labels "ground truth,reconstruction"]
                                           [--frames 8] [--up y|z] [--seconds S]
 
 Each BVH gets one column: the top panel shows --frames poses spread evenly over the clip (older poses
@@ -15,8 +14,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import nemf_motion as nm  # noqa: E402
+from . import motion as nm
 
 
 def load(path, seconds=None):
@@ -29,7 +27,7 @@ def load(path, seconds=None):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="nemf_tools.plot", description=__doc__.splitlines()[0])
     ap.add_argument("bvh", nargs="+")
     ap.add_argument("-o", "--output", required=True)
     ap.add_argument("--labels", default=None, help="comma-separated titles, one per file")

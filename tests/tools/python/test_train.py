@@ -7,24 +7,23 @@ import subprocess
 import tempfile
 import unittest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-TOOLS = os.path.join(HERE, "..", "..", "tools")
-DATA = os.path.join(HERE, "..", "..", "..", "shared", "data", "mocap", "cmu_mb")
+import tool_runner
+
+REPO = str(tool_runner.REPO)
+DATA = os.path.join(REPO, "..", "shared", "data", "mocap", "cmu_mb")
 
 
 class TrainingInputsTest(unittest.TestCase):
     """The encoder inputs and the window store of the training tool (no data needed)."""
 
     def setUp(self):
-        import sys
-        sys.path.insert(0, TOOLS)
         import numpy as np
-        import nemf_train
+        from nemf_tools import train as nemf_train
         self.np, self.nt = np, nemf_train
 
     def test_folded_decoder_forward_matches_the_reference(self):
         import torch
-        import nemf_reference as ref
+        from nemf_tools import reference as ref
         torch.manual_seed(3)
         dec = ref.NeuralMotionField(64, 48, 16, 7, 6 * 5, 18)
         # non-zero LayerNorm affine parameters, so that every parameter takes part
@@ -101,7 +100,7 @@ class TrainingInputsTest(unittest.TestCase):
     def test_quaternions_match_nemf_motion(self):
         # The torch helpers of --inbetween-fraction against nemf_motion's numpy ones (which motion_prep.hpp mirrors).
         np, nt = self.np, self.nt
-        import nemf_motion as nm
+        from nemf_tools import motion as nm
         rng = np.random.default_rng(3)
         q = rng.normal(size=(64, 4))
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
@@ -153,11 +152,9 @@ class InbetweenInputsTest(unittest.TestCase):
     numpy pipeline: nemf_motion.slerp on the observed frames, then nemf_motion.compute_features of the window."""
 
     def test_against_nemf_motion(self):
-        import sys
-        sys.path.insert(0, TOOLS)
         import numpy as np
-        import nemf_motion as nm
-        import nemf_train as nt
+        from nemf_tools import motion as nm
+        from nemf_tools import train as nt
         torch = nt.torch
         clips = nt.load_clips(DATA, ["07_05"])
         poses, feats = clips["07_05"]
@@ -200,7 +197,7 @@ class InbetweenInputsTest(unittest.TestCase):
 @unittest.skipUnless(os.path.isdir(DATA), "needs ../shared/data/mocap/cmu_mb beside the repository")
 class TrainSmokeTest(unittest.TestCase):
     def run_smoke(self, out, seed, extra=()):
-        r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--smoke", "--out", out,
+        r = subprocess.run([*tool_runner.command("train"), "--smoke", "--out", out,
                             "--seed", str(seed), "--data", DATA] + list(extra), capture_output=True, text=True)
         self.assertEqual(r.returncode, 0, r.stderr[-2000:])
         with open(os.path.join(out, "loss_log.csv")) as f:
@@ -232,9 +229,7 @@ class TrainSmokeTest(unittest.TestCase):
             self.assertNotEqual(strip(e), strip(a))
             self.assertTrue(json.load(open(os.path.join(d, "e", "train_report.json")))["config"]["bf16"])
             self.assertTrue(set(report["validation_clips"]).isdisjoint(report["train_clips"]))
-            import sys
-            sys.path.insert(0, TOOLS)
-            import nemf_blob as nb
+            from nemf_tools import blob as nb
             blob = nb.read_blob(open(os.path.join(d, "a", "model.nemf"), "rb").read())
             self.assertEqual(set(blob["encoders"]), {"LENC", "GENC"})
             self.assertEqual(blob["arch"]["global_out"], 18)
@@ -243,13 +238,11 @@ class TrainSmokeTest(unittest.TestCase):
     def test_encoder_stage_from_a_blob_keeps_the_decoder(self):
         # --init-blob + --encoders-only + --inbetween-fraction: a few iterations from the shipped model; the
         # decoder tensors of the result are the blob's exactly, the encoders changed.
-        import sys
-        sys.path.insert(0, TOOLS)
         import numpy as np
-        import nemf_blob as nb
-        model = os.path.join(HERE, "..", "..", "models", "default.nemf")
+        from nemf_tools import blob as nb
+        model = os.path.join(REPO, "models", "default.nemf")
         with tempfile.TemporaryDirectory() as d:
-            r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--smoke", "--out", d,
+            r = subprocess.run([*tool_runner.command("train"), "--smoke", "--out", d,
                                 "--data", DATA, "--init-blob", model, "--encoders-only", "--inbetween-fraction", "0.5",
                                 "--kl-warmup", "0", "--lr", "1e-3"], capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr[-2000:])
@@ -269,10 +262,10 @@ class TrainSmokeTest(unittest.TestCase):
     def test_evaluate_blob_reproduces_the_shipped_numbers(self):
         # --evaluate-blob on models/default.nemf gives the MPE / MRE its report records (reference 8.1), and the
         # mirror average is better on both (the figures of models/README.md).
-        model = os.path.join(HERE, "..", "..", "models", "default.nemf")
-        report = json.load(open(os.path.join(HERE, "..", "..", "models", "default_train_report.json")))
+        model = os.path.join(REPO, "models", "default.nemf")
+        report = json.load(open(os.path.join(REPO, "models", "default_train_report.json")))
         with tempfile.TemporaryDirectory() as d:
-            r = subprocess.run(["/usr/bin/python3", os.path.join(TOOLS, "nemf_train.py"), "--evaluate-blob", model,
+            r = subprocess.run([*tool_runner.command("train"), "--evaluate-blob", model,
                                 "--data", DATA, "--threads", "1", "--out", d], capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr[-2000:])
             ev = json.load(open(os.path.join(d, "evaluation.json")))

@@ -1,19 +1,18 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Re-store an f32 nemf blob's decoder weights in another precision (weights_format.md §5.2).
 
-    /usr/bin/python3 tools/nemf_quantize.py IN.nemf -o OUT.nemf --precision {f32,f16,bf16,int16,int8}
+    /usr/bin/python3 -m nemf_tools.quantize IN.nemf -o OUT.nemf --precision {f32,f16,bf16,int16,int8}
                                             [--calibrate {none,bias,gptq}] [--calibration-samples N]
                                             [--calibration-seed S] [--latent-columns {keep,apart,inline}]
 
 For blobs whose training checkpoint is not at hand (models/default.nemf): the same quantization as
-``nemf_convert.py --precision``, applied to the tensors nemf_blob.weight_tensor_names lists: the dense
+``nemf_tools.convert --precision``, applied to the tensors blob.weight_tensor_names lists: the dense
 weight matrices mlp.{i}.fc.weight, local_linear.0.weight and global_linear.0.weight. f16 / bf16:
-nemf_blob.quantize (round to nearest even). int8 / int16: --calibrate (default gptq) says how the integers
-are chosen (tools/nemf_calibrate.py; per-row max-abs scales in every case):
+blob.quantize (round to nearest even). int8 / int16: --calibrate (default gptq) says how the integers
+are chosen (nemf_tools.calibrate; per-row max-abs scales in every case):
     gptq   error-compensating rounding (GPTQ) on calibration activations of the decoder itself (t ~ U[-1, 1),
            z ~ N(0, I) from a fixed seed, not the test latents), then bias correction;
     bias   round to nearest, then bias correction (the mean output shift of the rounding leaves the bias);
-    none   plain round to nearest (nemf_blob.quantize), biases unchanged: the quantizer of the committed
+    none   plain round to nearest (blob.quantize), biases unchanged: the quantizer of the committed
            fixtures and of the library function requantize's default.
 With bias / gptq the f32 biases of the quantized matrices are rewritten. LayerNorm parameters, encoder
 tensors, the skeleton and every other section are copied unchanged (the biases too with --calibrate none).
@@ -28,17 +27,37 @@ import argparse
 import os
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
-import nemf_blob as nb  # noqa: E402
+from . import blob as nb
+
+
+def quantize_tensors(arch, tensors, precision, calibrate="none", int16_head=False, **options):
+    """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``.
+    int16_head (precision int8 only): the matrices of ``int16_head_tensors`` in int16 instead (a blob of
+    mixed precision).
+
+    calibrate "none" (default): every matrix through ``quantize`` (round to nearest). "bias" / "gptq" (int8
+    and int16 only; ignored for the float precisions): calibrate.quantize_calibrated chooses the
+    integers (and corrects the matrices' f32 biases) on calibration activations of the decoder itself; it
+    needs PyTorch, imported only then. ``options``: its samples, seed, damp, log."""
+    if precision == "f32":
+        return list(tensors)
+    if int16_head and precision != "int8":
+        raise nb.BlobError("int16_head needs precision int8, not %s" % precision)
+    wide = set(nb.int16_head_tensors(arch)) if int16_head else set()
+    if calibrate not in ("none", "bias", "gptq"):
+        raise nb.BlobError("unknown calibration %r (choose none, bias, gptq)" % (calibrate,))
+    if calibrate != "none" and precision in ("int8", "int16"):
+        from . import calibrate as nemf_calibrate  # needs PyTorch: imported only here
+        return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate,
+                                                  int16_tensors=wide, **options)
+    return nb.round_to_nearest(arch, tensors, precision, wide)
 
 
 def requantize(data, precision, calibrate="none", latent_columns="keep", int16_head=False, **options):
     """Blob bytes -> blob bytes with the decoder weights stored in ``precision``. Raises BlobError.
     calibrate: "none" (round to nearest, the default here), "bias" or "gptq" (int8 / int16 only;
-    nemf_blob.quantize_tensors); options: nemf_calibrate.quantize_calibrated's samples, seed, damp, log."""
+    quantize_tensors); options: calibrate.quantize_calibrated's samples, seed, damp, log."""
     info = nb.read_blob(data)
     if info["unknown_sections"] or set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}:
         extra = sorted(set(info["unknown_sections"]) | (set(info["sections"]) - {"ARCH", "TENS", "SKEL", "LENC", "GENC"}))
@@ -55,18 +74,18 @@ def requantize(data, precision, calibrate="none", latent_columns="keep", int16_h
                                % (e["name"], nb.DTYPE_NAMES[e["dtype"]]))
     tensors = [(e["name"], info["tensors"][e["name"]]) for e in entries]
     # f32: unchanged; f16 / bf16 and --calibrate none: round to nearest; int8 / int16: calibrated
-    tensors = nb.quantize_tensors(arch, tensors, precision, calibrate=calibrate, int16_head=int16_head, **options)
+    tensors = quantize_tensors(arch, tensors, precision, calibrate=calibrate, int16_head=int16_head, **options)
 
     out = nb.rewrite_blob(info, tensors)
     nb.read_blob(out)
     return out
 
 
-DEFAULT_SAMPLES = 8192  # nemf_calibrate.DEFAULT_SAMPLES (not imported here: that module needs torch)
+DEFAULT_SAMPLES = 8192  # calibrate.DEFAULT_SAMPLES (not imported here: that module needs torch)
 
 
 def calibration_options(args):
-    """--calibration-samples / --calibration-seed -> keyword options of nemf_calibrate.quantize_calibrated."""
+    """--calibration-samples / --calibration-seed -> keyword options of calibrate.quantize_calibrated."""
     opts = {}
     if args.calibration_samples is not None:
         opts["samples"] = args.calibration_samples
@@ -76,7 +95,7 @@ def calibration_options(args):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="nemf_quantize.py", description=__doc__.split("\n")[1],
+    p = argparse.ArgumentParser(prog="nemf_tools.quantize", description=__doc__.split("\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", help="an f32 .nemf blob")
     p.add_argument("-o", "--output", required=True)

@@ -1,4 +1,3 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Convert the authors' NeMF decoder checkpoint (``nemf.pth``) into a nemf weight blob (format v1; v2 with --precision other than f32).
 
 The architecture is inferred from the tensor shapes (weights_format.md, design/nemf_reference.md §1, §9.2):
@@ -23,10 +22,10 @@ Anything unexpected is refused with exit code 2 and a message naming the key: mi
 (for example SIREN-style ``mlp.0.weight``), wrong shapes, non-float tensors, non-finite values, bad
 frequencies, or a skeleton whose joint count does not match the local head.
 
---precision int8 / int16: the integers are chosen by --calibrate (tools/nemf_calibrate.py; default gptq:
+--precision int8 / int16: the integers are chosen by --calibrate (nemf_tools.calibrate; default gptq:
 error-compensating rounding on calibration activations of the decoder with t ~ U[-1, 1), z ~ N(0, I) from a
 fixed seed, plus bias correction of the quantized matrices' f32 biases; bias: round to nearest plus bias
-correction; none: plain round to nearest, nemf_blob.quantize). The library function ``build`` defaults to
+correction; none: plain round to nearest, blob.quantize). The library function ``build`` defaults to
 calibrate="none".
 
 Library use: ``convert_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto", latent_columns="apart") -> bytes``.
@@ -39,13 +38,11 @@ import os
 import re
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
 import numpy as np  # noqa: E402
 
-import nemf_blob as nb  # noqa: E402
+from . import blob as nb
+from . import quantize as nemf_quantize
 
 SKELETON_CHOICES = ("auto", "smpl-male", "smpl-female", "none")
 DEFAULT_LOCAL_HEAD_LAYER = 7
@@ -102,7 +99,7 @@ def load_skeleton(spec):
     if isinstance(spec, dict):
         skel, label = spec, "custom"
     elif spec in ("smpl-male", "smpl-female"):
-        import nemf_reference as ref  # needs torch; fine, the converter needs it anyway
+        from . import reference as ref  # needs torch; fine, the converter needs it anyway
         return ref.smpl_skeleton(spec.split("-")[1]), spec
     else:
         try:
@@ -411,15 +408,15 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
           encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32",
           calibrate="none", calibration=None, latent_columns="apart", int16_head=False):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
-    global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (tools/nemf_encoders.py;
+    global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (nemf_tools.encoders;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
     programs over windows of encoder_frames (default clip_length) frames, with optional input statistics
     local_stats / global_stats = (mean, std) per channel. joint_copies: "auto" (the authors' SMPL hand copy)
     or a list of (dst, src) pairs, [] for none (skeletons without SMPL's hand joints). precision: storage
-    of the decoder's dense weight matrices (nemf_blob.weight_tensor_names): f32 (default, format v1), f16,
+    of the decoder's dense weight matrices (blob.weight_tensor_names): f32 (default, format v1), f16,
     bf16, int16 or int8 (per-row scales; format v2, weights_format.md §5.2); everything else stays f32.
-    calibrate (int8 / int16): "none" (default here: round to nearest, nemf_blob.quantize), "bias" or "gptq"
-    (tools/nemf_calibrate.py: integers chosen on calibration activations of the decoder, biases of the
+    calibrate (int8 / int16): "none" (default here: round to nearest, blob.quantize), "bias" or "gptq"
+    (nemf_tools.calibrate: integers chosen on calibration activations of the decoder, biases of the
     quantized matrices corrected); calibration: its options (samples, seed, damp, log) or None.
     latent_columns: "apart" (default; format v3, weights_format.md §4.1 flag bit 2: each block's z_l / z_g
     columns stored after its [h, PE] rows, which the per-frame products then read contiguously) or
@@ -441,7 +438,7 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
         if len(copies) > nb.MAX_JOINT_COPIES or any(not (0 <= d < J and 0 <= s < J) for d, s in copies):
             raise ConversionError("joint copies %s do not fit %d joints (at most 8 pairs)" % (copies, J))
         conv.arch["joint_copies"] = copies
-    import nemf_encoders as ne  # torch-based; only needed here
+    from . import encoders as ne  # torch-based; only needed here
 
     encoders = {}
     frames = encoder_frames or clip_length
@@ -467,9 +464,9 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
         raise ConversionError(str(e))
     try:
         if calibrate != "none" and precision in ("int8", "int16"):
-            conv.notes.append("%s weights: %s calibration (tools/nemf_calibrate.py)" % (precision, calibrate))
+            conv.notes.append("%s weights: %s calibration (nemf_tools.calibrate)" % (precision, calibrate))
         conv.arch = nb.split_latent_columns(conv.arch, latent_columns == "apart")
-        conv.blob = nb.write_blob(conv.arch, nb.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
+        conv.blob = nb.write_blob(conv.arch, nemf_quantize.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
                                                                  int16_head=int16_head,
                                                                  **(calibration or {})),
                                   conv.skeleton, encoders)
@@ -542,7 +539,7 @@ def format_summary(conv, source=None, dest=None):
 
 def _parse_args(argv):
     p = argparse.ArgumentParser(
-        prog="nemf_convert.py",
+        prog="nemf_tools.convert",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Convert the authors' NeMF decoder checkpoint (nemf.pth state_dict) into a .nemf blob "
                     "(format version 3 by default; 1, or 2 with --precision other than f32, with --latent-columns inline; "
@@ -566,7 +563,7 @@ def _parse_args(argv):
                         "(default, format v1), f16, bf16, or int16 / int8 with one f32 scale per output row "
                         "(format v2); biases, LayerNorm and encoders stay f32")
     p.add_argument("--calibrate", default="gptq", choices=("none", "bias", "gptq"),
-                   help="int8 / int16: how the integers are chosen (tools/nemf_calibrate.py): gptq (default) "
+                   help="int8 / int16: how the integers are chosen (nemf_tools.calibrate): gptq (default) "
                         "error-compensating rounding on calibration activations plus bias correction, bias "
                         "round to nearest plus bias correction, none plain round to nearest")
     p.add_argument("--calibration-samples", type=int, default=None, help="calibration points (t, z); default 8192")

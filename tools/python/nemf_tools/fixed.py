@@ -1,9 +1,8 @@
-#!/usr/bin/env -S /usr/bin/python3
 """The integer-only decoder: its FXPT blob section (weights_format.md §10) and its reference evaluator.
 
-    /usr/bin/python3 tools/nemf_fixed.py IN.nemf -o OUT.nemf          # add FXPT to an int8 / int16 blob
-    /usr/bin/python3 tools/nemf_fixed.py OUT.nemf --golden G.bin [--cases 3 --frames 64 --seed 1]
-    /usr/bin/python3 tools/nemf_fixed.py OUT.nemf --accuracy [--reference F32.nemf]
+    /usr/bin/python3 -m nemf_tools.fixed IN.nemf -o OUT.nemf          # add FXPT to an int8 / int16 blob
+    /usr/bin/python3 -m nemf_tools.fixed OUT.nemf --golden G.bin [--cases 3 --frames 64 --golden-seed 1]
+    /usr/bin/python3 -m nemf_tools.fixed OUT.nemf --accuracy [--reference F32.nemf]
 
 The integer-only path (include/nemf/fixed_point.hpp) decodes with no floating point at all: the int8 or
 int16 weight matrices the blob already stores, int16 activations, int32 / int64 accumulation, an integer
@@ -29,11 +28,8 @@ import sys
 
 import numpy as np
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
-import nemf_blob as nb  # noqa: E402
+from . import blob as nb
 
 KIND_FXPT = b"FXPT"
 HEADER = struct.Struct("<IIiIIIQ")          # num_layers, hidden, latent_exponent, layer/head record sizes, flags, reserved
@@ -357,7 +353,7 @@ def read_fixed(data):
     """(read_blob dict, program) of a blob with an FXPT section."""
     info = nb.read_blob(data)
     if "FXPT" not in info["unknown_sections"]:
-        raise nb.BlobError("the blob has no FXPT section (make one with nemf_fixed.py IN -o OUT)")
+        raise nb.BlobError("the blob has no FXPT section (make one with nemf_tools.fixed IN -o OUT)")
     off, size, _ = info["unknown_sections"]["FXPT"]
     return info, unpack_program(info["arch"], bytes(memoryview(data)[off:off + size]))
 
@@ -570,7 +566,7 @@ def add_fixed_section(data, **kw):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="nemf_fixed.py", description=__doc__.split("\n")[1],
+    p = argparse.ArgumentParser(prog="nemf_tools.fixed", description=__doc__.split("\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", help="an int8 / int16 .nemf blob (or, with --golden / --accuracy, one with FXPT)")
     p.add_argument("-o", "--output", help="write the blob with its FXPT section here")

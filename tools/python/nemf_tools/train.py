@@ -1,20 +1,19 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Train a generative NeMF (decoder + local and global encoders) on CMU BVH clips and convert it into a blob.
 
-    /usr/bin/python3 tools/nemf_train.py --out DIR [--data DIR] [--minutes M] [--iterations N] [--seed S]
+    /usr/bin/python3 -m nemf_tools.train --out DIR [--data DIR] [--minutes M] [--iterations N] [--seed S]
                                          [--hidden 256] [--z-local 128] [--z-global 32] [--smoke] ...
 
 What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
-* data: every BVH under --data (default ../shared/data/mocap/cmu_mb) through tools/nemf_motion.py
+* data: every BVH under --data (default ../shared/data/mocap/cmu_mb) through nemf_tools.motion
   (drop the T-pose frame, resample to 30 fps, the documented 21-joint subset, metres, root factored out,
   the features of §5.3); 128-frame windows (stride 8 for training). Validation = whole clips, never trained
   on (VALIDATION_CLIPS: 8 clips, 7 kinds), windows of stride 64 on the clips as they are.
   Training clips shorter than one window are padded by repeating their last frame (what the C++
   reconstruction does) and the padded frames are masked out of the loss (--no-pad-short skips them).
   Augmentation of the training clips only: --mirror adds the left-right mirror image of every clip
-  (nemf_motion.mirror_poses), --time-warp S1,S2 adds copies played S times faster (nemf_motion.prepare_cmu).
+  (motion.mirror_poses), --time-warp S1,S2 adds copies played S times faster (motion.prepare_cmu).
   --untwist removes the half turns of feet and hands about their own bone that some training captures carry
-  (nemf_motion.untwist_half_turns; validation clips stay as captured); --clip-balance A draws windows with
+  (motion.untwist_half_turns; validation clips stay as captured); --clip-balance A draws windows with
   probability ~ (windows of their clip)^-A instead of shuffling all windows alike.
   --target-skeleton model computes the position targets by forward kinematics of the true rotations on the
   model's skeleton (the blob has one skeleton; CMU subjects differ by up to 6 cm in offsets), so that the
@@ -67,7 +66,7 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   window also encoded mirrored, its decode mirrored back and averaged: nemf reconstruct --mirror-average);
   --out DIR2 writes DIR2/evaluation.json.
 * outputs in --out: nemf.pth, local_encoder.pth, global_encoder.pth, stats.npz, skeleton.json, loss_log.csv,
-  train_report.json, and model.nemf (through tools/nemf_convert.py, encoders and statistics included).
+  train_report.json, and model.nemf (through nemf_tools.convert, encoders and statistics included).
 Deterministic under --seed on one machine (fixed thread count, seeded shuffling and sampling; the
 schedules are iteration-based when --iterations is given and ends before --minutes, or with --lr-final 1).
 """
@@ -83,12 +82,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import nemf_convert  # noqa: E402
-import nemf_encoders as ne  # noqa: E402
-import nemf_motion as nm  # noqa: E402
-import nemf_reference as ref  # noqa: E402
+from . import convert as nemf_convert
+from . import encoders as ne
+from . import motion as nm
+from . import reference as ref
+
+# How the reports record the command line that made them (run from the repository root).
+COMMAND = "PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.train"
+# The repository root (this file is tools/python/nemf_tools/train.py); --data defaults to the CMU clips
+# beside it, ../shared/data/mocap/cmu_mb.
+REPO = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", ".."))
 
 WINDOW = 128
 FPS = 30.0
@@ -104,7 +107,7 @@ def variant_name(name, speed, mirror):
 def load_clips(data_dir, names, variants=((1.0, False),), untwist=False):
     """variant name -> (poses, features) for the given clips under data_dir, each in every
     (speed, mirror) variant; variants[0] should be (1.0, False), the clip as it is. untwist: the
-    training-data clean-up nemf_motion.untwist_half_turns (feet and hands)."""
+    training-data clean-up motion.untwist_half_turns (feet and hands)."""
     clips = {}
     names = sorted(names)
     for i, name in enumerate(names):
@@ -295,11 +298,11 @@ def geodesic(a, b):
 # In-betweening inputs (--inbetween-fraction): the encoder is also trained on what nemf inbetween feeds it, the
 # SLERP in-between of a window's observed frames (tools/motion/inbetween_tool.hpp: slerp_inbetween, then the
 # features of that motion), with the whole true window as the target: the encoders learn to fill gaps, so the
-# solver starts nearer the answer. The arithmetic follows nemf::slerp_inbetween and nemf_motion.compute_features.
+# solver starts nearer the answer. The arithmetic follows nemf::slerp_inbetween and motion.compute_features.
 
 def mat_to_quat(m):
     """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w-first, w >= 0 (Shepperd's four branches,
-    chosen per element as nemf_motion.mat_to_quat)."""
+    chosen per element as motion.mat_to_quat)."""
     r = m.reshape(m.shape[:-2] + (9,))
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = [r[..., k] for k in range(9)]
     tr = r00 + r11 + r22
@@ -345,7 +348,7 @@ def quat_slerp(a, b, u):
 
 
 def linear_velocity_t(x, dt=1.0 / FPS):
-    """nemf_motion.linear_velocity over axis 1 (frames) of a batch."""
+    """motion.linear_velocity over axis 1 (frames) of a batch."""
     v = torch.zeros_like(x)
     v[:, 0] = (x[:, 1] - x[:, 0]) / dt
     v[:, -1] = (x[:, -1] - x[:, -2]) / dt
@@ -623,7 +626,7 @@ METRIC_DEFINITIONS = {
 
 
 def mirror_partners(names, pairs=None):
-    """partner[j]: the joint j mirrors onto (nemf_motion.CMU_MIRROR_PAIRS), itself when unpaired."""
+    """partner[j]: the joint j mirrors onto (motion.CMU_MIRROR_PAIRS), itself when unpaired."""
     partner = list(range(len(names)))
     for a, b in (pairs or nm.CMU_MIRROR_PAIRS):
         i, j = names.index(a), names.index(b)
@@ -728,8 +731,7 @@ def evaluate(args, argv):
     v = tr.validate(val, detail=True)
     v.update(tr.validate_inbetween(val))
     per_clip, per_joint = v.pop("per_clip"), v.pop("per_joint")
-    result = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + list(argv if argv is not None
-                                                                                      else sys.argv[1:])),
+    result = {"command": " ".join([COMMAND] + list(argv if argv is not None else sys.argv[1:])),
               "checkpoint": d, "blob": args.blob or None, "blob_identical": blob_identical,
               "validation_clips": val.names, "validation_windows": len(val), "validation": v,
               "per_clip": per_clip, "per_joint": per_joint, "metric_definitions": METRIC_DEFINITIONS}
@@ -793,9 +795,9 @@ def load_blob_weights(tr, tensors, logvar_bias):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="nemf_tools.train", description=__doc__.splitlines()[0])
     p.add_argument("--out", help="output folder (required for training; with --evaluate: where evaluation.json goes)")
-    p.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data", "mocap", "cmu_mb"))
+    p.add_argument("--data", default=os.path.join(REPO, "..", "shared", "data", "mocap", "cmu_mb"))
     p.add_argument("--minutes", type=float, default=55.0, help="wall-clock budget for the optimisation")
     p.add_argument("--iterations", type=int, default=1000000, help="iteration cap (whichever ends first)")
     p.add_argument("--seed", type=int, default=0)
@@ -1056,7 +1058,7 @@ def main(argv=None):
     blob_path = os.path.join(args.out, "model.nemf")
     with open(blob_path, "wb") as f:
         f.write(conv.blob)
-    report = {"command": " ".join(["/usr/bin/python3", "tools/nemf_train.py"] + (argv or sys.argv[1:])),
+    report = {"command": " ".join([COMMAND] + (argv or sys.argv[1:])),
               "iterations": it, "training_minutes": round(minutes, 2), "best": best, "last": last,
               "metric_definitions": METRIC_DEFINITIONS,
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,

@@ -1,9 +1,8 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Table of `nemf reconstruct --report` files: one row per clip (MPE, MRE, MOE of reference §8.1, foot
 skating), then the mean of the clips, the way README.md and models/README.md quote validation errors.
 
-    /usr/bin/python3 tools/reconstruct_summary.py demo_out/validation/plain/*.json [--label plain]
-    /usr/bin/python3 tools/reconstruct_summary.py A/*.json --json summary.json
+    /usr/bin/python3 -m nemf_tools.summary demo_out/validation/plain/*.json [--label plain]
+    /usr/bin/python3 -m nemf_tools.summary A/*.json --json summary.json
 
 A report without errors (a clip with no ground truth) or one that is not a reconstruct report is an error
 with the file named, exit code 2.
@@ -65,7 +64,7 @@ def format_table(rows, mean, label):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="nemf_tools.summary", description=__doc__.split("\n\n")[0])
     p.add_argument("reports", nargs="+", help="nemf reconstruct --report files")
     p.add_argument("--label", default="reconstruction", help="what the table shows, printed in its header")
     p.add_argument("--json", help="also write the rows and the mean here")

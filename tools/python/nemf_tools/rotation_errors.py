@@ -1,10 +1,9 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Where a reconstruction's rotation error (reference §8.1 MRE) lies: per joint of the model's CMU subset,
 the error rotation E = R_true^T R_pred of the local (parent-relative) rotation split into twist about the
 joint's bone and the swing that remains (E = swing · twist), with the mean signed twist (a constant bias,
 as a calibration offset between capture subjects would give).
 
-    /usr/bin/python3 tools/rotation_errors.py TRUTH.bvh RECON.bvh [--json OUT.json]
+    /usr/bin/python3 -m nemf_tools.rotation_errors TRUTH.bvh RECON.bvh [--json OUT.json]
 
 TRUTH is a raw CMU clip (T-pose frame 0), prepared as `nemf reconstruct` prepares it (frame 0 dropped,
 resampled to RECON's frame rate, the 21-joint subset); RECON is `nemf reconstruct`'s output, whose frame i
@@ -18,13 +17,11 @@ barely constrain it. A malformed file or a clip without the subset is an error m
 import argparse
 import json
 import math
-import os
 import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import nemf_motion as nm  # noqa: E402
+from . import motion as nm
 
 
 def swing_twist_deg(E, axis):
@@ -86,7 +83,7 @@ def rotation_errors(truth_clip, recon_clip):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="nemf_tools.rotation_errors", description=__doc__.splitlines()[0])
     ap.add_argument("truth", help="raw CMU BVH (T-pose frame 0)")
     ap.add_argument("recon", help="nemf reconstruct output BVH")
     ap.add_argument("--json", help="write the numbers here too")

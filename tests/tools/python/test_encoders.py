@@ -2,19 +2,16 @@
 Appendix B) and its conversion into blob encoder programs."""
 import os
 import subprocess
-import sys
 import tempfile
 import unittest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-TOOLS = os.path.join(HERE, "..", "..", "tools")
-sys.path.insert(0, TOOLS)
+import tool_runner
 
-import torch  # noqa: E402
+import torch
 
-import nemf_blob as nb  # noqa: E402
-import nemf_convert  # noqa: E402
-import nemf_encoders as ne  # noqa: E402
+from nemf_tools import blob as nb
+from nemf_tools import convert as nemf_convert
+from nemf_tools import encoders as ne
 
 
 class TopologyTest(unittest.TestCase):
@@ -67,7 +64,7 @@ class ConversionTest(unittest.TestCase):
         return ne.LocalEncoder((15, 4, 8, 8, 16), z=16), ne.GlobalEncoder((6, 16, 32, 32, 32), z=8)
 
     def test_program_round_trips_through_the_blob(self):
-        import make_golden
+        from nemf_tools import golden as make_golden
         lenc, genc = self.small()
         dec = make_golden.build_model("small", 1)
         conv = nemf_convert.build(dec.state_dict(), local_encoder=lenc.state_dict(), global_encoder=genc.state_dict())
@@ -96,7 +93,7 @@ class ConversionTest(unittest.TestCase):
         self.assertIn("mu.weight", str(e.exception))
 
     def test_command_line(self):
-        import make_golden
+        from nemf_tools import golden as make_golden
         lenc, genc = self.small()
         with tempfile.TemporaryDirectory() as d:
             torch.save(make_golden.build_model("small", 1).state_dict(), os.path.join(d, "nemf.pth"))
@@ -104,7 +101,7 @@ class ConversionTest(unittest.TestCase):
             bad = genc.state_dict()
             bad["encoder.0.residual.0.weight"] = bad["encoder.0.residual.0.weight"][:, :5]
             torch.save(bad, os.path.join(d, "global_encoder.pth"))
-            cmd = ["/usr/bin/python3", os.path.join(TOOLS, "nemf_convert.py"), os.path.join(d, "nemf.pth"),
+            cmd = [*tool_runner.command("convert"), os.path.join(d, "nemf.pth"),
                    "-o", os.path.join(d, "m.nemf"), "--local-encoder", os.path.join(d, "local_encoder.pth")]
             ok = subprocess.run(cmd, capture_output=True, text=True)
             self.assertEqual(ok.returncode, 0, ok.stderr)

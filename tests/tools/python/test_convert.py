@@ -1,7 +1,7 @@
 """Tests of the Python side: reference decoder, blob writer/reader, converter, golden fixture.
 
 Run from the repository root (or anywhere):
-    /usr/bin/python3 -m unittest discover -s tests/python -v
+    PYTHONPATH=tools/python /usr/bin/python3 -m unittest discover -s tests/tools/python -v
 """
 
 import concurrent.futures
@@ -11,26 +11,23 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
 import tempfile
 import unittest
 import zlib
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-TOOLS = REPO / "tools"
+import tool_runner
+
+REPO = tool_runner.REPO
 FIXTURES = REPO / "tests" / "fixtures"
-PYTHON = "/usr/bin/python3"
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-import make_golden  # noqa: E402
-import nemf_blob as nb  # noqa: E402
-import nemf_convert  # noqa: E402
-import nemf_reference as ref  # noqa: E402
+from nemf_tools import golden as make_golden
+from nemf_tools import blob as nb
+from nemf_tools import convert as nemf_convert
+from nemf_tools import reference as ref
 
 
 def small_model(seed=3, local_z=16, global_z=8, local_output=144, global_output=6, hidden=32):
@@ -508,7 +505,7 @@ class TestCommandLine(unittest.TestCase):
         }
 
         def run(args):
-            return subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py")] + args, cwd=cls.tmp,
+            return subprocess.run(tool_runner.command("convert") + args, cwd=cls.tmp,
                                   capture_output=True, text=True, timeout=300)
 
         with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
@@ -562,7 +559,7 @@ class TestCommandLine(unittest.TestCase):
         self.assert_refused("skel_smpl", "smpl-male", "24 joints", "J = 10", "local_linear.0.weight")
 
     def test_help_mentions_dead_layers(self):
-        r = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), "--help"], capture_output=True, text=True,
+        r = subprocess.run([*tool_runner.command("convert"), "--help"], capture_output=True, text=True,
                            timeout=120)
         self.assertEqual(r.returncode, 0)
         self.assertIn("NOT written", r.stdout)
@@ -597,7 +594,7 @@ class TestFixture(unittest.TestCase):
 
     def test_fixture_regenerates(self):
         with tempfile.TemporaryDirectory() as d:
-            r = subprocess.run([PYTHON, str(TOOLS / "make_golden.py"), "--config", "small", "--seed", "7",
+            r = subprocess.run([*tool_runner.command("golden"), "--config", "small", "--seed", "7",
                                 "--out-dir", d, "--name", "small_v1", "--no-checkpoint"],
                                cwd=d, capture_output=True, text=True, timeout=300)
             self.assertEqual(r.returncode, 0, r.stderr)
@@ -697,11 +694,11 @@ class TestPrecisions(unittest.TestCase):
                 else:
                     self.assertTrue(np.array_equal(info["tensors"][e["name"]], self.sd[e["name"]].numpy()))
             # the requantize tool gives the same bytes as the converter
-            import nemf_quantize
+            from nemf_tools import quantize as nemf_quantize
             self.assertEqual(nemf_quantize.requantize(self.f32, prec), conv.blob, prec)
 
     def test_int16_head_keeps_the_local_head_and_its_block_in_int16(self):
-        import nemf_quantize
+        from nemf_tools import quantize as nemf_quantize
         conv = nemf_convert.build(self.sd, 128, 30.0, "smpl-male", precision="int8", int16_head=True)
         info = nb.read_blob(conv.blob)
         wide = set(nb.int16_head_tensors(info["arch"]))
@@ -749,22 +746,22 @@ class TestPrecisions(unittest.TestCase):
             pth = os.path.join(d, "m.pth")
             torch.save(self.sd, pth)
             out = os.path.join(d, "m.nemf")
-            r = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", out, "--precision", "int8"],
+            r = subprocess.run([*tool_runner.command("convert"), pth, "-o", out, "--precision", "int8"],
                                capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertIn("format v3, weight matrices int8", r.stdout)  # latent columns apart by default
-            r2 = subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", out + ".v2", "--precision", "int8",
+            r2 = subprocess.run([*tool_runner.command("convert"), pth, "-o", out + ".v2", "--precision", "int8",
                                  "--latent-columns", "inline"], capture_output=True, text=True)
             self.assertEqual(r2.returncode, 0, r2.stderr)
             self.assertIn("format v2, weight matrices int8", r2.stdout)
             f32 = os.path.join(d, "f.nemf")
-            self.assertEqual(subprocess.run([PYTHON, str(TOOLS / "nemf_convert.py"), pth, "-o", f32]).returncode, 0)
+            self.assertEqual(subprocess.run([*tool_runner.command("convert"), pth, "-o", f32]).returncode, 0)
             q = os.path.join(d, "q.nemf")
-            r = subprocess.run([PYTHON, str(TOOLS / "nemf_quantize.py"), f32, "-o", q, "--precision", "int8"],
+            r = subprocess.run([*tool_runner.command("quantize"), f32, "-o", q, "--precision", "int8"],
                                capture_output=True, text=True)
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(Path(q).read_bytes(), Path(out).read_bytes())
-            r = subprocess.run([PYTHON, str(TOOLS / "nemf_quantize.py"), q, "-o", os.path.join(d, "qq.nemf"),
+            r = subprocess.run([*tool_runner.command("quantize"), q, "-o", os.path.join(d, "qq.nemf"),
                                 "--precision", "f16"], capture_output=True, text=True)
             self.assertEqual(r.returncode, 2)
             self.assertIn("already int8", r.stderr)
@@ -804,7 +801,7 @@ class TestLatentColumnsApart(unittest.TestCase):
             i = r * k + c if c < k else rows * k + r * (cols - k) + (c - k)
             self.assertEqual(flat[i], w[r, c], (r, c))
         # Inline again: the v1 fixture, byte for byte.
-        import nemf_quantize
+        from nemf_tools import quantize as nemf_quantize
         self.assertEqual(nemf_quantize.requantize(self.V3.read_bytes(), "f32", latent_columns="inline"),
                          self.V1.read_bytes())
         self.assertEqual(nemf_quantize.requantize(self.V1.read_bytes(), "f32", latent_columns="apart"),
@@ -813,8 +810,8 @@ class TestLatentColumnsApart(unittest.TestCase):
     def test_v3_fixtures_regenerate(self):
         with tempfile.TemporaryDirectory() as d:
             for name, extra, twin in (("small_v3", [], "small_v1"),
-                                      ("small_v3_int8", ["--weights", "int8", "--calibrate", "none"], "small_v2_int8")):
-                r = subprocess.run([PYTHON, str(TOOLS / "make_golden.py"), "--config", "small", "--seed", "7",
+                                      ("small_v3_int8", ["--precision", "int8", "--calibrate", "none"], "small_v2_int8")):
+                r = subprocess.run([*tool_runner.command("golden"), "--config", "small", "--seed", "7",
                                     "--latent-columns", "apart", "--out-dir", d, "--name", name, "--no-checkpoint"]
                                    + extra, cwd=d, capture_output=True, text=True, timeout=300)
                 self.assertEqual(r.returncode, 0, r.stderr)

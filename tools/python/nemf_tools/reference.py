@@ -1,4 +1,3 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Our own PyTorch reference of the NeMF decoder (He et al., NeurIPS 2022) and its post-processing.
 
 Written from the specification in design/nemf_reference.md (sections 0, 1, 6.1, 9.2, 11.1, Appendix A);

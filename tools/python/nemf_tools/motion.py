@@ -1,14 +1,13 @@
-#!/usr/bin/python3
 """Motion preparation in Python (numpy, float64): the twin of tools/motion/motion_prep.hpp.
 
 BVH reading, Euler channels to rotation matrices (file channel order), T-pose frame drop,
 resampling (slerp rotations, linear translations, at t = i / fps), the CMU joint subset with exact
 folding of constant joints, metres, and the reference §5.3 features with §5.4 statistics.
-tools/motion/README.md documents the choices; tests/python/test_motion.py checks this module
+tools/motion/README.md documents the choices; tests/tools/python/test_motion.py checks this module
 against the C++ one.
 
-    /usr/bin/python3 tools/nemf_motion.py features CLIP.bvh -o features.npz [--fps 30]
-    /usr/bin/python3 tools/nemf_motion.py compare CLIP.bvh features_cpp.txt [--tol 1e-5]
+    /usr/bin/python3 -m nemf_tools.motion features CLIP.bvh -o features.npz [--fps 30]
+    /usr/bin/python3 -m nemf_tools.motion compare CLIP.bvh features_cpp.txt [--tol 1e-5]
 """
 
 import argparse
@@ -572,7 +571,7 @@ def compare(features, stats, cpp):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="nemf_tools.motion", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("features", help="prepare a CMU clip and write its features and stats (.npz)")
     a.add_argument("bvh")

@@ -1,7 +1,6 @@
-#!/usr/bin/env -S /usr/bin/python3
 """PyTorch reference of nemf's latent optimisation (include/nemf/solver.hpp; reference §7.1-7.3).
 
-The decoder is rebuilt from a .nemf blob (tools/nemf_blob.py reader) as plain torch operations in the
+The decoder is rebuilt from a .nemf blob (nemf_tools.blob reader) as plain torch operations in the
 blob's own layer order ([h | PE | z_l | z_g] concatenations, LayerNorm, ReLU, both heads), and the energy is
 written out exactly as solver.hpp documents it, so that torch autograd gives an independent gradient:
 
@@ -15,14 +14,13 @@ written out exactly as solver.hpp documents it, so that torch autograd gives an 
   observed frame; up axis = decoded height.
 
 Commands:
-  golden --blob M.nemf --out G.bin [--seed S]   energy + autograd gradients (float64) of a few cases, for
+  golden --blob M.nemf -o G.bin [--seed S]      energy + autograd gradients (float64) of a few cases, for
                                                  tests/test_solver.cpp (format: see write_golden)
   time --blob M.nemf --iters N [--frames W]      one solve with torch.optim.Adam + StepLR, timed (JSON on stdout)
 """
 import argparse
 import json
 import math
-import os
 import struct
 import sys
 import time
@@ -31,9 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import nemf_blob  # noqa: E402
+from . import blob as nemf_blob
 
 UP = {"x": 0, "y": 1, "z": 2}
 
@@ -285,8 +281,8 @@ def cmd_golden(args):
         print("case %-8s frames %3d energy %.6f |grad| %.4g, smallest |ReLU input| %.3g (draw %d)" % (
             kind, frames, float(e), math.sqrt(float((z_l.grad ** 2).sum() + (z_g.grad ** 2).sum())), relu_margin,
             attempt + 1))
-    write_golden(args.out, cases)
-    print("wrote", args.out)
+    write_golden(args.output, cases)
+    print("wrote", args.output)
 
 
 def cmd_time(args):
@@ -322,11 +318,11 @@ def cmd_time(args):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="nemf_tools.latent", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("golden")
     g.add_argument("--blob", required=True)
-    g.add_argument("--out", required=True)
+    g.add_argument("-o", "--output", required=True)
     g.add_argument("--seed", type=int, default=5)
     t = sub.add_parser("time")
     t.add_argument("--blob", required=True)

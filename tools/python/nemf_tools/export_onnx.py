@@ -1,10 +1,9 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Export a NeMF decoder checkpoint (the authors' nemf.pth state_dict) as an ONNX graph, for the
 ONNX Runtime peer of benchmarks/run.
 
-    /usr/bin/python3 tools/nemf_export_onnx.py nemf.pth -o decoder.onnx [--opset 13]
+    /usr/bin/python3 -m nemf_tools.export_onnx nemf.pth -o decoder.onnx [--opset 13]
 
-The graph is our PyTorch reference (tools/nemf_reference.py) traced by torch.onnx.export: inputs
+The graph is our PyTorch reference (nemf_tools.reference) traced by torch.onnx.export: inputs
 ``t`` (1, T, 1) float32 with T dynamic, ``z_l`` (1, z_l_size) and ``z_g`` (1, z_g_size) when the model has
 latents; outputs ``local`` (1, T, local_out) and, for a generative model, ``global`` (1, T, global_out).
 It is the naive network (every layer multiplies its whole [h, PE, z_l, z_g] input), which is what a
@@ -12,17 +11,13 @@ generic runtime runs. Requires PyTorch (run with /usr/bin/python3).
 """
 
 import argparse
-import os
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
 
 import torch  # noqa: E402
 
-import nemf_convert  # noqa: E402
-import nemf_reference as ref  # noqa: E402
+from . import convert as nemf_convert
+from . import reference as ref
 
 
 def load_reference(path):
@@ -79,7 +74,7 @@ def export_onnx(model, arch, out_path, opset=13):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="nemf_tools.export_onnx", description=__doc__.splitlines()[0])
     p.add_argument("checkpoint")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--opset", type=int, default=13)

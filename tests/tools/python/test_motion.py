@@ -1,7 +1,7 @@
 """Tests of tools/nemf_motion.py (BVH, motion preparation, features) and its cross-check against
 the C++ twin tools/motion/motion_prep.hpp.
 
-    /usr/bin/python3 -m unittest discover -s tests/python -v      # CrossCheck skips without C++ output
+    PYTHONPATH=tools/python /usr/bin/python3 -m unittest discover -s tests/tools/python -v      # CrossCheck skips without C++ output
 CTest's motion_features_crosscheck runs CrossCheck with NEMF_CPP_FEATURES (the file written by
 motion_features_dump) and NEMF_CPP_FEATURES_CLIP (the clip it was made from).
 """
@@ -9,19 +9,17 @@ motion_features_dump) and NEMF_CPP_FEATURES_CLIP (the clip it was made from).
 import math
 import os
 import subprocess
-import sys
 import tempfile
 import unittest
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-TOOLS = REPO / "tools"
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
+import tool_runner
 
-import numpy as np  # noqa: E402
+REPO = tool_runner.REPO
 
-import nemf_motion as nm  # noqa: E402
+import numpy as np
+
+from nemf_tools import motion as nm
 
 SHARED = Path(os.environ.get("NEMF_SHARED_DIR", str(REPO.parent / "shared")))
 MOCAP = SHARED / "data" / "mocap"
@@ -250,14 +248,14 @@ class Prep(unittest.TestCase):
     def test_cli_features(self):
         with tempfile.TemporaryDirectory() as d:
             out = os.path.join(d, "f.npz")
-            subprocess.run([sys.executable, str(TOOLS / "nemf_motion.py"), "features",
+            subprocess.run([*tool_runner.command("motion"), "features",
                             str(MOCAP / "cmu_mb" / "09_01.bvh"), "-o", out], check=True, capture_output=True)
             z = np.load(out)
             self.assertEqual(z["pos"].shape[1:], (21, 3))
             bad = os.path.join(d, "bad.bvh")
             with open(bad, "w") as fh:
                 fh.write(TINY.replace("Frames: 2", "Frames: 3"))
-            r = subprocess.run([sys.executable, str(TOOLS / "nemf_motion.py"), "features", bad, "-o", out],
+            r = subprocess.run([*tool_runner.command("motion"), "features", bad, "-o", out],
                                capture_output=True, text=True)
             self.assertEqual(r.returncode, 1)
             self.assertIn("line 30:", r.stderr)

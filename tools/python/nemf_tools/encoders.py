@@ -1,4 +1,3 @@
-#!/usr/bin/env -S /usr/bin/python3
 """NeMF encoders (reference §3) in PyTorch, with the authors' module names, and their conversion into the
 blob's encoder programs (weights_format.md §7).
 
@@ -12,7 +11,7 @@ blob's encoder programs (weights_format.md §7).
 * skeleton_topology(): edge neighbour lists (distance ≤ d) and the SMPL pooling groups of reference §3.2.
 
 Library use: local_encoder_program(state_dict, ...) / global_encoder_program(state_dict, ...) return
-(program, tensors) for nemf_blob.write_blob(..., encoders={b"LENC": program, ...}).
+(program, tensors) for blob.write_blob(..., encoders={b"LENC": program, ...}).
 """
 
 import numpy as np

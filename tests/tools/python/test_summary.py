@@ -3,17 +3,12 @@
 import json
 import os
 import subprocess
-import sys
 import tempfile
 import unittest
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-TOOLS = REPO / "tools"
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
+import tool_runner
 
-import reconstruct_summary as rs  # noqa: E402
+from nemf_tools import summary as rs
 
 
 def write_report(folder, clip, mpe, mre, moe, skating=0.5):
@@ -47,7 +42,7 @@ class SummaryTest(unittest.TestCase):
             broken = os.path.join(d, "broken.json")
             with open(broken, "w", encoding="utf-8") as f:
                 f.write("{not json")
-            r = subprocess.run([sys.executable, str(TOOLS / "reconstruct_summary.py"), broken],
+            r = subprocess.run([*tool_runner.command("summary"), broken],
                                capture_output=True, text=True)
             self.assertEqual(r.returncode, 2)
             self.assertIn("broken.json: cannot read a JSON report", r.stderr)

@@ -2,26 +2,22 @@
 ordinary §5.2 blobs, the calibration is deterministic, and on the shipped-size small model it beats plain
 round to nearest on latents the calibration never saw.
 
-    /usr/bin/python3 -m unittest tests/python/test_calibrate.py
+    PYTHONPATH=tools/python /usr/bin/python3 -m unittest discover -s tests/tools/python -p test_calibrate.py
 """
 
 import os
-import sys
 import unittest
-from pathlib import Path
 
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[2]
-TOOLS = ROOT / "tools"
-sys.path.insert(0, str(TOOLS))
+import tool_runner
 
-import make_golden  # noqa: E402
-import nemf_blob as nb  # noqa: E402
-import nemf_calibrate as nc  # noqa: E402
-import nemf_convert  # noqa: E402
-import nemf_quantize  # noqa: E402
+from nemf_tools import golden as make_golden
+from nemf_tools import blob as nb
+from nemf_tools import calibrate as nc
+from nemf_tools import convert as nemf_convert
+from nemf_tools import quantize as nemf_quantize
 
 
 def eval_cases(arch, seed, n_cases=4, n_t=128):
@@ -39,7 +35,7 @@ class TestCalibrate(unittest.TestCase):
         cls.f32 = dict(cls.conv.tensors)
 
     def quantized(self, precision, method, **kw):
-        return nb.quantize_tensors(self.conv.arch, self.conv.tensors, precision, calibrate=method, samples=2048, **kw)
+        return nemf_quantize.quantize_tensors(self.conv.arch, self.conv.tensors, precision, calibrate=method, samples=2048, **kw)
 
     def test_layout_and_ranges(self):
         names = set(nb.weight_tensor_names(self.conv.arch))
@@ -65,8 +61,8 @@ class TestCalibrate(unittest.TestCase):
                 self.assertEqual(info["header"]["format_version"], 3)  # the converter's layout: latent columns apart
 
     def test_none_is_round_to_nearest_and_deterministic(self):
-        rtn = nb.quantize_tensors(self.conv.arch, self.conv.tensors, "int8")
-        none = nb.quantize_tensors(self.conv.arch, self.conv.tensors, "int8", calibrate="none")
+        rtn = nemf_quantize.quantize_tensors(self.conv.arch, self.conv.tensors, "int8")
+        none = nemf_quantize.quantize_tensors(self.conv.arch, self.conv.tensors, "int8", calibrate="none")
         w = nb.write_blob(self.conv.arch, rtn, self.conv.skeleton)
         self.assertEqual(w, nb.write_blob(self.conv.arch, none, self.conv.skeleton))
         a = nb.write_blob(self.conv.arch, self.quantized("int8", "gptq"), self.conv.skeleton)
@@ -84,7 +80,7 @@ class TestCalibrate(unittest.TestCase):
         def mre(out):
             q = {n: (a.dequantize() if isinstance(a, nb.StoredTensor) else a) for n, a in out}
             return nc.rotation_accuracy(self.conv.arch, skel, self.f32, q, cases)["mre_deg"]
-        e_rtn = mre(nb.quantize_tensors(self.conv.arch, self.conv.tensors, "int8"))
+        e_rtn = mre(nemf_quantize.quantize_tensors(self.conv.arch, self.conv.tensors, "int8"))
         e_bias = mre(self.quantized("int8", "bias"))
         e_gptq = mre(self.quantized("int8", "gptq"))
         print("small model int8 MRE: none %.4f, bias %.4f, gptq %.4f deg" % (e_rtn, e_bias, e_gptq))
@@ -93,16 +89,15 @@ class TestCalibrate(unittest.TestCase):
 
     def test_evaluation_command(self):
         import subprocess
-        fixtures = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fixtures")
-        tool = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools", "nemf_calibrate.py")
-        r = subprocess.run(["/usr/bin/python3", tool, os.path.join(fixtures, "small_v1.nemf"),
+        fixtures = str(tool_runner.REPO / "tests" / "fixtures")
+        r = subprocess.run([*tool_runner.command("calibrate"), os.path.join(fixtures, "small_v1.nemf"),
                             os.path.join(fixtures, "small_v2_int8.nemf"), "--latents", "2", "--grid", "32"],
                            capture_output=True, text=True)
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertRegex(r.stdout, r"^MRE \d+\.\d+ deg \(max \d+\.\d+\), MPE \d+\.\d+ cm over 2 latents x 32 t")
         mre = float(r.stdout.split()[1])
         self.assertGreater(mre, 0.0)  # int8 differs from f32
-        r = subprocess.run(["/usr/bin/python3", tool, os.path.join(fixtures, "small_v1.nemf"), "/nonexistent.nemf"],
+        r = subprocess.run([*tool_runner.command("calibrate"), os.path.join(fixtures, "small_v1.nemf"), "/nonexistent.nemf"],
                            capture_output=True, text=True)
         self.assertEqual(r.returncode, 2)
 

@@ -1,8 +1,7 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Seeded small NeMF decoder plus local and global encoders (authors' structure, scaled down), converted into
 one .nemf blob with LENC/GENC encoder programs, and golden encoder outputs from the PyTorch reference.
 
-    /usr/bin/python3 tools/make_encoder_golden.py --seed S --out-dir DIR [--name NAME] [--config small|wide]
+    /usr/bin/python3 -m nemf_tools.encoder_golden --seed S --out-dir DIR [--name NAME] [--config small|wide]
 
 Writes DIR/NAME.nemf and DIR/NAME.encgolden. The golden mu values are the reference evaluated in float64
 from the float32 weights and inputs (stored as float32). Input statistics (mean, std) are random so that
@@ -23,10 +22,9 @@ import sys
 import numpy as np
 import torch
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import make_golden  # noqa: E402
-import nemf_convert  # noqa: E402
-import nemf_encoders as ne  # noqa: E402
+from . import golden as make_golden
+from . import convert as nemf_convert
+from . import encoders as ne
 
 CONFIGS = {
     # per-edge channels of the local encoder (15 features per joint in), global encoder channels
@@ -37,7 +35,7 @@ FRAMES = 128
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="nemf_tools.encoder_golden", description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out-dir", required=True)
     p.add_argument("--name", default="encoders")

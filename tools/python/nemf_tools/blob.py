@@ -1,4 +1,3 @@
-#!/usr/bin/env -S /usr/bin/python3
 """Writer and strict reader of the nemf weight blob (``.nemf``), format versions 1 to 3 (weights_format.md).
 
 Stdlib + numpy only (no torch), so it can be imported anywhere.
@@ -22,7 +21,7 @@ Layout written: header (64) | section table (padded to 64) | ARCH | TENS | SKEL 
 section and tensor 64-aligned, all padding zero, total size a multiple of 64, CRC-32 (zlib) over the
 whole blob with the checksum field zeroed.
 
-Run as a script to dump a blob: ``/usr/bin/python3 tools/nemf_blob.py MODEL.nemf``.
+Run as a script to dump a blob: ``/usr/bin/python3 -m nemf_tools.blob MODEL.nemf``.
 """
 
 import math
@@ -253,33 +252,6 @@ def int16_head_tensors(arch):
     """The matrices ``int16_head`` keeps in int16 when the rest is int8: the local head and the block it reads,
     where rounding moves the joint rotations most (README: Storage precisions)."""
     return ["mlp.%d.fc.weight" % arch["local_head_layer"], "local_linear.0.weight"]
-
-
-def quantize_tensors(arch, tensors, precision, calibrate="none", int16_head=False, **options):
-    """(name, array) list -> the same list with the decoder weight matrices stored in ``precision``.
-    int16_head (precision int8 only): the matrices of ``int16_head_tensors`` in int16 instead (a blob of
-    mixed precision).
-
-    calibrate "none" (default): every matrix through ``quantize`` (round to nearest). "bias" / "gptq" (int8
-    and int16 only; ignored for the float precisions): tools/nemf_calibrate.quantize_calibrated chooses the
-    integers (and corrects the matrices' f32 biases) on calibration activations of the decoder itself; it
-    needs PyTorch, imported only then. ``options``: its samples, seed, damp, log."""
-    if precision == "f32":
-        return list(tensors)
-    if int16_head and precision != "int8":
-        raise BlobError("int16_head needs precision int8, not %s" % precision)
-    wide = set(int16_head_tensors(arch)) if int16_head else set()
-    if calibrate not in ("none", "bias", "gptq"):
-        raise BlobError("unknown calibration %r (choose none, bias, gptq)" % (calibrate,))
-    if calibrate != "none" and precision in ("int8", "int16"):
-        import os.path
-        here = os.path.dirname(os.path.abspath(__file__))
-        if here not in sys.path:
-            sys.path.insert(0, here)
-        import nemf_calibrate  # torch-based; a sibling module of this file
-        return nemf_calibrate.quantize_calibrated(arch, tensors, precision, method=calibrate,
-                                                  int16_tensors=wide, **options)
-    return round_to_nearest(arch, tensors, precision, wide)
 
 
 def round_to_nearest(arch, tensors, precision, int16_tensors=()):
@@ -573,7 +545,7 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
     version 1 when every tensor is f32, else version 2.
     ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
     list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
-    section of tools/nemf_fixed.py). The architecture and skeleton are checked first (BlobError)."""
+    section of nemf_tools.fixed). The architecture and skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
@@ -657,7 +629,7 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
 def rewrite_blob(info, tensors, extra_sections=None):
     """A blob with the architecture, skeleton and encoder programs of ``info`` (a read_blob dict) and the
     given tensors (same names, any storage) and extra sections: what tools that re-store a blob's tensors
-    (nemf_quantize.py) or add a section (nemf_fixed.py) write."""
+    (nemf_tools.quantize) or add a section (nemf_tools.fixed) write."""
     entries = info["tensor_entries"]
 
     def name_of(i):
@@ -974,7 +946,7 @@ def describe_layers(arch):
 
 def _main(argv):
     if len(argv) != 2 or argv[1] in ("-h", "--help"):
-        print("usage: nemf_blob.py MODEL.nemf   (validate and dump a nemf blob)")
+        print("usage: nemf_tools.blob MODEL.nemf   (validate and dump a nemf blob)")
         return 0 if len(argv) == 2 else 2
     with open(argv[1], "rb") as f:
         data = f.read()
