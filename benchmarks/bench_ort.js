@@ -1,4 +1,4 @@
-// ONNX Runtime peer of benchmarks/run: the decoder graph exported by tools/nemf_export_onnx.py, run by
+// ONNX Runtime peer of benchmarks/run: the decoder graph exported by nemf_tools.export_onnx, run by
 // onnxruntime-node (CPU, one intra-op and one inter-op thread, all graph optimisations); batch 1 (one
 // run per frame) and batch 128 (one run over 128 t of one clip). One JSON record per line on stdout.
 //   node benchmarks/bench_ort.js --ort DIR --onnx FILE --name NAME [--smoke] [--runs N]

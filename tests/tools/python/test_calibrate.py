@@ -1,4 +1,4 @@
-"""Calibrated int8 / int16 quantization (tools/nemf_calibrate.py, weights_format.md §5.2): the blobs stay
+"""Calibrated int8 / int16 quantization (nemf_tools.calibrate, weights_format.md §5.2): the blobs stay
 ordinary §5.2 blobs, the calibration is deterministic, and on the shipped-size small model it beats plain
 round to nearest on latents the calibration never saw.
 

@@ -637,7 +637,7 @@ class TestFixture(unittest.TestCase):
 
 # ----------------------------------------------------------------------------------------------------
 # Storage precisions (weights_format.md §5.2): quantizer, v2 writer/reader, converter --precision,
-# tools/nemf_quantize.py.
+# nemf_tools.quantize.
 
 class TestPrecisions(unittest.TestCase):
     @classmethod

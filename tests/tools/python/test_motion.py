@@ -1,4 +1,4 @@
-"""Tests of tools/nemf_motion.py (BVH, motion preparation, features) and its cross-check against
+"""Tests of nemf_tools.motion (BVH, motion preparation, features) and its cross-check against
 the C++ twin tools/motion/motion_prep.hpp.
 
     PYTHONPATH=tools/python /usr/bin/python3 -m unittest discover -s tests/tools/python -v      # CrossCheck skips without C++ output

@@ -1,4 +1,4 @@
-"""tools/rotation_errors.py: swing-twist split of the local rotation errors of a reconstruction."""
+"""nemf_tools.rotation_errors: swing-twist split of the local rotation errors of a reconstruction."""
 
 import copy
 import io

@@ -1,4 +1,4 @@
-"""tools/reconstruct_summary.py: the demo's table of nemf reconstruct reports (means of the clips)."""
+"""nemf_tools.summary: the demo's table of nemf reconstruct reports (means of the clips)."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""Smoke test of tools/nemf_train.py on real CMU clips: it trains a few iterations, writes every output,
+"""Smoke test of nemf_tools.train on real CMU clips: it trains a few iterations, writes every output,
 converts a valid blob, and is deterministic under a seed."""
 import csv
 import json
