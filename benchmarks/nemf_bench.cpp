@@ -196,7 +196,7 @@ int main(int argc, char** argv) {
         inline_layout |= latent && !l.latent_apart;
     }
     const std::string suffix = inline_layout ? "-inline" : "";
-    // nemf_convert.py --int16-head: int8 except the local head and the block it reads (int16).
+    // nemf_tools.convert --int16-head: int8 except the local head and the block it reads (int16).
     bool int16_head = m.mixed_weight_precision() && m.local_head_weights().type == nemf::dtype::i16;
     for (std::uint32_t i = 0; i < a.num_layers && int16_head; ++i)
         int16_head = a.layers[i].weights.type == (i == a.local_head_layer ? nemf::dtype::i16 : nemf::dtype::i8);

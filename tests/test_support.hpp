@@ -84,7 +84,7 @@ inline std::uint64_t section_offset(const aligned_buffer& b, std::uint32_t kind)
     return 0;
 }
 
-// Golden outputs written by tools/make_golden.py from the PyTorch reference (format "NMFG" v1).
+// Golden outputs written by nemf_tools.golden from the PyTorch reference (format "NMFG" v1).
 struct golden_case {
     std::vector<float> z_l, z_g, t, local, global, positions;
 };

@@ -326,7 +326,7 @@ bool load_model(const char* cmd, const std::string& path, blob_file& f, nemf::mo
     if (!m.has_skeleton() || !m.encoder(nemf::encoder_id::local).present || !m.encoder(nemf::encoder_id::global).present ||
         !m.arch().find_segment(nemf::channel_meaning::root_velocity)) {
         std::cerr << "nemf " << cmd << ": '" << path
-                  << "' needs a skeleton, both encoders and root velocity/height outputs (a model from tools/nemf_train.py)\n";
+                  << "' needs a skeleton, both encoders and root velocity/height outputs (a model from nemf_tools.train)\n";
         return false;
     }
     return true;

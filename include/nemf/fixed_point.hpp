@@ -1,7 +1,7 @@
 // nemf: the integer-only decoder, for microcontrollers without an FPU (weights_format.md §10).
 //
 // It evaluates the same network as field.hpp with no floating point at all, from a blob that stores
-// int8 or int16 weight matrices and an FXPT section (made by tools/nemf_fixed.py):
+// int8 or int16 weight matrices and an FXPT section (made by nemf_tools.fixed):
 //   * activations are int16 at a per-block exponent (v stands for v * 2^-s), latents int16 at the
 //     blob's latent exponent, t int32 Q24;
 //   * products accumulate exactly: int8 x int16 in int32 over chunks of at most 511 columns (no chunk
@@ -11,7 +11,7 @@
 //     reciprocal per block; the positional encoding from a 32-bit phase (one turn = 2^32) and an
 //     odd polynomial in Q30.
 // Every operation is exact integer arithmetic with one rounding rule (add half, shift right), so
-// the outputs are the same bits on every platform and compiler; tools/nemf_fixed.py holds the
+// the outputs are the same bits on every platform and compiler; nemf_tools.fixed holds the
 // reference that tests/lib/test_fixed_point.cpp compares them with. The FXPT validation in
 // model::create bounds every exponent and shift, and each step saturates, so no input (t, z) and no
 // blob that passed validation can overflow.
@@ -47,7 +47,7 @@ constexpr std::int64_t phase_multiplier = 1367130551;  // 2^33 / (2 pi): t (Q24)
 constexpr std::int64_t sin_coefficients[5] = {1686629674, -693597876, 85564855, -5016767, 161942};
 
 // The integer arithmetic of every step, exact and the same on every platform (the reference
-// tools/nemf_fixed.py uses the same rules): v / 2^s rounded half up, a / b rounded half away from zero,
+// nemf_tools.fixed uses the same rules): v / 2^s rounded half up, a / b rounded half away from zero,
 // floor(sqrt(v)), and sin of a phase in 2^-32 turns as Q30 (an odd polynomial, |error| < 1e-7).
 constexpr std::int64_t round_shift(std::int64_t v, std::int32_t s) noexcept {
     return s <= 0 ? v : (v + (std::int64_t{1} << (s - 1))) >> s;

@@ -182,7 +182,7 @@ inline void matrix_from_quat(const T* q, Out* m) noexcept {
 // Dot product above which quat_slerp interpolates linearly (then normalises): the quaternions are less
 // than acos(0.9999) = 0.81 degrees apart on the unit sphere (1.62 degrees of rotation), where sin(theta)
 // is small to divide by and the normalised lerp is within 1e-7 rad of the slerp. The Python twins
-// (tools/nemf_motion.py, tools/nemf_train.py) use the same threshold.
+// (nemf_tools.motion, nemf_tools.train) use the same threshold.
 constexpr double slerp_linear_above = 0.9999;
 
 // Shortest-arc spherical interpolation of unit quaternions (double), u in [0, 1]: b is negated when

@@ -97,8 +97,8 @@ TEST_CASE("golden small: committed format-v1 fixture matches the PyTorch referen
 }
 
 TEST_CASE("golden small: committed format-v3 fixture (latent columns apart) matches the PyTorch reference") {
-    // The same network as small_v1 stored in the v3 layout: make_golden.py --latent-columns apart writes a
-    // golden byte-identical to small_v1.golden (tests/python/test_convert.py checks it).
+    // The same network as small_v1 stored in the v3 layout: nemf_tools.golden --latent-columns apart writes a
+    // golden byte-identical to small_v1.golden (tests/tools/python/test_convert.py checks it).
     compare_with_golden("small v3", nemf_test::fixture_path("small_v3.nemf"), nemf_test::fixture_path("small_v1.golden"));
 }
 

@@ -1,6 +1,6 @@
 // The integer-only decoder (fixed_point.hpp, weights_format.md §10).
 //
-//  * Bit-exactness against tools/nemf_fixed.py's reference evaluator: every int32 head output of every
+//  * Bit-exactness against nemf_tools.fixed's reference evaluator: every int32 head output of every
 //    case equals the reference's. The same test binary runs on x86-64 and, cross-built, under qemu on
 //    aarch64 (tools/run_tests.sh stage 5), against the same golden files: equal to the reference on
 //    both means equal bits on both. Committed fixtures (small model, int8 and int16 weights) and files
@@ -29,7 +29,7 @@ constexpr std::uint32_t kind_fxpt = nemf::blob_layout::kind_fixed_point;
 
 void reseal(aligned_buffer& b) { put_u32(b.data() + 24, nemf::blob_checksum(b.data(), get_u64(b.data() + 16))); }
 
-// tools/nemf_fixed.py's golden file "NFXG" v1: per case z_l, z_g (int16), t (int32 Q24), then the local
+// nemf_tools.fixed's golden file "NFXG" v1: per case z_l, z_g (int16), t (int32 Q24), then the local
 // and global head outputs (int32) of every t.
 struct fixed_case {
     std::vector<std::int16_t> z_l, z_g;

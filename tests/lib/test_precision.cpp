@@ -1,5 +1,5 @@
 // Storage precisions (weights_format.md §5.2, issue 4): f16, bf16, int16 and int8 weight blobs made by the
-// Python tools (tools/make_golden.py, tools/nemf_quantize.py) and decoded by the runtime.
+// Python tools (nemf_tools.golden, nemf_tools.quantize) and decoded by the runtime.
 //
 //  * Exactness: small models stored in each precision decode to the PyTorch reference of the SAME stored
 //    weights (dequantized into the reference) within the f32 golden tolerance, single-frame and batched.
@@ -198,7 +198,7 @@ void accuracy_of_every_precision(const char* label, const std::string& stem, nem
         CHECK(lm.model.weight_precision() == p.type);
         CHECK_FALSE(lm.model.mixed_weight_precision());
         // Re-stored blobs keep their source's layout: v3 with the latent columns apart (the shipped
-        // model), else v1 for f32 and v2 for the other precisions (the paper model of make_golden.py).
+        // model), else v1 for f32 and v2 for the other precisions (the paper model of nemf_tools.golden).
         CHECK(lm.model.format() == (lm.model.layer(1).latent_apart ? 3u : p.type == nemf::dtype::f32 ? 1u : 2u));
         const accuracy batched = measure(lm.model, g, true);
         const accuracy single = measure(lm.model, g, false, 7);
@@ -235,8 +235,8 @@ void accuracy_of_every_precision(const char* label, const std::string& stem, nem
     }
 }
 
-// The mixed blob of make_golden.py --all-precisions: int8 with the local head and the block it reads in
-// int16 (nemf_convert.py --int16-head), held to the int8 goal.
+// The mixed blob of nemf_tools.golden --all-precisions: int8 with the local head and the block it reads in
+// int16 (nemf_tools.convert --int16-head), held to the int8 goal.
 void accuracy_with_int16_head(const char* label, const std::string& stem) {
     nemf_test::golden g;
     REQUIRE(nemf_test::read_golden(precision_path(stem + ".golden"), g));
@@ -352,11 +352,11 @@ TEST_CASE("paper model: accuracy of every storage precision against f32 over a d
 
 // Known shortfall (issue 4): plain per-row int8 (round to nearest) of the paper model's random weights
 // measures MRE 0.66 deg against the 0.5 deg goal (frames whose random rows-6D output is ill-conditioned
-// dominate the mean). make_golden's int8 blobs are now calibrated (tools/nemf_calibrate.py, GPTQ + bias
+// dominate the mean). make_golden's int8 blobs are now calibrated (nemf_tools.calibrate, GPTQ + bias
 // correction): about 0.44 deg with the shipped calibration seed, but 0.54 deg with another seed (and
 // 0.70 vs 0.91 deg for round to nearest on 16 other latents), so the goal is met only within the
 // seed-to-seed spread. Finer scales (one per row and 64 columns) and asymmetric calibration were simulated
-// and do not reach it either (0.62 / 0.56 deg on 16 other latents, see tools/nemf_calibrate.py); the mixed
+// and do not reach it either (0.62 / 0.56 deg on 16 other latents, see nemf_tools.calibrate); the mixed
 // --int16-head blob does (gating, above). The goal stays asserted here and printed in every run, but does
 // not gate CI.
 TEST_CASE("paper model: int8 within the 0.5 deg goal (known shortfall, not gating)" * doctest::may_fail()) {

@@ -375,8 +375,8 @@ TEST_CASE("seams: joint speed near window boundaries against the whole clip (05_
 TEST_CASE("window_features: the 9-channel global input is the root velocity in the heading frame") {
     // One joint, one frame per case: root orientation R = Ry(yaw) Rx(pitch), root velocity R_y(yaw) (a, b, c);
     // the heading-frame velocity must be (a, b, c) whatever the yaw (the forward axis R e_z projects on
-    // the ground at the yaw angle while cos(pitch) > 0). tools/nemf_train.py's heading_velocity is
-    // tested with the same cases in tests/python/test_train.py.
+    // the ground at the yaw angle while cos(pitch) > 0). nemf_tools.train's heading_velocity is
+    // tested with the same cases in tests/tools/python/test_train.py.
     const double a = 0.7, b = -0.2, c = 1.3;
     for (double yaw : {0.0, 0.5, -1.2, 2.9, -3.1}) {
         for (double pitch : {0.0, 0.3, -1.0}) {

@@ -1,6 +1,6 @@
 // Integer-only nemf example for microcontrollers without an FPU (Cortex-M0+, or any core built with
 // -mfloat-abi=soft): the model is a const array in flash with int8 weights and an FXPT section
-// (tools/nemf_fixed.py), every byte of RAM is a static buffer, and the per-frame decode
+// (nemf_tools.fixed), every byte of RAM is a static buffer, and the per-frame decode
 // (nemf::fixed::decode_job, include/nemf/fixed_point.hpp) is integer arithmetic only.
 // Built by tools/firmware/build.sh, which prints code size and RAM and lists any soft-float routine
 // the decode loop would call (none).

@@ -1,5 +1,5 @@
 // nemf tools: motion preparation for training and evaluation (the authors' src/datasets/amass.py), in double precision.
-// tools/nemf_motion.py is the Python twin; tests/python/test_motion.py and the motion_features
+// nemf_tools.motion is the Python twin; tests/tools/python/test_motion.py and the motion_features
 // CTest entries check that both give the same features. See tools/motion/README.md.
 //
 // Pipeline (prepare_cmu() runs all of it):
@@ -537,7 +537,7 @@ inline prep_result prepare_cmu(const bvh_clip& clip, prepared_clip& out, double 
 }
 
 // ---------------------------------------------------------------------------------------------
-// Left-right mirror image (tools/nemf_motion.py's mirror_poses, the training tool's --mirror and
+// Left-right mirror image (nemf_tools.motion's mirror_poses, the training tool's --mirror and
 // `nemf reconstruct --mirror-average`): the plane x = 0 of the world and of every body frame is flipped,
 // M = diag(-1, 1, 1); joint j takes its partner's rotation conjugated by M (R'_j = M R_p(j) M, still a
 // rotation) and translation M t_p(j). The offsets stay the clip's own, so features computed from the

@@ -38,7 +38,7 @@ namespace motion {
 // then (global_channels 9) the root velocity in the heading frame: root_vel rotated about y by minus
 // the yaw of the root's forward axis (body +z: world column 2 of R, R's rows 0, 1 from the rows-6D and
 // row 2 their cross product; a forward axis within 1e-6 of vertical counts as yaw 0), as
-// tools/nemf_train.py's heading_velocity. Computed in double from the double features, then stored as
+// nemf_tools.train's heading_velocity. Computed in double from the double features, then stored as
 // float. Frame index start + t is clamped to the clip (edge frames repeat when the window runs past it).
 inline prep_result window_features(const motion_features& f, long long start, std::uint32_t frames, std::uint32_t J,
                                    std::vector<float>& local, std::vector<float>& global,
@@ -671,7 +671,7 @@ inline prep_result model_skeleton_bvh(const model& m, bvh_clip& out, std::vector
 // ---------------------------------------------------------------------------------------------
 // Root-relative, root-orientation-free FK: positions (frames x J x 3) of the local rotations `local_rot`
 // (frames x J x 9, row-major; joint 0's is used as given, identity in the features' `rotmat`) on
-// `offsets` (J x 3): G_j = G_parent R_j, p_j = p_parent + G_parent offset_j, p_0 = 0 (nemf_train.py's
+// `offsets` (J x 3): G_j = G_parent R_j, p_j = p_parent + G_parent offset_j, p_0 = 0 (nemf_tools.train's
 // fk_positions).
 inline void fk_root_relative(const double* local_rot, std::size_t frames, const std::vector<int>& parents,
                              const std::vector<double>& offsets, std::vector<double>& pos) {

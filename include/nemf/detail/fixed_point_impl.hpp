@@ -96,7 +96,7 @@ inline result bind(const model& m, const std::int16_t* z_l, std::size_t z_l_coun
     result r;
     out = binding{};
     if (!m.valid()) return fail(r, status::invalid_model).text("model was not created successfully"), r;
-    if (!m.has_fixed_point()) return fail(r, status::bad_fixed_point).text("the model has no FXPT section (tools/nemf_fixed.py adds one)"), r;
+    if (!m.has_fixed_point()) return fail(r, status::bad_fixed_point).text("the model has no FXPT section (nemf_tools.fixed adds one)"), r;
     const architecture& a = m.arch();
     if (!nemf::detail::check_latent_arguments(a, z_l, z_l_count, z_g, z_g_count, r)) return r;
     if (!nemf::detail::check_binding_memory(memory, memory_bytes, fixed::binding_size_bytes(m), r)) return r;
