@@ -56,6 +56,6 @@ cmake --build build/aarch64 -j "$jobs"
 ctest --test-dir build/aarch64 --output-on-failure -j 1
 
 echo "== 6/6 Cortex-M firmware example (${SECONDS} s since start)"
-bash tools/firmware/build.sh
+bash examples/firmware/build.sh
 
 echo "== all nemf test stages passed in ${SECONDS} s"

@@ -1,6 +1,6 @@
 // Firmware-style nemf example for Cortex-M4F/M7: the model is a const array in flash, every byte of
 // RAM the decoder uses is a static buffer, no heap, no exceptions, no RTTI, no file system.
-// Built by tools/firmware/build.sh, which prints code size and RAM.
+// Built by examples/firmware/build.sh, which prints code size and RAM.
 #include <cstddef>
 #include <cstdint>
 

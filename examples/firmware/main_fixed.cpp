@@ -2,7 +2,7 @@
 // -mfloat-abi=soft): the model is a const array in flash with int8 weights and an FXPT section
 // (nemf_tools.fixed), every byte of RAM is a static buffer, and the per-frame decode
 // (nemf::fixed::decode_job, include/nemf/fixed_point.hpp) is integer arithmetic only.
-// Built by tools/firmware/build.sh, which prints code size and RAM and lists any soft-float routine
+// Built by examples/firmware/build.sh, which prints code size and RAM and lists any soft-float routine
 // the decode loop would call (none).
 #include <cstddef>
 #include <cstdint>

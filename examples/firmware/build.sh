@@ -5,7 +5,7 @@
 #                   Cortex-M4 built with -mfloat-abi=soft; the script fails if the decode loop calls a
 #                   soft-float routine.
 # Debian: gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib.
-#   bash tools/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
+#   bash examples/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export PYTHONPATH="$PWD/tools/python${PYTHONPATH:+:$PYTHONPATH}"  # the nemf_tools package
@@ -24,7 +24,7 @@ for cpu in m4 m7; do
     m4) flags=(-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard) ;;
     m7) flags=(-mcpu=cortex-m7 -mthumb -mfpu=fpv5-sp-d16 -mfloat-abi=hard) ;;
   esac
-  arm-none-eabi-g++ "${flags[@]}" "${common[@]}" tools/firmware/main.cpp -o "$out/nemf_firmware_$cpu.elf"
+  arm-none-eabi-g++ "${flags[@]}" "${common[@]}" examples/firmware/main.cpp -o "$out/nemf_firmware_$cpu.elf"
   echo "== Cortex-$cpu ($model): text = code + flash constants (model), data + bss = RAM"
   arm-none-eabi-size "$out/nemf_firmware_$cpu.elf"
 done
@@ -35,7 +35,7 @@ for cpu in m0plus m4soft; do
     m4soft) flags=(-mcpu=cortex-m4 -mthumb -mfloat-abi=soft) ;;
   esac
   elf="$out/nemf_firmware_fixed_$cpu.elf"
-  arm-none-eabi-g++ "${flags[@]}" "${common[@]}" tools/firmware/main_fixed.cpp -o "$elf"
+  arm-none-eabi-g++ "${flags[@]}" "${common[@]}" examples/firmware/main_fixed.cpp -o "$elf"
   echo "== Cortex-$cpu, integer-only decoder ($fixed_model): text = code + flash constants (model), data + bss = RAM"
   arm-none-eabi-size "$elf"
   # The integer-only decoder (every function of nemf::fixed and of the integer kernels that was not
