@@ -21,12 +21,13 @@ function(configure_and_build dir build)
 endfunction()
 
 # The release, -fno-exceptions and sanitizer stages of tools/run_tests.sh build (ON ON ON), (ON OFF OFF)
-# and (ON ON OFF); the other five corners are built here (the ones with tests on only configure).
+# and (ON ON OFF). Built here: the tools alone, the benchmarks alone and nothing (OFF OFF OFF); the other
+# corners only configure (their targets are the union of corners that are built).
 foreach(tests ON OFF)
   foreach(tools ON OFF)
     foreach(benchmarks ON OFF)
       set(build FALSE)
-      if(tests STREQUAL "OFF")
+      if(tests STREQUAL "OFF" AND NOT (tools STREQUAL "ON" AND benchmarks STREQUAL "ON"))
         set(build TRUE)
       endif()
       configure_and_build(${WORK}/t${tests}_x${tools}_b${benchmarks} ${build} -DNEMF_BUILD_TESTS=${tests}
