@@ -65,75 +65,36 @@ double probe_fma_gflops(long iters, int reps) {
 }
 
 // Integer multiply-accumulate throughput of the instruction the integer-only decoder's products use
-// (kernels.hpp int_ops::madd: vpdpwssd with AVX-512 VNNI, else pmaddwd + add, NEON smlal): 12
-// independent chains, in G int16 x int16 MAC/s; the best of `reps`. 0 without an integer SIMD backend.
+// (kernels::int_mac_probe: vpdpwssd with AVX-512 VNNI, else pmaddwd + add, NEON smlal), in G int16 x
+// int16 MAC/s; the best of `reps`. 0 without an integer SIMD backend.
 double probe_int16_gmacs(long iters, int reps) {
-#if defined(NEMF_KERNELS_INT_SIMD)
-    using I = nemf::kernels::detail::int_ops;
-    std::int8_t w[64 + 12];
-    std::int16_t x[64];
-    for (int k = 0; k < 64 + 12; ++k) w[k] = static_cast<std::int8_t>(k % 7 - 3);
-    for (int k = 0; k < 64; ++k) x[k] = static_cast<std::int16_t>(k % 5 - 2);
+    namespace k = nemf::kernels;
+    if (k::int_macs_per_step() == 0) return 0.0;
     double best = 0;
     volatile std::int64_t sink = 0;
     for (int r = 0; r <= reps; ++r) {
-        I::wvec wv = I::load_w(w);
-        const I::xvec xv = I::load_x(x);
-        I::acc acc[12];  // distinct starting values: identical chains would be merged into one by the compiler
-        for (int k = 0; k < 12; ++k) acc[k] = I::madd(I::zero(), I::load_w(w + k), xv);
         const auto t0 = bench::clock::now();
-        for (long i = 0; i < iters; ++i) {
-#if defined(__x86_64__)
-            __asm__ volatile("" : "+v"(wv));  // keeps the compiler from folding the loop-invariant products
-#elif defined(__aarch64__)
-            __asm__ volatile("" : "+w"(wv));
-#endif
-#pragma GCC unroll 12
-            for (int k = 0; k < 12; ++k) acc[k] = I::madd(acc[k], wv, xv);
-        }
+        sink = sink + k::int_mac_probe(iters);
         const double ms = bench::ms_since(t0);
-        for (auto& a : acc) sink = sink + I::reduce1(a);
-        if (r > 0) best = std::max(best, double(iters) * 12 * I::step / (ms * 1e6));
+        if (r > 0) best = std::max(best, double(iters) * k::int_mac_chains * k::int_macs_per_step() / (ms * 1e6));
     }
     return best;
-#else
-    (void)iters, (void)reps;
-    return 0.0;
-#endif
 }
 
-// The same for the dynamic_int8 products (kernels.hpp q8_ops::dp: vpdpbusd with AVX-512 VNNI, else
-// pmaddwd pairs): G u8 x int8 MAC/s, 12 chains. 0 where those products are plain loops.
+// The same for the dynamic_int8 products (kernels::u8_mac_probe: vpdpbusd with AVX-512 VNNI, else
+// pmaddwd pairs): G u8 x int8 MAC/s. 0 where those products are plain loops.
 double probe_u8_gmacs(long iters, int reps) {
-#if defined(NEMF_KERNELS_Q8_SIMD)
-    using Q = nemf::kernels::detail::q8_ops;
-    std::uint32_t x[64];
-    for (int k = 0; k < 64; ++k) x[k] = 0x01020304u * static_cast<std::uint32_t>(k % 3 + 1);
+    namespace k = nemf::kernels;
+    if (k::u8_macs_per_step() == 0) return 0.0;
     double best = 0;
     volatile std::int64_t sink = 0;
     for (int r = 0; r <= reps; ++r) {
-        Q::ivec xv = Q::loadi(x);
-        Q::ivec acc[12];  // distinct starting values, as in probe_int16_gmacs
-        for (int k = 0; k < 12; ++k) acc[k] = Q::dp(Q::zero_i(), Q::loadi(x + k), 0x03FE02FDu + static_cast<std::uint32_t>(k));
         const auto t0 = bench::clock::now();
-        for (long i = 0; i < iters; ++i) {
-            __asm__ volatile("" : "+v"(xv));
-#pragma GCC unroll 12
-            for (int k = 0; k < 12; ++k) acc[k] = Q::dp(acc[k], xv, 0x7F81FF01u);
-        }
+        sink = sink + k::u8_mac_probe(iters);
         const double ms = bench::ms_since(t0);
-        std::int32_t lanes[Q::width];
-        for (auto& a : acc) {
-            std::memcpy(lanes, &a, sizeof lanes);
-            sink = sink + lanes[0];
-        }
-        if (r > 0) best = std::max(best, double(iters) * 12 * Q::width * 4 / (ms * 1e6));
+        if (r > 0) best = std::max(best, double(iters) * k::u8_mac_chains * k::u8_macs_per_step() / (ms * 1e6));
     }
     return best;
-#else
-    (void)iters, (void)reps;
-    return 0.0;
-#endif
 }
 
 template <class F>
