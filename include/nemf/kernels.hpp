@@ -12,15 +12,14 @@
 // Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
 // given (tails use masked loads or a zero-padded copy).
 //
-// Summation order of the f32 products: one frame gives the same bits alone as in a batch. Every
-// output of gemv_accumulate, gemm_accumulate and gemm_t_accumulate (pointer or weight_view) is
-// y += c for each chunk of 64 columns in turn, c one FMA chain from 0 over the chunk's columns in
-// order, with the weights as dequantize() gives them (int8 / int16: q * scale rounded to f32); the
-// order depends only on n, never on the blocking, the frame's lane or the number of frames.
-// bias_layer_norm_relu and layer_norm_relu_t do the same operations in the same order (per frame).
-// So a frame decoded by the feature-major batch kernels equals the frame decoded alone, bit for bit,
-// on a given backend and build (the tests compare the bits for every model and storage type). dot
-// (a dot product reduced by a tree) and gemv_t_accumulate (the gradients) follow orders of their own.
+// Summation order of the f32 products. Row-major (gemv_accumulate, gemm_accumulate, dot): every dot
+// product W[o,:] . x is accumulated in one vector register, lane by lane over the columns in steps of
+// the vector width (the tail zero-padded), then reduced by a fixed tree; the order depends only on n,
+// so gemm_accumulate gives, frame by frame, the same bits as gemv_accumulate. Feature-major
+// (gemm_t_accumulate): each output is one FMA chain over k in order, whatever the blocking. The two
+// orders differ, so feature-major results differ from row-major ones in the last bits (as do
+// layer_norm_relu_t and bias_layer_norm_relu, and, for int8 / int16 weights, where the row scale is
+// applied); they agree to within f32 rounding of the sums.
 #pragma once
 
 #include <cstddef>
@@ -44,14 +43,15 @@ inline float dot(const float* a, const float* b, std::uint32_t n) noexcept;
 inline void gemv_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::uint32_t n,
                             float* y) noexcept;
 
-// Batched, frame-major: y[f * ldy + o] += W[o, 0:n] . x[f * ldx + 0:n]  for o < rows, f < batch;
+// Batched: y[f * ldy + o] += W[o, 0:n] . x[f * ldx + 0:n]  for o < rows, f < batch. Each block of
+// weight rows is read once per batch while the frames stream past it. Bit-identical to
 // gemv_accumulate frame by frame.
 inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
                             std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept;
 
-// Over a weight_view (any storage type, precision.hpp): f32 views run exactly the f32 kernel; other
-// types are converted in registers (int8 / int16: q * scale rounded to f32, as dequantize()).
-// y[o] += sum_k W(o, k) x[k]  for o < w.rows, k < w.cols.
+// Over a weight_view (any storage type, precision.hpp): f32 views run exactly the f32 kernels; int8 /
+// int16 views sum q[o, k] * x[k] in f32 and multiply the row's sum by its scale; f16 / bf16 convert
+// in registers.  y[o] += sum_k W(o, k) x[k]  for o < w.rows, k < w.cols.
 inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept;
 
 // The transposed product, for gradients: x[k] += sum_o W(o, k) y[o]  for k < w.cols, o < w.rows.
@@ -65,7 +65,7 @@ constexpr std::size_t lane_multiple = 16;
 // Feature-major ("transposed") batched dense, frames in the vector lanes:
 // yt[o * ldy + f] += sum_k W[o, k] * xt[k * ldx + f]  for o < rows, f < lanes (padded as above). Every
 // weight is read once per call and broadcast over the frames; no horizontal sums, which makes this the
-// fast form from a few frames up. Lane f gets the bits gemv_accumulate gives for frame f (see the top).
+// fast form from a few frames up. Each output is one FMA chain over k in order (see the top).
 inline void gemm_t_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* xt, std::size_t ldx,
                               std::uint32_t n, std::size_t lanes, float* yt, std::size_t ldy) noexcept;
 
@@ -80,13 +80,13 @@ inline void gemm_t_accumulate(const weight_view& w, const float* xt, std::size_t
 inline void dequantize(const weight_view& w, float* out, std::size_t ld) noexcept;
 
 // In place over n features, fused: x += bias (if bias is not null); then, if gamma is not null,
-// LayerNorm x = (x - mean) * (1 / sqrt(var + eps)) * gamma + beta with the biased variance (two
-// passes: mean, then the squared deviations); then, if relu, max(0, x) with NaN passed through.
+// LayerNorm x = (x - mean) / sqrt(var + eps) * gamma + beta with the biased variance (two passes:
+// mean, then the squared deviations); then, if relu, max(0, x) with NaN passed through.
 inline void bias_layer_norm_relu(float* x, std::uint32_t n, const float* bias, const float* gamma, const float* beta,
                                  float eps, bool relu) noexcept;
 
 // Feature-major LayerNorm (+ ReLU) of `lanes` frames (padded as for gemm_t_accumulate): feature o of
-// frame f is xt[o * ldx + f]. Lane f gets the bits of bias_layer_norm_relu without a bias.
+// frame f is xt[o * ldx + f]. The maths of bias_layer_norm_relu without the bias (two passes).
 inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::size_t lanes, const float* gamma,
                               const float* beta, float eps, bool relu) noexcept;
 

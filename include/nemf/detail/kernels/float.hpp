@@ -196,7 +196,6 @@ inline void dense_t_block(const float* w, std::size_t w_stride, const float* in,
     }
 }
 
-// Columns per chunk of the feature-major sums (and of the single-frame kernel that matches them).
 constexpr std::uint32_t gemm_t_chunk = 64;
 
 template <class S, int R, int FV>
@@ -214,8 +213,7 @@ inline void dense_t_row_block(const float* w, std::size_t w_stride, const float*
 
 // Other storage types: each chunk of R rows x gemm_t_chunk columns is converted once into an f32
 // block on the stack (dequantize_segment: exactly the values dequantize() gives) and then used for
-// every vector of frames, so the conversion costs 1 / (frames per pass) of the FMAs. The chunks are
-// the ones dense_chain_rows (one frame) uses, so the two give the same bits.
+// every vector of frames, so the conversion costs 1 / (frames per pass) of the FMAs.
 template <class S, int R, int FV, class T>
 inline void dense_t_row_block(const T* w, std::size_t w_stride, const float* xt, std::size_t ldx, std::uint32_t n,
                               std::size_t vecs, float* yt, std::size_t ldy, const float* scales) noexcept {
@@ -248,89 +246,6 @@ inline void dense_t_rows(const T* w, std::size_t w_stride, std::uint32_t rows, c
                                     yt + static_cast<std::size_t>(o) * ldy, ldy, scales ? scales + o : nullptr);
 }
 
-// One frame in the feature-major kernels' summation order, so that a frame gives the same bits
-// alone as in a batch: y[o] += c for each chunk of gemm_t_chunk columns in turn, c a chain of FMAs
-// from 0 over the chunk's columns in order, the weights as dequantize() gives them (int8 / int16:
-// q * scale rounded to f32), as dense_t_row_block. W rows at a time with the rows in the lanes: each
-// W x W tile is loaded by rows and transposed in registers; two tiles of rows in flight (two
-// independent chains); other rows one by one.
-template <class S, int B, class T>
-inline void dense_chain_block(const T* w, std::size_t w_stride, const float* x, std::uint32_t n, float* y,
-                              const float* scales) noexcept {
-    using WL = weight_loader<S, T>;
-    using vec = typename S::vec;
-    constexpr std::uint32_t W = S::width;
-    vec yv[B];
-    NEMF_KERNEL_UNROLL
-    for (int b = 0; b < B; ++b) yv[b] = S::load(y + static_cast<std::size_t>(b) * W);
-    for (std::uint32_t k0 = 0; k0 < n; k0 += gemm_t_chunk) {
-        const std::uint32_t k1 = n - k0 < gemm_t_chunk ? n : k0 + gemm_t_chunk;
-        vec acc[B];
-        NEMF_KERNEL_UNROLL
-        for (int b = 0; b < B; ++b) acc[b] = S::zero();
-        std::uint32_t k = k0;
-        for (; k + W <= k1; k += W) {
-            vec t[B][W];
-            NEMF_KERNEL_UNROLL
-            for (int b = 0; b < B; ++b) {
-                for (std::uint32_t r = 0; r < W; ++r) {
-                    const std::size_t row = static_cast<std::size_t>(b) * W + r;
-                    t[b][r] = WL::load(w + row * w_stride + k);
-                    if (scales != nullptr) t[b][r] = S::mul(t[b][r], S::set1(scales[row]));
-                }
-                S::transpose(t[b]);
-            }
-            for (std::uint32_t j = 0; j < W; ++j) {
-                const vec xj = S::set1(x[k + j]);
-                NEMF_KERNEL_UNROLL
-                for (int b = 0; b < B; ++b) acc[b] = S::fma(t[b][j], xj, acc[b]);
-            }
-        }
-        for (; k < k1; ++k) {  // the chunk's last columns, one by one
-            const vec xk = S::set1(x[k]);
-            NEMF_KERNEL_UNROLL
-            for (int b = 0; b < B; ++b) {
-                float col[W];
-                for (std::uint32_t r = 0; r < W; ++r) {
-                    const std::size_t row = static_cast<std::size_t>(b) * W + r;
-                    const float v = nemf::to_float(w[row * w_stride + k]);
-                    col[r] = scales != nullptr ? v * scales[row] : v;
-                }
-                acc[b] = S::fma(S::load(col), xk, acc[b]);
-            }
-        }
-        NEMF_KERNEL_UNROLL
-        for (int b = 0; b < B; ++b) yv[b] = S::add(yv[b], acc[b]);
-    }
-    NEMF_KERNEL_UNROLL
-    for (int b = 0; b < B; ++b) S::store(y + static_cast<std::size_t>(b) * W, yv[b]);
-}
-
-template <class S, class T>
-inline void dense_chain_rows(const T* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::uint32_t n,
-                             float* y, const float* scales) noexcept {
-    constexpr std::uint32_t W = S::width;
-    std::uint32_t o = 0;
-    for (; o + 2 * W <= rows; o += 2 * W)
-        dense_chain_block<S, 2>(w + static_cast<std::size_t>(o) * w_stride, w_stride, x, n, y + o, scales ? scales + o : nullptr);
-    for (; o + W <= rows; o += W)
-        dense_chain_block<S, 1>(w + static_cast<std::size_t>(o) * w_stride, w_stride, x, n, y + o, scales ? scales + o : nullptr);
-    for (; o < rows; ++o) {
-        const T* wo = w + static_cast<std::size_t>(o) * w_stride;
-        float yo = y[o];
-        for (std::uint32_t k0 = 0; k0 < n; k0 += gemm_t_chunk) {
-            const std::uint32_t k1 = n - k0 < gemm_t_chunk ? n : k0 + gemm_t_chunk;
-            float acc = 0.0f;
-            for (std::uint32_t k = k0; k < k1; ++k) {
-                const float v = nemf::to_float(wo[k]);
-                acc = fmadd(scales != nullptr ? v * scales[o] : v, x[k], acc);
-            }
-            yo = yo + acc;
-        }
-        y[o] = yo;
-    }
-}
-
 // Calls fn(typed data pointer, row scales or null) for the storage type of w.
 template <class Fn>
 inline void with_weights(const weight_view& w, Fn&& fn) noexcept {
@@ -354,17 +269,21 @@ inline float dot(const float* a, const float* b, std::uint32_t n) noexcept {
 
 inline void gemv_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::uint32_t n,
                             float* y) noexcept {
-    detail::dense_chain_rows<detail::ops>(w, w_stride, rows, x, n, y, nullptr);
+    detail::dense_rows<detail::ops, detail::gemv_rows, 1>(w, w_stride, rows, x, 0, n, 1, y, 0);
 }
 
 inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
                             std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept {
-    for (std::size_t f = 0; f < batch; ++f) gemv_accumulate(w, w_stride, rows, x + f * ldx, n, y + f * ldy);
+    if (batch == 1) {
+        gemv_accumulate(w, w_stride, rows, x, n, y);
+        return;
+    }
+    detail::dense_rows<detail::ops, detail::gemm_rows, detail::gemm_frames>(w, w_stride, rows, x, ldx, n, batch, y, ldy);
 }
 
 inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept {
     detail::with_weights(w, [&](auto p, const float* scales) {
-        detail::dense_chain_rows<detail::ops>(p, w.stride, w.rows, x, w.cols, y, scales);
+        detail::dense_rows<detail::ops, detail::gemv_rows, 1>(p, w.stride, w.rows, x, 0, w.cols, 1, y, 0, scales);
     });
 }
 
@@ -433,9 +352,7 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
     using vec = S::vec;
     constexpr std::uint32_t W = S::width;
     if (n == 0) return;
-    // Explicit FMAs and a division for the mean: no product followed by a sum that a compiler
-    // could contract here and not in bias_layer_norm_relu (or the reverse).
-    const vec inv_n = S::set1(1.0f / static_cast<float>(n)), nf = S::set1(static_cast<float>(n));
+    const vec inv_n = S::set1(1.0f / static_cast<float>(n));
     for (std::size_t f = 0; f < lanes; f += W) {
         float* x = xt + f;
         vec mean = S::zero();
@@ -447,8 +364,8 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
             for (; o + 8 <= n; o += 8)
                 for (std::uint32_t q = 0; q < 8; ++q) p[q] = S::add(p[q], S::load(x + static_cast<std::size_t>(o + q) * ldx));
             for (int q = 0; o < n; ++o, ++q) p[q] = S::add(p[q], S::load(x + static_cast<std::size_t>(o) * ldx));
-            mean = S::div(S::add(S::add(S::add(p[0], p[4]), S::add(p[1], p[5])), S::add(S::add(p[2], p[6]), S::add(p[3], p[7]))),
-                          nf);
+            mean = S::mul(S::add(S::add(S::add(p[0], p[4]), S::add(p[1], p[5])), S::add(S::add(p[2], p[6]), S::add(p[3], p[7]))),
+                          inv_n);
             for (int q = 0; q < 8; ++q) p[q] = S::zero();
             for (o = 0; o + 8 <= n; o += 8)
                 for (std::uint32_t q = 0; q < 8; ++q) {
@@ -461,7 +378,7 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
             }
             const vec s0 = S::add(S::add(p[0], p[4]), S::add(p[1], p[5]));
             const vec s1 = S::add(S::add(p[2], p[6]), S::add(p[3], p[7]));
-            const vec inv_std = S::rsqrt_exact(S::fma(S::add(s0, s1), inv_n, S::set1(eps)));
+            const vec inv_std = S::rsqrt_exact(S::add(S::mul(S::add(s0, s1), inv_n), S::set1(eps)));
             for (o = 0; o < n; ++o) {
                 float* xo = x + static_cast<std::size_t>(o) * ldx;
                 vec y = S::fma(S::mul(S::sub(S::load(xo), mean), inv_std), S::set1(gamma[o]), S::set1(beta[o]));
@@ -479,31 +396,88 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
 
 inline void bias_layer_norm_relu(float* x, std::uint32_t n, const float* bias, const float* gamma, const float* beta,
                                  float eps, bool relu) noexcept {
-    // The operations of layer_norm_relu_t on one lane, in its order (a frame normalised alone gets
-    // the bits it gets in a batch): eight partial sums (features o, o + 8, ...), a fixed tree, / n;
-    // the squared deviations the same way (times 1 / n, + eps fused); then (x - mean) * inv_std fused
-    // with gamma, beta.
+#if defined(NEMF_KERNELS_HAVE_SIMD)
+    using S = detail::ops;
+    using vec = S::vec;
+    constexpr std::uint32_t W = S::width;
+    const std::uint32_t full = n / W * W;
+    if (bias != nullptr) {
+        for (std::uint32_t i = 0; i < full; i += W) S::store(x + i, S::add(S::load(x + i), S::load(bias + i)));
+        for (std::uint32_t i = full; i < n; ++i) x[i] += bias[i];
+    }
+    if (gamma != nullptr && n > 0) {
+        vec s0 = S::zero(), s1 = S::zero();
+        std::uint32_t i = 0;
+        for (; i + 2 * W <= n; i += 2 * W) {
+            s0 = S::add(s0, S::load(x + i));
+            s1 = S::add(s1, S::load(x + i + W));
+        }
+        if (i + W <= n) s0 = S::add(s0, S::load(x + i)), i += W;
+        float tail = 0.0f;
+        for (; i < n; ++i) tail += x[i];
+        const float mean = (S::sum(S::add(s0, s1)) + tail) / static_cast<float>(n);
+        const vec vm = S::set1(mean);
+        s0 = S::zero(), s1 = S::zero();
+        for (i = 0; i + 2 * W <= n; i += 2 * W) {
+            const vec d0 = S::sub(S::load(x + i), vm), d1 = S::sub(S::load(x + i + W), vm);
+            s0 = S::fma(d0, d0, s0);
+            s1 = S::fma(d1, d1, s1);
+        }
+        if (i + W <= n) {
+            const vec d0 = S::sub(S::load(x + i), vm);
+            s0 = S::fma(d0, d0, s0);
+            i += W;
+        }
+        tail = 0.0f;
+        for (; i < n; ++i) tail += (x[i] - mean) * (x[i] - mean);
+        const float var = (S::sum(S::add(s0, s1)) + tail) / static_cast<float>(n);
+        const float inv_std = 1.0f / std::sqrt(var + eps);
+        const vec vs = S::set1(inv_std);
+        for (i = 0; i < full; i += W) {
+            vec y = S::fma(S::mul(S::sub(S::load(x + i), vm), vs), S::load(gamma + i), S::load(beta + i));
+            if (relu) y = S::relu(y);
+            S::store(x + i, y);
+        }
+        for (; i < n; ++i) {
+            const float y = (x[i] - mean) * inv_std * gamma[i] + beta[i];
+            x[i] = (relu && y < 0.0f) ? 0.0f : y;
+        }
+    } else if (relu) {
+        std::uint32_t i = 0;
+        for (; i < full; i += W) S::store(x + i, S::relu(S::load(x + i)));
+        for (; i < n; ++i) x[i] = x[i] < 0.0f ? 0.0f : x[i];
+    }
+#else
     if (bias != nullptr)
         for (std::uint32_t i = 0; i < n; ++i) x[i] += bias[i];
     if (gamma != nullptr && n > 0) {
-        const auto tree = [](const float* p) { return ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7])); };
-        const float inv_n = 1.0f / static_cast<float>(n);
-        float p[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-        for (std::uint32_t i = 0; i < n; ++i) p[i % 8] += x[i];
-        const float mean = tree(p) / static_cast<float>(n);
-        for (float& q : p) q = 0.0f;
-        for (std::uint32_t i = 0; i < n; ++i) {
-            const float d = x[i] - mean;
-            p[i % 8] = detail::fmadd(d, d, p[i % 8]);
-        }
-        const float inv_std = 1.0f / std::sqrt(detail::fmadd(tree(p), inv_n, eps));
-        for (std::uint32_t i = 0; i < n; ++i) {
-            const float y = detail::fmadd((x[i] - mean) * inv_std, gamma[i], beta[i]);
+        float s[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        std::uint32_t i = 0;
+        for (; i + 8 <= n; i += 8)
+            for (std::uint32_t k = 0; k < 8; ++k) s[k] += x[i + k];
+        float tail = 0.0f;
+        for (; i < n; ++i) tail += x[i];
+        const float mean =
+            (((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7])) + tail) / static_cast<float>(n);
+        float v[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        for (i = 0; i + 8 <= n; i += 8)
+            for (std::uint32_t k = 0; k < 8; ++k) {
+                const float d = x[i + k] - mean;
+                v[k] += d * d;
+            }
+        tail = 0.0f;
+        for (; i < n; ++i) tail += (x[i] - mean) * (x[i] - mean);
+        const float var =
+            (((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7])) + tail) / static_cast<float>(n);
+        const float inv_std = 1.0f / std::sqrt(var + eps);
+        for (i = 0; i < n; ++i) {
+            const float y = (x[i] - mean) * inv_std * gamma[i] + beta[i];
             x[i] = (relu && y < 0.0f) ? 0.0f : y;
         }
     } else if (relu) {
         for (std::uint32_t i = 0; i < n; ++i) x[i] = x[i] < 0.0f ? 0.0f : x[i];
     }
+#endif
 }
 
 }  // inline namespace NEMF_KERNELS_BACKEND_NS

@@ -39,6 +39,7 @@ struct weight_loader<simd_ops, bf16_t> {
     static __m256 load_partial(const bf16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, bf16_t, 8>(p, n); }
 };
 
+constexpr int gemv_rows = 4, gemm_rows = 2, gemm_frames = 5;  // 10 of 16 ymm
 constexpr int gemm_t_rows = 4, gemm_t_vecs = 2;                // 8 of 16 ymm, 16 frames
 }  // namespace detail
 }  // inline namespace NEMF_KERNELS_BACKEND_NS

@@ -61,6 +61,7 @@ struct weight_loader<simd_ops, bf16_t> {
     }
 };
 
+constexpr int gemv_rows = 8, gemm_rows = 4, gemm_frames = 6;  // 24 of 32 zmm hold accumulators
 constexpr int gemm_t_rows = 6, gemm_t_vecs = 4;                // 24 of 32 zmm, 64 frames
 }  // namespace detail
 }  // inline namespace NEMF_KERNELS_BACKEND_NS

@@ -41,6 +41,7 @@ struct weight_loader<simd_ops, bf16_t> {
     static float32x4_t load_partial(const bf16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, bf16_t, 4>(p, n); }
 };
 
+constexpr int gemv_rows = 8, gemm_rows = 4, gemm_frames = 5;  // 20 of 32 q registers
 constexpr int gemm_t_rows = 6, gemm_t_vecs = 4;                // 24 of 32 q registers, 16 frames
 }  // namespace detail
 }  // inline namespace NEMF_KERNELS_BACKEND_NS

@@ -8,6 +8,7 @@ namespace nemf {
 namespace kernels {
 inline namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
+constexpr int gemv_rows = 4, gemm_rows = 2, gemm_frames = 2;
 constexpr int gemm_t_rows = 2, gemm_t_vecs = 1;
 }  // namespace detail
 }  // inline namespace NEMF_KERNELS_BACKEND_NS

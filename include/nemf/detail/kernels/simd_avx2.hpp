@@ -26,26 +26,7 @@ struct simd_ops {
     static vec sub(vec a, vec b) noexcept { return _mm256_sub_ps(a, b); }
     static vec mul(vec a, vec b) noexcept { return _mm256_mul_ps(a, b); }
     static vec set1(float x) noexcept { return _mm256_set1_ps(x); }
-    static vec div(vec a, vec b) noexcept { return _mm256_div_ps(a, b); }
     static vec rsqrt_exact(vec a) noexcept { return _mm256_div_ps(_mm256_set1_ps(1.0f), _mm256_sqrt_ps(a)); }
-    // v[0..8) as the rows of an 8 x 8 tile, transposed in place (v[j] lane r = the old v[r] lane j).
-    static void transpose(vec* v) noexcept {
-        vec t[8], u[8];
-        for (int i = 0; i < 8; i += 2) {
-            t[i] = _mm256_unpacklo_ps(v[i], v[i + 1]);
-            t[i + 1] = _mm256_unpackhi_ps(v[i], v[i + 1]);
-        }
-        for (int i = 0; i < 8; i += 4) {
-            u[i] = _mm256_shuffle_ps(t[i], t[i + 2], 0x44);
-            u[i + 1] = _mm256_shuffle_ps(t[i], t[i + 2], 0xEE);
-            u[i + 2] = _mm256_shuffle_ps(t[i + 1], t[i + 3], 0x44);
-            u[i + 3] = _mm256_shuffle_ps(t[i + 1], t[i + 3], 0xEE);
-        }
-        for (int i = 0; i < 4; ++i) {
-            v[i] = _mm256_permute2f128_ps(u[i], u[i + 4], 0x20);
-            v[i + 4] = _mm256_permute2f128_ps(u[i], u[i + 4], 0x31);
-        }
-    }
     static vec relu(vec x) noexcept { return _mm256_max_ps(_mm256_setzero_ps(), x); }
     static float sum(vec v) noexcept {
         __m128 q = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));

@@ -24,32 +24,8 @@ struct simd_ops {
     static vec sub(vec a, vec b) noexcept { return _mm512_sub_ps(a, b); }
     static vec mul(vec a, vec b) noexcept { return _mm512_mul_ps(a, b); }
     static vec set1(float x) noexcept { return _mm512_set1_ps(x); }
-    static vec div(vec a, vec b) noexcept { return _mm512_div_ps(a, b); }
     static vec rsqrt_exact(vec a) noexcept {
         return _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_maskz_sqrt_ps(0xFFFF, a));  // maskz: see sum()
-    }
-    // v[0..16) as the rows of a 16 x 16 tile, transposed in place (v[j] lane r = the old v[r] lane j).
-    static void transpose(vec* v) noexcept {
-        vec t[16];
-        for (int i = 0; i < 16; i += 2) {
-            t[i] = _mm512_maskz_unpacklo_ps(0xFFFF, v[i], v[i + 1]);
-            t[i + 1] = _mm512_maskz_unpackhi_ps(0xFFFF, v[i], v[i + 1]);
-        }
-        for (int i = 0; i < 16; i += 4) {
-            v[i] = _mm512_maskz_shuffle_ps(0xFFFF, t[i], t[i + 2], 0x44);
-            v[i + 1] = _mm512_maskz_shuffle_ps(0xFFFF, t[i], t[i + 2], 0xEE);
-            v[i + 2] = _mm512_maskz_shuffle_ps(0xFFFF, t[i + 1], t[i + 3], 0x44);
-            v[i + 3] = _mm512_maskz_shuffle_ps(0xFFFF, t[i + 1], t[i + 3], 0xEE);
-        }
-        for (int h = 0; h < 16; h += 8)
-            for (int i = 0; i < 4; ++i) {
-                t[h + i] = _mm512_maskz_shuffle_f32x4(0xFFFF, v[h + i], v[h + i + 4], 0x88);
-                t[h + i + 4] = _mm512_maskz_shuffle_f32x4(0xFFFF, v[h + i], v[h + i + 4], 0xDD);
-            }
-        for (int i = 0; i < 8; ++i) {
-            v[i] = _mm512_maskz_shuffle_f32x4(0xFFFF, t[i], t[i + 8], 0x88);
-            v[i + 8] = _mm512_maskz_shuffle_f32x4(0xFFFF, t[i], t[i + 8], 0xDD);
-        }
     }
     // max(0, x) with NaN passed through (the second operand is returned when either is NaN).
     static vec relu(vec x) noexcept { return _mm512_maskz_max_ps(0xFFFF, _mm512_setzero_ps(), x); }

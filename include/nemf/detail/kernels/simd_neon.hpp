@@ -31,18 +31,7 @@ struct simd_ops {
     static vec sub(vec a, vec b) noexcept { return vsubq_f32(a, b); }
     static vec mul(vec a, vec b) noexcept { return vmulq_f32(a, b); }
     static vec set1(float x) noexcept { return vdupq_n_f32(x); }
-    static vec div(vec a, vec b) noexcept { return vdivq_f32(a, b); }
     static vec rsqrt_exact(vec a) noexcept { return vdivq_f32(vdupq_n_f32(1.0f), vsqrtq_f32(a)); }
-    // v[0..4) as the rows of a 4 x 4 tile, transposed in place (v[j] lane r = the old v[r] lane j).
-    static void transpose(vec* v) noexcept {
-        const vec t0 = vtrn1q_f32(v[0], v[1]), t1 = vtrn2q_f32(v[0], v[1]);
-        const vec t2 = vtrn1q_f32(v[2], v[3]), t3 = vtrn2q_f32(v[2], v[3]);
-        const auto d = [](vec a) { return vreinterpretq_f64_f32(a); };
-        v[0] = vreinterpretq_f32_f64(vtrn1q_f64(d(t0), d(t2)));
-        v[1] = vreinterpretq_f32_f64(vtrn1q_f64(d(t1), d(t3)));
-        v[2] = vreinterpretq_f32_f64(vtrn2q_f64(d(t0), d(t2)));
-        v[3] = vreinterpretq_f32_f64(vtrn2q_f64(d(t1), d(t3)));
-    }
     static vec relu(vec x) noexcept { return vmaxq_f32(vdupq_n_f32(0.0f), x); }  // vmax propagates NaN
     static float sum(vec v) noexcept {
         const float32x2_t h = vadd_f32(vget_low_f32(v), vget_high_f32(v));

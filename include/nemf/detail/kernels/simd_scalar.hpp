@@ -9,17 +9,6 @@ namespace kernels {
 inline namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 
-// a * b + c, fused where the target has a hardware FMA (always on the SIMD backends), else with two
-// roundings; written out, so that every kernel that uses it gets the same bits for the same terms
-// whatever the compiler's contraction of a * b + c.
-inline float fmadd(float a, float b, float c) noexcept {
-#if defined(__FP_FAST_FMAF) || defined(FP_FAST_FMAF) || defined(NEMF_KERNELS_HAVE_SIMD)
-    return std::fma(a, b, c);
-#else
-    return a * b + c;
-#endif
-}
-
 // The portable "vector": 8 independent partial sums, which compilers may vectorise themselves.
 struct scalar_ops {
     static constexpr std::uint32_t width = 8;
@@ -66,22 +55,9 @@ struct scalar_ops {
         for (int i = 0; i < 8; ++i) a.v[i] *= b.v[i];
         return a;
     }
-    static vec div(vec a, const vec& b) noexcept {
-        for (int i = 0; i < 8; ++i) a.v[i] /= b.v[i];
-        return a;
-    }
     static vec rsqrt_exact(vec a) noexcept {  // 1 / sqrt(a), correctly rounded steps
         for (int i = 0; i < 8; ++i) a.v[i] = 1.0f / std::sqrt(a.v[i]);
         return a;
-    }
-    // v[0..8) as the rows of an 8 x 8 tile, transposed in place (v[j] lane r = the old v[r] lane j).
-    static void transpose(vec* v) noexcept {
-        for (int r = 0; r < 8; ++r)
-            for (int j = r + 1; j < 8; ++j) {
-                const float t = v[r].v[j];
-                v[r].v[j] = v[j].v[r];
-                v[j].v[r] = t;
-            }
     }
     static vec relu(vec a) noexcept {
         for (int i = 0; i < 8; ++i) a.v[i] = a.v[i] < 0.0f ? 0.0f : a.v[i];
