@@ -641,6 +641,63 @@ TEST_CASE("decode_frames and decode_heads_batch equal decode_frame / decode_head
     CHECK(std::memcmp(g1.data(), &single.global[17 * a.global_out], a.global_out * 4) == 0);
 }
 
+// decode_frames (feature-major kernels, frames in the lanes) against decode_frame (dot-product kernels)
+// for the shipped model, the committed fixtures, the generated paper-size model and every weight
+// storage type of the f32 arithmetic: within the bounds above (the two sum the same terms in another
+// order). Files that a build tree does not have (generated, or the precision set) are reported and
+// skipped; the message gives, per model, how many quaternion components differ and by how much.
+TEST_CASE("decode_frames agrees with decode_frame within the batch bounds, every model and storage type") {
+    std::vector<std::string> paths = {std::string(NEMF_SOURCE_DIR) + "/models/default.nemf"};
+    for (const char* f : {"small_v1.nemf", "small_v2_int8.nemf", "small_v3.nemf", "small_v3_int8.nemf"})
+        paths.push_back(nemf_test::fixture_path(f));
+    paths.push_back(nemf_test::generated_path("paper.nemf"));
+#ifdef NEMF_PRECISION_DIR
+    for (const char* f : {"small_f16", "small_bf16", "small_int16", "small_int8", "small_int8_int16head", "default_dense",
+                          "default_dense.f16", "default_dense.bf16", "default_dense.int16", "default_dense.int8",
+                          "default_dense.int8_int16head", "paper_dense.f16", "paper_dense.bf16", "paper_dense.int16"})
+        paths.push_back(std::string(NEMF_PRECISION_DIR) + "/" + f + ".nemf");
+#endif
+    std::size_t tested = 0;
+    for (const std::string& path : paths) {
+        nemf_test::aligned_buffer bytes;
+        if (!nemf_test::read_file(path, bytes)) {
+            MESSAGE("no " << path << ": skipped");
+            continue;
+        }
+        nemf::model m;
+        REQUIRE_MESSAGE(nemf::model::create(bytes.data(), bytes.size(), m).ok(), path);
+        const auto& a = m.arch();
+        bound_clip clip(m, 11);
+        const std::size_t count = 128;  // one pass
+        std::vector<float> t(count);
+        for (std::size_t i = 0; i < count; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.73 - 10.0);
+        frame_arrays single(a, count), batch(a, count);
+        aligned_buffer ws1(nemf::workspace_size_bytes(m)), ws(nemf::batch_workspace_size_bytes(m, count));
+        for (std::size_t i = 0; i < count; ++i)
+            REQUIRE(nemf::decode_frame(clip.b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(single.out, a, i)) ==
+                    nemf::status::ok);
+        REQUIRE(nemf::decode_frames(clip.b, t.data(), count, ws.data(), ws.size(), batch.out) == nemf::status::ok);
+        double d = 0, dh = 0, dq = 0;
+        std::size_t q_differ = 0;
+        for (std::size_t i = 0; i < count; ++i) {
+            d = std::max(d, batch.diff(single, i, i, a));
+            dh = std::max(dh, batch.head_diff(single, i, i, a));
+            for (std::size_t j = 0; j < a.num_joints; ++j)
+                for (int c = 0; c < 4; ++c) {
+                    const float x = batch.quats[i * a.num_joints + j][c], y = single.quats[i * a.num_joints + j][c];
+                    q_differ += std::memcmp(&x, &y, sizeof x) != 0 ? 1 : 0;
+                    dq = std::max(dq, std::fabs(double(x) - double(y)));
+                }
+        }
+        MESSAGE(path << ": " << q_differ << " of " << count * a.num_joints * 4 << " quaternion components differ, by up to "
+                     << dq << "; max |batch - single| " << d << " (heads " << dh << ")");
+        CHECK(dh <= kBatchHeadTolerance);
+        CHECK(d <= kBatchTolerance);
+        ++tested;
+    }
+    CHECK(tested >= 5);
+}
+
 TEST_CASE("decode_frames_characters decodes many bindings of one model at once") {
     small_model sm;
     const nemf::model& m = sm.m;
