@@ -194,7 +194,8 @@ TEST_CASE("8-bit activations: a lane with NaN or infinity gets a NaN scale, the 
     }
 }
 
-TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, batch == single") {
+// The scalar backend runs these through the same public calls in test_kernels_scalar (NEMF_FORCE_SCALAR).
+TEST_CASE("gemv and gemm accumulate W x into y: closed form, batch == single") {
     for (std::uint32_t rows : {1u, 3u, 4u, 5u, 8u, 9u, 13u, 32u}) {
         for (std::uint32_t n : kSizes) {
             for (std::size_t batch : {std::size_t{1}, std::size_t{2}, std::size_t{5}, std::size_t{6}, std::size_t{7},
@@ -204,13 +205,11 @@ TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, bat
                 const std::vector<float> w = random_floats(rows * stride, rows * 7 + n);
                 const std::vector<float> x = random_floats(batch * ldx, n * 3 + static_cast<std::uint32_t>(batch));
                 const std::vector<float> y0 = random_floats(batch * ldy, 11);
-                std::vector<float> y = y0, y_single = y0, y_scalar = y0;
+                std::vector<float> y = y0, y_single = y0;
                 k::gemm_accumulate(w.data() + 2, stride, rows, x.data(), ldx, n, batch, y.data(), ldy);
                 for (std::size_t f = 0; f < batch; ++f)
                     k::gemv_accumulate(w.data() + 2, stride, rows, x.data() + f * ldx, n, y_single.data() + f * ldy);
-                k::detail::dense_rows<k::detail::scalar_ops, 2, 3>(w.data() + 2, stride, rows, x.data(), ldx, n, batch,
-                                                                    y_scalar.data(), ldy);
-                bool same = true, close = true, scalar_close = true, untouched = true;
+                bool same = true, close = true, untouched = true;
                 for (std::size_t f = 0; f < batch; ++f) {
                     for (std::uint32_t o = 0; o < rows; ++o) {
                         const float* wr = w.data() + 2 + o * stride;
@@ -222,34 +221,30 @@ TEST_CASE("gemv and gemm accumulate W x into y: closed form, scalar backend, bat
                         const std::size_t idx = f * ldy + o;
                         same = same && y[idx] == y_single[idx];
                         close = close && std::fabs(y[idx] - exact) <= bound;
-                        scalar_close = scalar_close && std::fabs(y_scalar[idx] - exact) <= bound;
                     }
                     for (std::size_t o = rows; o < ldy; ++o) untouched = untouched && y[f * ldy + o] == y0[f * ldy + o];
                 }
                 INFO("rows " << rows << " n " << n << " batch " << batch);
                 CHECK(same);
                 CHECK(close);
-                CHECK(scalar_close);
                 CHECK(untouched);
             }
         }
     }
 }
 
-TEST_CASE("feature-major gemm_t and LayerNorm_t: closed form, scalar backend, independent lanes") {
+TEST_CASE("feature-major gemm_t and LayerNorm_t: closed form, independent lanes") {
     for (std::uint32_t rows : {1u, 5u, 6u, 7u, 13u, 32u}) {
         for (std::uint32_t n : {1u, 3u, 14u, 17u, 64u, 1038u}) {
             for (std::size_t lanes : {std::size_t{1}, std::size_t{5}, std::size_t{16}, std::size_t{37}, std::size_t{128}}) {
-                const std::size_t ld = (lanes + k::lane_multiple - 1) / k::lane_multiple * k::lane_multiple + 16;
+                const std::size_t ld = nemf::round_up(lanes, k::lane_multiple) + 16;
                 const std::size_t stride = n + 3;
                 const std::vector<float> w = random_floats(rows * stride, rows + 7 * n);
                 const std::vector<float> xt = random_floats(n * ld, n + 5 * static_cast<std::uint32_t>(lanes));
                 const std::vector<float> y0 = random_floats(rows * ld, 17);
-                std::vector<float> y = y0, y_scalar = y0, y_one(rows * ld);
+                std::vector<float> y = y0, y_one(rows * ld);
                 k::gemm_t_accumulate(w.data() + 1, stride, rows, xt.data(), ld, n, lanes, y.data(), ld);
-                k::detail::dense_t_rows<k::detail::scalar_ops, 2, 1>(w.data() + 1, stride, rows, xt.data(), ld, n, lanes,
-                                                                       y_scalar.data(), ld);
-                bool close = true, scalar_close = true, padding_only = true;
+                bool close = true, padding_only = true;
                 for (std::uint32_t o = 0; o < rows; ++o)
                     for (std::size_t f = 0; f < lanes; ++f) {
                         double exact = y0[o * ld + f], mag = std::fabs(exact);
@@ -259,15 +254,13 @@ TEST_CASE("feature-major gemm_t and LayerNorm_t: closed form, scalar backend, in
                         }
                         const double bound = 2.0 * (n + 4) * std::numeric_limits<float>::epsilon() * mag;
                         close = close && std::fabs(y[o * ld + f] - exact) <= bound;
-                        scalar_close = scalar_close && std::fabs(y_scalar[o * ld + f] - exact) <= bound;
                     }
                 // Nothing beyond the padded lanes is written.
-                const std::size_t padded = (lanes + k::lane_multiple - 1) / k::lane_multiple * k::lane_multiple;
+                const std::size_t padded = nemf::round_up(lanes, k::lane_multiple);
                 for (std::uint32_t o = 0; o < rows; ++o)
                     for (std::size_t f = padded; f < ld; ++f) padding_only = padding_only && y[o * ld + f] == y0[o * ld + f];
                 INFO("rows " << rows << " n " << n << " lanes " << lanes);
                 CHECK(close);
-                CHECK(scalar_close);
                 CHECK(padding_only);
             }
         }
@@ -640,6 +633,63 @@ TEST_CASE("decode_job over many frames equals one-frame jobs frame by frame") {
     REQUIRE(nemf_test::heads_one(clip.b, t[17], ws1.data(), ws1.size(), l1.data(), g1.data()) == nemf::status::ok);
     CHECK(std::memcmp(l1.data(), &single.local[17 * a.local_out], a.local_out * 4) == 0);
     CHECK(std::memcmp(g1.data(), &single.global[17 * a.global_out], a.global_out * 4) == 0);
+}
+
+// A decode_job of 128 frames (feature-major kernels, frames in the lanes) against decode_frame (dot-product kernels)
+// for the shipped model, the committed fixtures, the generated paper-size model and every weight
+// storage type of the f32 arithmetic: within the bounds above (the two sum the same terms in another
+// order). Files that a build tree does not have (generated, or the precision set) are reported and
+// skipped; the message gives, per model, how many quaternion components differ and by how much.
+TEST_CASE("a batched decode_job agrees with decode_frame within the batch bounds, every model and storage type") {
+    std::vector<std::string> paths = {std::string(NEMF_SOURCE_DIR) + "/models/default.nemf"};
+    for (const char* f : {"small_v1.nemf", "small_v2_int8.nemf", "small_v3.nemf", "small_v3_int8.nemf"})
+        paths.push_back(nemf_test::fixture_path(f));
+    paths.push_back(nemf_test::generated_path("paper.nemf"));
+#ifdef NEMF_PRECISION_DIR
+    for (const char* f : {"small_f16", "small_bf16", "small_int16", "small_int8", "small_int8_int16head", "default_dense",
+                          "default_dense.f16", "default_dense.bf16", "default_dense.int16", "default_dense.int8",
+                          "default_dense.int8_int16head", "paper_dense.f16", "paper_dense.bf16", "paper_dense.int16"})
+        paths.push_back(std::string(NEMF_PRECISION_DIR) + "/" + f + ".nemf");
+#endif
+    std::size_t tested = 0;
+    for (const std::string& path : paths) {
+        nemf_test::aligned_buffer bytes;
+        if (!nemf_test::read_file(path, bytes)) {
+            MESSAGE("no " << path << ": skipped");
+            continue;
+        }
+        nemf::model m;
+        REQUIRE_MESSAGE(nemf::model::create(bytes.data(), bytes.size(), m).ok(), path);
+        const auto& a = m.arch();
+        bound_clip clip(m, 11);
+        const std::size_t count = 128;  // one pass
+        std::vector<float> t(count);
+        for (std::size_t i = 0; i < count; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.73 - 10.0);
+        frame_arrays single(a, count), batch(a, count);
+        aligned_buffer ws1(nemf::workspace_size_bytes(m)), ws(nemf::batch_workspace_size_bytes(m, count));
+        for (std::size_t i = 0; i < count; ++i)
+            REQUIRE(nemf::decode_frame(clip.b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(single.out, a, i)) ==
+                    nemf::status::ok);
+        REQUIRE(nemf_test::frames_clip(clip.b, t.data(), count, ws.data(), ws.size(), batch.out) == nemf::status::ok);
+        double d = 0, dh = 0, dq = 0;
+        std::size_t q_differ = 0;
+        for (std::size_t i = 0; i < count; ++i) {
+            d = std::max(d, batch.diff(single, i, i, a));
+            dh = std::max(dh, batch.head_diff(single, i, i, a));
+            for (std::size_t j = 0; j < a.num_joints; ++j)
+                for (int c = 0; c < 4; ++c) {
+                    const float x = batch.quats[i * a.num_joints + j][c], y = single.quats[i * a.num_joints + j][c];
+                    q_differ += std::memcmp(&x, &y, sizeof x) != 0 ? 1 : 0;
+                    dq = std::max(dq, std::fabs(double(x) - double(y)));
+                }
+        }
+        MESSAGE(path << ": " << q_differ << " of " << count * a.num_joints * 4 << " quaternion components differ, by up to "
+                     << dq << "; max |batch - single| " << d << " (heads " << dh << ")");
+        CHECK(dh <= kBatchHeadTolerance);
+        CHECK(d <= kBatchTolerance);
+        ++tested;
+    }
+    CHECK(tested >= 5);
 }
 
 TEST_CASE("decode_job with one binding per frame decodes many characters of one model at once") {
