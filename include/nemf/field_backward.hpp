@@ -85,7 +85,7 @@ struct tape_layout {
     std::size_t hidden_rows = 0;  // floats of one hidden x lanes block
 
     tape_layout(const architecture& a, std::uint32_t frames) noexcept {
-        lanes = (std::size_t{frames} + kernels::lane_multiple - 1) / kernels::lane_multiple * kernels::lane_multiple;
+        lanes = round_up(std::size_t{frames}, kernels::lane_multiple);
         layers = a.num_layers;
         hidden_rows = std::size_t{a.hidden} * lanes;
         std::size_t o = 0;

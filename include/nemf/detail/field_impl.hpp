@@ -175,7 +175,7 @@ inline status heads_pass_many(const model& m, const latent_binding* bindings, st
     const architecture& a = m.arch();
     const workspace_layout lay(a);
     const std::size_t L = capacity;                                        // floats per feature row
-    const std::size_t lanes = (n + kernels::lane_multiple - 1) / kernels::lane_multiple * kernels::lane_multiple;
+    const std::size_t lanes = round_up(n, kernels::lane_multiple);
     const std::uint32_t H = a.hidden, pe_w = a.pe_width();
     float* cur = ws + lay.act_a();
     float* nxt = cur + lay.in_rows * L;
