@@ -25,7 +25,7 @@ echo "== the shipped model"
 "$nemf" info "$model" | head -14
 echo "== reconstructing 05_01 (a walk the model never saw) at 60 fps"
 "$nemf" reconstruct "$model" "$data/05_01.bvh" -o "$out/05_01_reconstructed.bvh" --fps 60 --report "$out/05_01_report.json"
-echo "== the 8 validation clips (never trained on), encode then decode at the model's 30 fps: reference 8.1 errors"
+echo "== the 8 validation clips (never trained on), encode then decode at the model's 30 fps: the paper's reconstruction errors (MPE, MRE)"
 mkdir -p "$out/validation/plain" "$out/validation/mirror_stride32"
 for clip in $(/usr/bin/python3 -c 'import json; print(" ".join(json.load(open("models/default_train_report.json"))["validation_clips"]))'); do
   "$nemf" reconstruct "$model" "$data/$clip.bvh" -o "$out/validation/plain/$clip.bvh" \
