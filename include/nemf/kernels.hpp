@@ -20,7 +20,7 @@
 // orders differ, so feature-major results differ from row-major ones in the last bits (as do
 // layer_norm_relu_t and bias_layer_norm_relu, and, for int8 / int16 weights, where the row scale is
 // applied): batched decoding is not bit-identical to single-frame decoding. They agree to within f32
-// rounding of the sums; tests/test_kernels.cpp bounds |batched - single| by 1e-5 on the heads and
+// rounding of the sums; tests/lib/test_kernels.cpp bounds |batched - single| by 1e-5 on the heads and
 // 1e-4 on every decoded output, for every model and storage type it has.
 #pragma once
 

@@ -52,7 +52,7 @@ add_test(NAME kernels_scalar COMMAND test_kernels_scalar "--test-case-exclude=go
 add_test(NAME kernels_golden_paper_scalar COMMAND test_kernels_scalar "--test-case=golden paper*")
 set_tests_properties(kernels_golden_paper kernels_golden_paper_scalar PROPERTIES TIMEOUT 900)
 # The batch-against-single comparison also reads the precision set where a build has made it
-# (tests/precision_tests.cmake, NEMF_PRECISION_DIR); the files it lacks are skipped.
+# (tests/lib/precision_tests.cmake, NEMF_PRECISION_DIR); the files it lacks are skipped.
 set(_nemf_kernels_precision_dir "${NEMF_PRECISION_DIR}")
 if(NOT _nemf_kernels_precision_dir)
   set(_nemf_kernels_precision_dir "${CMAKE_CURRENT_BINARY_DIR}/precision")

@@ -1,4 +1,4 @@
-# `nemf inbetween` end to end (run with cmake -P; see tests/inbetween_tests.cmake): error paths with a
+# `nemf inbetween` end to end (run with cmake -P; see tests/lib/inbetween_tests.cmake): error paths with a
 # message and a non-zero exit, and SLERP / inertialization runs on a CMU clip whose output BVH is checked
 # against the input (hierarchy, frame count and rate, observed frames equal to the input's).
 file(REMOVE_RECURSE ${WORK})

@@ -1,6 +1,6 @@
 """nemf_tools.fixed: the FXPT writer and the integer reference evaluator (weights_format.md §10).
 
-The C++ side is held to this reference bit for bit by tests/test_fixed_point.cpp; here: the committed
+The C++ side is held to this reference bit for bit by tests/lib/test_fixed_point.cpp; here: the committed
 fixtures regenerate byte for byte, the arithmetic helpers are right, bad input is refused.
 """
 

@@ -51,7 +51,7 @@ class TrainingInputsTest(unittest.TestCase):
         self.assertLess(err, 0.05)
 
     def test_heading_velocity_removes_the_yaw(self):
-        # The cases of tests/test_reconstruct.cpp (C++ window_features with 9 global channels).
+        # The cases of tests/tools/test_reconstruct.cpp (C++ window_features with 9 global channels).
         np = self.np
         a, b, c = 0.7, -0.2, 1.3
         for yaw in (0.0, 0.5, -1.2, 2.9, -3.1):

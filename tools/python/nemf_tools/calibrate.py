@@ -46,7 +46,7 @@ Deterministic for given weights, arguments and torch thread count (float64 throu
 
 Also a measure of the accuracy of a quantized decoder against the f32 one over given cases
 (``rotation_accuracy``: MRE of the parent-relative joint rotations in degrees, MPE in cm), the metric
-tests/test_precision.cpp uses, for the tools' reports and the Python tests. Requires PyTorch.
+tests/lib/test_precision.cpp uses, for the tools' reports and the Python tests. Requires PyTorch.
 """
 
 import math
@@ -256,7 +256,7 @@ def quantize_calibrated(arch, tensors, precision, method=DEFAULT_METHOD, samples
 
 
 # ----------------------------------------------------------------------------------------------------
-# Accuracy of a quantized decoder against the f32 one (the metric of tests/test_precision.cpp).
+# Accuracy of a quantized decoder against the f32 one (the metric of tests/lib/test_precision.cpp).
 
 def _rows_6d_to_matrix(d6):
     a1, a2 = d6[..., 0:3], d6[..., 3:6]

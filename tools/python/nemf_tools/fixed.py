@@ -14,7 +14,7 @@ largest value seen, times a headroom factor, fits its integer type. Values beyon
 
 This file is also the reference of the integer arithmetic: ``FixedDecoder.decode_heads`` does, with Python
 and numpy integers, exactly what the C++ does, so the C++ must match it bit for bit on every platform
-(tests/test_fixed_point.cpp, run on x86-64 and under qemu on aarch64). Rounding is "add half, shift
+(tests/lib/test_fixed_point.cpp, run on x86-64 and under qemu on aarch64). Rounding is "add half, shift
 right" (floor shift of two's complement numbers); divisions round half away from zero; sqrt is floor.
 
 Stdlib + numpy only.
@@ -462,7 +462,7 @@ def frame_to_t_q(k, clip_length):
 
 
 # ----------------------------------------------------------------------------------------------------
-# Golden file: what tests/test_fixed_point.cpp compares the C++ with.
+# Golden file: what tests/lib/test_fixed_point.cpp compares the C++ with.
 GOLDEN_MAGIC = b"NFXG"
 GOLDEN_HEADER = struct.Struct("<4s7I")  # magic, version, cases, frames, z_l, z_g, local_out, global_out
 

@@ -15,7 +15,7 @@ written out exactly as solver.hpp documents it, so that torch autograd gives an 
 
 Commands:
   golden --blob M.nemf -o G.bin [--seed S]      energy + autograd gradients (float64) of a few cases, for
-                                                 tests/test_solver.cpp (format: see write_golden)
+                                                 tests/lib/test_solver.cpp (format: see write_golden)
   time --blob M.nemf --iters N [--frames W]      one solve with torch.optim.Adam + StepLR, timed (JSON on stdout)
 """
 import argparse
