@@ -18,11 +18,11 @@ if(TARGET Eigen3::Eigen)
   target_compile_options(eigen_mlp PRIVATE -Wno-conversion -Wno-shadow -Wno-maybe-uninitialized -Wno-uninitialized)  # GCC 12 false positives inside Eigen
 endif()
 
-# Latent-solver cost (issue 5); benchmarks/solver_speed runs it beside the PyTorch reference.
+# Latent-solver cost; benchmarks/solver_speed runs it beside the PyTorch reference.
 add_executable(solver_bench solver_bench.cpp)
 target_link_libraries(solver_bench PRIVATE nemf::nemf nemf_dev_flags)
 
-# In-betweening evaluation on the shipped model's validation clips (issue 5, item 6): SLERP,
+# In-betweening evaluation on the shipped model's validation clips: SLERP,
 # inertialization and NeMF; needs the motion tools and nlohmann/json. Run by hand (see its header).
 find_package(nlohmann_json 3 CONFIG QUIET)
 find_package(CLI11 CONFIG QUIET)

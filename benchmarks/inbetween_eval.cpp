@@ -1,4 +1,4 @@
-// In-betweening evaluation (issue 5, item 6; the authors' src/application.py / the authors' src/evaluation.py): SLERP, inertialization and NeMF on
+// In-betweening evaluation (the authors' src/application.py and src/evaluation.py): SLERP, inertialization and NeMF on
 // the shipped model's validation clips (never trained on), 128-frame windows at a stride, gaps 10 / 20 / 30
 // and keyframe intervals 5 / 10 / 15 / 20: L2P, L2Q, NPSS (LaFAN1, Harvey et al. 2020), foot skating
 // (the authors' src/evaluation.py) and time per solve. JSON and a markdown table out; benchmarks/plot_inbetween.py draws it.

@@ -1,4 +1,4 @@
-// Latent-solver cost (issue 5, item 7): one in-betweening solve of a W-frame window with the given
+// Latent-solver cost: one in-betweening solve of a W-frame window with the given
 // model, gap 30 (the reference's widest), on a target the decoder can reach (the decoded motion of a
 // seeded random z*, started from another random z). Prints one JSON line per repetition set:
 //   solver_bench MODEL [--iters N] [--frames W] [--repeats R]

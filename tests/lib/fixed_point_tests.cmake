@@ -1,4 +1,4 @@
-# The integer-only decoder (issue 4, weights_format.md §10). Included from tests/CMakeLists.txt.
+# The integer-only decoder (weights_format.md §10). Included from tests/CMakeLists.txt.
 #
 # fixed_point: the committed fixtures (tests/fixtures/small_v2_int{8,16}_fxpt.*) against the reference
 # evaluator of nemf_tools.fixed, FXPT validation, API errors. fixed_point_generated: the shipped model,

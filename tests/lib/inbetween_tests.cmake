@@ -1,4 +1,4 @@
-# In-betweening (issue 5): masks, the SLERP / inertialization baselines and honour_constraints
+# In-betweening: masks, the SLERP / inertialization baselines and honour_constraints
 # (include/nemf/inbetween.hpp), and `nemf inbetween` end to end. Included from tests/CMakeLists.txt.
 nemf_test(test_inbetween)
 add_test(NAME inbetween COMMAND test_inbetween)

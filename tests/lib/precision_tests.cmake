@@ -1,4 +1,4 @@
-# Storage precisions (issue 4, weights_format.md §5.2). Included from tests/CMakeLists.txt after
+# Storage precisions (weights_format.md §5.2). Included from tests/CMakeLists.txt after
 # speed_tests.cmake (it uses nemf_scalar_test).
 #
 # The quantized models and their references are made by the Python tools during the run, never committed

@@ -1,4 +1,4 @@
-# Latent solver (issue 5): gradients against PyTorch autograd and finite differences, the solve, bad
+# Latent solver: gradients against PyTorch autograd and finite differences, the solve, bad
 # input. The PyTorch reference energy (float64) of the shipped model, and of its f16 and int8 versions
 # (nemf_tools.quantize), is generated during the run. Included from tests/CMakeLists.txt.
 set(NEMF_DEFAULT_MODEL ${PROJECT_SOURCE_DIR}/models/default.nemf)

@@ -1,4 +1,4 @@
-# Kernels and batched decode (issue 4). Included from tests/CMakeLists.txt.
+# Kernels and batched decode. Included from tests/CMakeLists.txt.
 #
 # test_kernels runs with the kernels this build selects (SIMD when NEMF_NATIVE is on, the default for
 # the top-level build); the *_scalar targets are the same sources compiled with NEMF_FORCE_SCALAR, so

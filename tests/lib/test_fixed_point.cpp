@@ -238,14 +238,14 @@ TEST_CASE("fixed point generated: accuracy against the f32 decoder on the shippe
     MESSAGE("integer-only path vs f32, joint rotations: int8 weights mean ", mean8, " max ", max8,
             " deg; int16 weights mean ", mean16, " max ", max16, " deg (float decoder on the same weights: int8 ",
             float8, ", int16 ", float16, " deg)");
-    // The storage-precision goals of issue 4 (int8 <= 0.5 deg, int16 <= 0.05 deg), here with integer
+    // The storage-precision goals (int8 <= 0.5 deg, int16 <= 0.05 deg), here with integer
     // activations, LayerNorm and PE on top of the weight rounding.
     CHECK(mean8 <= 0.5);
     CHECK(mean16 <= 0.05);
 }
 
 #ifdef NEMF_PRECISION_DIR
-// Known shortfall (issue 4), as for the float decoder's int8 weights (test_precision.cpp): the random
+// Known shortfall, as for the float decoder's int8 weights (test_precision.cpp): the random
 // weights of the paper-size model give some nearly degenerate 6D outputs, which dominate the mean.
 TEST_CASE("fixed point paper: int8 integer-only path against f32 on the paper-size model (not gating)" * doctest::may_fail()) {
     double mean8 = 0, max8 = 0, float8 = 0;

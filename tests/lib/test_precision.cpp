@@ -1,4 +1,4 @@
-// Storage precisions (weights_format.md §5.2, issue 4): f16, bf16, int16 and int8 weight blobs made by the
+// Storage precisions (weights_format.md §5.2): f16, bf16, int16 and int8 weight blobs made by the
 // Python tools (nemf_tools.golden, nemf_tools.quantize) and decoded by the runtime.
 //
 //  * Exactness: small models stored in each precision decode to the PyTorch reference of the SAME stored
@@ -350,7 +350,7 @@ TEST_CASE("paper model: accuracy of every storage precision against f32 over a d
     accuracy_of_every_precision("paper (hidden 1024)", "paper_dense", nemf::dtype::i8, false);
 }
 
-// Known shortfall (issue 4): plain per-row int8 (round to nearest) of the paper model's random weights
+// Known shortfall: plain per-row int8 (round to nearest) of the paper model's random weights
 // measures MRE 0.66 deg against the 0.5 deg goal (frames whose random rows-6D output is ill-conditioned
 // dominate the mean). make_golden's int8 blobs are now calibrated (nemf_tools.calibrate, GPTQ + bias
 // correction): about 0.44 deg with the shipped calibration seed, but 0.54 deg with another seed (and

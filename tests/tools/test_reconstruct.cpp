@@ -1,4 +1,4 @@
-// Clips of any length (issue 3, item 5): Euler extraction for all six orders, windowed encode/decode
+// Clips of any length: Euler extraction for all six orders, windowed encode/decode
 // with blended seams on a validation clip of the shipped model, the output BVH, seam smoothness and
 // frame-rate independence of the joint speed.
 #include <doctest/doctest.h>

@@ -1,4 +1,4 @@
-// nemf tools: the tool side of in-betweening (issue 5) — a W-frame window cut from a prepared CMU
+// nemf tools: the tool side of in-betweening: a W-frame window cut from a prepared CMU
 // clip, the three methods (slerp, inertialization, nemf) behind one call, the window as a BVH, and the
 // LaFAN1 benchmark metrics (Harvey et al. 2020) plus foot skating (the authors' src/evaluation.py) on hidden frames.
 // Tool code: it allocates, never throws, does no file I/O.

@@ -192,7 +192,7 @@ inline prep_result resample(const pose_sequence& in, double fps, pose_sequence& 
     return prep_result();
 }
 
-// The CMU (cgspeed MotionBuilder-friendly) subset: the 19 joints issue 3 asks for plus LowerBack
+// The CMU (cgspeed MotionBuilder-friendly) subset: the 19 joints of the shipped model plus LowerBack
 // and Neck, which are animated zero-offset joints whose children have offsets (folding them would
 // move those children). Dropped: LHipJoint, RHipJoint, LeftShoulder, RightShoulder (zero offset,
 // never animated in cmu_mb: folded exactly into their children) and the hand/finger/thumb leaves.

@@ -1,5 +1,5 @@
-// nemf tools: clips of any length through a windowed model (issue 3, item 5), and the BVH / metric
-// side of `nemf reconstruct` (item 6). Tool code: it allocates, but never throws or does file I/O.
+// nemf tools: clips of any length through a windowed model, and the BVH / metric
+// side of `nemf reconstruct`. Tool code: it allocates, but never throws or does file I/O.
 //
 // Windows: the prepared clip (model fps, T frames) is split into W-frame windows (W = the encoders'
 // input_frames, 128) starting at 0, stride, 2*stride, ... with the last one aligned to the clip end
