@@ -6,7 +6,7 @@
 Every measurement record gets the probed limits of the same run (read_gbps, fma_gflops) and what it
 achieved: achieved_gbps (weight bytes per frame / time) and achieved_gflops, with the percentages.
 Bytes and FLOPs are each runtime's own work per frame: nemf folds z into per-clip constants
-(reference 1.6) and reads its weights in their storage precision, the peers run the naive f32 network.
+and reads its weights in their storage precision, the peers run the naive f32 network.
 Ratios compare the median times of one run: "nemf x" (a peer's time / nemf f32's) and "x ORT" (ONNX
 Runtime's f32 time / this record's, same model and batch); each record gets ratio_to_onnxruntime.
 Uses only the standard library (any python3).

@@ -118,7 +118,7 @@ class TestReference(unittest.TestCase):
 
     def test_state_dict_keys_match_authors(self):
         sd = small_model().state_dict()
-        self.assertEqual(len(sd), 49)  # reference §9.2: 49 entries for the generative decoder
+        self.assertEqual(len(sd), 49)  # the authors' nemf.pth keys: 49 entries for the generative decoder
         self.assertEqual(list(sd)[:5], ["positional_encoding.frequencies", "mlp.0.fc.weight", "mlp.0.fc.bias",
                                         "mlp.0.norm_layer.weight", "mlp.0.norm_layer.bias"])
         self.assertEqual(list(sd)[-4:], ["local_linear.0.weight", "local_linear.0.bias",
@@ -209,7 +209,7 @@ class TestReference(unittest.TestCase):
         raw = torch.randn(4, 7, 144, generator=g)
         pos = ref.decode_pose(raw, 24)
         self.assertEqual(tuple(pos.shape), (4, 7, 24, 3))
-        self.assertTrue(torch.equal(pos[..., 0, :], torch.zeros(4, 7, 3)))  # reference §9.7
+        self.assertTrue(torch.equal(pos[..., 0, :], torch.zeros(4, 7, 3)))  # the authors' Architecture.decode
         # Root channels 0..5 and hand channels 132..143 are ignored.
         raw2 = raw.clone()
         raw2[..., 0:6] = torch.randn(4, 7, 6, generator=g)

@@ -1,4 +1,4 @@
-"""Tests of nemf_tools.encoders: the authors' encoder structure (keys, shapes, topology of reference §3 and
+"""Tests of nemf_tools.encoders: the authors' encoder structure (keys, shapes, topology of the authors' src/nemf/prior.py and
 Appendix B) and its conversion into blob encoder programs."""
 import os
 import subprocess

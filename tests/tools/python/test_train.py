@@ -260,7 +260,7 @@ class TrainSmokeTest(unittest.TestCase):
             self.assertEqual(report["config"]["inbetween_fraction"], 0.5)
 
     def test_evaluate_blob_reproduces_the_shipped_numbers(self):
-        # --evaluate-blob on models/default.nemf gives the MPE / MRE its report records (reference 8.1), and the
+        # --evaluate-blob on models/default.nemf gives the MPE / MRE its report records (the authors' src/evaluation.py), and the
         # mirror average is better on both (the figures of models/README.md).
         model = os.path.join(REPO, "models", "default.nemf")
         report = json.load(open(os.path.join(REPO, "models", "default_train_report.json")))

@@ -1,14 +1,14 @@
-"""NeMF encoders (reference §3) in PyTorch, with the authors' module names, and their conversion into the
+"""NeMF encoders (the authors' src/nemf/prior.py) in PyTorch, with the authors' module names, and their conversion into the
 blob's encoder programs (weights_format.md §7).
 
 * LocalEncoder: layers of SkeletonResidual, out = tanh(pool(GroupNorm(SkConv_k,s(x)) + SkConv_1,s(x))),
   masked convolutions with reflect padding, skeleton pooling matrices, then mu/logvar Linear over the
-  channel-major flatten (reference §3.3, §3.4). Keys: layers.L.0.residual.0.{weight,mask,bias},
+  channel-major flatten (the authors' SkeletonConv and LocalEncoder). Keys: layers.L.0.residual.0.{weight,mask,bias},
   layers.L.0.residual.1.{weight,bias}, layers.L.0.shortcut.{weight,mask,bias}, layers.L.0.common.0.weight,
   mu.*, logvar.*.
 * GlobalEncoder: blocks out = r·tanh(Conv_k4,s2,p1(x)) + (1−r)·Conv_1(AvgPool_2(x)), r = 1/(k+2) for block k
-  (reference §3.5). Keys: encoder.k.residual.0.*, encoder.k.shortcut.1.*, mu.*, logvar.*.
-* skeleton_topology(): edge neighbour lists (distance ≤ d) and the SMPL pooling groups of reference §3.2.
+  (the authors' GlobalEncoder). Keys: encoder.k.residual.0.*, encoder.k.shortcut.1.*, mu.*, logvar.*.
+* skeleton_topology(): edge neighbour lists (distance ≤ d) and the SMPL pooling groups of the authors' src/nemf/skeleton.py.
 
 Library use: local_encoder_program(state_dict, ...) / global_encoder_program(state_dict, ...) return
 (program, tensors) for blob.write_blob(..., encoders={b"LENC": program, ...}).
@@ -21,7 +21,7 @@ import torch.nn.functional as F
 
 SMPL_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
 
-# SMPL pooling groups of reference §3.2 (edge indices of each level's input topology).
+# SMPL pooling groups of the authors' src/nemf/skeleton.py (edge indices of each level's input topology).
 SMPL_POOL_GROUPS = [
     [[0], [1, 4], [7, 10], [2, 5], [8, 11], [3], [6, 9], [12, 15], [13], [16, 18], [20, 22], [14], [17, 19], [21, 23]],
     [[0], [1, 2], [3, 4], [5, 6], [7], [8], [9, 10], [11], [12, 13]],
@@ -58,7 +58,7 @@ def skeleton_topology(parents=SMPL_PARENTS, pool_groups=SMPL_POOL_GROUPS, distan
 
 
 def neighbour_mask(neighbours, in_per_edge, out_per_edge, kernel):
-    """Mask (E·out, E·in, kernel): 1 where the input edge is a neighbour of the output edge (reference §3.3)."""
+    """Mask (E·out, E·in, kernel): 1 where the input edge is a neighbour of the output edge (the authors' SkeletonConv)."""
     E = len(neighbours)
     m = torch.zeros(E * out_per_edge, E * in_per_edge, kernel)
     for o in range(E):
@@ -80,7 +80,7 @@ def pool_matrix(groups, num_edges, per_edge):
 # ----------------------------------------------------------------------------------------------- modules
 
 class SkeletonConv(nn.Module):
-    """Masked Conv1d with explicit padding (reference §3.3). Weight, mask and bias are parameters."""
+    """Masked Conv1d with explicit padding (the authors' SkeletonConv). Weight, mask and bias are parameters."""
 
     def __init__(self, mask, stride, padding, padding_mode="reflect"):
         super().__init__()
@@ -124,7 +124,7 @@ class SkeletonResidual(nn.Module):
 
 
 class LocalEncoder(nn.Module):
-    """Body-motion encoder (reference §3.4), any channel widths. Input (B, E0·C0, T), output (mu, logvar)."""
+    """Body-motion encoder (the authors' LocalEncoder), any channel widths. Input (B, E0·C0, T), output (mu, logvar)."""
 
     def __init__(self, per_edge_channels=(15, 30, 60, 120, 240), z=1024, frames=128, kernel=4, stride=2, groups=8,
                  parents=SMPL_PARENTS, pool_groups=SMPL_POOL_GROUPS, distance=2):
@@ -170,7 +170,7 @@ class ResidualBlock(nn.Module):
 
 
 class GlobalEncoder(nn.Module):
-    """Root-orientation encoder (reference §3.5). Input (B, C0, T), output (mu, logvar)."""
+    """Root-orientation encoder (the authors' GlobalEncoder). Input (B, C0, T), output (mu, logvar)."""
 
     def __init__(self, channels=(6, 128, 256, 512, 512), z=256, frames=128, kernel=4, dropout=0.0):
         super().__init__()
@@ -295,7 +295,7 @@ def local_encoder_program(sd, z_size, frames=128, stride=2, padding_mode="reflec
 
 
 def global_encoder_program(sd, z_size, frames=128, mean=None, std=None, prefix="genc."):
-    """Converts a GlobalEncoder state_dict (block k mixes with r = 1/(k+2), reference §3.5)."""
+    """Converts a GlobalEncoder state_dict (block k mixes with r = 1/(k+2), the authors' GlobalEncoder)."""
     tensors, ops = [], []
     blocks = 0
     while "encoder.%d.residual.0.weight" % blocks in sd:

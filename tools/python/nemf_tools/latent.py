@@ -1,4 +1,4 @@
-"""PyTorch reference of nemf's latent optimisation (include/nemf/solver.hpp; reference §7.1-7.3).
+"""PyTorch reference of nemf's latent optimisation (include/nemf/solver.hpp; the authors' src/application.py).
 
 The decoder is rebuilt from a .nemf blob (nemf_tools.blob reader) as plain torch operations in the
 blob's own layer order ([h | PE | z_l | z_g] concatenations, LayerNorm, ReLU, both heads), and the energy is
@@ -9,7 +9,7 @@ written out exactly as solver.hpp documents it, so that torch autograd gives an 
     + w_or  * mean geodesic(root orientation)                       over observed frames
     + w_tr  * mean |root translation - target|                      over observed frames x 3
     + w_pri * 0.5 * (|z_l|^2 + |z_g|^2) / (z_l_size + z_g_size)
-  geodesic: acos(clamp((tr(A B^T) - 1) / 2, -1 + 1e-7, 1 - 1e-7)) (reference §6.2).
+  geodesic: acos(clamp((tr(A B^T) - 1) / 2, -1 + 1e-7, 1 - 1e-7)) (the authors' src/nemf/losses.py).
   translation: horizontal = target[f0] + dt * (S[f] - S[f0]), S[f] = sum_{k<f} root velocity[k], f0 the first
   observed frame; up axis = decoded height.
 
@@ -286,7 +286,7 @@ def cmd_golden(args):
 
 
 def cmd_time(args):
-    """One solve on a synthetic target, float32, torch.optim.Adam + StepLR as reference §7.1."""
+    """One solve on a synthetic target, float32, torch.optim.Adam + StepLR as the authors' src/application.py."""
     torch.set_num_threads(args.threads)
     dtype = torch.float32
     dec = BlobDecoder(args.blob, dtype)

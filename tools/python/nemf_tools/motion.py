@@ -2,7 +2,7 @@
 
 BVH reading, Euler channels to rotation matrices (file channel order), T-pose frame drop,
 resampling (slerp rotations, linear translations, at t = i / fps), the CMU joint subset with exact
-folding of constant joints, metres, and the reference §5.3 features with §5.4 statistics.
+folding of constant joints, metres, and the authors' encoder features (dump_amass2pytroch) with their normalisation statistics.
 tools/motion/README.md documents the choices; tests/tools/python/test_motion.py checks this module
 against the C++ one.
 
@@ -383,7 +383,7 @@ def world_positions(p):
 
 
 def linear_velocity(x, dt):
-    """Forward difference at frame 0, central in the middle, backward at the end (reference §5.3)."""
+    """Forward difference at frame 0, central in the middle, backward at the end (the authors' dump_amass2pytroch)."""
     v = np.zeros_like(x)
     if x.shape[0] < 2:
         return v
@@ -395,7 +395,7 @@ def linear_velocity(x, dt):
 
 def compute_features(p, up_axis=1, contact_joints=CMU_CONTACT_JOINTS, contact_heights=CONTACT_HEIGHTS,
                      contact_speed=CONTACT_SPEED, floor_height=None, floor_joints=("LeftToeBase", "RightToeBase")):
-    """Reference §5.3 features. floor_height None: estimated per clip as the 5th percentile (lower
+    """The authors' encoder features (dump_amass2pytroch). floor_height None: estimated per clip as the 5th percentile (lower
     nearest rank) of the floor joints' heights over all frames (motion_prep.hpp does the same)."""
     T, J = p.rot.shape[:2]
     dt = 1.0 / p.fps

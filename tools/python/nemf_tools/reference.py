@@ -23,7 +23,7 @@ __all__ = [
 ]
 
 # ----------------------------------------------------------------------------------------------------
-# Skeletons (reference §0 and Appendix A). SMPL joint order, metres, SMPL body frame (y up, +z facing).
+# Skeletons (the authors' conventions and Appendix A). SMPL joint order, metres, SMPL body frame (y up, +z facing).
 # Row 0 is the BVH root offset; forward kinematics ignores it (root offset forced to 0).
 
 SMPL_JOINT_NAMES = [
@@ -106,7 +106,7 @@ def smpl_skeleton(gender="male"):
 
 
 # ----------------------------------------------------------------------------------------------------
-# The field (reference §1.3, §1.4).
+# The field (the authors' PositionalEncoding and src/nemf/neural_motion.py).
 
 def pe_width(bandwidth):
     """Width of the positional encoding: 2n, or 1 (raw t) when n = 0."""
@@ -161,7 +161,7 @@ class FCBlock(nn.Module):
 
 
 class NeuralMotionField(nn.Module):
-    """The NeMF decoder with skip connections (reference §1.4).
+    """The NeMF decoder with skip connections (the authors' src/nemf/neural_motion.py).
 
     Layer 0 takes [PE, z_l]; layers 1..local_layer take [h, PE, z_l]; layers local_layer+1..num_layers-1
     take [h, PE, z_l, z_g]. The local head reads layer ``local_layer``, the global head the last layer.
@@ -235,7 +235,7 @@ class NeuralMotionField(nn.Module):
 
 
 # ----------------------------------------------------------------------------------------------------
-# Post-processing (reference §0, §1.5, §6.1).
+# Post-processing (the authors' Architecture.decode and ForwardKinematicsLayer).
 
 def rotation_6d_to_matrix(d6):
     """(..., 6) rows-6D -> (..., 3, 3). Gram-Schmidt with F.normalize (eps 1e-12); R has ROWS b1, b2, b3."""
@@ -290,7 +290,7 @@ def forward_kinematics(R, parents, offsets):
 def decode_pose(local_raw, num_joints, root_transform=True, copies=None, parents=None, offsets=None):
     """Local-head output (..., C >= 6J) -> joint positions (..., J, 3) in the root-aligned body frame.
 
-    Steps of reference §1.5: rows-6D -> matrices; joint 0 := identity (root_transform); joint copies
+    Steps of the authors' Architecture.decode: rows-6D -> matrices; joint 0 := identity (root_transform); joint copies
     dst := src in order (default: J-2 <- J-4, J-1 <- J-3, the SMPL hands); global_to_local; FK.
     Default skeleton: SMPL male."""
     J = int(num_joints)

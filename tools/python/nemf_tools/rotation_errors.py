@@ -1,4 +1,4 @@
-"""Where a reconstruction's rotation error (reference §8.1 MRE) lies: per joint of the model's CMU subset,
+"""Where a reconstruction's rotation error (the authors' src/evaluation.py MRE) lies: per joint of the model's CMU subset,
 the error rotation E = R_true^T R_pred of the local (parent-relative) rotation split into twist about the
 joint's bone and the swing that remains (E = swing · twist), with the mean signed twist (a constant bias,
 as a calibration offset between capture subjects would give).

@@ -1,4 +1,4 @@
-"""Table of `nemf reconstruct --report` files: one row per clip (MPE, MRE, MOE of reference §8.1, foot
+"""Table of `nemf reconstruct --report` files: one row per clip (MPE, MRE, MOE of the authors' src/evaluation.py, foot
 skating), then the mean of the clips, the way README.md and models/README.md quote validation errors.
 
     /usr/bin/python3 -m nemf_tools.summary demo_out/validation/plain/*.json [--label plain]

@@ -3,10 +3,10 @@
     /usr/bin/python3 -m nemf_tools.train --out DIR [--data DIR] [--minutes M] [--iterations N] [--seed S]
                                          [--hidden 256] [--z-local 128] [--z-global 32] [--smoke] ...
 
-What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
+What it does (the authors' encoders, data pipeline and training recipe, scaled down to 2 CPU cores):
 * data: every BVH under --data (default ../shared/data/mocap/cmu_mb) through nemf_tools.motion
   (drop the T-pose frame, resample to 30 fps, the documented 21-joint subset, metres, root factored out,
-  the features of §5.3); 128-frame windows (stride 8 for training). Validation = whole clips, never trained
+  the authors' encoder features); 128-frame windows (stride 8 for training). Validation = whole clips, never trained
   on (VALIDATION_CLIPS: 8 clips, 7 kinds), windows of stride 64 on the clips as they are.
   Training clips shorter than one window are padded by repeating their last frame (what the C++
   reconstruction does) and the padded frames are masked out of the loss (--no-pad-short skips them).
@@ -50,8 +50,8 @@ What it does (reference §3, §5, §6.3, scaled down to 2 CPU cores):
   2.3x the iterations per second of the reference forward on this machine's AVX512-BF16 core.
 * every --val-every iterations: validation MPE (cm) and MRE (degrees) of encode-then-decode on the
   validation windows (z = mu), and the root travel ratio; the best validation loss is kept (the validation
-  loss uses the same position targets as training). MPE is reference §8.1 (§5.1: prediction and truth on
-  ONE skeleton): the truth is the forward kinematics of the clip's true local rotations on the model's
+  loss uses the same position targets as training). MPE is the paper's (the authors' src/evaluation.py), with prediction and truth on
+  ONE skeleton: the truth is the forward kinematics of the clip's true local rotations on the model's
   skeleton, root-relative and root-orientation-free, like the prediction; mpe_own_skeleton_cm is the
   older number against the clip's captured skeleton (features `pos`), which adds the offset differences
   between CMU subjects (a floor of 1.8-3.1 cm on the validation clips of subjects other than the model's).
@@ -121,7 +121,7 @@ def load_clips(data_dir, names, variants=((1.0, False),), untwist=False):
 
 
 def local_input(f):
-    """(T, 15·J) frame-major: per joint [pos 3, velocity 3, global_xform 6, angular 3] (reference §3.1)."""
+    """(T, 15·J) frame-major: per joint [pos 3, velocity 3, global_xform 6, angular 3] (the authors' encode_local)."""
     T, J = f["pos"].shape[:2]
     return np.concatenate([f["pos"], f["velocity"], f["global_xform"], f["angular"]], axis=-1).reshape(T, J * 15)
 
@@ -288,7 +288,7 @@ def six_to_mat(x):
 
 
 def geodesic(a, b):
-    """Mean angle (radians) between rotation batches, acos clamped at ±(1 − 1e-7) as reference §6.2."""
+    """Mean angle (radians) between rotation batches, acos clamped at ±(1 − 1e-7) as the authors' src/nemf/losses.py."""
     m = a @ b.transpose(-1, -2)
     c = (m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2] - 1) / 2
     return torch.acos(c.clamp(-1 + 1e-7, 1 - 1e-7))
@@ -358,7 +358,7 @@ def linear_velocity_t(x, dt=1.0 / FPS):
 
 def random_masks(B, gen, frames=WINDOW):
     """(B, frames) bool, True = observed: half gaps (length 5..45 frames, starting 8..frames-length-8 frames
-    in), half keyframes (every 5..25 frames from frame 0, and the last frame), the settings of reference §7.3
+    in), half keyframes (every 5..25 frames from frame 0, and the last frame), the settings of the authors' src/application.py
     and a little beyond."""
     obs = torch.ones(B, frames, dtype=torch.bool)
     kind = torch.rand(B, generator=gen) < 0.5
@@ -531,7 +531,7 @@ class Trainer:
 
     @torch.no_grad()
     def validate(self, val, detail=False):
-        """Validation numbers over the windows of `val` (whole windows, no padding). MPE (reference §8.1): the
+        """Validation numbers over the windows of `val` (whole windows, no padding). MPE (the authors' src/evaluation.py): the
         truth is "pos_model" (FK of the true rotations on the model's skeleton) when `val` has it; the
         own-skeleton MPE is against the clip's features `pos`. detail: also per clip and per joint."""
         self.train_mode(False)
@@ -548,7 +548,7 @@ class Trainer:
             e_own = (pos - b["pos"]).norm(dim=-1)
             mpe += float(e.mean()) * m
             mpe_own += float(e_own.mean()) * m
-            # MRE on local rotations of joints 1.. (reference §8.1): L = inv(G_parent) G.
+            # MRE on local rotations of joints 1.. (the authors' src/evaluation.py): L = inv(G_parent) G.
             r = geodesic(self.local_rotations(G), self.local_rotations(six_to_mat(b["rot"])))  # (B, T, J-1)
             mre += float(r.mean()) * m
             if detail:
@@ -587,7 +587,7 @@ class Trainer:
 
     @torch.no_grad()
     def validate_inbetween(self, val):
-        """MPE (reference 8.1, cm) on the hidden frames of the validation windows when the encoders see the SLERP
+        """MPE (the authors' src/evaluation.py, cm) on the hidden frames of the validation windows when the encoders see the SLERP
         in-between (no solve): the 30 middle frames hidden ((128 - 30) // 2 on), and keyframes every 20."""
         self.train_mode(False)
         out = {}
@@ -613,12 +613,12 @@ class Trainer:
 
 
 METRIC_DEFINITIONS = {
-    "mpe_cm": "reference 8.1: mean over windows x frames x joints of |pos - pos_gt| (cm), both root-relative and "
+    "mpe_cm": "the authors' src/evaluation.py: mean over windows x frames x joints of |pos - pos_gt| (cm), both root-relative and "
               "root-orientation-free; pos_gt = forward kinematics of the clip's true local rotations on the model's "
-              "skeleton (the one the prediction uses, reference 5.1)",
+              "skeleton (the one the prediction uses, the authors' single skeleton)",
     "mpe_own_skeleton_cm": "as mpe_cm but pos_gt = the clip's positions on its own captured skeleton (features pos); "
                            "includes the skeleton difference between CMU subjects",
-    "mre_deg": "reference 8.1: mean geodesic (degrees) between decoded and true local rotations of joints 1..J-1",
+    "mre_deg": "the authors' src/evaluation.py: mean geodesic (degrees) between decoded and true local rotations of joints 1..J-1",
     "inbetween_gap30_mpe_cm": "MPE as mpe_cm on the hidden frames only, the encoders given the SLERP in-between of the "
                               "window with its 30 middle frames hidden (frames 49..78), decoded without a solve",
     "inbetween_every20_mpe_cm": "the same with keyframes every 20 frames and the last one observed",
@@ -636,7 +636,7 @@ def mirror_partners(names, pairs=None):
 
 @torch.no_grad()
 def validate_mirror_average(tr, val, val_mirror, names):
-    """MPE (cm) / MRE (deg), reference 8.1, of the average of each window's decode and the decode of its mirror
+    """MPE (cm) / MRE (deg), the authors' src/evaluation.py, of the average of each window's decode and the decode of its mirror
     image mirrored back (what nemf reconstruct --mirror-average does within a window): root-frame rotations
     averaged as quaternions (slerp 1/2), positions by FK of the average on the model's skeleton."""
     tr.train_mode(False)
@@ -660,7 +660,7 @@ def validate_mirror_average(tr, val, val_mirror, names):
 
 
 def evaluate_blob(args):
-    """--evaluate-blob BLOB: the validation numbers (reference 8.1) of a converted model on VALIDATION_CLIPS,
+    """--evaluate-blob BLOB: the validation numbers (the authors' src/evaluation.py) of a converted model on VALIDATION_CLIPS,
     encode then decode (z = mu), plain and with the mirror image averaged in; no training."""
     tensors, sk = read_init_blob(args)
     torch.manual_seed(args.seed)
