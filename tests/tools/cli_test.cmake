@@ -85,6 +85,48 @@ if(NOT last_err MATCHES "truncated")
   message(FATAL_ERROR "truncated blob not reported as truncated")
 endif()
 
+# A decoder-only blob (nemf_tools.strip) of the shipped model: smaller, no encoders, the same decode bits;
+# the commands that need the encoders refuse it with a message.
+set(shipped ${SOURCE}/models/default.nemf)
+run(TRUE ${PYTHON} -m nemf_tools.strip ${shipped} -o ${WORK}/stripped.nemf)
+file(SIZE ${shipped} full_size)
+file(SIZE ${WORK}/stripped.nemf stripped_size)
+if(NOT stripped_size LESS full_size)
+  message(FATAL_ERROR "the decoder-only blob (${stripped_size} bytes) is not smaller than the model (${full_size})")
+endif()
+run(TRUE ${NEMF} info ${WORK}/stripped.nemf)
+if(NOT last_out MATCHES "local encoder  none\n" OR NOT last_out MATCHES "global encoder none\n")
+  message(FATAL_ERROR "the decoder-only blob still has an encoder")
+endif()
+execute_process(COMMAND ${PYTHON} -c [=[
+import json, math, sys
+from nemf_tools import blob
+arch = blob.read_blob(open(sys.argv[1], "rb").read())["arch"]
+z = {"z_l": [math.sin(0.7 * k + 0.3) for k in range(arch["z_l_size"])],
+     "z_g": [math.cos(1.3 * k) for k in range(arch["z_g_size"])]}
+json.dump(z, open(sys.argv[2], "w"))
+]=] ${shipped} ${WORK}/z_shipped.json RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "could not write the shipped model's latents")
+endif()
+run(TRUE ${NEMF} decode ${shipped} --z ${WORK}/z_shipped.json --frames 9 -o ${WORK}/full.json)
+run(TRUE ${NEMF} decode ${WORK}/stripped.nemf --z ${WORK}/z_shipped.json --frames 9 -o ${WORK}/stripped.json)
+execute_process(COMMAND ${PYTHON} -c [=[
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:3])
+a.pop("model"), b.pop("model")  # the file names differ; every decoded number must be the same
+sys.exit(0 if a == b and a["global"] else 1)
+]=] ${WORK}/full.json ${WORK}/stripped.json RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "the decoder-only blob decodes differently from the model")
+endif()
+if(EXISTS ${SOURCE}/../shared/data/mocap/cmu_mb/05_01.bvh)
+  run(FALSE ${NEMF} reconstruct ${WORK}/stripped.nemf ${SOURCE}/../shared/data/mocap/cmu_mb/05_01.bvh -o ${WORK}/x.bvh)
+  if(EXISTS ${WORK}/x.bvh)
+    message(FATAL_ERROR "reconstruct wrote a file from a model without encoders")
+  endif()
+endif()
+
 # A model from the training tool (smoke mode, real CMU clips) is a valid blob with both encoders.
 if(EXISTS ${SOURCE}/../shared/data/mocap/cmu_mb)
   run(TRUE ${PYTHON} -m nemf_tools.train --smoke --out ${WORK}/train)
