@@ -158,6 +158,7 @@ TEST_CASE("the batched decode calls make no heap allocation") {
     REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     constexpr std::size_t frames = 200;  // two passes of the 128-frame workspace
     std::vector<float> z_l(16, 0.25f), z_g(8, -0.5f), t(frames), local(frames * 144), global(frames * 6);
+    std::vector<float> z_l2(16, -0.5f), z_g2(8, 0.25f);  // the second character's latents
     for (std::size_t i = 0; i < frames; ++i) t[i] = nemf::frame_to_t(m, double(i) * 0.7);
     std::vector<float> binding(2 * 4096);
     nemf_test::aligned_buffer ws(nemf::batch_workspace_size_bytes(m, 128));
@@ -177,7 +178,8 @@ TEST_CASE("the batched decode calls make no heap allocation") {
 
     const long before = g_allocations.load();
     bool ok = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), 4096 * 4, b[0]).ok();
-    ok = ok && nemf::bind(m, z_g.data(), 16, z_l.data(), 8, binding.data() + 4096, 4096 * 4, b[1]).ok();
+    ok = ok && nemf::bind(m, z_l2.data(), z_l2.size(), z_g2.data(), z_g2.size(), binding.data() + 4096, 4096 * 4,
+                          b[1]).ok();
     for (std::size_t i = 0; i < frames; ++i) who[i] = b[i % 2];
     const std::size_t ws_bytes = nemf::batch_workspace_size_bytes(m, 128);
     ok = ok && nemf_test::frames_clip(b[0], t.data(), frames, ws.data(), ws_bytes, out) == nemf::status::ok;
