@@ -280,13 +280,15 @@ inline bool valid_options(const decode_options& opt) noexcept {
 // Which head rows a job's outputs need.
 struct needed_heads {
     bool local = false, global = false, joints = false, skeleton = false;
-    const segment_info* root = nullptr;  // the root_orientation_6d segment when the root is asked for
+    const segment_info* root = nullptr;       // the root_orientation_6d segment when the root is asked for
+    const segment_info* rotations = nullptr;  // the joint_rotations_6d segment when joints are asked for
 };
 inline needed_heads heads_for(const architecture& a, const frame_outputs& out) noexcept {
     needed_heads h;
     h.skeleton = out.local_rotations || out.local_quaternions || out.positions;
     h.joints = h.skeleton || out.joint_rotations;
     if (out.root_orientation) h.root = a.find_segment(channel_meaning::root_orientation_6d);
+    if (h.joints) h.rotations = a.find_segment(channel_meaning::joint_rotations_6d);
     const bool root_global = h.root != nullptr && h.root->head == head_id::global;
     h.local = out.local_head || h.joints || (h.root != nullptr && !root_global);
     h.global = out.global_head || root_global;
@@ -311,7 +313,7 @@ inline status post_process(const model& m, const float* local, const float* glob
         out.root_orientation[f] = rot::to_glm(r);
     }
     if (!h.joints) return status::ok;
-    const segment_info* rot_seg = a.find_segment(channel_meaning::joint_rotations_6d);
+    const segment_info* rot_seg = h.rotations;
     NEMF_ASSERT(rot_seg != nullptr);  // model::create guarantees exactly one
     float* g = ws + lay.joint_g;
     for (std::uint32_t j = 0; j < joints; ++j) rot::matrix_from_6d(local + rot_seg->first + 6 * j, g + 9 * j);
@@ -341,13 +343,21 @@ inline status post_process(const model& m, const float* local, const float* glob
     return status::ok;
 }
 
-// decode_job::validate; on success *model_out is the bindings' model and *capacity the frames per pass.
-inline status validate_job(const decode_job& job, const model** model_out, std::size_t* capacity) noexcept {
+// What validation found out about a job, for the decode that follows: the bindings' model (null when
+// there is nothing to decode), the frames per pass and the head rows the outputs need.
+struct checked_job {
+    const model* m = nullptr;
+    std::size_t capacity = 0;
+    needed_heads heads;
+};
+
+// decode_job::validate; on success `checked` describes the job (when not null).
+inline status validate_job(const decode_job& job, checked_job* checked) noexcept {
     const bool characters = job.binding_count != 1;
     if (characters && job.binding_count != job.count) return status::bad_argument;
     status s;
     const model* m = check_bindings(job.bindings, characters ? 1 : 0, job.count, s);
-    if (m == nullptr) return s;  // ok: no frames and nothing to read (*model_out stays null)
+    if (m == nullptr) return s;  // ok: no frames and nothing to read (checked->m stays null)
     if (!valid_options(job.options)) return status::bad_argument;
     const bool q8 = job.options.activations == activation_arithmetic::dynamic_int8;
     const architecture& a = m->arch();
@@ -363,18 +373,18 @@ inline status validate_job(const decode_job& job, const model** model_out, std::
     if (job.count != 0 && job.t == nullptr) return status::null_argument;
     for (std::size_t f = 0; f < job.count; ++f)
         if (!std::isfinite(job.t[f])) return status::non_finite_input;
-    if (model_out) *model_out = m;
-    if (capacity) *capacity = cap;
+    if (checked) *checked = checked_job{m, cap, h};
     return status::ok;
 }
 
 // The decode after validation. One: a one-frame job, which then never instantiates the batched pass.
 template <bool Q8, bool One>
-inline status run_job(const model& m, const decode_job& job, std::size_t cap) noexcept {
-    const architecture& a = m.arch();
-    const workspace_layout lay(a);
+inline status run_job(const decode_job& job, const checked_job& c) noexcept {
+    const model& m = *c.m;
+    const std::size_t cap = c.capacity;
+    const needed_heads& h = c.heads;
+    const workspace_layout lay(m.arch());
     const frame_outputs& out = job.outputs;
-    const needed_heads h = heads_for(a, out);
     if (job.count == 0 || (!h.local && !h.global)) return status::ok;
     const std::size_t step = job.binding_count != 1 ? 1 : 0;
     float* ws = align_workspace(job.workspace, job.workspace_bytes, lay.total(cap));
@@ -459,15 +469,14 @@ inline std::size_t batch_workspace_size_bytes(const model& m, std::size_t frames
     return detail::workspace_layout(m.arch()).total(detail::pass_capacity(frames)) * sizeof(float) + cache_line_bytes;
 }
 
-inline status decode_job::validate() const noexcept { return detail::validate_job(*this, nullptr, nullptr); }
+inline status decode_job::validate() const noexcept { return detail::validate_job(*this, nullptr); }
 
 inline status decode_job::run() const noexcept {
-    const model* m = nullptr;
-    std::size_t cap = 0;
-    const status s = detail::validate_job(*this, &m, &cap);
-    if (s != status::ok || m == nullptr) return s;
-    if (options.activations == activation_arithmetic::dynamic_int8) return detail::run_job<true, false>(*m, *this, cap);
-    return detail::run_job<false, false>(*m, *this, cap);
+    detail::checked_job c;
+    const status s = detail::validate_job(*this, &c);
+    if (s != status::ok || c.m == nullptr) return s;
+    if (options.activations == activation_arithmetic::dynamic_int8) return detail::run_job<true, false>(*this, c);
+    return detail::run_job<false, false>(*this, c);
 }
 
 inline decode_job decode_job::frames(std::size_t first, std::size_t n) const noexcept {
@@ -496,11 +505,10 @@ inline status decode_frame(const latent_binding& binding, float t, void* workspa
     job.workspace = workspace;
     job.workspace_bytes = workspace_bytes;
     job.outputs = outputs;
-    const model* m = nullptr;
-    std::size_t cap = 0;
-    const status s = detail::validate_job(job, &m, &cap);
-    if (s != status::ok || m == nullptr) return s;
-    return detail::run_job<false, true>(*m, job, cap);
+    detail::checked_job c;
+    const status s = detail::validate_job(job, &c);
+    if (s != status::ok || c.m == nullptr) return s;
+    return detail::run_job<false, true>(job, c);
 }
 
 }  // namespace nemf
