@@ -26,3 +26,4 @@
 #include "nemf/encoder.hpp"
 #include "nemf/solver.hpp"
 #include "nemf/inbetween.hpp"
+#include "nemf/soft_dtw.hpp"

@@ -5,6 +5,7 @@
 #include <doctest/doctest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 #include <string>
@@ -283,5 +284,25 @@ TEST_CASE("the latent solver's hot path makes no heap allocation") {
     CHECK(energy);
     CHECK(solved);
     CHECK(rep.iterations == 20);
+    CHECK(during == 0);
+}
+
+TEST_CASE("soft-DTW and its divergence (values and gradients) make no heap allocation") {
+    const std::uint32_t n = 128, m = 96, dim = 66;
+    std::vector<float> x(std::size_t{n} * dim), y(std::size_t{m} * dim);
+    for (std::size_t i = 0; i < x.size(); ++i) x[i] = 0.01f * static_cast<float>(i % 97);
+    for (std::size_t i = 0; i < y.size(); ++i) y[i] = 0.01f * static_cast<float>(i % 89);
+    std::vector<float> ws(nemf::soft_dtw_divergence_workspace_count(n, m)), gx(x.size()), gy(y.size());
+    float a = 0, b = 0;
+
+    const long before = g_allocations.load();
+    const nemf::result ra = nemf::soft_dtw(x.data(), n, y.data(), m, dim, 0.1f, ws.data(), ws.size(), &a, gx.data(), gy.data());
+    const nemf::result rb =
+        nemf::soft_dtw_divergence(x.data(), n, y.data(), m, dim, 0.1f, ws.data(), ws.size(), &b, gx.data(), gy.data());
+    const long during = g_allocations.load() - before;
+    CHECK(ra.ok());
+    CHECK(rb.ok());
+    CHECK(std::isfinite(a));
+    CHECK(std::isfinite(b));
     CHECK(during == 0);
 }
