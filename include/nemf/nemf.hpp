@@ -27,3 +27,4 @@
 #include "nemf/solver.hpp"
 #include "nemf/inbetween.hpp"
 #include "nemf/soft_dtw.hpp"
+#include "nemf/renavigate.hpp"

@@ -13,6 +13,7 @@
 
 #include "nemf/nemf.hpp"
 #include "nemf/solver.hpp"
+#include "nemf/renavigate.hpp"
 #include "test_support.hpp"
 #include "decode_support.hpp"
 
@@ -304,5 +305,41 @@ TEST_CASE("soft-DTW and its divergence (values and gradients) make no heap alloc
     CHECK(rb.ok());
     CHECK(std::isfinite(a));
     CHECK(std::isfinite(b));
+    CHECK(during == 0);
+}
+
+TEST_CASE("re-navigating (features, energy, Adam) makes no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const nemf::architecture& a = m.arch();
+    const std::uint32_t F = 48, J = a.num_joints;
+    std::vector<float> zl(a.z_l_size, 0.3f), zg(a.z_g_size, -0.2f), gl(a.z_l_size), gg(a.z_g_size);
+    std::vector<float> lr(F * J * 9), ro(F * 9), tr(F * 3), pos(F * J * 3), canon(F * J * 3), cosines(F), path(F * 3, 0.0f);
+    for (std::uint32_t f = 0; f < F; ++f) path[3 * f] = 0.04f * static_cast<float>(f);
+    nemf_test::aligned_buffer dws(nemf::decode_window_size_bytes(m, F));
+    nemf_test::aligned_buffer ws(nemf::renavigate_workspace_size_bytes(m, F, F));
+    nemf::motion_span s{F, J, lr.data(), ro.data(), tr.data(), pos.data()};
+    const float anchor[3] = {0, 0, 0};
+    nemf::renavigate_options opt;
+    opt.max_iterations = 5;
+    nemf::solver_report rep;
+    float e = 0.0f;
+
+    const long before = g_allocations.load();
+    const bool decoded = nemf::decode_window(m, zl.data(), zg.data(), 0, anchor, dws.data(), dws.size(), s).ok();
+    const bool features = nemf::renavigate_features(m, nemf::as_view(s), canon.data(), cosines.data()).ok();
+    const nemf::renavigate_reference ref{F, canon.data(), cosines.data()};
+    for (float& x : zl) x = -x;
+    const bool energy = nemf::renavigate_energy(m, path.data(), F, ref, opt, zl.data(), zg.data(), ws.data(), ws.size(), e,
+                                                gl.data(), gg.data()).ok();
+    const bool solved = nemf::renavigate(m, path.data(), F, ref, opt, zl.data(), zg.data(), ws.data(), ws.size(), rep).ok();
+    const long during = g_allocations.load() - before;
+    CHECK(decoded);
+    CHECK(features);
+    CHECK(energy);
+    CHECK(solved);
+    CHECK(rep.iterations == 5);
     CHECK(during == 0);
 }

@@ -125,6 +125,47 @@ inline void anchored_root_path(float* tp, const tape::tape_layout& tl, const sol
                                                       : anchor[k] + dt * static_cast<float>(trans[3 * f + k] - S0[k]);
 }
 
+// Reverse mode of anchored_root_path: adds to the velocity and height rows of the tape's head
+// gradients, given dE/dtrans (F x 3). A missing channel receives nothing.
+inline void anchored_root_path_backward(float* tp, const tape::tape_layout& tl, const solver_channels& ch, std::uint32_t F,
+                                        std::uint32_t up, float dt, std::uint32_t anchor_frame, const float* gtr) noexcept {
+    for (std::uint32_t k = 0; k < 3; ++k) {
+        if (k == up) {
+            if (!ch.height) continue;
+            float* dh = head_row(tp, tl, *ch.height, 0, true);
+            for (std::uint32_t f = 0; f < F; ++f) dh[f] += gtr[3 * f + k];
+            continue;
+        }
+        if (!ch.velocity) continue;
+        double total = 0.0, suffix = 0.0;
+        for (std::uint32_t f = 0; f < F; ++f) total += gtr[3 * f + k];
+        float* dv = head_row(tp, tl, *ch.velocity, k, true);
+        for (std::uint32_t f = F; f-- > 0;) {
+            dv[f] += dt * static_cast<float>(suffix - (f < anchor_frame ? total : 0.0));
+            suffix += gtr[3 * f + k];
+        }
+    }
+}
+
+// One Adam step (PyTorch's form, the learning rate after StepLR): z -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps),
+// with bc1 = 1 - beta1^(it+1), bc2 = 1 - beta2^(it+1); pow1 and pow2 carry beta1^it and beta2^it between steps.
+inline void adam_step(std::uint32_t it, float learning_rate, std::uint32_t lr_step, float lr_gamma, float beta1, float beta2,
+                      float eps, std::uint32_t Z, const float* g, float* am, float* av, float* z, double& pow1,
+                      double& pow2) noexcept {
+    std::uint32_t decays = it / lr_step;
+    double lr = learning_rate;
+    while (decays-- > 0) lr *= lr_gamma;
+    pow1 *= beta1;
+    pow2 *= beta2;
+    const float step = static_cast<float>(lr / (1.0 - pow1));
+    const float sq_bc2 = static_cast<float>(std::sqrt(1.0 - pow2));
+    for (std::uint32_t k = 0; k < Z; ++k) {
+        am[k] = beta1 * am[k] + (1.0f - beta1) * g[k];
+        av[k] = beta2 * av[k] + (1.0f - beta2) * g[k] * g[k];
+        z[k] -= step * am[k] / (std::sqrt(av[k]) / sq_bc2 + eps);
+    }
+}
+
 // Checks the target and the mask, and prepares the target's root-frame global rotations and
 // positions in the workspace. Returns the number of observed frames (0 on error, r set).
 inline std::uint32_t prepare_target(const model& m, const motion_view& tg, const std::uint8_t* observed, const solver_layout& lay,
@@ -263,22 +304,7 @@ inline result evaluate_energy(const model& m, const motion_view& tg, const std::
                 e_tr += std::fabs(d);
                 gtr[3 * f + k] = static_cast<float>(k_tr) * sign_of(d);
             }
-        if (want_grad) {
-            for (std::uint32_t k = 0; k < 3; ++k) {
-                if (k == up) {
-                    float* dh = head_row(tp, tl, *ch.height, 0, true);
-                    for (std::uint32_t f = 0; f < F; ++f) dh[f] += gtr[3 * f + k];
-                    continue;
-                }
-                double total = 0.0, suffix = 0.0;
-                for (std::uint32_t f = 0; f < F; ++f) total += gtr[3 * f + k];
-                float* dv = head_row(tp, tl, *ch.velocity, k, true);
-                for (std::uint32_t f = F; f-- > 0;) {
-                    dv[f] += dt * static_cast<float>(suffix - (f < f0 ? total : 0.0));
-                    suffix += gtr[3 * f + k];
-                }
-            }
-        }
+        if (want_grad) anchored_root_path_backward(tp, tl, ch, F, up, dt, f0, gtr);
     }
     double e_prior = 0.0;
     const std::uint32_t Z = a.z_l_size + a.z_g_size;
@@ -422,19 +448,8 @@ inline result solve_latents(const model& m, const motion_view& target, const std
             report.reason = stop_reason::converged;
             break;
         }
-        // Adam (PyTorch's form): z -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps).
-        std::uint32_t decays = it / opt.lr_step;
-        double lr = opt.learning_rate;
-        while (decays-- > 0) lr *= opt.lr_gamma;
-        bc1 *= opt.beta1;
-        bc2 *= opt.beta2;
-        const float step = static_cast<float>(lr / (1.0 - bc1));
-        const float sq_bc2 = static_cast<float>(std::sqrt(1.0 - bc2));
-        for (std::uint32_t k = 0; k < Z; ++k) {
-            am[k] = opt.beta1 * am[k] + (1.0f - opt.beta1) * g[k];
-            av[k] = opt.beta2 * av[k] + (1.0f - opt.beta2) * g[k] * g[k];
-            z[k] -= step * am[k] / (std::sqrt(av[k]) / sq_bc2 + opt.adam_eps);
-        }
+        detail::adam_step(it, opt.learning_rate, opt.lr_step, opt.lr_gamma, opt.beta1, opt.beta2, opt.adam_eps, Z, g, am, av, z,
+                          bc1, bc2);
     }
     report.iterations = it;
     report.best_energy = static_cast<float>(best_e);
