@@ -21,6 +21,9 @@ endif()
 # Latent-solver cost; benchmarks/solver_speed runs it beside the PyTorch reference.
 add_executable(solver_bench solver_bench.cpp)
 target_link_libraries(solver_bench PRIVATE nemf::nemf nemf_dev_flags)
+# Re-navigating cost; benchmarks/renavigate_speed runs it beside the PyTorch reference.
+add_executable(renavigate_bench renavigate_bench.cpp)
+target_link_libraries(renavigate_bench PRIVATE nemf::nemf nemf_dev_flags)
 
 # In-betweening evaluation on the shipped model's validation clips: SLERP,
 # inertialization and NeMF; needs the motion tools and nlohmann/json. Run by hand (see its header).

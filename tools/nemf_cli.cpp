@@ -7,6 +7,8 @@
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
 //                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet] [--mirror-average]
 //                  [--time-shifts N] [--shift-frames S]
+//   nemf renavigate MODEL REF.bvh -o OUT.bvh (--path PATH.json | --line METRES | --circle RADIUS | --sine A,P)
+//                   [--frames W] [--start SECONDS] [--iters N] [--method nemf|reroot] [--report R.json]
 // Tools may do file I/O and print; the library headers never do.
 #include <algorithm>
 #include <cmath>
@@ -26,6 +28,7 @@
 #include "motion/inbetween_tool.hpp"
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
+#include "motion/renavigate_tool.hpp"
 #include "nemf/nemf.hpp"
 
 namespace {
@@ -828,6 +831,197 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     return 0;
 }
 
+// ---------------------------------------------------------------------------------------------
+// renavigate (tools/motion/renavigate_tool.hpp does the work).
+
+struct renavigate_args {
+    std::string model, input, output, report, path, method = "nemf", sine, weights;
+    float lr = 0.1f;
+    double line = 0.0, circle = 0.0, start = 0.0;
+    unsigned frames = 0;  // 0: the model's clip length
+    unsigned iters = 600;
+};
+
+// The path of the command line: exactly one of --path, --line, --circle, --sine.
+bool renavigate_path_spec(const renavigate_args& args, bool line_given, bool circle_given, nemf::motion::path_spec& spec) {
+    using nemf::motion::path_kind;
+    const int given = int(!args.path.empty()) + int(line_given) + int(circle_given) + int(!args.sine.empty());
+    if (given != 1) {
+        std::cerr << "nemf renavigate: give exactly one of --path PATH.json, --line METRES, --circle RADIUS, --sine AMPLITUDE,PERIOD\n";
+        return false;
+    }
+    if (line_given) spec.kind = path_kind::line, spec.length = args.line;
+    if (circle_given) spec.kind = path_kind::circle, spec.radius = args.circle;
+    if (!args.sine.empty()) {
+        spec.kind = path_kind::sine;
+        const std::size_t comma = args.sine.find(',');
+        char* end = nullptr;
+        bool ok = comma != std::string::npos;
+        if (ok) {
+            const std::string a = args.sine.substr(0, comma), b = args.sine.substr(comma + 1);
+            spec.amplitude = std::strtod(a.c_str(), &end);
+            ok = !a.empty() && *end == '\0';
+            spec.period = std::strtod(b.c_str(), &end);
+            ok = ok && !b.empty() && *end == '\0';
+        }
+        if (!ok || !std::isfinite(spec.amplitude) || !(spec.period > 0.0) || !std::isfinite(spec.period)) {
+            std::cerr << "nemf renavigate: --sine takes AMPLITUDE,PERIOD in metres, a finite amplitude and a positive period (got '"
+                      << args.sine << "')\n";
+            return false;
+        }
+    }
+    if (!args.path.empty()) {
+        spec.kind = path_kind::points;
+        std::ifstream in(args.path);
+        if (!in) {
+            std::cerr << "nemf renavigate: cannot open '" << args.path << "'\n";
+            return false;
+        }
+        const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+        if (j.is_discarded() || !j.is_object() || !j.contains("points") || !j["points"].is_array()) {
+            std::cerr << "nemf renavigate: " << args.path << ": expected {\"points\": [[x, z], ...]}\n";
+            return false;
+        }
+        for (const auto& p : j["points"]) {
+            if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number()) {
+                std::cerr << "nemf renavigate: " << args.path << ": point " << spec.points.size() / 2
+                          << " is not a pair of numbers [x, z]\n";
+                return false;
+            }
+            spec.points.push_back(p[0].get<double>());
+            spec.points.push_back(p[1].get<double>());
+        }
+    }
+    return true;
+}
+
+int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle_given) {
+    using namespace nemf::motion;
+    path_spec spec;
+    if (!renavigate_path_spec(args, line_given, circle_given, spec)) return 2;
+    renavigate_settings settings;
+    if (args.method == "nemf") {
+        settings.method = renavigate_method::nemf;
+    } else if (args.method == "reroot") {
+        settings.method = renavigate_method::reroot;
+    } else {
+        std::cerr << "nemf renavigate: --method must be nemf or reroot (got '" << args.method << "')\n";
+        return 2;
+    }
+    if (!std::isfinite(args.start) || args.start < 0.0) {
+        std::cerr << "nemf renavigate: --start must be a non-negative number of seconds\n";
+        return 2;
+    }
+    blob_file f;
+    nemf::model m;
+    if (!load_model("renavigate", args.model, f, m)) return 1;
+    const std::uint32_t L = m.arch().clip_length;
+    const std::uint32_t W = args.frames ? args.frames : L;
+    if (W < 2 || W > L) {
+        std::cerr << "nemf renavigate: --frames must be between 2 and the model's clip length " << L << "\n";
+        return 2;
+    }
+    bvh_clip clip;
+    prepared_clip prep;
+    if (!load_clip("renavigate", args.input, m, clip, prep)) return 1;
+    const double fps = double(m.arch().fps);
+    const long long first = std::llround(args.start * fps);
+    const std::size_t T = prep.features.frames;
+    if (static_cast<unsigned long long>(first) + W > T) {
+        std::cerr << "nemf renavigate: " << args.input << " is too short: it has " << T << " frames at " << fps
+                  << " fps; a " << W << "-frame reference from --start " << args.start << " s (frame " << first << ") needs "
+                  << first + W << "\n";
+        return 1;
+    }
+    motion_window ref;
+    prep_result r = cut_window(prep, first, W, ref);
+    std::vector<float> path;
+    if (r) r = make_path(spec, ref, W, path);
+    if (!r) {
+        std::cerr << "nemf renavigate: " << r.message << "\n";
+        return 1;
+    }
+    settings.options.max_iterations = args.iters;
+    settings.options.learning_rate = args.lr;
+    if (!args.weights.empty()) {
+        float w[3];
+        char tail = 0;
+        if (std::sscanf(args.weights.c_str(), "%f,%f,%f%c", &w[0], &w[1], &w[2], &tail) != 3 || !(w[0] >= 0.0f) ||
+            !(w[1] >= 0.0f) || !(w[2] >= 0.0f) || !std::isfinite(w[0] + w[1] + w[2])) {
+            std::cerr << "nemf renavigate: --weights takes TRAJECTORY,POSITION,ANGLE, three finite numbers >= 0 (got '" << args.weights
+                      << "')\n";
+            return 2;
+        }
+        settings.options.trajectory = w[0], settings.options.position = w[1], settings.options.angle = w[2];
+    }
+    renavigate_outcome res;
+    r = run_renavigate(m, prep.poses.skel, ref, path, W, settings, res);
+    renavigate_measures met;
+    if (r) r = renavigate_measures_of(m, prep.poses.skel, res.motion, ref, path, prep.features.floor_height, met);
+    if (!r) {
+        std::cerr << "nemf renavigate: " << r.message << "\n";
+        return 1;
+    }
+    bvh_clip out;
+    r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(res.motion), cmu_unit_to_metres, out);
+    if (!r) {
+        std::cerr << "nemf renavigate: " << r.message << "\n";
+        return 1;
+    }
+    if (!write_clip("renavigate", out, args.output)) return 1;
+    std::printf("re-navigated %s (frames %lld..%lld at %g fps) with %s into %s: %u frames; %.1f ms\n", args.input.c_str(), first,
+                first + W - 1, fps, args.method.c_str(), args.output.c_str(), W, res.total_ms);
+    std::printf("trajectory error %.2f cm, style distance %.4g, foot skating %.3f cm (reference %.3f cm)\n", met.trajectory_error_cm,
+                met.style_distance, met.foot_skating_cm, met.foot_skating_reference_cm);
+    if (settings.method == renavigate_method::nemf)
+        std::printf("solve: %u iterations in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
+                    res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
+    if (!args.report.empty()) {
+        nlohmann::json j;
+        j["model"] = args.model;
+        j["input"] = args.input;
+        j["output"] = args.output;
+        j["method"] = args.method;
+        j["fps"] = fps;
+        j["frames"] = W;
+        j["start_frame"] = first;
+        const char* kinds[] = {"points", "line", "circle", "sine"};
+        nlohmann::json p;
+        p["kind"] = kinds[static_cast<int>(spec.kind)];
+        if (spec.kind == path_kind::line) p["length_m"] = spec.length;
+        if (spec.kind == path_kind::circle) p["radius_m"] = spec.radius;
+        if (spec.kind == path_kind::sine) p["amplitude_m"] = spec.amplitude, p["period_m"] = spec.period;
+        if (spec.kind == path_kind::points) p["file"] = args.path;
+        j["path"] = p;
+        nlohmann::json e;
+        e["trajectory_error_cm"] = met.trajectory_error_cm;
+        e["style_distance"] = met.style_distance;
+        e["foot_skating_cm"] = met.foot_skating_cm;
+        e["foot_skating_reference_cm"] = met.foot_skating_reference_cm;
+        e["definition"] = "trajectory error: mean over frames of the horizontal distance of the root to the path; style distance: "
+                          "the soft-DTW divergence (gamma 0.1) of canonical joint positions (include/nemf/renavigate.hpp) of the "
+                          "output against the reference; foot skating: the authors' src/evaluation.py over all frames, y up";
+        j["measures"] = e;
+        nlohmann::json solve;
+        solve["total_ms"] = res.total_ms;
+        if (settings.method == renavigate_method::nemf) {
+            solve["iterations"] = res.report.iterations;
+            solve["renavigate_ms"] = res.solve_ms;
+            solve["initial_energy"] = res.report.initial_energy;
+            solve["best_energy"] = res.report.best_energy;
+            solve["best_iteration"] = res.report.best_iteration;
+            solve["energy_per_iteration"] = res.energy;
+        }
+        j["solve"] = solve;
+        std::ofstream o(args.report);
+        if (!o || !(o << j.dump(2) << "\n")) {
+            std::cerr << "nemf renavigate: cannot write '" << args.report << "'\n";
+            return 1;
+        }
+    }
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -902,6 +1096,23 @@ int main(int argc, char** argv) {
     inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 16)")
         ->check(CLI::Range(1u, 100000u));
 
+    renavigate_args rn;
+    CLI::App* ren = app.add_subcommand("renavigate", "Redirect a BVH motion along a new root path, keeping its style (He et al. 2022: re-navigating)");
+    ren->add_option("MODEL", rn.model, "model blob (.nemf) with encoders")->required();
+    ren->add_option("REF", rn.input, "reference BVH (CMU skeleton)")->required();
+    ren->add_option("-o,--output", rn.output, "output BVH: W frames at the model's fps")->required();
+    ren->add_option("--path", rn.path, "target path as JSON {\"points\": [[x, z], ...]}: one ground point (metres) per output frame");
+    auto* line_opt = ren->add_option("--line", rn.line, "a straight path of METRES along the reference's first heading");
+    auto* circle_opt = ren->add_option("--circle", rn.circle, "a circle of RADIUS metres from the reference's first heading, at its pace");
+    ren->add_option("--sine", rn.sine, "AMPLITUDE,PERIOD (metres): a sine about the reference's first heading, at its pace");
+    ren->add_option("--frames", rn.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
+    ren->add_option("--start", rn.start, "reference start in seconds (default 0)");
+    ren->add_option("--iters", rn.iters, "Adam iterations for nemf (default 600)")->check(CLI::Range(0u, 100000u));
+    ren->add_option("--method", rn.method, "nemf (default) or reroot (the reference moved onto the path, no model)");
+    ren->add_option("--weights", rn.weights, "TRAJECTORY,POSITION,ANGLE energy weights (default 1,0.5,1: the authors')");
+    ren->add_option("--lr", rn.lr, "Adam learning rate (default 0.1)")->check(CLI::PositiveNumber);
+    ren->add_option("--report", rn.report, "JSON report: trajectory error, style distance, foot skating, solve time");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -912,6 +1123,7 @@ int main(int argc, char** argv) {
     if (*sample) return run_sample(sa);
     if (*interp) return run_interpolate(ia);
     if (*inb) return run_inbetween_cmd(ba, gap_opt->count() > 0, every_opt->count() > 0);
+    if (*ren) return run_renavigate_cmd(rn, line_opt->count() > 0, circle_opt->count() > 0);
     if (frames_opt->count() == 0 && seconds_opt->count() == 0) {
         std::cerr << "nemf decode: give --frames N or --seconds S\n";
         return 2;

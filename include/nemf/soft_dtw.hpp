@@ -14,7 +14,8 @@
 //   On failure nothing is written and the result names the bad argument: null_argument,
 //   bad_argument (n, m or dim zero, gamma not finite or <= 0, sizes that overflow), buffer_too_small,
 //   non_finite_input (a NaN or infinity in x or y).
-// * Cost: 3 n m Reals of workspace, O(n m dim) time (forward, backward and gradient passes).
+// * Cost: 4 n m Reals of workspace, O(n m dim) time (forward, backward and gradient passes); 2 exponentials
+//   and a logarithm per cell of the forward pass, none in the backward pass.
 #pragma once
 
 #include <cstddef>

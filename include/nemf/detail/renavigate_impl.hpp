@@ -19,7 +19,7 @@ namespace detail {
 struct renavigate_layout {
     solver_layout base;
     std::size_t rot = 0, pos = 0, canon = 0, dcanon = 0, cosv = 0, dcos = 0, tangent = 0, fwd = 0, fwd_len = 0;
-    std::size_t sdtw = 0, sdtw_count = 0, total = 0;
+    std::size_t self = 0, sdtw = 0, sdtw_count = 0, total = 0;
     renavigate_layout(const architecture& a, std::uint32_t frames, std::uint32_t reference_frames) noexcept
         : base(a, frames) {
         const std::size_t J = a.num_joints, F = frames;
@@ -34,6 +34,7 @@ struct renavigate_layout {
         take(tangent, F * 3);
         take(fwd, F * 3);
         take(fwd_len, F);
+        take(self, 2);  // sdtw(y, y) of the reference's positions and cosines: constant, computed once
         sdtw_count = soft_dtw_divergence_workspace_count(frames, reference_frames);
         take(sdtw, sdtw_count);
         total = o;
@@ -110,17 +111,22 @@ inline bool check_renavigate(const model& m, std::uint32_t frames, const renavig
 
 // Checks the path and the reference values, writes the network inputs and the path's tangents.
 inline bool prepare_renavigate(const model& m, const float* path, std::uint32_t F, const renavigate_reference& ref,
-                               const renavigate_layout& lay, float* ws, result& r) noexcept {
+                               const renavigate_options& o, const renavigate_layout& lay, float* ws, result& r) noexcept {
     if (!path) return fail(r, status::null_argument).text("path is null"), false;
     const std::uint32_t up = m.skeleton().up_axis, J = m.arch().num_joints;
     for (std::uint32_t f = 0; f < F; ++f)
         for (std::uint32_t k = 0; k < 3; ++k)
             if (k != up && !std::isfinite(path[3 * f + k]))
                 return fail(r, status::non_finite_input).text("path point ").num(f).text(" is not finite"), false;
-    if (!layers::all_finite(ref.canonical_positions, std::size_t{ref.frames} * J * 3) || !layers::all_finite(ref.cosines, ref.frames))
+    if (!sdtw_all_finite(ref.canonical_positions, std::size_t{ref.frames} * J * 3) || !sdtw_all_finite(ref.cosines, ref.frames))
         return fail(r, status::non_finite_input).text("the reference's features contain NaN or infinity"), false;
     for (std::uint32_t f = 0; f < F; ++f) ws[lay.base.times + f] = frame_to_t(m, f);
     path_tangents(path, F, up, ws + lay.tangent);
+    const float one = 1.0f;
+    ws[lay.self] = sdtw_core(ref.canonical_positions, ref.frames, ref.canonical_positions, ref.frames, 3 * J, o.gamma,
+                             ws + lay.sdtw, one, static_cast<float*>(nullptr), one, static_cast<float*>(nullptr));
+    ws[lay.self + 1] = sdtw_core(ref.cosines, ref.frames, ref.cosines, ref.frames, 1u, o.gamma, ws + lay.sdtw, one,
+                                 static_cast<float*>(nullptr), one, static_cast<float*>(nullptr));
     return true;
 }
 
@@ -174,19 +180,26 @@ inline result renavigate_evaluate(const model& m, const float* path, std::uint32
         cosv[f] = dot3(fwd + 3 * f, tangent + 3 * f);
     }
 
-    // The two soft-DTW divergences (their gradients scaled by the weights below).
+    // The two soft-DTW divergences D = sdtw(x, y) - (sdtw(x, x) + sdtw(y, y)) / 2, the reference's
+    // sdtw(y, y) from prepare_renavigate; their gradients are scaled by the weights below.
     float* dcanon = ws + lay.dcanon;
     float* dcos = ws + lay.dcos;
-    float d_pos = 0.0f, d_ang = 0.0f;
+    const float one = 1.0f, minus_half = -0.5f;
+    float* none = nullptr;
+    double d_pos = 0.0, d_ang = 0.0;
     if (o.position != 0.0f) {
-        r = soft_dtw_divergence(canon, F, ref.canonical_positions, ref.frames, 3 * J, o.gamma, ws + lay.sdtw, lay.sdtw_count,
-                                &d_pos, want_grad ? dcanon : nullptr);
-        if (!r) return r;
+        float* g = want_grad ? dcanon : nullptr;
+        if (g) sdtw_zero(g, std::size_t{F} * J * 3);
+        const float xy = sdtw_core(canon, F, ref.canonical_positions, ref.frames, 3 * J, o.gamma, ws + lay.sdtw, one, g, one, none);
+        const float xx = sdtw_core(canon, F, canon, F, 3 * J, o.gamma, ws + lay.sdtw, minus_half, g, minus_half, g);
+        d_pos = double(xy) - 0.5 * (double(xx) + ws[lay.self]);
     }
     if (o.angle != 0.0f) {
-        r = soft_dtw_divergence(cosv, F, ref.cosines, ref.frames, 1, o.gamma, ws + lay.sdtw, lay.sdtw_count, &d_ang,
-                                want_grad ? dcos : nullptr);
-        if (!r) return r;
+        float* g = want_grad ? dcos : nullptr;
+        if (g) sdtw_zero(g, F);
+        const float xy = sdtw_core(cosv, F, ref.cosines, ref.frames, 1u, o.gamma, ws + lay.sdtw, one, g, one, none);
+        const float xx = sdtw_core(cosv, F, cosv, F, 1u, o.gamma, ws + lay.sdtw, minus_half, g, minus_half, g);
+        d_ang = double(xy) - 0.5 * (double(xx) + ws[lay.self + 1]);
     }
 
     // The trajectory term: the decoded root path from the path's first point.
@@ -301,7 +314,7 @@ inline result renavigate_features(const model& m, const motion_view& motion, flo
                r;
     if (!layers::all_finite(motion.root_orientation, std::size_t{F} * 9) ||
         !layers::all_finite(motion.root_translation, std::size_t{F} * 3) ||
-        !layers::all_finite(motion.positions, std::size_t{F} * J * 3))
+        !detail::sdtw_all_finite(motion.positions, std::size_t{F} * J * 3))
         return detail::fail(r, status::non_finite_input).text("the reference contains NaN or infinity"), r;
     for (std::uint32_t f = 0; f < F; ++f) {
         const float* R = motion.root_orientation + std::size_t{f} * 9;
@@ -354,7 +367,7 @@ inline result renavigate_energy(const model& m, const float* path, std::uint32_t
         return detail::fail(r, status::null_argument).text("pass both gradient pointers or neither"), r;
     const detail::renavigate_layout lay(a, frames, reference.frames);
     float* ws = detail::renavigate_workspace(m, frames, reference.frames, lay, workspace, workspace_bytes, r);
-    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, lay, ws, r)) return r;
+    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, opt, lay, ws, r)) return r;
     double e = 0.0;
     r = detail::renavigate_evaluate(m, path, frames, reference, opt, ch, lay, ws, z_l, z_g, want_grad, e, grad_z_l, grad_z_g);
     energy = static_cast<float>(e);
@@ -376,7 +389,7 @@ inline result renavigate(const model& m, const float* path, std::uint32_t frames
         return detail::fail(r, status::bad_argument).text("learning rate, schedule or Adam parameters out of range"), r;
     const detail::renavigate_layout lay(a, frames, reference.frames);
     float* ws = detail::renavigate_workspace(m, frames, reference.frames, lay, workspace, workspace_bytes, r);
-    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, lay, ws, r)) return r;
+    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, opt, lay, ws, r)) return r;
 
     const detail::solver_layout& bl = lay.base;
     const std::uint32_t Zl = a.z_l_size, Z = a.z_l_size + a.z_g_size;

@@ -5,7 +5,8 @@
 // soft-min is itself), which is the usual (n + 1) x (m + 1) table with infinite borders without
 // the infinities. The backward pass (Cuturi & Blondel, Algorithm 2) walks the same cells in reverse:
 //   E[i][j] = sum over successors s in {(i+1, j), (i, j+1), (i+1, j+1)} of E[s] exp((R[s] - D[s] - R[i][j]) / g),
-// E[n-1][m-1] = 1; R[s] - D[s] is the soft-min that read R[i][j], so every exponent is <= 0 (no overflow).
+// E[n-1][m-1] = 1; R[s] - D[s] is the soft-min that read R[i][j], so exp(...) is the weight that soft-min gave
+// R[i][j], kept from the forward pass (no exponential in the backward pass, none above 1).
 // E is d sdtw / d D; the chain rule through D[i][j] = |x_i - y_j|^2 gives the sequences' gradients.
 #pragma once
 
@@ -22,8 +23,8 @@ namespace nemf {
 inline std::size_t soft_dtw_workspace_count(std::uint32_t n, std::uint32_t m) noexcept {
     const std::size_t cells = static_cast<std::size_t>(n) * m;  // fits: 32-bit n, m and a 64-bit size_t,
     if (n != 0 && cells / n != m) return 0;                      // checked for 32-bit size_t
-    if (cells > std::numeric_limits<std::size_t>::max() / 3) return 0;
-    return 3 * cells;
+    if (cells > std::numeric_limits<std::size_t>::max() / 4) return 0;
+    return 4 * cells;
 }
 
 inline std::size_t soft_dtw_divergence_workspace_count(std::uint32_t n, std::uint32_t m) noexcept {
@@ -91,33 +92,56 @@ Real sdtw_softmin(Real a, Real b, Real c, int count, Real gamma) noexcept {
 
 // sdtw(x, y); adds sx * d sdtw / dx into gx and sy * d sdtw / dy into gy (each when not null).
 // gx and gy may be the same array (x and y the same sequence). Arguments are valid (sdtw_check).
+// Workspace: R (n m), then the soft-min weights of every cell over its three predecessors (3 n m):
+// W[c][k] = exp(-(R[pred_k] - min) / g) / sum, the derivative of the cell's soft-min by that predecessor;
+// the backward pass then needs no exponential (E[c] = sum over successors s of E[s] W[s][k(s -> c)],
+// Algorithm 2's exp((R[s] - D[s] - R[c]) / g) being W[s][k] exactly), and E overwrites R.
 template <class Real>
 Real sdtw_core(const Real* x, std::uint32_t n, const Real* y, std::uint32_t m, std::uint32_t dim, Real gamma,
                Real* ws, Real sx, Real* gx, Real sy, Real* gy) noexcept {
     const std::size_t cells = static_cast<std::size_t>(n) * m;
-    Real* D = ws;
-    Real* R = ws + cells;
-    Real* E = ws + 2 * cells;
-    for (std::uint32_t i = 0; i < n; ++i)
+    Real* R = ws;
+    Real* W = ws + cells;  // per cell: diagonal (i-1, j-1), up (i-1, j), left (i, j-1)
+    const bool grad = gx || gy;
+    for (std::uint32_t i = 0; i < n; ++i) {
+        const Real* xi = x + static_cast<std::size_t>(i) * dim;
         for (std::uint32_t j = 0; j < m; ++j) {
-            const Real* xi = x + static_cast<std::size_t>(i) * dim;
             const Real* yj = y + static_cast<std::size_t>(j) * dim;
-            Real d = 0;
-            for (std::uint32_t k = 0; k < dim; ++k) d += (xi[k] - yj[k]) * (xi[k] - yj[k]);
-            D[static_cast<std::size_t>(i) * m + j] = d;
-        }
-    for (std::uint32_t i = 0; i < n; ++i)
-        for (std::uint32_t j = 0; j < m; ++j) {
+            // |x_i - y_j|^2 in four partial sums (a fixed order: independent of the build's vector width).
+            Real d0 = 0, d1 = 0, d2 = 0, d3 = 0;
+            std::uint32_t k = 0;
+            for (; k + 4 <= dim; k += 4) {
+                const Real e0 = xi[k] - yj[k], e1 = xi[k + 1] - yj[k + 1], e2 = xi[k + 2] - yj[k + 2], e3 = xi[k + 3] - yj[k + 3];
+                d0 += e0 * e0, d1 += e1 * e1, d2 += e2 * e2, d3 += e3 * e3;
+            }
+            for (; k < dim; ++k) d0 += (xi[k] - yj[k]) * (xi[k] - yj[k]);
+            const Real d = (d0 + d1) + (d2 + d3);
             const std::size_t c = static_cast<std::size_t>(i) * m + j;
-            Real soft = 0;
-            if (i > 0 && j > 0) soft = sdtw_softmin(R[c - m - 1], R[c - m], R[c - 1], 3, gamma);
-            else if (i > 0) soft = R[c - m];
-            else if (j > 0) soft = R[c - 1];
-            R[c] = D[c] + soft;
+            Real soft = 0, wd = 0, wu = 0, wl = 0;
+            if (i > 0 && j > 0) {
+                const Real a = R[c - m - 1], b = R[c - m], l = R[c - 1];
+                Real lo = a < b ? a : b;
+                lo = l < lo ? l : lo;
+                // The minimum's term is exp(0) = 1: two exponentials per cell.
+                const Real ea = a == lo ? Real(1) : std::exp(-(a - lo) / gamma);
+                const Real eb = b == lo ? Real(1) : std::exp(-(b - lo) / gamma);
+                const Real el = l == lo ? Real(1) : std::exp(-(l - lo) / gamma);
+                const Real sum = ea + eb + el;  // >= 1: the minimum's term is exp(0)
+                soft = lo - gamma * std::log(sum);
+                wd = ea / sum, wu = eb / sum, wl = el / sum;
+            } else if (i > 0) {
+                soft = R[c - m], wu = 1;
+            } else if (j > 0) {
+                soft = R[c - 1], wl = 1;
+            }
+            R[c] = d + soft;
+            if (grad) W[3 * c] = wd, W[3 * c + 1] = wu, W[3 * c + 2] = wl;
         }
+    }
     const Real value = R[cells - 1];
-    if (!gx && !gy) return value;
+    if (!grad) return value;
 
+    Real* E = R;  // R is not read again
     for (std::uint32_t i = n; i-- > 0;)
         for (std::uint32_t j = m; j-- > 0;) {
             const std::size_t c = static_cast<std::size_t>(i) * m + j;
@@ -126,9 +150,9 @@ Real sdtw_core(const Real* x, std::uint32_t n, const Real* y, std::uint32_t m, s
                 continue;
             }
             Real e = 0;
-            if (i + 1 < n) e += E[c + m] * std::exp((R[c + m] - D[c + m] - R[c]) / gamma);
-            if (j + 1 < m) e += E[c + 1] * std::exp((R[c + 1] - D[c + 1] - R[c]) / gamma);
-            if (i + 1 < n && j + 1 < m) e += E[c + m + 1] * std::exp((R[c + m + 1] - D[c + m + 1] - R[c]) / gamma);
+            if (i + 1 < n) e += E[c + m] * W[3 * (c + m) + 1];
+            if (j + 1 < m) e += E[c + 1] * W[3 * (c + 1) + 2];
+            if (i + 1 < n && j + 1 < m) e += E[c + m + 1] * W[3 * (c + m + 1)];
             E[c] = e;
         }
     for (std::uint32_t i = 0; i < n; ++i)
