@@ -6,12 +6,13 @@
 #   3. The tests and the CLI under AddressSanitizer + UndefinedBehaviorSanitizer.
 #   4. Short libFuzzer runs over blob validation and decode, and over the BVH reader (clang-14).
 #   5. The C++ tests cross-built for aarch64 and run under qemu-user.
-#   6. The Cortex-M4F/M7 firmware example (decode from a const array in flash), with its code size and RAM.
+#   6. The Cortex-M firmware examples (decode from a const array in flash), booted under qemu-system-arm
+#      and compared with the host (examples/firmware/run_qemu.sh), with code size, RAM and instructions per frame.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/deps.sh
 nemf_install_deps "${NEMF_BASE_DEPS[@]}" clang-14 libclang-rt-14-dev g++-aarch64-linux-gnu qemu-user \
-                  gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib
+                  gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
 
 jobs=$(nproc)
 # The later stages generate nothing: they read the golden and precision models the release stage made
@@ -56,6 +57,6 @@ cmake --build build/aarch64 -j "$jobs"
 ctest --test-dir build/aarch64 --output-on-failure -j 1
 
 echo "== 6/6 Cortex-M firmware example (${SECONDS} s since start)"
-bash examples/firmware/build.sh
+bash examples/firmware/run_qemu.sh
 
 echo "== all nemf test stages passed in ${SECONDS} s"

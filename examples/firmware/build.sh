@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Builds the firmware examples and prints code size and RAM:
-#   main.cpp        float decoder, Cortex-M4F and Cortex-M7 (hardware single-precision FPU);
-#   main_fixed.cpp  integer-only decoder (include/nemf/fixed_point.hpp), Cortex-M0+ (no FPU) and
-#                   Cortex-M4 built with -mfloat-abi=soft; the script fails if the decode loop calls a
-#                   soft-float routine.
+# Builds the firmware examples as bootable images for QEMU boards and prints code size and RAM:
+#   main.cpp        float decoder, Cortex-M4F (mps2-an386) and Cortex-M7 (mps2-an500), hardware
+#                   single-precision FPU;
+#   main_fixed.cpp  integer-only decoder (include/nemf/fixed_point.hpp), Cortex-M0 (microbit, 16 KB RAM),
+#                   Cortex-M3 (mps2-an385) and Cortex-M4 built with -mfloat-abi=soft (mps2-an386); the
+#                   script fails if the decode loop calls a soft-float routine.
+# Each image links fw_runtime.cpp (vector table, startup, semihosting output) with mps2.ld or
+# microbit.ld; run_qemu.sh runs them. NEMF_FW_FRAMES (default 8) is the number of frames each decodes.
 # Debian: gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib.
 #   bash examples/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
@@ -17,22 +20,25 @@ mkdir -p "$out/deps"
 ln -sfn /usr/include/glm "$out/deps/glm"
 /usr/bin/python3 -m nemf_tools.blob_to_c "$model" -o "$out/model_data.h"
 /usr/bin/python3 -m nemf_tools.blob_to_c "$fixed_model" -o "$out/model_data_fixed.h"
+fw=examples/firmware
 common=(-std=c++17 -O2 -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections -Wall -Wextra
-        -Iinclude -isystem "$out/deps" -I"$out" --specs=nosys.specs -Wl,--gc-sections)
+        -DNEMF_FW_FRAMES="${NEMF_FW_FRAMES:-8}" -Iinclude -isystem "$out/deps" -I"$out" -I"$fw"
+        --specs=nosys.specs -nostartfiles -L"$fw" -Wl,--gc-sections "$fw/fw_runtime.cpp")
 for cpu in m4 m7; do
   case $cpu in
-    m4) flags=(-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard) ;;
-    m7) flags=(-mcpu=cortex-m7 -mthumb -mfpu=fpv5-sp-d16 -mfloat-abi=hard) ;;
+    m4) flags=(-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -T mps2.ld) ;;
+    m7) flags=(-mcpu=cortex-m7 -mthumb -mfpu=fpv5-sp-d16 -mfloat-abi=hard -T mps2.ld) ;;
   esac
   arm-none-eabi-g++ "${flags[@]}" "${common[@]}" examples/firmware/main.cpp -o "$out/nemf_firmware_$cpu.elf"
   echo "== Cortex-$cpu ($model): text = code + flash constants (model), data + bss = RAM"
   arm-none-eabi-size "$out/nemf_firmware_$cpu.elf"
 done
 
-for cpu in m0plus m4soft; do
+for cpu in m0 m3 m4soft; do
   case $cpu in
-    m0plus) flags=(-mcpu=cortex-m0plus -mthumb -mfloat-abi=soft) ;;
-    m4soft) flags=(-mcpu=cortex-m4 -mthumb -mfloat-abi=soft) ;;
+    m0) flags=(-mcpu=cortex-m0 -mthumb -mfloat-abi=soft -T microbit.ld) ;;
+    m3) flags=(-mcpu=cortex-m3 -mthumb -mfloat-abi=soft -T mps2.ld) ;;
+    m4soft) flags=(-mcpu=cortex-m4 -mthumb -mfloat-abi=soft -T mps2.ld) ;;
   esac
   elf="$out/nemf_firmware_fixed_$cpu.elf"
   arm-none-eabi-g++ "${flags[@]}" "${common[@]}" examples/firmware/main_fixed.cpp -o "$elf"
