@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the firmware examples (build.sh) and boots each under qemu-system-arm, then compares its outputs
 # with the same example built for the host:
-#   mps2-an385  Cortex-M3              main_fixed.cpp (integer path)  must be bit-identical to the host
+#   microbit    Cortex-M0, 16 KB RAM   main_fixed.cpp (integer path)  must be bit-identical to the host
+#   mps2-an385  Cortex-M3              main_fixed.cpp                 bit-identical
 #   mps2-an386  Cortex-M4 (soft float) main_fixed.cpp                 bit-identical
 #   mps2-an386  Cortex-M4F             main.cpp (float path)          within NEMF_FW_FLOAT_TOL of the host
 #   mps2-an500  Cortex-M7              main.cpp                       within NEMF_FW_FLOAT_TOL
@@ -9,6 +10,8 @@
 # (text + data), RAM (data + bss + the peak stack, measured by painting: fw_runtime.cpp), and
 # instructions per decoded frame (QEMU -icount shift=0: 1 ns of virtual time per instruction; the
 # firmware's SysTick ticks are turned into instructions by its calibration loop of 2,000,000).
+# The integer example must fit 16 KB of RAM, stack included (it runs on the 16 KB microbit; the script
+# checks the figure on every integer target).
 # Every QEMU run is under `timeout` (NEMF_QEMU_TIMEOUT s, default 60): a board that locks up or never
 # exits is reported as a failure. Exit status 0 only when every target booted, finished and matched.
 # Debian: qemu-system-arm gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib g++.
@@ -34,6 +37,7 @@ failures=0
 fail() { echo "FAIL $*" >&2; failures=$((failures + 1)); }
 # target  board  cpu  path  model
 targets=(
+  "m0 microbit cortex-m0 int $fixed_model"
   "m3 mps2-an385 cortex-m3 int $fixed_model"
   "m4soft mps2-an386 cortex-m4 int $fixed_model"
   "m4 mps2-an386 cortex-m4 float $model"
@@ -55,6 +59,9 @@ for t in "${targets[@]}"; do
   calib=$(sed -n 's/^calibration \([0-9]*\) ticks per 2000000 instructions$/\1/p' "$log")
   ticks=$(sed -n 's/^decode ticks \([0-9]*\) frames [0-9]*$/\1/p' "$log")
   stack=$(sed -n 's/^stack peak \([0-9]*\)bytes of .*/\1/p' "$log")
+  if [ -z "$calib" ] || [ "$calib" -eq 0 ] || [ -z "$ticks" ] || [ -z "$stack" ]; then
+    fail "$name: the run did not print its calibration, decode ticks and peak stack"; continue
+  fi
   read -r text data bss < <(arm-none-eabi-size "$elf" | awk 'NR == 2 {print $1, $2, $3}')
   blob_bytes=$(stat -c %s "$blob")
   if [ "$path" = int ]; then
@@ -79,8 +86,22 @@ sys.exit(0 if worst <= tol else 1)
 PY
     ); then :; else fail "$name: float outputs: $match"; fi
   fi
+  ram=$((data + bss + stack))
+  if [ "$path" = int ] && [ "$ram" -gt 16384 ]; then fail "$name: the integer example needs $ram bytes of RAM, over 16 KB"; fi
   ipf=$(( (ticks * 2000000 + calib * NEMF_FW_FRAMES / 2) / (calib * NEMF_FW_FRAMES) ))
-  echo "nemf-fw: target=$name board=$board cpu=$cpu path=$path model=$(basename "$blob") code=$((text - blob_bytes)) flash=$((text + data)) ram=$((data + bss + stack)) data_bss=$((data + bss)) stack_peak=$stack instructions_per_frame=$ipf frames=$NEMF_FW_FRAMES outputs: $match"
+  echo "nemf-fw: target=$name board=$board cpu=$cpu path=$path model=$(basename "$blob") code=$((text - blob_bytes)) flash=$((text + data)) ram=$ram data_bss=$((data + bss)) stack_peak=$stack instructions_per_frame=$ipf frames=$NEMF_FW_FRAMES outputs: $match"
+done
+# The fault path: an image that reads an unmapped address must report the fault and exit with failure.
+for t in "cortex-m0 microbit.ld microbit" "cortex-m3 mps2.ld mps2-an385"; do
+  read -r cpu ld board <<< "$t"
+  arm-none-eabi-g++ -mcpu="$cpu" -mthumb -O2 -std=c++17 -fno-exceptions -fno-rtti --specs=nosys.specs -nostartfiles \
+    -L"$fw" -T "$ld" -I"$fw" "$fw/fw_runtime.cpp" "$fw/fault_test.cpp" -o "$out/fault_test_$board.elf"
+  rc=0
+  timeout "$limit" qemu-system-arm -M "$board" -nographic -monitor none -serial none \
+    -semihosting-config enable=on,target=native -kernel "$out/fault_test_$board.elf" > "$out/qemu_fault_$board.txt" 2>&1 || rc=$?
+  if [ "$rc" -eq 1 ] && grep -q '^FAULT exception 3 pc ' "$out/qemu_fault_$board.txt"; then
+    echo "fault check: $board reported the fault ($(grep '^FAULT' "$out/qemu_fault_$board.txt")) and exited with status 1"
+  else fail "fault check: $board (status $rc) did not report its fault"; fi
 done
 if [ "$failures" -ne 0 ]; then echo "run_qemu.sh: $failures target(s) failed" >&2; exit 1; fi
 echo "run_qemu.sh: every target booted, finished and matched the host"

@@ -237,7 +237,10 @@ struct encoder_program {
     const float* input_mean = nullptr;  // (input_channels) or null
     const float* input_std = nullptr;
     std::uint64_t buffer_floats = 0;  // floats per buffer (the largest C*T any op writes)
-    encoder_op_info ops[blob_layout::max_encoder_ops] = {};
+    // The program's bytes in the blob (LENC / GENC), validated by create. The ops are not kept resolved
+    // here (64 of them would add 4.9 KB per encoder to a model on 32-bit targets): encode() resolves
+    // them from these bytes one by one, in order (detail::encoder_reader).
+    const unsigned char* section = nullptr;
 };
 
 // The integer-only decoder's parameters (FXPT section, weights_format.md §10), used with the int8 /
@@ -274,6 +277,10 @@ struct validate_options {
     bool verify_checksum = true;  // skip only for bytes you already trust (the CRC reads every byte)
     bool verify_finite = true;    // reject NaN/inf weights
 };
+
+namespace detail {
+struct encoder_reader;
+}
 
 class model {
 public:
@@ -348,6 +355,8 @@ private:
     encoder_program local_encoder_{};
     encoder_program global_encoder_{};
     fixed_program fixed_{};
+    static void reset(model& m) noexcept;  // m = a default (invalid) model, built in place
+    friend struct detail::encoder_reader;  // reads the tensor table to resolve encoder ops
 };
 
 }  // namespace nemf

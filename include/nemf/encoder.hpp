@@ -50,8 +50,10 @@ inline status encode(const model& m, encoder_id id, const float* features, std::
             x0[std::size_t{c} * p.input_frames + t] = v;
         }
 
+    detail::encoder_reader ops(m, id);
     for (std::uint32_t i = 0; i < p.num_ops; ++i) {
-        const encoder_op_info& op = p.ops[i];
+        encoder_op_info op;
+        if (!ops.next(op)) return status::invalid_model;
         const float* src = buffer(op.src);
         float* dst = buffer(op.dst);
         const std::size_t n = std::size_t{op.out_channels} * op.out_frames;

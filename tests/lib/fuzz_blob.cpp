@@ -1,7 +1,8 @@
 // libFuzzer target: any byte string through model::create (with and without the checksum, which
 // would otherwise stop almost every mutation) and, when accepted, bind + decode of a few frames, with
 // the float decoder (single frames, batched, batched with 8-bit dynamic activations) and, when the blob has
-// an FXPT section, the integer-only one.
+// an FXPT section, the integer-only one; and the encoders the blob has (encode resolves their ops from the
+// blob bytes), when their buffers are small.
 // ASan/UBSan turn any out-of-bounds read or undefined behaviour into a crash the fuzzer reports.
 #include <cstddef>
 #include <cstdint>
@@ -26,6 +27,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     o.verify_checksum = false;
     if (!nemf::model::create(bytes, size, m, o).ok()) return 0;
 
+    for (nemf::encoder_id id : {nemf::encoder_id::local, nemf::encoder_id::global}) {
+        const nemf::encoder_program& e = m.encoder(id);
+        const std::size_t n = std::size_t{e.input_channels} * e.input_frames;
+        const std::size_t wsn = nemf::encoder_workspace_size_bytes(m, id);
+        if (!e.present || n > (1u << 16) || wsn > (std::size_t{1} << 22)) continue;
+        std::vector<float> x(n, 0.25f), mu(e.output_size);
+        std::vector<unsigned char> ews(wsn);
+        nemf::encode(m, id, x.data(), x.size(), ews.data(), ews.size(), mu.data());
+    }
     const auto& a = m.arch();
     if (m.has_fixed_point()) {
         std::vector<std::int16_t> zq_l(a.z_l_size, 3000), zq_g(a.z_g_size, -32768);

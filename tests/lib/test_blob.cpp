@@ -255,6 +255,31 @@ TEST_CASE("each kind of bad blob gets its own code and a message") {
     CHECK(r.code == nemf::status::bad_skeleton);
 }
 
+TEST_CASE("a failed create leaves its output a default model, also over a valid one it had begun to refill") {
+    const aligned_buffer good = load_fixture("small_v1.nemf");
+    nemf::model m;
+    REQUIRE(nemf::model::create(good.data(), good.size(), m).ok());
+    REQUIRE(m.arch().num_layers > 0);
+    // z_l 16 -> 17: refused by the tensor shapes, after create has read the architecture into `m`.
+    aligned_buffer b = good;
+    put_u32(b.data() + section_offset(good, nemf::blob_layout::kind_arch) + 16, 17);
+    nemf::validate_options o;
+    o.verify_checksum = false;
+    CHECK(nemf::model::create(b.data(), b.size(), m, o).code == nemf::status::shape_mismatch);
+    CHECK_FALSE(m.valid());
+    const nemf::model fresh;
+    CHECK(m.arch().num_layers == fresh.arch().num_layers);
+    CHECK(m.arch().z_l_size == fresh.arch().z_l_size);
+    CHECK(m.arch().global_head_layer == fresh.arch().global_head_layer);
+    CHECK(m.arch().layers[0].in_features == fresh.arch().layers[0].in_features);
+    CHECK(m.tensor_count() == 0);
+    CHECK(m.format() == 0);
+    CHECK_FALSE(m.has_skeleton());
+    // And a valid blob afterwards makes it valid again.
+    REQUIRE(nemf::model::create(good.data(), good.size(), m).ok());
+    CHECK(m.arch().z_l_size == 16);
+}
+
 TEST_CASE("every truncation is rejected") {
     const aligned_buffer good = load_fixture("small_v1.nemf");
     std::size_t rejected = 0, restructured = 0;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "nemf/nemf.hpp"
@@ -147,4 +148,28 @@ TEST_CASE("malformed encoder programs are refused with bad_encoder or shape_mism
     CHECK(edit(op0 + 0, 10).code == nemf::status::bad_encoder);    // linear_out before the end
     const nemf::result r = edit(op0 + 4, 3);
     CHECK(std::string(r.message).find("LENC") != std::string::npos);
+}
+
+TEST_CASE("encode resolves the ops from the blob: bytes changed after create give invalid_model, not a bad read") {
+    encoder_model em;
+    const std::uint64_t lenc = section_offset(em.bytes, nemf::blob_layout::kind_local_encoder);
+    REQUIRE(lenc != 0);
+    aligned_buffer b = em.bytes;
+    nemf::model m;
+    REQUIRE(nemf::model::create(b.data(), b.size(), m).ok());
+    const nemf::encoder_program& lp = m.encoder(nemf::encoder_id::local);
+    std::vector<float> x(std::size_t{lp.input_channels} * lp.input_frames, 0.1f), mu(lp.output_size);
+    aligned_buffer ws(nemf::encoder_workspace_size_bytes(m, nemf::encoder_id::local));
+    CHECK(nemf::encode(m, nemf::encoder_id::local, x.data(), x.size(), ws.data(), ws.size(), mu.data()) == nemf::status::ok);
+    const std::size_t op0 = 32, op1 = 32 + 48;
+    for (const auto& change : {std::pair<std::size_t, std::uint32_t>{op0 + 0, 99},   // unknown opcode
+                               {op0 + 12, 70000},                                    // tensor index out of range
+                               {op1 + 4, 7}}) {                                      // a buffer that does not exist
+        aligned_buffer c = b;
+        nemf::model mc;
+        REQUIRE(nemf::model::create(c.data(), c.size(), mc).ok());
+        put_u32(c.data() + lenc + change.first, change.second);
+        CHECK(nemf::encode(mc, nemf::encoder_id::local, x.data(), x.size(), ws.data(), ws.size(), mu.data()) ==
+              nemf::status::invalid_model);
+    }
 }

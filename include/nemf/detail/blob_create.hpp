@@ -4,35 +4,46 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <new>
+#include <type_traits>
 
 namespace nemf {
 
 // The steps of weights_format.md §8 in order, each by its reader; the first failure is the result.
+// The readers fill `out` in place (no second model on the stack: create's frame stays small on
+// microcontrollers); `out` becomes valid only at the end (bytes_ is set last), and a failure resets it.
+// Resetting constructs a default model in place (placement new: no allocation); `out = model{}` would
+// build the default model on the stack first (5 KB on 32-bit ARM).
+inline void model::reset(model& m) noexcept {
+    static_assert(std::is_trivially_destructible<model>::value, "reset() constructs over a live model");
+    ::new (static_cast<void*>(&m)) model();
+}
+
 inline result model::create(const void* data, std::size_t size, model& out, const validate_options& options) noexcept {
     result r;
-    out = model{};
+    reset(out);
     detail::blob_header h;
     detail::blob_sections s;
-    model m;
+    model& m = out;
     detail::tensor_table tt;
     detail::decoder_tensors d;
-    if (!detail::read_header(data, size, h, r) || !detail::verify_checksum(h, options, r) ||
-        !detail::read_section_table(h, s, r) || !detail::read_architecture(s.arch.data, m.arch_, r) ||
-        !detail::read_tensor_table(h, s.tensors, options, tt, r) ||
-        !detail::read_decoder_tensors(tt, h.version, m.arch_, d, r))
+    const bool ok =
+        detail::read_header(data, size, h, r) && detail::verify_checksum(h, options, r) &&
+        detail::read_section_table(h, s, r) && detail::read_architecture(s.arch.data, m.arch_, r) &&
+        detail::read_tensor_table(h, s.tensors, options, tt, r) &&
+        detail::read_decoder_tensors(tt, h.version, m.arch_, d, r) &&
+        (s.skeleton.data == nullptr || detail::read_skeleton(s.skeleton, m.arch_, m.skeleton_, r)) &&
+        (s.encoders[0].data == nullptr ||
+         detail::read_encoder(s.encoders[0], tt, m.arch_.z_l_size, "LENC", m.local_encoder_, r)) &&
+        (s.encoders[1].data == nullptr ||
+         detail::read_encoder(s.encoders[1], tt, m.arch_.z_g_size, "GENC", m.global_encoder_, r)) &&
+        (s.fixed.data == nullptr ||
+         detail::read_fixed_point(s.fixed, m.arch_, d.local_weights, d.global_weights, m.fixed_, r));
+    if (!ok) {
+        reset(out);
         return r;
-    if (s.skeleton.data != nullptr && !detail::read_skeleton(s.skeleton, m.arch_, m.skeleton_, r)) return r;
-    if (s.encoders[0].data != nullptr &&
-        !detail::read_encoder(s.encoders[0], tt, m.arch_.z_l_size, "LENC", m.local_encoder_, r))
-        return r;
-    if (s.encoders[1].data != nullptr &&
-        !detail::read_encoder(s.encoders[1], tt, m.arch_.z_g_size, "GENC", m.global_encoder_, r))
-        return r;
-    if (s.fixed.data != nullptr &&
-        !detail::read_fixed_point(s.fixed, m.arch_, d.local_weights, d.global_weights, m.fixed_, r))
-        return r;
+    }
 
-    m.bytes_ = h.bytes;
     m.total_size_ = h.total;
     m.tensor_table_ = tt.entries;
     m.tensor_count_ = tt.count;
@@ -45,7 +56,7 @@ inline result model::create(const void* data, std::size_t size, model& out, cons
     m.version_ = h.version;
     m.checksum_ = h.checksum;
     m.checksum_verified_ = options.verify_checksum;
-    out = m;
+    m.bytes_ = h.bytes;
     return r;
 }
 

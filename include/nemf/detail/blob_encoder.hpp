@@ -73,12 +73,14 @@ inline bool encoder_tensor(const tensor_table& tt, const char* label, std::uint3
 }
 
 // Op i of the program at `e`: its fields, its tensors and its output shape, against the shapes so far.
+// `buffer_floats` is raised to the floats of the op's output when they are more.
 inline bool read_encoder_op(const unsigned char* e, std::uint32_t i, const tensor_table& tt, const char* label,
-                            encoder_program& prog, encoder_shapes& sh, result& r) noexcept {
+                            const encoder_program& prog, encoder_shapes& sh, encoder_op_info& op,
+                            std::uint64_t& buffer_floats, result& r) noexcept {
     using namespace blob_layout;
     auto bad = [&]() -> message_writer { return encoder_error(r, label).text("op ").num(i); };
     const unsigned char* o = e + encoder_header_size + std::size_t{i} * encoder_op_size;
-    encoder_op_info& op = prog.ops[i];
+    op = encoder_op_info{};
     const std::uint32_t code = load_u32(o);
     op.src = load_u32(o + 4);
     op.dst = load_u32(o + 8);
@@ -196,7 +198,7 @@ inline bool read_encoder_op(const unsigned char* e, std::uint32_t i, const tenso
         sh.written[op.dst] = true;
         sh.channels[op.dst] = op.out_channels;
         sh.frames[op.dst] = op.out_frames;
-        if (floats > prog.buffer_floats) prog.buffer_floats = floats;
+        if (floats > buffer_floats) buffer_floats = floats;
     }
     return true;
 }
@@ -246,11 +248,40 @@ inline bool read_encoder(section_span sec, const tensor_table& tt, std::uint32_t
     prog.buffer_floats = std::uint64_t{prog.input_channels} * prog.input_frames;
     if (prog.buffer_floats > max_encoder_buffer_floats)
         return bad().text("input window larger than 2^26 floats"), false;
-    for (std::uint32_t i = 0; i < prog.num_ops; ++i)
-        if (!read_encoder_op(e, i, tt, label, prog, sh, r)) return false;
+    for (std::uint32_t i = 0; i < prog.num_ops; ++i) {
+        encoder_op_info op;
+        if (!read_encoder_op(e, i, tt, label, prog, sh, op, prog.buffer_floats, r)) return false;
+    }
+    prog.section = e;
     prog.present = true;
     return true;
 }
+
+// Resolves the ops of one of a model's encoder programs, in order, from the blob bytes create validated
+// (encode() uses it). next() repeats the op's validation, so bytes changed after create give false
+// (encode: status::invalid_model), never an out-of-bounds read.
+struct encoder_reader {
+    tensor_table tt;
+    const encoder_program& prog;
+    const char* label;
+    encoder_shapes sh;
+    std::uint32_t next_op = 0;
+
+    encoder_reader(const model& m, encoder_id id) noexcept
+        : tt{m.bytes_, m.tensor_table_, m.tensor_count_}, prog(m.encoder(id)),
+          label(id == encoder_id::local ? "LENC" : "GENC") {
+        sh.written[0] = true;  // buffer 0 holds the input window
+        sh.channels[0] = prog.input_channels;
+        sh.frames[0] = prog.input_frames;
+    }
+    bool next(encoder_op_info& op) noexcept {
+        if (!prog.present || next_op >= prog.num_ops) return false;
+        result r;
+        std::uint64_t floats = 0;
+        return read_encoder_op(prog.section, next_op++, tt, label, prog, sh, op, floats, r) &&
+               floats <= prog.buffer_floats;
+    }
+};
 
 }  // namespace detail
 }  // namespace nemf
