@@ -44,6 +44,11 @@ inline auto load_int_padded(const T* p, std::uint32_t n, Load load) noexcept {
 #elif defined(NEMF_KERNELS_NEON)
 #include "nemf/detail/kernels/int_exact_neon.hpp"
 #endif
+// 32-bit Arm with the DSP extension (Cortex-M4 / M7, not M0 / M3): dual 16-bit multiply-accumulates.
+#if !defined(NEMF_KERNELS_INT_SIMD) && !defined(NEMF_FORCE_SCALAR) && defined(__ARM_FEATURE_DSP) && !defined(__aarch64__)
+#define NEMF_KERNELS_ARM_DSP 1
+#include "nemf/detail/kernels/int_exact_arm_dsp.hpp"
+#endif
 
 namespace nemf {
 namespace kernels {
@@ -171,6 +176,8 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
         for (std::size_t f = 0; f < frames; ++f)
             detail::dot_i8_i16_block<1, 1>(w + std::size_t{r} * w_stride, w_stride, x + f * ldx, ldx, n, out + f * ldo + r,
                                            ldo, accumulate);
+#elif defined(NEMF_KERNELS_ARM_DSP)
+    detail::arm_dsp::dot_i8_i16(w, w_stride, rows, x, ldx, n, frames, out, ldo, accumulate);
 #else
     for (std::size_t f = 0; f < frames; ++f)
         for (std::uint32_t r = 0; r < rows; ++r) {
@@ -191,6 +198,8 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 constexpr std::uint32_t int_macs_per_step() noexcept {
 #if defined(NEMF_KERNELS_INT_SIMD)
     return detail::int_ops::step;
+#elif defined(NEMF_KERNELS_ARM_DSP)
+    return 2;  // one smlad
 #else
     return 0;
 #endif
@@ -218,6 +227,18 @@ inline std::int64_t int_mac_probe(long iters) noexcept {
     }
     std::int64_t sum = 0;
     for (const auto& a : acc) sum += I::reduce1(a);
+    return sum;
+#elif defined(NEMF_KERNELS_ARM_DSP)
+    std::int32_t wv = 0x0003FFFD, xv = 0x0002FFFE;  // the int16 pairs [-3, 3] and [-2, 2]
+    std::int32_t acc[int_mac_chains];  // distinct starting values: identical chains could be merged into one
+    for (int k = 0; k < int_mac_chains; ++k) acc[k] = k;
+    for (long i = 0; i < iters; ++i) {
+        __asm__ volatile("" : "+r"(wv), "+r"(xv));  // keeps the compiler from folding the loop-invariant products
+        NEMF_KERNEL_UNROLL
+        for (int k = 0; k < int_mac_chains; ++k) acc[k] = __smlad(wv, xv, acc[k]);
+    }
+    std::int64_t sum = 0;
+    for (const auto a : acc) sum += a;
     return sum;
 #else
     (void)iters;
