@@ -21,8 +21,9 @@ inline void write(const char* s) { semihost(0x04, s); }  // SYS_WRITE0
     semihost(0x18, reinterpret_cast<const void*>(ok ? 0x20026u : 0x20023u));  // ApplicationExit / RunTimeErrorUnknown
     for (;;) {}
 }
-// SysTick on the core clock, counting down from 2^24 - 1; under qemu -icount shift=0 the boards' 25 MHz
-// clock makes one tick 40 instructions.
+// SysTick on the core clock, counting down from 2^24 - 1. On mps2-an385 / an386 (25 MHz) under qemu
+// -icount shift=S one tick is 40 / 2^S instructions (a loop of 2,000,000 instructions reads 50,000 ticks
+// at shift 0, 400,001 at shift 3).
 inline void systick_start() {
     *reinterpret_cast<volatile std::uint32_t*>(0xE000E014u) = 0xFFFFFFu;  // reload
     *reinterpret_cast<volatile std::uint32_t*>(0xE000E018u) = 0;          // current value

@@ -6,9 +6,9 @@
 //   "= decode ..."   a hash of the heads that nemf::fixed::decode_job gives for the bundled model, one
 //                    frame per job and all frames in one job;
 //   "# ..."          information that may differ between builds: the kernel path, and on the Cortex-M
-//                    image the SysTick ticks each single-frame decode took (under qemu -icount shift=0,
-//                    one tick is 40 instructions; benchmarks/cortex_m_dsp.sh turns them into instructions
-//                    per frame).
+//                    image the SysTick ticks each single-frame decode took (cortex_m_qemu.hpp says how
+//                    many instructions a tick is; benchmarks/cortex_m_dsp.sh prints instructions per
+//                    frame).
 // The "=" lines of the DSP image (Cortex-M4), of the generic image (the same core with NEMF_FORCE_SCALAR)
 // and of the host build must be the same.
 #include <cstddef>
@@ -236,6 +236,11 @@ bool check_decode() {
 int main() {
 #if defined(NEMF_KERNELS_ARM_DSP)
     put("# kernel path: arm_dsp\n");
+    // The probe's chains start at k and add [-3, 3] . [-2, 2] = 12 a step: 66 + 12 * 12 * iters.
+    if (nemf::kernels::int_macs_per_step() != 2 || nemf::kernels::int_mac_probe(1000) != 66 + 144 * 1000) {
+        put("int_mac_probe: wrong step or checksum\n");
+        return 1;
+    }
 #else
     put("# kernel path: generic (");
     put(nemf::kernels::backend_name);
