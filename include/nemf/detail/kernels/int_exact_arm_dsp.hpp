@@ -5,7 +5,8 @@
 // dot_i8_i16 with dual 16-bit multiply-accumulates (smlad: two int16 x int16 products added to an int32
 // in one instruction). Four int8 weights are one 32-bit load, split by sxtb16 into the signed pairs
 // [w0, w2] and [w1, w3]; the int16 activations of each chunk are first copied, per frame, into the
-// same pairing ([x0, x2], [x1, x3]), so a weight word costs one load, two sxtb16 and two smlad.
+// same pairing ([x0, x2], [x1, x3]), so a weight word costs one load, two sxtb16 and two smlad; two rows
+// share each load of the paired activations.
 // The sums are the generic path's: the same chunks of at most 511 columns (int_chunk_end) summed in
 // int32, where no partial sum can overflow (|w x| <= 2^22, 511 * 2^22 < 2^31: smlad's wrap-around and
 // Q flag never come into play), then added in int64. An integer sum has one value whatever the order,
@@ -89,14 +90,30 @@ inline void chunk2(const std::int8_t* w0, const std::int8_t* w1, const std::uint
                    std::int32_t& s0, std::int32_t& s1) noexcept {
     std::int32_t a0 = 0, a1 = 0;
     const std::uint32_t* xp = xr;
-    const std::uint32_t* const xend2 = xr + 4 * (m / 8);
-    while (xp != xend2) {  // two groups a step (fewer loop instructions per product)
-        const std::uint32_t xe = xp[0], xo = xp[1], ye = xp[2], yo = xp[3];
-        xp += 4;
-        a0 = mac4(mac4(a0, load_u32(w0), xe, xo), load_u32(w0 + 4), ye, yo);
-        a1 = mac4(mac4(a1, load_u32(w1), xe, xo), load_u32(w1 + 4), ye, yo);
-        w0 += 8;
-        w1 += 8;
+    // Two groups a step in assembly: 24 instructions for 16 products (GCC 12 made 28 of the same loop in C).
+    if (m >= 8) {
+        const std::uint32_t* const xend = xr + 4 * (m / 8);
+        std::uint32_t xe, xo, wa, wb, t;
+#define NEMF_DSP_GROUP2                                \
+    "ldrd   %[xe], %[xo], [%[xp]], #8\n\t"             \
+    "ldr    %[wa], [%[w0]], #4\n\t"                    \
+    "ldr    %[wb], [%[w1]], #4\n\t"                    \
+    "sxtb16 %[t], %[wa]\n\t"                           \
+    "smlad  %[a0], %[t], %[xe], %[a0]\n\t"             \
+    "sxtb16 %[wa], %[wa], ror #8\n\t"                  \
+    "smlad  %[a0], %[wa], %[xo], %[a0]\n\t"            \
+    "sxtb16 %[t], %[wb]\n\t"                           \
+    "smlad  %[a1], %[t], %[xe], %[a1]\n\t"             \
+    "sxtb16 %[wb], %[wb], ror #8\n\t"                  \
+    "smlad  %[a1], %[wb], %[xo], %[a1]\n\t"
+        __asm__("1:\n\t" NEMF_DSP_GROUP2 NEMF_DSP_GROUP2
+                "cmp    %[xp], %[xend]\n\t"
+                "bne    1b\n\t"
+                : [a0] "+r"(a0), [a1] "+r"(a1), [xp] "+r"(xp), [w0] "+r"(w0), [w1] "+r"(w1), [xe] "=&r"(xe),
+                  [xo] "=&r"(xo), [wa] "=&r"(wa), [wb] "=&r"(wb), [t] "=&r"(t)
+                : [xend] "r"(xend)
+                : "cc", "memory");
+#undef NEMF_DSP_GROUP2
     }
     if (m % 8 >= 4) {
         const std::uint32_t xe = xp[0], xo = xp[1];
