@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/deps.sh
 nemf_install_deps "${NEMF_BASE_DEPS[@]}" clang-14 libclang-rt-14-dev g++-aarch64-linux-gnu qemu-user \
-                  gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib
+                  gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
 
 jobs=$(nproc)
 # The later stages generate nothing: they read the golden and precision models the release stage made

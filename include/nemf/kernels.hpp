@@ -96,7 +96,9 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
 
 // out[f * ldo + r] (+)= sum_c w[r * w_stride + c] * x[f * ldx + c], exactly (int64), for r < rows,
 // f < frames; with accumulate the sums are added to out, else they replace it. An integer sum has one
-// value whatever the order: every backend (and the Python reference) gives the same result.
+// value whatever the order: every backend (and the Python reference) gives the same result. On
+// Cortex-M cores with the DSP extension (M4, M7) the scalar backend sums with smlad
+// (detail/kernels/int_exact_arm_dsp.hpp).
 inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t rows, const std::int16_t* x,
                        std::size_t ldx, std::uint32_t n, std::size_t frames, std::int64_t* out, std::size_t ldo,
                        bool accumulate = false) noexcept;

@@ -44,8 +44,9 @@ inline auto load_int_padded(const T* p, std::uint32_t n, Load load) noexcept {
 #elif defined(NEMF_KERNELS_NEON)
 #include "nemf/detail/kernels/int_exact_neon.hpp"
 #endif
-// 32-bit Arm with the DSP extension (Cortex-M4 / M7, not M0 / M3): dual 16-bit multiply-accumulates.
-#if !defined(NEMF_KERNELS_INT_SIMD) && !defined(NEMF_FORCE_SCALAR) && defined(__ARM_FEATURE_DSP) && !defined(__aarch64__)
+// Cortex-M with the DSP extension (M4 / M7, not M0+ / M3): dual 16-bit multiply-accumulates (Thumb-2).
+#if !defined(NEMF_KERNELS_INT_SIMD) && !defined(NEMF_FORCE_SCALAR) && defined(__ARM_FEATURE_DSP) && \
+    defined(__ARM_ARCH_PROFILE) && __ARM_ARCH_PROFILE == 'M' && defined(__thumb2__)
 #define NEMF_KERNELS_ARM_DSP 1
 #include "nemf/detail/kernels/int_exact_arm_dsp.hpp"
 #endif

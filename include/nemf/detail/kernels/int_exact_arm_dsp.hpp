@@ -1,6 +1,6 @@
-// nemf kernels, exact integer arithmetic, Cortex-M DSP extension (M4, M7, M33/M55 with DSP; selected
-// by int_exact.hpp where the compiler defines __ARM_FEATURE_DSP on 32-bit Arm and NEMF_FORCE_SCALAR is
-// not defined). Part of int_exact.hpp (include nemf/kernels.hpp).
+// nemf kernels, exact integer arithmetic, Cortex-M cores with the DSP extension (M4, M7; selected by
+// int_exact.hpp on M-profile Thumb-2 targets where the compiler defines __ARM_FEATURE_DSP, unless
+// NEMF_FORCE_SCALAR is defined). Part of int_exact.hpp (include nemf/kernels.hpp).
 //
 // dot_i8_i16 with dual 16-bit multiply-accumulates (smlad: two int16 x int16 products added to an int32
 // in one instruction). Four int8 weights are one 32-bit load, split by sxtb16 into the signed pairs
