@@ -5,12 +5,12 @@
 // dot_i8_i16 with dual 16-bit multiply-accumulates (smlad: two int16 x int16 products added to an int32
 // in one instruction). Four int8 weights are one 32-bit load, split by sxtb16 into the signed pairs
 // [w0, w2] and [w1, w3]; the int16 activations of each chunk are first copied, per frame, into the
-// same pairing ([x0, x2], [x1, x3]), so a weight word costs one load, two sxtb16 and two smlad; two rows
-// share each load of the paired activations.
+// same pairing ([x0, x2], [x1, x3]; 1 KB of stack), so a weight word costs one load, two sxtb16 and two
+// smlad, and two rows share each load of the paired activations (single-row calls pair in registers).
 // The sums are the generic path's: the same chunks of at most 511 columns (int_chunk_end) summed in
 // int32, where no partial sum can overflow (|w x| <= 2^22, 511 * 2^22 < 2^31: smlad's wrap-around and
 // Q flag never come into play), then added in int64. An integer sum has one value whatever the order,
-// so the results are the generic path's bits (tests/firmware/ checks it on an emulated Cortex-M4).
+// so the results are the generic path's bits (tests/firmware/ checks it on emulated Cortex-M4 and M7 cores).
 // The backend namespace stays `scalar` (backend.hpp): a link that mixed translation units built with
 // and without the DSP extension would keep one of two definitions that give the same results.
 #pragma once
