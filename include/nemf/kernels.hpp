@@ -104,10 +104,10 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
                        bool accumulate = false) noexcept;
 
 // Throughput probe of the multiply-accumulate instruction dot_i8_i16 uses (vpdpwssd with AVX-512 VNNI,
-// else pmaddwd + add; NEON smlal; smlad on 32-bit Arm with the DSP extension, e.g. Cortex-M4 / M7): runs
-// iters steps of int_mac_chains independent chains and returns a checksum of the sums (so the work
-// cannot be dropped). One step of one chain is int_macs_per_step()
-// int16 x int16 products; int_macs_per_step() is 0 (and nothing runs) where dot_i8_i16 is plain loops.
+// else pmaddwd + add; NEON smlal; smlad on Cortex-M with the DSP extension): runs iters steps of
+// int_mac_chains independent chains and returns a checksum of the sums (so the work cannot be dropped).
+// One step of one chain is int_macs_per_step() int16 x int16 products; int_macs_per_step() is 0 (and
+// nothing runs) where dot_i8_i16 is plain loops.
 constexpr int int_mac_chains = 12;
 constexpr std::uint32_t int_macs_per_step() noexcept;
 inline std::int64_t int_mac_probe(long iters) noexcept;
