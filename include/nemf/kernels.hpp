@@ -96,15 +96,18 @@ inline void layer_norm_relu_t(float* xt, std::size_t ldx, std::uint32_t n, std::
 
 // out[f * ldo + r] (+)= sum_c w[r * w_stride + c] * x[f * ldx + c], exactly (int64), for r < rows,
 // f < frames; with accumulate the sums are added to out, else they replace it. An integer sum has one
-// value whatever the order: every backend (and the Python reference) gives the same result.
+// value whatever the order: every backend (and the Python reference) gives the same result. On
+// Cortex-M cores with the DSP extension (M4, M7) the scalar backend sums with smlad
+// (detail/kernels/int_exact_arm_dsp.hpp).
 inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t rows, const std::int16_t* x,
                        std::size_t ldx, std::uint32_t n, std::size_t frames, std::int64_t* out, std::size_t ldo,
                        bool accumulate = false) noexcept;
 
 // Throughput probe of the multiply-accumulate instruction dot_i8_i16 uses (vpdpwssd with AVX-512 VNNI,
-// else pmaddwd + add; NEON smlal): runs iters steps of int_mac_chains independent chains and returns
-// a checksum of the sums (so the work cannot be dropped). One step of one chain is int_macs_per_step()
-// int16 x int16 products; int_macs_per_step() is 0 (and nothing runs) where dot_i8_i16 is plain loops.
+// else pmaddwd + add; NEON smlal; smlad on Cortex-M with the DSP extension): runs iters steps of
+// int_mac_chains independent chains and returns a checksum of the sums (so the work cannot be dropped).
+// One step of one chain is int_macs_per_step() int16 x int16 products; int_macs_per_step() is 0 (and
+// nothing runs) where dot_i8_i16 is plain loops.
 constexpr int int_mac_chains = 12;
 constexpr std::uint32_t int_macs_per_step() noexcept;
 inline std::int64_t int_mac_probe(long iters) noexcept;
