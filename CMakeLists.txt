@@ -76,6 +76,17 @@ if(NEMF_SANITIZE)
   target_link_options(nemf_dev_flags INTERFACE -fsanitize=${NEMF_SANITIZE})
 endif()
 
+# The C API (include/nemf/nemf.h): a static library compiled from one C++ translation unit that includes
+# nemf/detail/c_api_impl.hpp. EXCLUDE_FROM_ALL: built only for a target that links nemf::c.
+file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/nemf_c_api.cpp CONTENT "#include \"nemf/detail/c_api_impl.hpp\"\n")
+add_library(nemf_c STATIC EXCLUDE_FROM_ALL ${CMAKE_CURRENT_BINARY_DIR}/nemf_c_api.cpp)
+add_library(nemf::c ALIAS nemf_c)
+target_include_directories(nemf_c PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_link_libraries(nemf_c PRIVATE nemf::nemf nemf_dev_flags)
+if(NEMF_NO_EXCEPTIONS)
+  target_compile_options(nemf_c PRIVATE -fno-exceptions -fno-rtti)
+endif()
+
 if(NEMF_INSTALL)
   include(CMakePackageConfigHelpers)
   install(DIRECTORY include/nemf DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -171,7 +171,8 @@ if(NEMF_BUILD_FUZZERS)
 endif()
 
 # Every public header compiles on its own, and twice (ACL's validate_includes): built, not run.
-# The umbrella header nemf.hpp includes every public header (checked when configuring).
+# The umbrella header nemf.hpp includes every public C++ header (checked when configuring); the C API's
+# header nemf/nemf.h is not one of them (lib/c_api_tests.cmake checks it as C and C++).
 file(GLOB NEMF_PUBLIC_HEADERS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/nemf/*.hpp)
 file(READ ${PROJECT_SOURCE_DIR}/include/nemf/nemf.hpp NEMF_UMBRELLA)
 set(NEMF_HEADER_CHECKS "")
@@ -227,5 +228,6 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/lib/precision_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/inbetween_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/solver_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/fixed_point_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/c_api_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/tools/motion_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/readme_quickstart.cmake)
