@@ -33,6 +33,13 @@ extern "C" {
 
 #define NEMF_C_API_VERSION 1
 
+/* Seen from C++, the functions are noexcept: nothing is thrown across this boundary. */
+#if defined(__cplusplus)
+#define NEMF_NOEXCEPT noexcept
+#else
+#define NEMF_NOEXCEPT
+#endif
+
 /* The codes of nemf::status (error.hpp), same values. */
 typedef enum nemf_status {
     NEMF_OK = 0,
@@ -72,7 +79,7 @@ typedef struct nemf_error {
 } nemf_error;
 
 /* Stable name of a code ("buffer_too_small"); "unknown_status" for other values. Never null. */
-const char* nemf_status_name(nemf_status code);
+const char* nemf_status_name(nemf_status code) NEMF_NOEXCEPT;
 
 typedef struct nemf_model nemf_model;
 typedef struct nemf_binding nemf_binding;
@@ -87,21 +94,21 @@ typedef struct nemf_model_info {
 } nemf_model_info;
 
 /* ---- Model ---------------------------------------------------------------------------------------- */
-nemf_status nemf_model_memory_size(size_t* bytes, nemf_error* err);
+nemf_status nemf_model_memory_size(size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* Validates blob_bytes bytes at blob (16-byte aligned, 64 recommended) as model::create does, and on
  * success makes *out a handle inside mem. On failure *out is null. */
 nemf_status nemf_model_create(void* mem, size_t mem_bytes, const void* blob, size_t blob_bytes, nemf_model** out,
-                              nemf_error* err);
-nemf_status nemf_model_get_info(const nemf_model* model, nemf_model_info* info, nemf_error* err);
+                              nemf_error* err) NEMF_NOEXCEPT;
+nemf_status nemf_model_get_info(const nemf_model* model, nemf_model_info* info, nemf_error* err) NEMF_NOEXCEPT;
 /* Network input t of a frame index of the training window (frame_to_t) and of seconds (seconds_to_t). */
-nemf_status nemf_frame_to_t(const nemf_model* model, double frame, float* t, nemf_error* err);
-nemf_status nemf_seconds_to_t(const nemf_model* model, double seconds, float* t, nemf_error* err);
+nemf_status nemf_frame_to_t(const nemf_model* model, double frame, float* t, nemf_error* err) NEMF_NOEXCEPT;
+nemf_status nemf_seconds_to_t(const nemf_model* model, double seconds, float* t, nemf_error* err) NEMF_NOEXCEPT;
 
 /* ---- Binding: the latents folded into per-clip constants (nemf::bind) ------------------------------ */
-nemf_status nemf_binding_memory_size(const nemf_model* model, size_t* bytes, nemf_error* err);
+nemf_status nemf_binding_memory_size(const nemf_model* model, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* z_l: z_l_count floats, z_g: z_g_count floats (the model's sizes; null, 0 for a single-motion model). */
 nemf_status nemf_bind(const nemf_model* model, const float* z_l, size_t z_l_count, const float* z_g, size_t z_g_count,
-                      void* mem, size_t mem_bytes, nemf_binding** out, nemf_error* err);
+                      void* mem, size_t mem_bytes, nemf_binding** out, nemf_error* err) NEMF_NOEXCEPT;
 
 /* ---- Decode ----------------------------------------------------------------------------------------- */
 /* Every pointer optional (null: not wanted); *_floats is the capacity of its array in floats, which must
@@ -123,23 +130,23 @@ enum { NEMF_ACTIVATIONS_FLOAT32 = 0, NEMF_ACTIVATIONS_DYNAMIC_INT8 = 1 }; /* fie
  * frames per pass (1: workspace_size_bytes; more: batch_workspace_size_bytes, at most 128 per pass), any
  * alignment. A workspace of this size, passed whole, decodes as the C++ decode with the C++ size does. */
 nemf_status nemf_decode_workspace_size(const nemf_model* model, size_t frames_per_pass, size_t binding_count,
-                                       size_t* bytes, nemf_error* err);
+                                       size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* One frame at t (nemf::decode_frame). */
 nemf_status nemf_decode_frame(const nemf_binding* binding, float t, void* workspace, size_t workspace_bytes,
-                              const nemf_frame_outputs* out, nemf_error* err);
+                              const nemf_frame_outputs* out, nemf_error* err) NEMF_NOEXCEPT;
 /* count frames (nemf::decode_job): frame f at t[f] with bindings[0] (binding_count 1) or bindings[f]
  * (binding_count == count, all of one model). activations: NEMF_ACTIVATIONS_*. */
 nemf_status nemf_decode(const nemf_binding* const* bindings, size_t binding_count, const float* t, size_t count,
                         int activations, void* workspace, size_t workspace_bytes, const nemf_frame_outputs* out,
-                        nemf_error* err);
+                        nemf_error* err) NEMF_NOEXCEPT;
 
 /* ---- Encode (encoder.hpp) ----------------------------------------------------------------------------- */
 enum { NEMF_ENCODER_LOCAL = 0, NEMF_ENCODER_GLOBAL = 1 };
-nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes, nemf_error* err);
+nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* features: the window, frame-major (feature_count = frames * channels of the encoder); mu: mu_count floats
  * = z_l_size (local) or z_g_size (global). */
 nemf_status nemf_encode(const nemf_model* model, int encoder, const float* features, size_t feature_count,
-                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count, nemf_error* err);
+                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count, nemf_error* err) NEMF_NOEXCEPT;
 
 /* ---- In-betweening (inbetween.hpp, solver.hpp) ------------------------------------------------------- */
 /* A motion window of `frames` frames of `joints` joints at the model's frame rate: local_rotations
@@ -154,11 +161,11 @@ typedef struct nemf_motion {
 } nemf_motion;
 
 /* observed[f] = 1 outside a gap of `gap` frames in the middle, 0 inside (nemf::gap_mask). */
-nemf_status nemf_gap_mask(uint32_t frames, uint32_t gap, uint8_t* observed, size_t observed_bytes, nemf_error* err);
+nemf_status nemf_gap_mask(uint32_t frames, uint32_t gap, uint8_t* observed, size_t observed_bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* The SLERP in-between of the observed frames of target (nemf::slerp_inbetween) into out, over the model's
  * skeleton (positions when out->positions is set). target's arrays are only read. */
 nemf_status nemf_slerp_inbetween(const nemf_model* model, const nemf_motion* target, const uint8_t* observed,
-                                 nemf_motion* out, nemf_error* err);
+                                 nemf_motion* out, nemf_error* err) NEMF_NOEXCEPT;
 
 /* nemf::solver_options without the energy log; the defaults are nemf_solver_defaults'. */
 typedef struct nemf_solver_options {
@@ -179,20 +186,20 @@ typedef struct nemf_solver_report {
     int reason; /* 0 iterations, 1 time budget, 2 converged, 3 error */
 } nemf_solver_report;
 
-nemf_status nemf_solver_defaults(nemf_solver_options* options, nemf_error* err);
+nemf_status nemf_solver_defaults(nemf_solver_options* options, nemf_error* err) NEMF_NOEXCEPT;
 /* Workspace of nemf_solve_latents and nemf_decode_window for a window of `frames` frames. */
-nemf_status nemf_solver_workspace_size(const nemf_model* model, uint32_t frames, size_t* bytes, nemf_error* err);
+nemf_status nemf_solver_workspace_size(const nemf_model* model, uint32_t frames, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
 /* Latent optimisation against the observed frames of target (nemf::solve_latents): z_l, z_g (the model's
  * sizes) in: the initialisation, out: the best latents seen. */
 nemf_status nemf_solve_latents(const nemf_model* model, const nemf_motion* target, const uint8_t* observed,
                                const nemf_solver_options* options, float* z_l, size_t z_l_count, float* z_g,
                                size_t z_g_count, void* workspace, size_t workspace_bytes, nemf_solver_report* report,
-                               nemf_error* err);
+                               nemf_error* err) NEMF_NOEXCEPT;
 /* Decodes out->frames frames at (z_l, z_g) into a motion window (nemf::decode_window); the horizontal root
  * path passes through anchor[3] at anchor_frame. */
 nemf_status nemf_decode_window(const nemf_model* model, const float* z_l, size_t z_l_count, const float* z_g,
                                size_t z_g_count, uint32_t anchor_frame, const float anchor[3], void* workspace,
-                               size_t workspace_bytes, nemf_motion* out, nemf_error* err);
+                               size_t workspace_bytes, nemf_motion* out, nemf_error* err) NEMF_NOEXCEPT;
 
 #ifdef __cplusplus
 }

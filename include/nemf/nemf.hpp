@@ -9,6 +9,7 @@
 // Many frames or many characters: nemf::decode_job (field.hpp). Latents from poses: encoder.hpp; latents
 // from sparse targets: solver.hpp; in-betweening baselines and constraints: inbetween.hpp; the integer-only
 // decoder: fixed_point.hpp.
+// The C API is nemf/nemf.h (C99; not included here, docs/c_api.md).
 #pragma once
 
 #include "nemf/version.hpp"

@@ -28,3 +28,6 @@ target_include_directories(nemf_c_header_check PRIVATE ${PROJECT_SOURCE_DIR}/inc
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(nemf_c_header_check PRIVATE -Wall -Wextra -pedantic)
 endif()
+
+# The example of docs/c_api.md, compiled as C99 and run.
+include(${CMAKE_CURRENT_LIST_DIR}/c_api_example.cmake)

@@ -272,7 +272,7 @@ int main(int argc, char** argv) {
         float energies[2];
         uint32_t iterations = 0;
         uint8_t observed[32];
-        size_t enc_bytes = 0, solver_bytes = 0;
+        size_t enc_l_bytes = 0, enc_g_bytes = 0, solver_bytes = 0;
         void *ws_l, *ws_g, *ws_s;
         nemf_motion motion, target, slerp;
         nemf_solver_options opt;
@@ -280,14 +280,14 @@ int main(int argc, char** argv) {
 
         for (i = 0; i < g_info.local_encoder_inputs; ++i) feat_l[i] = 0.5f * lcg(&seed);
         for (i = 0; i < g_info.global_encoder_inputs; ++i) feat_g[i] = 0.5f * lcg(&seed);
-        REQUIRE(nemf_encoder_workspace_size(g_model, NEMF_ENCODER_LOCAL, &enc_bytes, &err) == NEMF_OK);
-        ws_l = block(enc_bytes);
+        REQUIRE(nemf_encoder_workspace_size(g_model, NEMF_ENCODER_LOCAL, &enc_l_bytes, &err) == NEMF_OK);
+        ws_l = block(enc_l_bytes);
         CHECK(nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs, at_offset(ws_l, 4),
-                          enc_bytes, z_l, g_info.z_l_size, &err) == NEMF_OK);
-        REQUIRE(nemf_encoder_workspace_size(g_model, NEMF_ENCODER_GLOBAL, &enc_bytes, &err) == NEMF_OK);
-        ws_g = block(enc_bytes);
+                          enc_l_bytes, z_l, g_info.z_l_size, &err) == NEMF_OK);
+        REQUIRE(nemf_encoder_workspace_size(g_model, NEMF_ENCODER_GLOBAL, &enc_g_bytes, &err) == NEMF_OK);
+        ws_g = block(enc_g_bytes);
         CHECK(nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, at_offset(ws_g, 4),
-                          enc_bytes, z_g, g_info.z_g_size, &err) == NEMF_OK);
+                          enc_g_bytes, z_g, g_info.z_g_size, &err) == NEMF_OK);
         CHECK(ref_encode(0, feat_l, g_info.local_encoder_inputs, ref_zl) == 0);
         CHECK(ref_encode(1, feat_g, g_info.global_encoder_inputs, ref_zg) == 0);
         CHECK(memcmp(z_l, ref_zl, g_info.z_l_size * sizeof(float)) == 0);
@@ -338,21 +338,43 @@ int main(int argc, char** argv) {
         printf("solve: energy %g -> %g in %u iterations (C and C++ identical)\n", report.initial_energy,
                report.best_energy, report.iterations);
 
+#ifdef NEMF_C_TEST_COUNT_ALLOCATIONS
+        {   /* No heap allocation inside these C API calls either. */
+            const long before = g_allocations;
+            long during;
+            int okays = 0;
+            opt.max_iterations = 2;
+            okays += nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs, ws_l, enc_l_bytes,
+                                 z_l, g_info.z_l_size, &err) == NEMF_OK;
+            okays += nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_g_bytes, z_g,
+                                 g_info.z_g_size, &err) == NEMF_OK;
+            okays += nemf_decode_window(g_model, z_l, g_info.z_l_size, z_g, g_info.z_g_size, 0, anchor, ws_s,
+                                        solver_bytes, &motion, &err) == NEMF_OK;
+            okays += nemf_slerp_inbetween(g_model, &target, observed, &slerp, &err) == NEMF_OK;
+            okays += nemf_solve_latents(g_model, &target, observed, &opt, z_l, g_info.z_l_size, z_g, g_info.z_g_size,
+                                        ws_s, solver_bytes, &report, &err) == NEMF_OK;
+            during = g_allocations - before;
+            CHECK(okays == 5);
+            CHECK(during == 0);
+            printf("heap allocations inside %d encode / window / slerp / solve calls: %ld\n", okays, during);
+        }
+#endif
+
         /* Misuse of these calls. */
-        REFUSED(nemf_encode(g_model, 5, feat_l, g_info.local_encoder_inputs, ws_l, enc_bytes, z_l, g_info.z_l_size, &err),
+        REFUSED(nemf_encode(g_model, 5, feat_l, g_info.local_encoder_inputs, ws_l, enc_l_bytes, z_l, g_info.z_l_size, &err),
                 NEMF_BAD_ARGUMENT);
-        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs - 1, ws_l, enc_bytes, z_l,
+        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs - 1, ws_l, enc_l_bytes, z_l,
                             g_info.z_l_size, &err), NEMF_BAD_ARGUMENT);
-        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs, ws_l, enc_bytes, z_l,
+        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, feat_l, g_info.local_encoder_inputs, ws_l, enc_l_bytes, z_l,
                             g_info.z_l_size + 1, &err), NEMF_BAD_ARGUMENT);
-        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, NULL, g_info.local_encoder_inputs, ws_l, enc_bytes, z_l,
+        REFUSED(nemf_encode(g_model, NEMF_ENCODER_LOCAL, NULL, g_info.local_encoder_inputs, ws_l, enc_l_bytes, z_l,
                             g_info.z_l_size, &err), NEMF_NULL_ARGUMENT);
-        REFUSED(nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_bytes / 2,
+        REFUSED(nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_g_bytes / 2,
                             z_g, g_info.z_g_size, &err), NEMF_BUFFER_TOO_SMALL);
         feat_g[3] = NAN;
-        REFUSED(nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_bytes, z_g,
+        REFUSED(nemf_encode(g_model, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_g_bytes, z_g,
                             g_info.z_g_size, &err), NEMF_NON_FINITE_INPUT);
-        REFUSED(nemf_encode(NULL, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_bytes, z_g,
+        REFUSED(nemf_encode(NULL, NEMF_ENCODER_GLOBAL, feat_g, g_info.global_encoder_inputs, ws_g, enc_g_bytes, z_g,
                             g_info.z_g_size, &err), NEMF_NULL_ARGUMENT);
         REFUSED(nemf_gap_mask(F, 12, observed, F - 1, &err), NEMF_BUFFER_TOO_SMALL);
         REFUSED(nemf_gap_mask(F, F, observed, F, &err), NEMF_BAD_ARGUMENT);

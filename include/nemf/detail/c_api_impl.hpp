@@ -284,11 +284,11 @@ inline bool motion_view_of(const nemf_motion* mo, const model& m, bool writable,
 
 extern "C" {
 
-const char* nemf_status_name(nemf_status code) {
+const char* nemf_status_name(nemf_status code) NEMF_NOEXCEPT {
     return nemf::status_name(static_cast<nemf::status>(static_cast<std::uint32_t>(code)));
 }
 
-nemf_status nemf_model_memory_size(size_t* bytes, nemf_error* err) {
+nemf_status nemf_model_memory_size(size_t* bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -298,7 +298,7 @@ nemf_status nemf_model_memory_size(size_t* bytes, nemf_error* err) {
 }
 
 nemf_status nemf_model_create(void* mem, size_t mem_bytes, const void* blob, size_t blob_bytes, nemf_model** out,
-                              nemf_error* err) {
+                              nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -316,7 +316,7 @@ nemf_status nemf_model_create(void* mem, size_t mem_bytes, const void* blob, siz
     return ok(err);
 }
 
-nemf_status nemf_model_get_info(const nemf_model* model, nemf_model_info* info, nemf_error* err) {
+nemf_status nemf_model_get_info(const nemf_model* model, nemf_model_info* info, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -443,18 +443,18 @@ inline nemf_status decode(const nemf_binding* const* bindings, size_t binding_co
 
 extern "C" {
 
-nemf_status nemf_frame_to_t(const nemf_model* model, double frame, float* t, nemf_error* err) {
+nemf_status nemf_frame_to_t(const nemf_model* model, double frame, float* t, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     return nemf::detail::c_api::to_t(model, frame, t, false, err);
 }
-nemf_status nemf_seconds_to_t(const nemf_model* model, double seconds, float* t, nemf_error* err) {
+nemf_status nemf_seconds_to_t(const nemf_model* model, double seconds, float* t, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     return nemf::detail::c_api::to_t(model, seconds, t, true, err);
 }
 
-nemf_status nemf_binding_memory_size(const nemf_model* model, size_t* bytes, nemf_error* err) {
+nemf_status nemf_binding_memory_size(const nemf_model* model, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -466,7 +466,7 @@ nemf_status nemf_binding_memory_size(const nemf_model* model, size_t* bytes, nem
 }
 
 nemf_status nemf_bind(const nemf_model* model, const float* z_l, size_t z_l_count, const float* z_g, size_t z_g_count,
-                      void* mem, size_t mem_bytes, nemf_binding** out, nemf_error* err) {
+                      void* mem, size_t mem_bytes, nemf_binding** out, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -490,7 +490,7 @@ nemf_status nemf_bind(const nemf_model* model, const float* z_l, size_t z_l_coun
 }
 
 nemf_status nemf_decode_workspace_size(const nemf_model* model, size_t frames_per_pass, size_t binding_count,
-                                       size_t* bytes, nemf_error* err) {
+                                       size_t* bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -509,7 +509,7 @@ nemf_status nemf_decode_workspace_size(const nemf_model* model, size_t frames_pe
 }
 
 nemf_status nemf_decode_frame(const nemf_binding* binding, float t, void* workspace, size_t workspace_bytes,
-                              const nemf_frame_outputs* out, nemf_error* err) {
+                              const nemf_frame_outputs* out, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     const nemf_binding* one[1] = {binding};
@@ -521,14 +521,14 @@ nemf_status nemf_decode_frame(const nemf_binding* binding, float t, void* worksp
 
 nemf_status nemf_decode(const nemf_binding* const* bindings, size_t binding_count, const float* t, size_t count,
                         int activations, void* workspace, size_t workspace_bytes, const nemf_frame_outputs* out,
-                        nemf_error* err) {
+                        nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     return nemf::detail::c_api::decode(bindings, binding_count, t, count, activations, workspace, workspace_bytes, out,
                                        false, err);
 }
 
-nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes, nemf_error* err) {
+nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -545,7 +545,7 @@ nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, si
 }
 
 nemf_status nemf_encode(const nemf_model* model, int encoder, const float* features, size_t feature_count,
-                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count, nemf_error* err) {
+                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -576,7 +576,7 @@ nemf_status nemf_encode(const nemf_model* model, int encoder, const float* featu
     return from_status(err, s, what);
 }
 
-nemf_status nemf_gap_mask(uint32_t frames, uint32_t gap, uint8_t* observed, size_t observed_bytes, nemf_error* err) {
+nemf_status nemf_gap_mask(uint32_t frames, uint32_t gap, uint8_t* observed, size_t observed_bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -586,7 +586,7 @@ nemf_status nemf_gap_mask(uint32_t frames, uint32_t gap, uint8_t* observed, size
 }
 
 nemf_status nemf_slerp_inbetween(const nemf_model* model, const nemf_motion* target, const uint8_t* observed,
-                                 nemf_motion* out, nemf_error* err) {
+                                 nemf_motion* out, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -610,7 +610,7 @@ nemf_status nemf_slerp_inbetween(const nemf_model* model, const nemf_motion* tar
     return finish(err, nemf::slerp_inbetween(nemf::as_view(tg), observed, o, parents, offsets));
 }
 
-nemf_status nemf_solver_defaults(nemf_solver_options* options, nemf_error* err) {
+nemf_status nemf_solver_defaults(nemf_solver_options* options, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -637,7 +637,7 @@ nemf_status nemf_solver_defaults(nemf_solver_options* options, nemf_error* err) 
     return ok(err);
 }
 
-nemf_status nemf_solver_workspace_size(const nemf_model* model, uint32_t frames, size_t* bytes, nemf_error* err) {
+nemf_status nemf_solver_workspace_size(const nemf_model* model, uint32_t frames, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -656,7 +656,7 @@ nemf_status nemf_solver_workspace_size(const nemf_model* model, uint32_t frames,
 nemf_status nemf_solve_latents(const nemf_model* model, const nemf_motion* target, const uint8_t* observed,
                                const nemf_solver_options* options, float* z_l, size_t z_l_count, float* z_g,
                                size_t z_g_count, void* workspace, size_t workspace_bytes, nemf_solver_report* report,
-                               nemf_error* err) {
+                               nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
@@ -702,7 +702,7 @@ nemf_status nemf_solve_latents(const nemf_model* model, const nemf_motion* targe
 
 nemf_status nemf_decode_window(const nemf_model* model, const float* z_l, size_t z_l_count, const float* z_g,
                                size_t z_g_count, uint32_t anchor_frame, const float anchor[3], void* workspace,
-                               size_t workspace_bytes, nemf_motion* out, nemf_error* err) {
+                               size_t workspace_bytes, nemf_motion* out, nemf_error* err) NEMF_NOEXCEPT {
     nemf_error scratch;  // err may be null: the checks below fill this instead
     if (err == nullptr) err = &scratch;
     using namespace nemf::detail::c_api;
