@@ -17,6 +17,9 @@ if(NOT NEMF_SANITIZE AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
   target_compile_definitions(test_c_api PRIVATE NEMF_C_TEST_COUNT_ALLOCATIONS)
 endif()
 add_test(NAME c_api COMMAND test_c_api ${PROJECT_SOURCE_DIR}/models/default.nemf)
+# The decode comparisons and misuse checks again on int8 and int16 weights (fixtures without encoders).
+add_test(NAME c_api_int8 COMMAND test_c_api ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/small_v3_int8.nemf)
+add_test(NAME c_api_int16 COMMAND test_c_api ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/small_v2_int16_fxpt.nemf)
 
 # nemf.h compiles on its own, twice, as C99 (pedantic) and as C++: built, not run.
 set(c_header_check ${CMAKE_CURRENT_BINARY_DIR}/header_check/nemf_h)

@@ -230,7 +230,8 @@ int main(int argc, char** argv) {
     printf("model: %u joints, z_l %u, z_g %u, heads %u + %u, clip %u frames at %g fps\n", g_info.num_joints,
            g_info.z_l_size, g_info.z_g_size, g_info.local_out, g_info.global_out, g_info.clip_length, g_info.fps);
     REQUIRE(g_info.has_skeleton && g_info.has_global_head && g_info.has_root_orientation);
-    REQUIRE(g_info.has_local_encoder && g_info.has_global_encoder);
+    if (!g_info.has_local_encoder || !g_info.has_global_encoder)
+        printf("the model has no encoders: encode and in-betweening are not compared on it\n");
 
     {   /* Decoding: bit for bit the C++ API's. */
         enum { N = 40, CHARS = 20 };
@@ -256,7 +257,8 @@ int main(int argc, char** argv) {
         free(z_g);
     }
 
-    {   /* Encoding, the SLERP in-between, latent optimisation and the window decode: bit for bit too. */
+    if (g_info.has_local_encoder && g_info.has_global_encoder) {
+        /* Encoding, the SLERP in-between, latent optimisation and the window decode: bit for bit too. */
         const uint32_t F = 32, J = g_info.num_joints;
         const float anchor[3] = {0.25f, 0.0f, -0.5f};
         float *z_l = floats(g_info.z_l_size, 0), *z_g = floats(g_info.z_g_size, 0);
