@@ -10,8 +10,9 @@
  *   in this header because the C++ objects' sizes differ between platforms and versions: a fixed size would
  *   have to be a guess, and a guess too small breaks the ABI silently.
  * - Every function returns a nemf_status and, when `err` is not null, fills it: NEMF_OK with an empty
- *   message, or the code and a message naming what was wrong. Null handles, short buffers, wrong sizes,
- *   NaN or infinite inputs and handles that were never created are refused with a code, never a crash.
+ *   message, or the code and a message naming what was wrong. Null handles, short buffers (by the capacities
+ *   the caller states), wrong sizes, NaN or infinite inputs and handle memory that no successful create / bind
+ *   filled are refused with a code, never a crash. On an error the outputs are unspecified.
  * - A model handle is a view of the blob bytes, which the caller keeps alive and unchanged. A binding
  *   remembers its model handle, which must stay at the same address while the binding is used. Models and
  *   bindings are read-only after creation and may be shared by threads; each thread needs its own workspace.
@@ -142,11 +143,13 @@ nemf_status nemf_decode(const nemf_binding* const* bindings, size_t binding_coun
 
 /* ---- Encode (encoder.hpp) ----------------------------------------------------------------------------- */
 enum { NEMF_ENCODER_LOCAL = 0, NEMF_ENCODER_GLOBAL = 1 };
-nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes, nemf_error* err) NEMF_NOEXCEPT;
+nemf_status nemf_encoder_workspace_size(const nemf_model* model, int encoder, size_t* bytes,
+                                        nemf_error* err) NEMF_NOEXCEPT;
 /* features: the window, frame-major (feature_count = frames * channels of the encoder); mu: mu_count floats
  * = z_l_size (local) or z_g_size (global). */
 nemf_status nemf_encode(const nemf_model* model, int encoder, const float* features, size_t feature_count,
-                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count, nemf_error* err) NEMF_NOEXCEPT;
+                        void* workspace, size_t workspace_bytes, float* mu, size_t mu_count,
+                        nemf_error* err) NEMF_NOEXCEPT;
 
 /* ---- In-betweening (inbetween.hpp, solver.hpp) ------------------------------------------------------- */
 /* A motion window of `frames` frames of `joints` joints at the model's frame rate: local_rotations

@@ -511,6 +511,20 @@ int main(int argc, char** argv) {
         REFUSED(nemf_decode(pair, 2, t3, 2, NEMF_ACTIVATIONS_FLOAT32, ws, ws_many, &o.c, &err), NEMF_NULL_ARGUMENT);
         pair[1] = (const nemf_binding*)zero_bind;
         REFUSED(nemf_decode(pair, 2, t3, 2, NEMF_ACTIVATIONS_FLOAT32, ws, ws_many, &o.c, &err), NEMF_BINDING_MISMATCH);
+        {   /* Bindings of two model handles (even of the same bytes) in one decode. */
+            void* other_mem = block(model_bytes);
+            void* other_bind_mem = block(bind_bytes);
+            nemf_model* other = NULL;
+            nemf_binding* other_b = NULL;
+            REQUIRE(nemf_model_create(other_mem, model_bytes, blob, (size_t)size, &other, &err) == NEMF_OK);
+            REQUIRE(nemf_bind(other, z_l, g_info.z_l_size, z_g, g_info.z_g_size, other_bind_mem, bind_bytes, &other_b,
+                              &err) == NEMF_OK);
+            pair[0] = b;
+            pair[1] = other_b;
+            REFUSED(nemf_decode(pair, 2, t3, 2, NEMF_ACTIVATIONS_FLOAT32, ws, ws_many, &o.c, &err), NEMF_BINDING_MISMATCH);
+            free(other_bind_mem);
+            free(other_mem);
+        }
         t3[2] = NAN;
         REFUSED(nemf_decode((const nemf_binding* const*)&b, 1, t3, 3, NEMF_ACTIVATIONS_FLOAT32, ws, ws_many, &o.c, &err),
                 NEMF_NON_FINITE_INPUT);

@@ -140,8 +140,8 @@ inline bool good_binding(const nemf_binding* b) noexcept {
            b->binding.is_bound_to(b->owner->model);
 }
 
-// Bytes needed for count items of `per` floats, false on overflow.
-inline bool floats_needed(std::size_t count, std::size_t per, std::size_t& need) noexcept {
+// need = count * per, false when that overflows size_t.
+inline bool checked_product(std::size_t count, std::size_t per, std::size_t& need) noexcept {
     if (per != 0 && count > static_cast<std::size_t>(-1) / per) return false;
     need = count * per;
     return true;
@@ -174,7 +174,7 @@ inline bool outputs_for(const model& m, const nemf_frame_outputs* o, std::size_t
     for (const field& f : fields) {
         if (f.p == nullptr) continue;
         std::size_t need = 0;
-        if (!floats_needed(count, f.per, need) || f.have < need) {
+        if (!checked_product(count, f.per, need) || f.have < need) {
             too_small(err, what, f.name, f.have, need);
             return false;
         }
@@ -231,7 +231,7 @@ inline bool binding_region(std::size_t binding_count, std::size_t& bytes) noexce
         bytes = 0;
         return true;
     }
-    if (!floats_needed(binding_count, sizeof(latent_binding), bytes)) return false;
+    if (!checked_product(binding_count, sizeof(latent_binding), bytes)) return false;
     if (bytes > static_cast<std::size_t>(-1) - alignof(latent_binding)) return false;
     bytes += alignof(latent_binding) - 1;
     return true;
