@@ -835,11 +835,15 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
 // renavigate (tools/motion/renavigate_tool.hpp does the work).
 
 struct renavigate_args {
-    std::string model, input, output, report, path, method = "nemf", sine, weights;
+    // The defaults are the recipe measured best on the validation walks (docs/renavigating.md): 100 Adam
+    // steps from the encoders of the reroot motion, the trajectory weighted 30 (the authors: 600 steps, 1),
+    // feet locked for nemf; reroot stays the plain baseline unless --lock-feet.
+    std::string model, input, output, report, path, method = "nemf", sine, weights = "30,0.5,1", init = "reroot";
     float lr = 0.1f;
     double line = 0.0, circle = 0.0, start = 0.0;
     unsigned frames = 0;  // 0: the model's clip length
-    unsigned iters = 600;
+    unsigned iters = 100;
+    bool lock_feet = false, no_lock_feet = false;  // neither: the method's default (nemf on, reroot off)
 };
 
 // The path of the command line: exactly one of --path, --line, --circle, --sine.
@@ -908,6 +912,12 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
         std::cerr << "nemf renavigate: --method must be nemf or reroot (got '" << args.method << "')\n";
         return 2;
     }
+    if (args.init == "reroot" || args.init == "reference") {
+        settings.init = args.init == "reroot" ? renavigate_init::reroot : renavigate_init::reference;
+    } else {
+        std::cerr << "nemf renavigate: --init must be reroot or reference (got '" << args.init << "')\n";
+        return 2;
+    }
     if (!std::isfinite(args.start) || args.start < 0.0) {
         std::cerr << "nemf renavigate: --start must be a non-negative number of seconds\n";
         return 2;
@@ -943,7 +953,9 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
     }
     settings.options.max_iterations = args.iters;
     settings.options.learning_rate = args.lr;
-    if (!args.weights.empty()) {
+    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && settings.method == renavigate_method::nemf);
+    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && settings.method == renavigate_method::nemf);
+    {
         float w[3];
         char tail = 0;
         if (std::sscanf(args.weights.c_str(), "%f,%f,%f%c", &w[0], &w[1], &w[2], &tail) != 3 || !(w[0] >= 0.0f) ||
@@ -1107,9 +1119,13 @@ int main(int argc, char** argv) {
     ren->add_option("--sine", rn.sine, "AMPLITUDE,PERIOD (metres): a sine about the reference's first heading, at its pace");
     ren->add_option("--frames", rn.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     ren->add_option("--start", rn.start, "reference start in seconds (default 0)");
-    ren->add_option("--iters", rn.iters, "Adam iterations for nemf (default 600)")->check(CLI::Range(0u, 100000u));
+    ren->add_option("--iters", rn.iters, "Adam iterations for nemf (default 100; the authors' 600)")->check(CLI::Range(0u, 100000u));
     ren->add_option("--method", rn.method, "nemf (default) or reroot (the reference moved onto the path, no model)");
-    ren->add_option("--weights", rn.weights, "TRAJECTORY,POSITION,ANGLE energy weights (default 1,0.5,1: the authors')");
+    ren->add_option("--weights", rn.weights, "TRAJECTORY,POSITION,ANGLE energy weights (default 30,0.5,1; the authors' 1,0.5,1)");
+    auto* lock_opt = ren->add_flag("--lock-feet", rn.lock_feet,
+                                   "hold feet in floor contact in place (two-bone IK) after the method (default for nemf)");
+    ren->add_flag("--no-lock-feet", rn.no_lock_feet, "leave the feet as the method made them (default for reroot)")->excludes(lock_opt);
+    ren->add_option("--init", rn.init, "nemf's start: the encoders of the reroot motion (default) or of the reference (the authors')");
     ren->add_option("--lr", rn.lr, "Adam learning rate (default 0.1)")->check(CLI::PositiveNumber);
     ren->add_option("--report", rn.report, "JSON report: trajectory error, style distance, foot skating, solve time");
 

@@ -66,3 +66,15 @@ if(NEMF_BUILD_FUZZERS AND TARGET nemf_motion)
                    -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh ${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_corpus_bvh)
   set_tests_properties(fuzz_bvh PROPERTIES TIMEOUT 300)
 endif()
+
+# `nemf renavigate` end to end (tests/tools/renavigate_cli_test.cmake).
+if(TARGET nemf_cli AND TARGET nemf_motion)
+  if(NOT DEFINED NEMF_SHARED_DIR)
+    set(NEMF_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared")
+  endif()
+  add_test(NAME renavigate_cli
+           COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
+                   -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/renavigate_cli_work
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/renavigate_cli_test.cmake)
+  set_tests_properties(renavigate_cli PROPERTIES TIMEOUT 600)
+endif()

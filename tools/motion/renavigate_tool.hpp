@@ -103,8 +103,14 @@ inline prep_result make_path(const path_spec& spec, const motion_window& ref, st
 
 enum class renavigate_method { nemf, reroot };
 
+// nemf's initial latents: the encoders applied to the reference window itself, or to its reroot (the
+// reference moved onto the path, heading turned along it: the decoded start then already follows the path).
+enum class renavigate_init { reference, reroot };
+
 struct renavigate_settings {
     renavigate_method method = renavigate_method::nemf;
+    renavigate_init init = renavigate_init::reroot;
+    bool lock_feet = false;  // hold feet in floor contact in place (lock_cmu_feet on every frame), both methods
     renavigate_options options;
 };
 
@@ -167,15 +173,17 @@ inline prep_result reroot_motion(const motion_window& ref, const std::vector<flo
     return prep_result();
 }
 
-// nemf: z_l and z_g from the encoders of the reference window (z = mu), then renavigate (Adam on the
+// nemf: z_l and z_g from the encoders (z = mu) of the reference window or of its reroot (settings.init), then renavigate (Adam on the
 // energy of renavigate.hpp) against the reference's features, then decode_window from the path's first
 // point. The reference's features use forward kinematics over the model's skeleton, as the decoded ones.
 inline prep_result run_renavigate(const model& m, const skeleton& skel, const motion_window& ref, const std::vector<float>& path,
                                   std::uint32_t frames, const renavigate_settings& settings, renavigate_outcome& out) {
     out = renavigate_outcome();
     const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<std::uint8_t> none_observed(frames, 0);
     if (settings.method == renavigate_method::reroot) {
-        const prep_result pr = reroot_motion(ref, path, frames, skel, out.motion);
+        prep_result pr = reroot_motion(ref, path, frames, skel, out.motion);
+        if (pr && settings.lock_feet) pr = lock_cmu_feet(skel, none_observed, out.motion);
         out.total_ms = impl::ms_since(t0);
         return pr;
     }
@@ -190,7 +198,12 @@ inline prep_result run_renavigate(const model& m, const skeleton& skel, const mo
     prep_result pr = window_features(m, model_ref, canon, cosines);
     if (!pr) return pr;
     motion_features f;
-    pr = features_of_window(skel, ref, f);
+    motion_window start;
+    if (settings.init == renavigate_init::reroot) {
+        pr = reroot_motion(ref, path, frames, skel, start);
+        if (!pr) return pr;
+    }
+    pr = features_of_window(skel, settings.init == renavigate_init::reroot ? start : ref, f);
     if (pr) pr = encode_window(m, f, 0, out.z_l, out.z_g);
     if (!pr) return pr;
     renavigate_options opt = settings.options;
@@ -216,6 +229,10 @@ inline prep_result run_renavigate(const model& m, const skeleton& skel, const mo
     if (!r) return prep_fail(std::string("decode_window: ") + r.message);
     const fk_skeleton k = fk_skeleton_of(skel);
     window_positions(out.motion, k.parents.data(), k.offsets.data());
+    if (settings.lock_feet) {
+        pr = lock_cmu_feet(skel, none_observed, out.motion);
+        if (!pr) return pr;
+    }
     out.total_ms = impl::ms_since(t0);
     return prep_result();
 }
