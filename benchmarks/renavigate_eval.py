@@ -1,6 +1,6 @@
 """Re-navigating on the shipped model's held-out walks: `nemf renavigate` along a 4 m line, a circle of
-radius 1.5 m and a sine of amplitude 0.5 m (period 2.5 m), 128 frames, with the nemf method and the reroot
-baseline; prints a markdown table of trajectory error, style distance, foot skating and solve time per case.
+radius 1.5 m and sines of amplitude 0.5 m (periods 4 m and 2.5 m), 128 frames, with the nemf method (the tool's defaults) and the
+reroot baseline, plain and with --lock-feet; prints a markdown table of trajectory error, style distance, foot skating and solve time per case.
 
     /usr/bin/python3 benchmarks/renavigate_eval.py --nemf build/release/tools/nemf [--iters N] [--json OUT.json]
 
@@ -17,7 +17,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ["05_01", "07_05"]
-PATHS = [("line 4 m", ["--line", "4"]), ("circle r 1.5 m", ["--circle", "1.5"]), ("sine a 0.5 m", ["--sine", "0.5,2.5"])]
+PATHS = [("line 4 m", ["--line", "4"]), ("circle r 1.5 m", ["--circle", "1.5"]), ("sine a 0.5 m, period 4 m", ["--sine", "0.5,4"]),
+         ("sine a 0.5 m, period 2.5 m", ["--sine", "0.5,2.5"])]
 
 
 def main(argv=None):
@@ -34,10 +35,10 @@ def main(argv=None):
         for clip in CLIPS:
             for name, flags in PATHS:
                 case = {}
-                for method in ("nemf", "reroot"):
+                for method, more in (("nemf", []), ("reroot", []), ("reroot+lock", ["--lock-feet"])):
                     rep = os.path.join(tmp, "r.json")
                     cmd = [args.nemf, "renavigate", args.model, os.path.join(args.data, clip + ".bvh"), "-o",
-                           os.path.join(tmp, "o.bvh"), "--method", method, "--report", rep] + flags
+                           os.path.join(tmp, "o.bvh"), "--method", method.split("+")[0], "--report", rep] + flags + more
                     if args.iters is not None and method == "nemf":
                         cmd += ["--iters", str(args.iters)]
                     if method == "nemf":
@@ -46,13 +47,14 @@ def main(argv=None):
                     with open(rep) as f:
                         case[method] = json.load(f)
                 reports.append({"clip": clip, "path": name, **case})
-                n, r = case["nemf"]["measures"], case["reroot"]["measures"]
-                rows.append("| %s | %s | %.2f | %.2f | %.3f | %.3f | %.3f | %.3f | %.3f | %.0f |" % (
-                    clip, name, n["trajectory_error_cm"], r["trajectory_error_cm"], n["style_distance"], r["style_distance"],
-                    n["foot_skating_cm"], r["foot_skating_cm"], n["foot_skating_reference_cm"], case["nemf"]["solve"]["total_ms"]))
-    print("| walk | path | trajectory error nemf (cm) | reroot | style distance nemf | reroot | foot skating nemf (cm) | "
-          "reroot | reference | nemf ms |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+                n, r, rl = (case[k]["measures"] for k in ("nemf", "reroot", "reroot+lock"))
+                rows.append("| %s | %s | %.2f | %.2f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.0f |" % (
+                    clip, name, n["trajectory_error_cm"], r["trajectory_error_cm"], n["style_distance"], rl["style_distance"],
+                    n["foot_skating_cm"], r["foot_skating_cm"], rl["foot_skating_cm"], n["foot_skating_reference_cm"],
+                    case["nemf"]["solve"]["total_ms"]))
+    print("| walk | path | trajectory error (cm): nemf | reroot | style distance: nemf | reroot+lock | foot skating (cm): "
+          "nemf | reroot | reroot+lock | reference | nemf total ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     if args.json:
         with open(args.json, "w") as f:
