@@ -45,11 +45,21 @@ echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF late
   --report "$out/05_01_inbetween_nemf.json"
 "$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
   --report "$out/05_01_inbetween_slerp.json"
+echo "== re-navigating the first 128 frames of 05_01 along a 4 m line, a circle of radius 1.5 m and a sine (defaults)"
+for shape in "line --line 4" "circle --circle 1.5" "sine --sine 0.5,4"; do
+  set -- $shape
+  "$nemf" renavigate "$model" "$data/05_01.bvh" -o "$out/05_01_renavigate_$1.bvh" "$2" "$3" \
+    --report "$out/05_01_renavigate_$1.json" --write-reference "$out/05_01_renavigate_reference.bvh"
+done
 echo "== pictures"
 /usr/bin/python3 -m nemf_tools.plot "$data/05_01.bvh" "$out/05_01_reconstructed.bvh" -o "$out/05_01.png" \
   --labels "05_01 input,reconstruction (60 fps)" --seconds 4.9
 /usr/bin/python3 -m nemf_tools.plot "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
 /usr/bin/python3 -m nemf_tools.plot "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
   -o "$out/05_01_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
+/usr/bin/python3 -m nemf_tools.plot "$out/05_01_renavigate_reference.bvh" "$out"/05_01_renavigate_{line,circle,sine}.bvh \
+  -o "$out/05_01_renavigate.png" --labels "reference (05_01),line 4 m,circle r 1.5 m,sine 0.5 m / 4 m" \
+  --paths ",$out/05_01_renavigate_line.json,$out/05_01_renavigate_circle.json,$out/05_01_renavigate_sine.json"
 echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, validation/*/CLIP.{bvh,json}, sample_1.bvh, sample_2.bvh,"
-echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01.png, samples.png, 05_01_inbetween.png"
+echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01_renavigate_{line,circle,sine}.{bvh,json},"
+echo "   05_01.png, samples.png, 05_01_inbetween.png, 05_01_renavigate.png"

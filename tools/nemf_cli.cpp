@@ -838,7 +838,7 @@ struct renavigate_args {
     // The defaults are the recipe measured best on the validation walks (docs/renavigating.md): 100 Adam
     // steps from the encoders of the reroot motion, the trajectory weighted 30 (the authors: 600 steps, 1),
     // feet locked for nemf; reroot stays the plain baseline unless --lock-feet.
-    std::string model, input, output, report, path, method = "nemf", sine, weights = "30,0.5,1", init = "reroot";
+    std::string model, input, output, report, path, method = "nemf", sine, weights = "30,0.5,1", init = "reroot", reference_out;
     float lr = 0.1f;
     double line = 0.0, circle = 0.0, start = 0.0;
     unsigned frames = 0;  // 0: the model's clip length
@@ -981,6 +981,15 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
         return 1;
     }
     if (!write_clip("renavigate", out, args.output)) return 1;
+    if (!args.reference_out.empty()) {
+        bvh_clip rb;
+        r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(ref), cmu_unit_to_metres, rb);
+        if (!r) {
+            std::cerr << "nemf renavigate: " << r.message << "\n";
+            return 1;
+        }
+        if (!write_clip("renavigate", rb, args.reference_out)) return 1;
+    }
     std::printf("re-navigated %s (frames %lld..%lld at %g fps) with %s into %s: %u frames; %.1f ms\n", args.input.c_str(), first,
                 first + W - 1, fps, args.method.c_str(), args.output.c_str(), W, res.total_ms);
     std::printf("trajectory error %.2f cm, style distance %.4g, foot skating %.3f cm (reference %.3f cm)\n", met.trajectory_error_cm,
@@ -1004,6 +1013,9 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
         if (spec.kind == path_kind::circle) p["radius_m"] = spec.radius;
         if (spec.kind == path_kind::sine) p["amplitude_m"] = spec.amplitude, p["period_m"] = spec.period;
         if (spec.kind == path_kind::points) p["file"] = args.path;
+        nlohmann::json pts = nlohmann::json::array();
+        for (std::uint32_t i = 0; i < W; ++i) pts.push_back({path[3 * i], path[3 * i + 2]});
+        p["points"] = pts;  // [x, z] per output frame, metres
         j["path"] = p;
         nlohmann::json e;
         e["trajectory_error_cm"] = met.trajectory_error_cm;
@@ -1127,7 +1139,8 @@ int main(int argc, char** argv) {
     ren->add_flag("--no-lock-feet", rn.no_lock_feet, "leave the feet as the method made them (default for reroot)")->excludes(lock_opt);
     ren->add_option("--init", rn.init, "nemf's start: the encoders of the reroot motion (default) or of the reference (the authors')");
     ren->add_option("--lr", rn.lr, "Adam learning rate (default 0.1)")->check(CLI::PositiveNumber);
-    ren->add_option("--report", rn.report, "JSON report: trajectory error, style distance, foot skating, solve time");
+    ren->add_option("--report", rn.report, "JSON report: trajectory error, style distance, foot skating, solve time, the path");
+    ren->add_option("--write-reference", rn.reference_out, "also write the reference window as the tool read it (BVH, the model's fps)");
 
     try {
         app.parse(argc, argv);
