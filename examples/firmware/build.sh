@@ -6,7 +6,9 @@
 #                   Cortex-M3 (mps2-an385) and Cortex-M4 built with -mfloat-abi=soft (mps2-an386); the
 #                   script fails if the decode loop calls a soft-float routine.
 # Each image links fw_runtime.cpp (vector table, startup, semihosting output) with mps2.ld or
-# microbit.ld; run_qemu.sh runs them. NEMF_FW_FRAMES (default 8) is the number of frames each decodes.
+# microbit.ld; run_qemu.sh runs them. NEMF_FW_FRAMES (default 8) is the number of frames each decodes;
+# NEMF_FW_CXXFLAGS, when set, is added to every compile (e.g. -DNEMF_FW_ARENA_BYTES=N: main_fixed.cpp's RAM
+# for the decode; -DNEMF_FORCE_SCALAR: the generic integer loops on the Cortex-M4).
 # Debian: gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib.
 #   bash examples/firmware/build.sh [MODEL.nemf [FIXED_MODEL.nemf]]   (default: the committed small fixtures)
 set -euo pipefail
@@ -22,7 +24,7 @@ ln -sfn /usr/include/glm "$out/deps/glm"
 /usr/bin/python3 -m nemf_tools.blob_to_c "$fixed_model" -o "$out/model_data_fixed.h"
 fw=examples/firmware
 common=(-std=c++17 -O2 -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections -Wall -Wextra
-        -DNEMF_FW_FRAMES="${NEMF_FW_FRAMES:-8}" -Iinclude -isystem "$out/deps" -I"$out" -I"$fw"
+        -DNEMF_FW_FRAMES="${NEMF_FW_FRAMES:-8}" ${NEMF_FW_CXXFLAGS:-} -Iinclude -isystem "$out/deps" -I"$out" -I"$fw"
         --specs=nosys.specs -nostartfiles -L"$fw" -Wl,--gc-sections "$fw/fw_runtime.cpp")
 for cpu in m4 m7; do
   case $cpu in

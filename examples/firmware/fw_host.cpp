@@ -1,5 +1,6 @@
 // The host side of fw_io.h: the same main.cpp / main_fixed.cpp built for the host print the outputs the
-// firmware prints, so that run_qemu.sh can compare them.
+// firmware prints, so that run_qemu.sh can compare them (and tests/lib/run_dsp_check.cmake those of
+// tests/lib/dsp_check.cpp).
 #include <cstdio>
 
 #include "fw_io.h"

@@ -1,4 +1,5 @@
-// Startup and I/O of the firmware examples on Cortex-M0/M3/M4F/M7 under QEMU (run_qemu.sh):
+// Startup and I/O of the firmware examples on Cortex-M0/M3/M4F/M7 under QEMU (run_qemu.sh), and of the
+// Cortex-M test images of the test firmware_dsp and benchmarks/cortex_m_dsp.sh (tests/lib/dsp_check.cpp):
 // - the vector table (initial stack pointer, reset, and every fault to fault_handler);
 // - reset: enables the FPU where there is one, copies .data from flash, zeroes .bss, paints the stack
 //   region with a pattern, runs the static constructors and main(), then reports the peak stack (the
@@ -102,7 +103,7 @@ __attribute__((noinline)) void spin(std::uint32_t n) {
 
 // SysTick ticks for 2,000,000 instructions: the difference of two loops (1,100,000 and 100,000 iterations),
 // so that the call and timer reads cancel. With -icount shift=0 QEMU's virtual clock advances 1 ns per
-// instruction; run_qemu.sh turns ticks into instructions with this ratio.
+// instruction; run_qemu.sh and benchmarks/cortex_m_dsp.sh turn ticks into instructions with this ratio.
 void calibrate() {
     std::uint64_t t0 = fw_ticks();
     spin(100000);

@@ -86,11 +86,7 @@ int main() {
             for (int k = 0; k < 4; ++k) fw::hex(bits(rotations[j][k]));
         fw_write("\n");
     }
-    fw_write("decode ticks ");
-    fw::dec(ticks);
-    fw_write(" frames ");
-    fw::dec(NEMF_FW_FRAMES);
-    fw_write("\n");
+    fw::decode_ticks(ticks, NEMF_FW_FRAMES);
     nemf_checksum = sum;
     nemf_status = 0;
     return 0;

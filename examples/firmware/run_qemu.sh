@@ -3,7 +3,7 @@
 # with the same example built for the host:
 #   microbit    Cortex-M0, 16 KB RAM   main_fixed.cpp (integer path)  must be bit-identical to the host
 #   mps2-an385  Cortex-M3              main_fixed.cpp                 bit-identical
-#   mps2-an386  Cortex-M4 (soft float) main_fixed.cpp                 bit-identical
+#   mps2-an386  Cortex-M4 (soft float) main_fixed.cpp (DSP kernels)   bit-identical
 #   mps2-an386  Cortex-M4F             main.cpp (float path)          within NEMF_FW_FLOAT_TOL of the host
 #   mps2-an500  Cortex-M7              main.cpp                       within NEMF_FW_FLOAT_TOL
 # and prints, per target, one line that starts with "nemf-fw:": code (text less the model), flash
@@ -12,6 +12,7 @@
 # firmware's SysTick ticks are turned into instructions by its calibration loop of 2,000,000).
 # The integer example must fit 16 KB of RAM, stack included (it runs on the 16 KB microbit; the script
 # checks the figure on every integer target).
+# NEMF_FW_CXXFLAGS (build.sh) is added to the target and the host builds alike.
 # Every QEMU run is under `timeout` (NEMF_QEMU_TIMEOUT s, default 60): a board that locks up or never
 # exits is reported as a failure. Exit status 0 only when every target booted, finished and matched.
 # Debian: qemu-system-arm gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib g++.
@@ -27,7 +28,7 @@ out=build/firmware
 fw=examples/firmware
 
 bash "$fw/build.sh" "$model" "$fixed_model"
-host=(-std=c++17 -O2 -DNEMF_FW_FRAMES="$NEMF_FW_FRAMES" -Iinclude -I"$out" -I"$fw")
+host=(-std=c++17 -O2 -DNEMF_FW_FRAMES="$NEMF_FW_FRAMES" ${NEMF_FW_CXXFLAGS:-} -Iinclude -I"$out" -I"$fw")
 g++ "${host[@]}" "$fw/main_fixed.cpp" "$fw/fw_host.cpp" -o "$out/host_fixed"
 g++ "${host[@]}" "$fw/main.cpp" "$fw/fw_host.cpp" -o "$out/host_float"
 "$out/host_fixed" > "$out/host_fixed.txt"

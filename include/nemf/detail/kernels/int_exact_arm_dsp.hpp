@@ -10,7 +10,8 @@
 // The sums are the generic path's: the same chunks of at most 511 columns (int_chunk_end) summed in
 // int32, where no partial sum can overflow (|w x| <= 2^22, 511 * 2^22 < 2^31: smlad's wrap-around and
 // Q flag never come into play), then added in int64. An integer sum has one value whatever the order,
-// so the results are the generic path's bits (tests/firmware/ checks it on emulated Cortex-M4 and M7 cores).
+// so the results are the generic path's bits (the test firmware_dsp, tests/lib/dsp_check.cpp, checks it
+// on emulated Cortex-M4 and M7 cores).
 // The backend namespace stays `scalar` (backend.hpp): a link that mixed translation units built with
 // and without the DSP extension would keep one of two definitions that give the same results.
 #pragma once

@@ -1,11 +1,13 @@
-# Builds tests/firmware/dsp_check.cpp for the host and for Cortex-M3 / M4 / M7, runs the images under
-# qemu-system-arm with semihosting and checks that every build printed the same "=" lines (the kernel
-# checks and the decode hashes), that the M4 and M7 images used the DSP kernels and the others did not.
+# Builds tests/lib/dsp_check.cpp for the host (with examples/firmware/fw_host.cpp) and for Cortex-M3 / M4 / M7
+# (with the firmware examples' start-up, examples/firmware/fw_runtime.cpp, and their MPS2 memory map,
+# mps2.ld), runs the images under qemu-system-arm with semihosting and checks that every build exited with 0
+# and printed the same "=" lines (the kernel checks and the decode hashes), that the M4 and M7 images used the
+# DSP kernels and the others did not.
 #   cmake -DSOURCE_DIR=. -DWORK_DIR=DIR -DMODEL=M.nemf -DPYTHON=python3 -DARM_CXX=arm-none-eabi-g++
-#         -DQEMU=qemu-system-arm -DHOST_CXX=c++ [-DICOUNT_SHIFT=3] -P tests/firmware/run_dsp_check.cmake
+#         -DQEMU=qemu-system-arm -DHOST_CXX=c++ [-DICOUNT_SHIFT=0] -P tests/lib/run_dsp_check.cmake
 # With -DIMAGES=m4_dsp;m4_generic only those are built and run (benchmarks/cortex_m_dsp.sh).
 if(NOT DEFINED ICOUNT_SHIFT)
-  set(ICOUNT_SHIFT 3)
+  set(ICOUNT_SHIFT 0)  # as examples/firmware/run_qemu.sh: 1 ns of virtual time per instruction
 endif()
 if(NOT DEFINED IMAGES)
   set(IMAGES host m3 m4_dsp m4_generic m7_dsp)
@@ -17,16 +19,16 @@ execute_process(COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${SOURCE_DIR}/tools/p
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "blob_to_c failed on ${MODEL}")
 endif()
-set(src ${SOURCE_DIR}/tests/firmware/dsp_check.cpp)
-set(common -std=c++17 -O2 -Wall -Wextra -Werror -I${SOURCE_DIR}/include -I${WORK_DIR})
+set(fw ${SOURCE_DIR}/examples/firmware)
+set(src ${SOURCE_DIR}/tests/lib/dsp_check.cpp)
+set(common -std=c++17 -O2 -Wall -Wextra -Werror -I${SOURCE_DIR}/include -I${WORK_DIR} -I${fw})
 set(arm -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections -isystem ${WORK_DIR}/deps
-        -I${SOURCE_DIR}/tests/firmware -mthumb -mfloat-abi=soft -nostartfiles --specs=nosys.specs
-        -Wl,--gc-sections -T ${SOURCE_DIR}/tests/firmware/cortex_m_qemu.ld)
+        -mthumb -mfloat-abi=soft -nostartfiles --specs=nosys.specs -L${fw} -Wl,--gc-sections -T mps2.ld)
 set(reference "")
 foreach(image ${IMAGES})
   set(out ${WORK_DIR}/${image})
   if(image STREQUAL "host")
-    execute_process(COMMAND ${HOST_CXX} ${common} -march=native ${src} -o ${out} RESULT_VARIABLE rc)
+    execute_process(COMMAND ${HOST_CXX} ${common} -march=native ${src} ${fw}/fw_host.cpp -o ${out} RESULT_VARIABLE rc)
     set(run ${out})
   else()
     string(REGEX MATCH "^m[0-9]" cpu ${image})
@@ -43,7 +45,7 @@ foreach(image ${IMAGES})
     if(image MATCHES "generic")
       list(APPEND flags -DNEMF_FORCE_SCALAR)
     endif()
-    execute_process(COMMAND ${ARM_CXX} ${common} ${arm} ${flags} ${src} -o ${out}.elf RESULT_VARIABLE rc)
+    execute_process(COMMAND ${ARM_CXX} ${common} ${arm} ${flags} ${src} ${fw}/fw_runtime.cpp -o ${out}.elf RESULT_VARIABLE rc)
     set(run ${QEMU} -M ${board} -nographic -monitor none -serial none -icount shift=${ICOUNT_SHIFT}
             -semihosting-config enable=on,target=native -kernel ${out}.elf)
   endif()
