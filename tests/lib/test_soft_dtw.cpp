@@ -234,7 +234,8 @@ TEST_CASE("soft_dtw: bad arguments are refused with a code and a message, and no
            nemf::status::non_finite_input);
     CHECK(nemf::soft_dtw_workspace_count(128, 128) == 4 * 128 * 128);
     CHECK(nemf::soft_dtw_workspace_count(0xFFFFFFFFu, 0xFFFFFFFFu) == 0);  // 3 n m overflows size_t: refused
-    expect(nemf::soft_dtw<float>(x.data(), 0xFFFFFFFFu, y.data(), 0xFFFFFFFFu, 2, 0.1f, ws.data(), ws.size(), &v, gx.data()),
+    volatile std::uint32_t huge = 0xFFFFFFFFu;  // not a constant: the compiler would warn about the loops it guards
+    expect(nemf::soft_dtw<float>(x.data(), huge, y.data(), huge, 2, 0.1f, ws.data(), ws.size(), &v, gx.data()),
            nemf::status::bad_argument);
 }
 
