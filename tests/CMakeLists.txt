@@ -223,6 +223,7 @@ endif()
 
 # Test groups kept in their own files: the headers' (lib/) and the tools' (tools/).
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/speed_tests.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/lib/dispatch_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/precision_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/inbetween_tests.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/lib/solver_tests.cmake)

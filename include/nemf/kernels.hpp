@@ -4,9 +4,12 @@
 //
 // One backend is chosen at compile time from the compiler's target macros: avx512, avx2 (+ FMA), neon
 // (aarch64) or scalar; NEMF_FORCE_SCALAR forces the scalar one. The library adds no compiler flags: a
-// consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. Every call lives
-// in the inline namespace nemf::kernels::NEMF_KERNELS_BACKEND_NS, so translation units built with
-// different flags do not mix kernel definitions. The implementations are in nemf/detail/kernels/, one
+// consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. A baseline x86-64
+// build with GCC (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches at run time
+// instead: backend_name is "dispatch", and every call runs the avx512, avx2 or scalar kernels, the
+// best the CPU has (chosen once per process; force_backend picks one), with the bits that backend's
+// compile-time build gives. Every call lives in the inline namespace nemf::kernels::NEMF_KERNELS_BACKEND_NS,
+// so translation units built with different flags do not mix kernel definitions. The implementations are in nemf/detail/kernels/, one
 // file per arithmetic family (float, int_exact, int8_dynamic) with one file per backend beside it.
 //
 // Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
@@ -28,13 +31,26 @@
 #include <cstdint>
 
 #include "nemf/detail/kernels/backend.hpp"
+#include "nemf/error.hpp"
 #include "nemf/precision.hpp"
 
 namespace nemf {
 namespace kernels {
+// The backends force_backend can ask for.
+enum class backend_choice : std::uint8_t { automatic, scalar, avx2, avx512 };
+
 inline namespace NEMF_KERNELS_BACKEND_NS {
 
-// backend_name: "avx512", "avx2", "neon" or "scalar" (defined in detail/kernels/backend.hpp).
+// backend_name: "avx512", "avx2", "neon", "scalar" or "dispatch" (defined in detail/kernels/backend.hpp).
+
+// The backend the calls run now: backend_name, or in a dispatch build the one chosen at run time.
+inline const char* active_backend() noexcept;
+
+// Makes every later call run backend b (automatic: the CPU's best). status::bad_argument, changing
+// nothing, where this build or this CPU cannot run b; a compile-time build accepts only automatic and
+// its own backend. Meant for start-up (or tests): calls running meanwhile on other threads stay
+// correct but may run some products on the old backend and some on the new.
+inline status force_backend(backend_choice b) noexcept;
 
 // ---- f32 arithmetic (detail/kernels/float.hpp) -----------------------------------------------------
 
@@ -106,7 +122,11 @@ inline void dot_i8_i16(const std::int8_t* w, std::size_t w_stride, std::uint32_t
 // a checksum of the sums (so the work cannot be dropped). One step of one chain is int_macs_per_step()
 // int16 x int16 products; int_macs_per_step() is 0 (and nothing runs) where dot_i8_i16 is plain loops.
 constexpr int int_mac_chains = 12;
+#if defined(NEMF_KERNELS_DISPATCH)
+inline std::uint32_t int_macs_per_step() noexcept;  // the active backend's
+#else
 constexpr std::uint32_t int_macs_per_step() noexcept;
+#endif
 inline std::int64_t int_mac_probe(long iters) noexcept;
 
 // ---- Dynamic int8 arithmetic (detail/kernels/int8_dynamic.hpp) -------------------------------------
@@ -127,13 +147,20 @@ inline void gemm_t_accumulate_u8(const weight_view& w, const std::uint32_t* xq, 
 // VNNI, else pmaddwd pairs; NEON usdot with I8MM, else widening multiplies), as int_mac_probe:
 // u8_mac_chains chains, u8_macs_per_step() products per step of a chain, 0 where the products are loops.
 constexpr int u8_mac_chains = 12;
+#if defined(NEMF_KERNELS_DISPATCH)
+inline std::uint32_t u8_macs_per_step() noexcept;  // the active backend's
+#else
 constexpr std::uint32_t u8_macs_per_step() noexcept;
+#endif
 inline std::int64_t u8_mac_probe(long iters) noexcept;
 
 }  // inline namespace NEMF_KERNELS_BACKEND_NS
 }  // namespace kernels
 }  // namespace nemf
 
+#if !defined(NEMF_KERNELS_DISPATCH)
 #include "nemf/detail/kernels/float.hpp"
 #include "nemf/detail/kernels/int8_dynamic.hpp"
 #include "nemf/detail/kernels/int_exact.hpp"
+#endif
+#include "nemf/detail/kernels/dispatch.hpp"

@@ -2,7 +2,8 @@
 // kernels against the portable scalar ones and against double-precision closed forms (odd sizes,
 // every tail), and batched decode against single-frame decode: within float tolerance (the batched
 // passes use the feature-major kernels), bit-identical across pass sizes, thread splits and characters.
-// Built twice: with this machine's SIMD (NEMF_NATIVE) and with NEMF_FORCE_SCALAR.
+// Built with this machine's SIMD (NEMF_NATIVE), with NEMF_FORCE_SCALAR and with baseline x86-64 flags
+// (run-time dispatch, tests/lib/dispatch_tests.cmake).
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -46,6 +47,38 @@ TEST_CASE("the selected backend is reported") {
 #if defined(NEMF_FORCE_SCALAR)
     CHECK(std::strcmp(k::backend_name, "scalar") == 0);
 #endif
+}
+
+TEST_CASE("force_backend runs the backends this build and this CPU can run and refuses the others") {
+    REQUIRE(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);
+    const std::string chosen = k::active_backend();
+    MESSAGE("active backend: " << chosen);
+    const k::backend_choice choices[] = {k::backend_choice::scalar, k::backend_choice::avx2, k::backend_choice::avx512};
+    const char* names[] = {"scalar", "avx2", "avx512"};
+#if defined(NEMF_KERNELS_DISPATCH)
+    CHECK(std::strcmp(k::backend_name, "dispatch") == 0);
+    // automatic: the best of the three the CPU has (what __builtin_cpu_supports says).
+    __builtin_cpu_init();
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+    const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                        __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+    CHECK(chosen == (avx512 ? "avx512" : avx2 ? "avx2" : "scalar"));
+    const bool runs[] = {true, avx2, avx512};
+    for (int i = 0; i < 3; ++i) {
+        const std::string before = k::active_backend();
+        const nemf::status s = k::force_backend(choices[i]);
+        CHECK((s == nemf::status::ok) == runs[i]);
+        CHECK(std::string(k::active_backend()) == (runs[i] ? names[i] : before));
+    }
+#else
+    CHECK(chosen == k::backend_name);
+    for (int i = 0; i < 3; ++i) {
+        CHECK((k::force_backend(choices[i]) == nemf::status::ok) == (std::strcmp(names[i], k::backend_name) == 0));
+        CHECK(std::string(k::active_backend()) == k::backend_name);
+    }
+#endif
+    CHECK(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);
+    CHECK(std::string(k::active_backend()) == chosen);
 }
 
 TEST_CASE("dot matches the double-precision sum for every size and tail") {

@@ -1,7 +1,7 @@
 // nemf kernels, f32 arithmetic: dense products (row-major and feature-major) over weights of any storage
 // type, and the fused bias + LayerNorm + ReLU. The contract is in nemf/kernels.hpp; the backends' weight
 // loaders and register blockings are in float_<backend>.hpp.
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cmath>
 #include <cstddef>
@@ -14,7 +14,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 
 // Weight loaders: S::width consecutive weights of storage type T as one f32 vector (exact: every
@@ -67,7 +67,7 @@ inline auto load_padded(const T* p, std::uint32_t n) noexcept {
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 
 // out[0:n] = W[0:n] as f32 (times *scale when scale is not null). Vector and tail give the same

@@ -1,6 +1,6 @@
 // nemf kernels, f32 arithmetic, avx2 backend: weight loaders (storage type -> f32 vector) and the
 // register blockings. Part of float.hpp (include nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 template <>
 struct weight_loader<simd_ops, std::int8_t> {
@@ -24,7 +24,7 @@ struct weight_loader<simd_ops, std::int16_t> {
     }
     static __m256 load_partial(const std::int16_t* p, std::uint32_t n) noexcept { return load_padded<weight_loader, std::int16_t, 8>(p, n); }
 };
-#if defined(__F16C__)
+#if defined(NEMF_KERNELS_F16C)
 template <>
 struct weight_loader<simd_ops, f16_t> {
     static __m256 load(const f16_t* p) noexcept { return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }

@@ -1,6 +1,6 @@
 // nemf kernels, f32 arithmetic, avx512 backend: weight loaders (storage type -> f32 vector) and the
 // register blockings. Part of float.hpp (include nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 // The zero-masked forms avoid GCC 12's false "used uninitialized" warnings (see simd_ops::sum).
 template <>

@@ -1,12 +1,12 @@
 // nemf kernels, f32 arithmetic, scalar backend: the register blockings (weights convert through the
 // generic weight_loader). Part of float.hpp (include nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #if !defined(NEMF_KERNELS_HAVE_SIMD)
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 constexpr int gemv_rows = 4, gemm_rows = 2, gemm_frames = 2;
 constexpr int gemm_t_rows = 2, gemm_t_vecs = 1;

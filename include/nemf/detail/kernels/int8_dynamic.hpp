@@ -1,7 +1,7 @@
 // nemf kernels, dynamic int8 arithmetic: activations quantized to 8 bits per frame times int8 weight
 // rows, summed exactly in int32 (decode_options' dynamic_int8 mode). The contract is in
 // nemf/kernels.hpp; the backends' operations (q8_ops) are in int8_dynamic_<backend>.hpp.
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cmath>
 #include <cstddef>
@@ -37,7 +37,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 // The 4 weights of row w at columns 4g .. 4g+3 as one little-endian uint32 (zeros past n).
 inline std::uint32_t weight_quad(const std::int8_t* w, std::uint32_t g, std::uint32_t n) noexcept {

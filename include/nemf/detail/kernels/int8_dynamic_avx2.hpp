@@ -1,6 +1,6 @@
 // nemf kernels, dynamic int8 arithmetic, avx2 backend: q8_ops. Part of int8_dynamic.hpp (include
 // nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct q8_ops : simd_ops {  // 8 lanes
     using fvec = vec;

@@ -1,6 +1,6 @@
 // nemf kernels, dynamic int8 arithmetic, avx512 backend: q8_ops. Part of int8_dynamic.hpp (include
 // nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct q8_ops : simd_ops {  // 16 lanes; the float operations are simd_ops' (the zero-masked forms: see simd_ops::sum)
     using fvec = vec;
@@ -29,13 +29,13 @@ struct q8_ops : simd_ops {  // 16 lanes; the float operations are simd_ops' (the
     static ivec loadi(const std::uint32_t* p) noexcept { return _mm512_loadu_si512(p); }
     // a + the four byte products of each lane: x unsigned, w signed.
     static ivec dp(ivec a, ivec x, std::uint32_t w4) noexcept {
-#if defined(__AVX512VNNI__)
+#if defined(NEMF_KERNELS_VNNI)
         return _mm512_dpbusd_epi32(a, x, _mm512_set1_epi32(static_cast<std::int32_t>(w4)));
 #else
         return dp_madd(a, x, w4);
 #endif
     }
-#if !defined(__AVX512VNNI__)
+#if !defined(NEMF_KERNELS_VNNI)
     static ivec dp_madd(ivec a, ivec x, std::uint32_t w4) noexcept;
 #endif
     // y + float(acc - corr) * s
@@ -43,7 +43,7 @@ struct q8_ops : simd_ops {  // 16 lanes; the float operations are simd_ops' (the
         return _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc, _mm512_set1_epi32(corr))), s, y);
     }
 };
-#if defined(NEMF_KERNELS_AVX512) && !defined(__AVX512VNNI__)
+#if defined(NEMF_KERNELS_AVX512) && !defined(NEMF_KERNELS_VNNI)
 inline q8_ops::ivec q8_ops::dp_madd(ivec a, ivec x, std::uint32_t w4) noexcept {
     const std::uint32_t we = (w4 & 0xFFu) | ((w4 >> 16 & 0xFFu) << 16), wo = (w4 >> 8 & 0xFFu) | ((w4 >> 24) << 16);
     const auto sext = [](std::uint32_t v) {  // the two bytes at bits 0 and 16, sign-extended to int16 halves

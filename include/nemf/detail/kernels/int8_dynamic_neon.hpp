@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct q8_ops : simd_ops {  // 4 lanes
     using fvec = vec;

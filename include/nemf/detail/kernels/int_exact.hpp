@@ -1,7 +1,7 @@
 // nemf kernels, exact integer arithmetic: int8 x int16 products summed exactly (the integer-only
 // decoder, fixed_point.hpp). The contract is in nemf/kernels.hpp; the backends' multiply-accumulate
 // operations (int_ops) are in int_exact_<backend>.hpp.
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstddef>
 #include <cstdint>
@@ -17,7 +17,7 @@
 // 511 * 2^22 < 2^31 in int32; the chunk sums are added in int64.
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 // The end of the chunk that starts at c0: 256 columns, or all the rest when at most 511 remain (so
 // a small remainder does not cost a reduction of its own).
@@ -47,7 +47,7 @@ inline auto load_int_padded(const T* p, std::uint32_t n, Load load) noexcept {
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 #if defined(NEMF_KERNELS_INT_SIMD)
 // total[k] += the lane sum of a[k] for k < K, four at a time.

@@ -1,6 +1,6 @@
 // nemf kernels, exact integer arithmetic, avx2 backend: int_ops. Part of int_exact.hpp (include
 // nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct int_ops {  // 16 columns a step into 8 int32 lanes
     static constexpr std::uint32_t step = 16, single_rows = 4, batch_rows = 4, batch_frames = 2;  // 8 of 16 ymm hold sums

@@ -1,6 +1,6 @@
 // nemf kernels, exact integer arithmetic, avx512 (BW + VL) backend: int_ops. Part of int_exact.hpp (include
 // nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16 int32 lanes
     // One frame: 8 rows stream at once (8 sums, 8 weight vectors); many frames: 8 widened rows x 2
@@ -27,7 +27,7 @@ struct int_ops {  // 32 columns a step: int8 -> int16, pairwise products into 16
     static wvec load_w_partial(const std::int8_t* p, std::uint32_t n) noexcept { return _mm512_cvtepi8_epi16(_mm256_maskz_loadu_epi8(mask(n), p)); }
     static xvec load_x_partial(const std::int16_t* p, std::uint32_t n) noexcept { return _mm512_maskz_loadu_epi16(mask(n), p); }
     static acc madd(acc a, wvec w, xvec x) noexcept {
-#if defined(__AVX512VNNI__)
+#if defined(NEMF_KERNELS_VNNI)
         return _mm512_dpwssd_epi32(a, w, x);  // wrapping, not saturating: exact below 2^31
 #else
         return _mm512_add_epi32(a, _mm512_madd_epi16(w, x));

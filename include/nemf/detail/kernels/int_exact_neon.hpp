@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct int_ops {  // 8 columns a step: two widening multiply-accumulates into 4 int32 lanes
     static constexpr std::uint32_t step = 8, single_rows = 8, batch_rows = 8, batch_frames = 2;  // 16 of 32 q registers hold sums

@@ -1,6 +1,6 @@
 // nemf kernels, exact integer arithmetic: the int32 -> int64 reductions shared by the avx512 and avx2
 // int_ops. Part of int_exact.hpp (include nemf/kernels.hpp).
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 // total[k] += v[k] + v[k + 4] for k < 4 (the two halves of four sums), in int64.
 inline void add_widened4(__m256i v, std::int64_t* total) noexcept {

@@ -1,5 +1,5 @@
 // nemf kernels, avx512 backend: the f32 vector operations (simd_ops). Part of backend.hpp.
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cstdint>
 #include <cstring>
@@ -8,7 +8,7 @@
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 struct simd_ops {
     static constexpr std::uint32_t width = 16;

@@ -1,12 +1,12 @@
 // nemf kernels, scalar backend: the portable vector of 8 partial sums. Part of backend.hpp.
-#pragma once
+// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
 
 #include <cmath>
 #include <cstdint>
 
 namespace nemf {
 namespace kernels {
-inline namespace NEMF_KERNELS_BACKEND_NS {
+NEMF_KERNELS_INLINE namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
 
 // The portable "vector": 8 independent partial sums, which compilers may vectorise themselves.
