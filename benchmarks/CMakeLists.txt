@@ -8,6 +8,14 @@ target_link_libraries(nemf_bench PRIVATE nemf::nemf nemf_dev_flags)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(nemf_bench PRIVATE -ffp-contract=fast)  # the FMA probe
 endif()
+# The same with baseline x86-64 flags, as an engine ships: the kernels are chosen at run time
+# (include/nemf/detail/kernels/dispatch.hpp); benchmarks/run records it as runtime "nemf-portable".
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_executable(nemf_bench_portable nemf_bench.cpp)
+  target_link_libraries(nemf_bench_portable PRIVATE nemf::nemf)  # not nemf_dev_flags: no -march=native
+  target_compile_options(nemf_bench_portable PRIVATE -ffp-contract=fast -march=x86-64 -mtune=generic)
+  target_compile_definitions(nemf_bench_portable PRIVATE NEMF_BENCH_PORTABLE)
+endif()
 
 # The hand-written Eigen 3.4 baseline, when libeigen3-dev is installed (benchmarks/run reports it as
 # skipped otherwise).

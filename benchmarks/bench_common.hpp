@@ -102,6 +102,10 @@ inline frame_work work_of(const nemf::model& m, bool with_global) {
 inline std::string json_record(const char* runtime, const char* model, const char* what, int batch, const stats& s,
                                double bytes_per_frame, double flops_per_frame, const std::string& extra = "",
                                const char* precision = "f32") {
+#if defined(NEMF_BENCH_PORTABLE)
+    // nemf_bench_portable (baseline x86-64 flags, the kernels chosen at run time): runtime "nemf-portable".
+    if (std::strcmp(runtime, "nemf") == 0) runtime = "nemf-portable";
+#endif
     char buf[1024];
     std::snprintf(buf, sizeof buf,
                   "{\"runtime\": \"%s\", \"model\": \"%s\", \"precision\": \"%s\", \"what\": \"%s\", \"batch\": %d, "

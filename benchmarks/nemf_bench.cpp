@@ -49,7 +49,9 @@ double probe_fma_gflops(long iters, int reps) {
         v16 acc[12];
         for (int k = 0; k < 12; ++k) acc[k] = v16{} + float(k) * 1e-3f;
         v16 m = v16{} + 0.999999f, c = v16{} + 1e-7f;
+#if !defined(NEMF_BENCH_PORTABLE)  // baseline x86-64 has no 64-byte registers; benchmarks/run probes with nemf_bench
         __asm__ volatile("" : "+x"(m), "+x"(c));
+#endif
         const auto t0 = bench::clock::now();
         for (long i = 0; i < iters; ++i) {
 #pragma GCC unroll 12
@@ -125,10 +127,10 @@ int main(int argc, char** argv) {
         const double umac = probe_u8_gmacs(smoke ? 2000000 : 20000000, smoke ? 2 : 5);
         std::printf("{\"probe\": \"limits\", \"read_gbps\": %.2f, \"read_gbps_44mb\": %.2f, \"read_gbps_11mb\": %.2f, "
                     "\"read_gbps_3mb\": %.2f, \"fma_gflops\": %.2f, \"int16_gmacs\": %.2f, \"u8_gmacs\": %.2f, \"kernels\": \"%s\"}\n",
-                    dram, ws, ws11, ws3, fma, imac, umac, nemf::kernels::backend_name);
+                    dram, ws, ws11, ws3, fma, imac, umac, nemf::kernels::active_backend());
         std::fprintf(stderr, "probes: read %.1f GB/s (512 MB), %.1f GB/s (44 MB), %.1f GB/s (11 MB), %.1f GB/s (3 MB), FMA %.1f GFLOP/s, "
                      "int16 MAC %.1f G/s, u8 x int8 MAC %.1f G/s, kernels %s\n", dram, ws, ws11, ws3, fma, imac, umac,
-                     nemf::kernels::backend_name);
+                     nemf::kernels::active_backend());
         return 0;
     }
     const char* path = bench::arg_value(argc, argv, "--model", nullptr);
@@ -190,7 +192,7 @@ int main(int argc, char** argv) {
     bool ok = true;
     const nemf::latent_binding& b = bs[0];
     char extra[128];
-    std::snprintf(extra, sizeof extra, ", \"kernels\": \"%s\", \"bind_ms\": %.4f", nemf::kernels::backend_name, bind_ms);
+    std::snprintf(extra, sizeof extra, ", \"kernels\": \"%s\", \"bind_ms\": %.4f", nemf::kernels::active_backend(), bind_ms);
 
     // One decode_job shape for every record: one clip (one binding) or one binding per frame.
     nemf::decode_job heads;
@@ -306,7 +308,7 @@ int main(int argc, char** argv) {
                      f1.median, batch, fb128.median);
     }
     std::fprintf(stderr, "nemf %s %s (%s): batch 1 %.4f ms/frame, batch %d %.4f ms/frame, bind %.3f ms\n", name,
-                 prec, nemf::kernels::backend_name, s1.median, batch, sb.median, bind_ms);
+                 prec, nemf::kernels::active_backend(), s1.median, batch, sb.median, bind_ms);
     if (!ok) {
         std::fprintf(stderr, "a decode call failed\n");
         return 1;

@@ -99,7 +99,7 @@ def main(argv):
         "GFLOP/s", "%FMA", "nemf x", "x ORT")
     print(hdr)
     print("-" * len(hdr))
-    order = {"nemf": 0, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
+    order = {"nemf": 0, "nemf-portable": 0.5, "onnxruntime": 1, "pytorch": 2, "eigen": 3}
     porder = {"f32": 0, "f32-inline": 0.5, "f16": 1, "bf16": 2, "int16": 3, "int8": 4, "int8-inline": 4.5, "int8-dynamic": 5,
               "int8-dynamic-inline": 5.5, "int8-int16head": 5.7, "int8-int16head-dynamic": 5.8, "int16-integer": 6,
               "int8-integer": 7}
