@@ -6,10 +6,11 @@
 // (aarch64) or scalar; NEMF_FORCE_SCALAR forces the scalar one. The library adds no compiler flags: a
 // consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. A baseline x86-64
 // build with GCC (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches at run time
-// instead: backend_name is "dispatch", and every call runs the avx512, avx2 or scalar kernels, the
-// best the CPU has (chosen once per process; force_backend picks one), with the bits that backend's
-// compile-time build gives. Every call lives in the inline namespace nemf::kernels::NEMF_KERNELS_BACKEND_NS,
-// so translation units built with different flags do not mix kernel definitions. The implementations are in nemf/detail/kernels/, one
+// instead: backend_name is "dispatch", and every call runs the avx512 (with VNNI where the CPU has
+// it), avx2 or scalar kernels, the best the CPU has (chosen once per process; force_backend picks
+// one), with the bits that backend's compile-time build gives. Every call lives in the inline
+// namespace nemf::kernels::NEMF_KERNELS_BACKEND_NS, so translation units built with different flags
+// do not mix kernel definitions. The implementations are in nemf/detail/kernels/, one
 // file per arithmetic family (float, int_exact, int8_dynamic) with one file per backend beside it.
 //
 // Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
@@ -37,13 +38,15 @@
 namespace nemf {
 namespace kernels {
 // The backends force_backend can ask for.
-enum class backend_choice : std::uint8_t { automatic, scalar, avx2, avx512 };
+// avx512_vnni: avx512 with the integer products through AVX-512 VNNI (the same sums).
+enum class backend_choice : std::uint8_t { automatic, scalar, avx2, avx512, avx512_vnni };
 
 inline namespace NEMF_KERNELS_BACKEND_NS {
 
 // backend_name: "avx512", "avx2", "neon", "scalar" or "dispatch" (defined in detail/kernels/backend.hpp).
 
-// The backend the calls run now: backend_name, or in a dispatch build the one chosen at run time.
+// The backend the calls run now: in a dispatch build the one chosen at run time, else backend_name
+// ("avx512_vnni" for an avx512 build with VNNI: the integer products through vpdpwssd / vpdpbusd).
 inline const char* active_backend() noexcept;
 
 // Makes every later call run backend b (automatic: the CPU's best). status::bad_argument, changing

@@ -4,7 +4,7 @@
 // baseline x86-64 flags (run-time dispatch), each as its own program: separate programs, because the
 // non-kernel inline functions of nemf would otherwise be shared between translation units built with
 // different flags.
-//   dispatch_dump OUT [--force scalar|avx2|avx512] [MODEL.nemf ...]
+//   dispatch_dump OUT [--force scalar|avx2|avx512|avx512_vnni] [MODEL.nemf ...]
 // Exit 0 on success, 77 when --force names a backend this CPU or build cannot run, 1 on error.
 #include <cmath>
 #include <cstdint>
@@ -255,7 +255,7 @@ bool decode_model(const char* path) {
 
 int main(int argc, char** argv) {
     if (argc < 2) {
-        std::fprintf(stderr, "usage: dispatch_dump OUT [--force scalar|avx2|avx512] [MODEL.nemf ...]\n");
+        std::fprintf(stderr, "usage: dispatch_dump OUT [--force scalar|avx2|avx512|avx512_vnni] [MODEL.nemf ...]\n");
         return 1;
     }
     int i = 2;
@@ -264,6 +264,7 @@ int main(int argc, char** argv) {
         const k::backend_choice c = b == "scalar" ? k::backend_choice::scalar
                                     : b == "avx2" ? k::backend_choice::avx2
                                     : b == "avx512" ? k::backend_choice::avx512
+                                    : b == "avx512_vnni" ? k::backend_choice::avx512_vnni
                                                     : k::backend_choice::automatic;
         if (k::force_backend(c) != nemf::status::ok) {
             std::fprintf(stderr, "dispatch_dump: this build or CPU cannot run %s (build: %s)\n", argv[3], k::backend_name);

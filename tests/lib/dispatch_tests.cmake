@@ -1,13 +1,14 @@
 # Run-time dispatch (x86-64, GCC; include/nemf/detail/kernels/dispatch.hpp). Included from
 # tests/CMakeLists.txt.
 #
-# dispatch_dump (tests/lib/dispatch_dump.cpp) writes the bits of every kernel call and of whole decodes
-# of the shipped model and the golden models. It is built with baseline x86-64 flags (run-time
-# dispatch) and once per compile-time backend: scalar (baseline, NEMF_NO_DISPATCH), avx2 (-mavx2 -mfma
-# -mf16c), avx512 (F + BW + VL + DQ) and -march=native. Test dispatch_<backend>: the baseline program
-# forced to that backend writes the same bytes as that backend's build (skipped where the CPU lacks
-# it); dispatch_native: the baseline program left to choose writes the bytes of the -march=native build.
-# test_kernels_dispatch: the kernel tests built with baseline flags, on the backend the CPU gets.
+# dispatch_dump (tests/lib/dispatch_dump.cpp) writes the bits of every kernel call and of whole decodes of
+# the shipped model and the golden models. It is built with baseline x86-64 flags (run-time dispatch) and
+# once per compile-time backend: scalar (baseline, NEMF_NO_DISPATCH), avx2 (-mavx2 -mfma -mf16c), avx512
+# (F + BW + VL + DQ), avx512_vnni (the same + VNNI) and -march=native. Test dispatch_<backend>: the
+# baseline program forced to that backend writes the same bytes as that backend's build (skipped where the
+# CPU lacks it); dispatch_native: the baseline program left to choose writes the bytes of the
+# -march=native build. test_kernels_dispatch: the kernel tests built with baseline flags, on the backend
+# the CPU gets.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # nemf_dev_flags without its -march=native (which would come after a target's own -march), then
   # baseline x86-64.
@@ -28,12 +29,13 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID STREQ
   nemf_dispatch_dump(dispatch_dump_scalar -DNEMF_NO_DISPATCH)
   nemf_dispatch_dump(dispatch_dump_avx2 -mavx2 -mfma -mf16c)
   nemf_dispatch_dump(dispatch_dump_avx512 -mavx512f -mavx512bw -mavx512vl -mavx512dq -mavx2 -mfma -mf16c)
+  nemf_dispatch_dump(dispatch_dump_avx512_vnni -mavx512f -mavx512bw -mavx512vl -mavx512dq -mavx512vnni -mavx2 -mfma -mf16c)
   nemf_dispatch_dump(dispatch_dump_native -march=native)
   set(_nemf_dump_models ${PROJECT_SOURCE_DIR}/models/default.nemf ${NEMF_GOLDEN_DIR}/default_int8.nemf
                         ${NEMF_GOLDEN_DIR}/default_f16.nemf ${NEMF_GOLDEN_DIR}/fixed_default_int8.nemf
                         ${NEMF_GOLDEN_DIR}/paper.nemf)
   string(REPLACE ";" "|" _nemf_dump_models "${_nemf_dump_models}")
-  foreach(_b scalar avx2 avx512 native)
+  foreach(_b scalar avx2 avx512 avx512_vnni native)
     set(_force ${_b})
     if(_b STREQUAL "native")
       set(_force "")

@@ -53,8 +53,9 @@ TEST_CASE("force_backend runs the backends this build and this CPU can run and r
     REQUIRE(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);
     const std::string chosen = k::active_backend();
     MESSAGE("active backend: " << chosen);
-    const k::backend_choice choices[] = {k::backend_choice::scalar, k::backend_choice::avx2, k::backend_choice::avx512};
-    const char* names[] = {"scalar", "avx2", "avx512"};
+    const k::backend_choice choices[] = {k::backend_choice::scalar, k::backend_choice::avx2, k::backend_choice::avx512,
+                                         k::backend_choice::avx512_vnni};
+    const char* names[] = {"scalar", "avx2", "avx512", "avx512_vnni"};
 #if defined(NEMF_KERNELS_DISPATCH)
     CHECK(std::strcmp(k::backend_name, "dispatch") == 0);
     // automatic: the best of the three the CPU has (what __builtin_cpu_supports says).
@@ -62,19 +63,20 @@ TEST_CASE("force_backend runs the backends this build and this CPU can run and r
     const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
     const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
-    CHECK(chosen == (avx512 ? "avx512" : avx2 ? "avx2" : "scalar"));
-    const bool runs[] = {true, avx2, avx512};
-    for (int i = 0; i < 3; ++i) {
+    const bool vnni = avx512 && __builtin_cpu_supports("avx512vnni");
+    CHECK(chosen == (vnni ? "avx512_vnni" : avx512 ? "avx512" : avx2 ? "avx2" : "scalar"));
+    const bool runs[] = {true, avx2, avx512, vnni};
+    for (int i = 0; i < 4; ++i) {
         const std::string before = k::active_backend();
         const nemf::status s = k::force_backend(choices[i]);
         CHECK((s == nemf::status::ok) == runs[i]);
         CHECK(std::string(k::active_backend()) == (runs[i] ? names[i] : before));
     }
 #else
-    CHECK(chosen == k::backend_name);
-    for (int i = 0; i < 3; ++i) {
-        CHECK((k::force_backend(choices[i]) == nemf::status::ok) == (std::strcmp(names[i], k::backend_name) == 0));
-        CHECK(std::string(k::active_backend()) == k::backend_name);
+    CHECK(chosen.compare(0, std::strlen(k::backend_name), k::backend_name) == 0);  // avx512 or avx512_vnni
+    for (int i = 0; i < 4; ++i) {
+        CHECK((k::force_backend(choices[i]) == nemf::status::ok) == (chosen == names[i]));
+        CHECK(std::string(k::active_backend()) == chosen);
     }
 #endif
     CHECK(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);

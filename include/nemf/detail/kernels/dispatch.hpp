@@ -2,8 +2,9 @@
 // active_backend for every build. Part of nemf/kernels.hpp (the contract is there).
 //
 // A dispatch build compiles the avx512, avx2 and scalar backends into this translation unit from the
-// same sources as the compile-time backends: the SIMD ones under #pragma GCC target, each in a plain
-// (not inline) namespace rt_avx512, rt_avx2, rt_scalar of nemf::kernels, so no definition is shared
+// same sources as the compile-time backends (and the integer families once more with AVX-512 VNNI): the
+// SIMD ones under #pragma GCC target, each in a plain (not inline) namespace rt_avx512, rt_avx512_vnni,
+// rt_avx2, rt_scalar of nemf::kernels, so no definition is shared
 // with a translation unit built with other flags. The public calls (inline namespace dispatch) go
 // through a table of function pointers: one indirect call per product or per layer, not per element.
 // The table is chosen at the first call from __builtin_cpu_supports (which also checks that the OS
@@ -44,6 +45,29 @@
 #undef NEMF_KERNELS_AVX512_BW
 #undef NEMF_KERNELS_HAVE_SIMD
 #undef NEMF_KERNELS_F16C
+#undef NEMF_KERNELS_Q8_SIMD
+#undef NEMF_KERNELS_INT_SIMD
+#pragma GCC pop_options
+
+// ---- rt_avx512_vnni: the integer families again with AVX-512 VNNI (vpdpwssd, vpdpbusd); its f32 calls are
+// rt_avx512's (VNNI changes no f32 code) -----------------------------------------------------------------
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx512vnni,avx2,fma,f16c")
+#undef NEMF_KERNELS_BACKEND_NS
+#define NEMF_KERNELS_BACKEND_NS rt_avx512_vnni
+#define NEMF_KERNELS_AVX512 1
+#define NEMF_KERNELS_AVX512_BW 1
+#define NEMF_KERNELS_HAVE_SIMD 1
+#define NEMF_KERNELS_F16C 1
+#define NEMF_KERNELS_VNNI 1
+#include "nemf/detail/kernels/backend_ops.hpp"
+#include "nemf/detail/kernels/int8_dynamic.hpp"
+#include "nemf/detail/kernels/int_exact.hpp"
+#undef NEMF_KERNELS_AVX512
+#undef NEMF_KERNELS_AVX512_BW
+#undef NEMF_KERNELS_HAVE_SIMD
+#undef NEMF_KERNELS_F16C
+#undef NEMF_KERNELS_VNNI
 #undef NEMF_KERNELS_Q8_SIMD
 #undef NEMF_KERNELS_INT_SIMD
 #pragma GCC pop_options
@@ -116,17 +140,19 @@ struct kernel_table {
     std::int64_t (*u8_mac_probe)(long) noexcept;
 };
 
-#define NEMF_KERNELS_TABLE(NS, ID)                                                                              \
+// F: the namespace of the f32 calls, I: of the integer ones (exact and dynamic int8).
+#define NEMF_KERNELS_TABLE(F, I, ID, NAME)                                                                      \
     kernel_table {                                                                                              \
-        ID, NS::backend_name, &NS::dot, &NS::gemv_accumulate, &NS::gemm_accumulate, &NS::gemv_accumulate,       \
-            &NS::gemv_t_accumulate, &NS::gemm_t_accumulate, &NS::gemm_t_accumulate, &NS::dequantize,             \
-            &NS::bias_layer_norm_relu, &NS::layer_norm_relu_t, &NS::dot_i8_i16, &NS::int_macs_per_step,         \
-            &NS::int_mac_probe, &NS::quantize_u8_t, &NS::gemm_t_accumulate_u8, &NS::u8_macs_per_step,           \
-            &NS::u8_mac_probe                                                                                    \
+        ID, NAME, &F::dot, &F::gemv_accumulate, &F::gemm_accumulate, &F::gemv_accumulate, &F::gemv_t_accumulate, \
+            &F::gemm_t_accumulate, &F::gemm_t_accumulate, &F::dequantize, &F::bias_layer_norm_relu,              \
+            &F::layer_norm_relu_t, &I::dot_i8_i16, &I::int_macs_per_step, &I::int_mac_probe, &I::quantize_u8_t,  \
+            &I::gemm_t_accumulate_u8, &I::u8_macs_per_step, &I::u8_mac_probe                                    \
     }
-inline constexpr kernel_table scalar_table = NEMF_KERNELS_TABLE(rt_scalar, backend_choice::scalar);
-inline constexpr kernel_table avx2_table = NEMF_KERNELS_TABLE(rt_avx2, backend_choice::avx2);
-inline constexpr kernel_table avx512_table = NEMF_KERNELS_TABLE(rt_avx512, backend_choice::avx512);
+inline constexpr kernel_table scalar_table = NEMF_KERNELS_TABLE(rt_scalar, rt_scalar, backend_choice::scalar, "scalar");
+inline constexpr kernel_table avx2_table = NEMF_KERNELS_TABLE(rt_avx2, rt_avx2, backend_choice::avx2, "avx2");
+inline constexpr kernel_table avx512_table = NEMF_KERNELS_TABLE(rt_avx512, rt_avx512, backend_choice::avx512, "avx512");
+inline constexpr kernel_table avx512_vnni_table =
+    NEMF_KERNELS_TABLE(rt_avx512, rt_avx512_vnni, backend_choice::avx512_vnni, "avx512_vnni");
 #undef NEMF_KERNELS_TABLE
 
 inline bool cpu_has(backend_choice b) noexcept {
@@ -140,10 +166,12 @@ inline bool cpu_has(backend_choice b) noexcept {
             return cpu_has(backend_choice::avx2) && __builtin_cpu_supports("avx512f") &&
                    __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
                    __builtin_cpu_supports("avx512dq");
+        case backend_choice::avx512_vnni: return cpu_has(backend_choice::avx512) && __builtin_cpu_supports("avx512vnni");
     }
     return false;
 }
 inline const kernel_table* cpu_table() noexcept {
+    if (cpu_has(backend_choice::avx512_vnni)) return &avx512_vnni_table;
     if (cpu_has(backend_choice::avx512)) return &avx512_table;
     if (cpu_has(backend_choice::avx2)) return &avx2_table;
     return &scalar_table;
@@ -214,8 +242,9 @@ inline std::int64_t u8_mac_probe(long iters) noexcept { return detail::active().
 inline const char* active_backend() noexcept { return detail::active().name; }
 inline status force_backend(backend_choice b) noexcept {
     if (!detail::cpu_has(b)) return status::bad_argument;
-    const detail::kernel_table* t = b == backend_choice::automatic ? detail::cpu_table()
-                                    : b == backend_choice::avx512  ? &detail::avx512_table
+    const detail::kernel_table* t = b == backend_choice::automatic     ? detail::cpu_table()
+                                    : b == backend_choice::avx512_vnni ? &detail::avx512_vnni_table
+                                    : b == backend_choice::avx512      ? &detail::avx512_table
                                     : b == backend_choice::avx2    ? &detail::avx2_table
                                                                    : &detail::scalar_table;
     detail::selected_table().store(t, std::memory_order_relaxed);
@@ -231,11 +260,20 @@ inline status force_backend(backend_choice b) noexcept {
 namespace nemf {
 namespace kernels {
 inline namespace NEMF_KERNELS_BACKEND_NS {
-inline const char* active_backend() noexcept { return backend_name; }
+inline const char* active_backend() noexcept {
+#if defined(NEMF_KERNELS_VNNI) && defined(NEMF_KERNELS_AVX512)
+    return "avx512_vnni";  // what a dispatch build calls the same kernels
+#else
+    return backend_name;
+#endif
+}
 inline status force_backend(backend_choice b) noexcept {
-    const char* want = b == backend_choice::scalar ? "scalar" : b == backend_choice::avx2 ? "avx2"
-                       : b == backend_choice::avx512 ? "avx512" : backend_name;
-    return std::strcmp(want, backend_name) == 0 ? status::ok : status::bad_argument;
+    const char* want = b == backend_choice::scalar        ? "scalar"
+                       : b == backend_choice::avx2        ? "avx2"
+                       : b == backend_choice::avx512      ? "avx512"
+                       : b == backend_choice::avx512_vnni ? "avx512_vnni"
+                                                          : active_backend();
+    return std::strcmp(want, active_backend()) == 0 ? status::ok : status::bad_argument;
 }
 }  // inline namespace NEMF_KERNELS_BACKEND_NS
 }  // namespace kernels
