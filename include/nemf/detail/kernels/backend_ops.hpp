@@ -1,6 +1,6 @@
 // nemf kernels: one backend's f32 vector operations (simd_ops / scalar_ops), detail::ops and
 // backend_name, for the backend the NEMF_KERNELS_* macros name. Part of backend.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include "nemf/detail/kernels/simd_scalar.hpp"
 #if defined(NEMF_KERNELS_AVX512)

@@ -1,7 +1,7 @@
 // nemf kernels, f32 arithmetic: dense products (row-major and feature-major) over weights of any storage
 // type, and the fused bias + LayerNorm + ReLU. The contract is in nemf/kernels.hpp; the backends' weight
 // loaders and register blockings are in float_<backend>.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cmath>
 #include <cstddef>

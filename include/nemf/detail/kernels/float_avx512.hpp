@@ -1,6 +1,6 @@
 // nemf kernels, f32 arithmetic, avx512 backend: weight loaders (storage type -> f32 vector) and the
 // register blockings. Part of float.hpp (include nemf/kernels.hpp).
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstdint>
 

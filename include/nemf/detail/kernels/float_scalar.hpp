@@ -1,6 +1,6 @@
 // nemf kernels, f32 arithmetic, scalar backend: the register blockings (weights convert through the
 // generic weight_loader). Part of float.hpp (include nemf/kernels.hpp).
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #if !defined(NEMF_KERNELS_HAVE_SIMD)
 

@@ -1,7 +1,7 @@
 // nemf kernels, dynamic int8 arithmetic: activations quantized to 8 bits per frame times int8 weight
 // rows, summed exactly in int32 (decode_options' dynamic_int8 mode). The contract is in
 // nemf/kernels.hpp; the backends' operations (q8_ops) are in int8_dynamic_<backend>.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cmath>
 #include <cstddef>

@@ -1,6 +1,6 @@
 // nemf kernels, dynamic int8 arithmetic, avx2 backend: q8_ops. Part of int8_dynamic.hpp (include
 // nemf/kernels.hpp).
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstdint>
 

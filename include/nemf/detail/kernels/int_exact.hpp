@@ -1,7 +1,7 @@
 // nemf kernels, exact integer arithmetic: int8 x int16 products summed exactly (the integer-only
 // decoder, fixed_point.hpp). The contract is in nemf/kernels.hpp; the backends' multiply-accumulate
 // operations (int_ops) are in int_exact_<backend>.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstddef>
 #include <cstdint>

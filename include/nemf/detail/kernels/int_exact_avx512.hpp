@@ -1,6 +1,6 @@
 // nemf kernels, exact integer arithmetic, avx512 (BW + VL) backend: int_ops. Part of int_exact.hpp (include
 // nemf/kernels.hpp).
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstdint>
 

@@ -1,6 +1,6 @@
 // nemf kernels, exact integer arithmetic: the int32 -> int64 reductions shared by the avx512 and avx2
 // int_ops. Part of int_exact.hpp (include nemf/kernels.hpp).
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstdint>
 

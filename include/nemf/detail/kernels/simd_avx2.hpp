@@ -1,5 +1,5 @@
 // nemf kernels, avx2 backend: the f32 vector operations (simd_ops). Part of backend.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cstdint>
 #include <cstring>

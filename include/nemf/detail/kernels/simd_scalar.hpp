@@ -1,5 +1,5 @@
 // nemf kernels, scalar backend: the portable vector of 8 partial sums. Part of backend.hpp.
-// No include guard: included once per backend (backend.hpp, or dispatch.hpp once for each).
+// No include guard: included once in a compile-time build, once per backend by dispatch.hpp.
 
 #include <cmath>
 #include <cstdint>
