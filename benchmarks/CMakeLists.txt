@@ -10,7 +10,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 # The same with baseline x86-64 flags, as an engine ships: the kernels are chosen at run time
 # (include/nemf/detail/kernels/dispatch.hpp); benchmarks/run records it as runtime "nemf-portable".
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   add_executable(nemf_bench_portable nemf_bench.cpp)
   target_link_libraries(nemf_bench_portable PRIVATE nemf::nemf)  # not nemf_dev_flags: no -march=native
   target_compile_options(nemf_bench_portable PRIVATE -ffp-contract=fast -march=x86-64 -mtune=generic)

@@ -5,7 +5,7 @@
 // One backend is chosen at compile time from the compiler's target macros: avx512, avx2 (+ FMA), neon
 // (aarch64) or scalar; NEMF_FORCE_SCALAR forces the scalar one. The library adds no compiler flags: a
 // consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. A baseline x86-64
-// build with GCC (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches at run time
+// build with GCC or Clang (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches at run time
 // instead: backend_name is "dispatch", and every call runs the avx512 (with VNNI where the CPU has
 // it), avx2 or scalar kernels, the best the CPU has (chosen once per process; force_backend picks
 // one), with the bits that backend's compile-time build gives. Every call lives in the inline

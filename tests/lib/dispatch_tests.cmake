@@ -1,4 +1,4 @@
-# Run-time dispatch (x86-64, GCC; include/nemf/detail/kernels/dispatch.hpp). Included from
+# Run-time dispatch (x86-64, GCC or Clang; include/nemf/detail/kernels/dispatch.hpp). Included from
 # tests/CMakeLists.txt.
 #
 # dispatch_dump (tests/lib/dispatch_dump.cpp) writes the bits of every kernel call and of whole decodes of
@@ -9,7 +9,7 @@
 # CPU lacks it); dispatch_native: the baseline program left to choose writes the bytes of the
 # -march=native build. test_kernels_dispatch: the kernel tests built with baseline flags, on the backend
 # the CPU gets.
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # nemf_dev_flags without its -march=native (which would come after a target's own -march), then
   # baseline x86-64.
   get_target_property(_nemf_opts nemf_dev_flags INTERFACE_COMPILE_OPTIONS)

@@ -3,8 +3,8 @@
 //   __AVX512F__             -> avx512 (16 lanes, masked tails; AVX-512 BW+VL for masked small loads)
 //   __AVX2__ and __FMA__    -> avx2   (8 lanes, masked tails)
 //   __ARM_NEON (aarch64)    -> neon   (4 lanes)
-//   x86-64 with GCC, none of the above -> dispatch: the avx512, avx2 and scalar backends all compiled
-//                              (under target pragmas, dispatch.hpp), one chosen at run time
+//   x86-64 with GCC or Clang, none of the above -> dispatch: the avx512, avx2 and scalar backends
+//                              all compiled (under target pragmas, dispatch.hpp), one chosen at run time
 //   otherwise               -> scalar (portable, 8 partial sums)
 // NEMF_FORCE_SCALAR selects the scalar backend whatever the flags; NEMF_NO_DISPATCH keeps a baseline
 // x86-64 build on the scalar backend. Each backend's definitions live in the namespace
@@ -24,7 +24,7 @@
 #elif defined(__ARM_NEON) && defined(__aarch64__)
 #define NEMF_KERNELS_NEON 1
 #include <arm_neon.h>
-#elif defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(NEMF_NO_DISPATCH)
+#elif defined(__x86_64__) && defined(__GNUC__) && !defined(NEMF_NO_DISPATCH)
 #define NEMF_KERNELS_DISPATCH 1
 #include <immintrin.h>
 #endif

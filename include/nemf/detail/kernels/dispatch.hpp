@@ -3,13 +3,13 @@
 //
 // A dispatch build compiles the avx512, avx2 and scalar backends into this translation unit from the
 // same sources as the compile-time backends (and the integer families once more with AVX-512 VNNI): the
-// SIMD ones under #pragma GCC target, each in a plain (not inline) namespace rt_avx512, rt_avx512_vnni,
+// SIMD ones under target pragmas (GCC's target, Clang's attribute push), each in a plain (not inline) namespace rt_avx512, rt_avx512_vnni,
 // rt_avx2, rt_scalar of nemf::kernels, so no definition is shared
 // with a translation unit built with other flags. The public calls (inline namespace dispatch) go
 // through a table of function pointers: one indirect call per product or per layer, not per element.
 // The table is chosen at the first call from __builtin_cpu_supports (which also checks that the OS
-// saves the vector registers) or by force_backend; a function-local static makes that first choice
-// thread-safe.
+// saves the vector registers; F16C from cpuid) or by force_backend; a function-local static makes
+// that first choice thread-safe.
 #pragma once
 
 #include <atomic>
@@ -25,12 +25,26 @@
 
 #if defined(NEMF_KERNELS_DISPATCH)
 
+#include <cpuid.h>
+
 #undef NEMF_KERNELS_INLINE
 #define NEMF_KERNELS_INLINE
 
+// The SIMD backends' code compiled for their instruction sets: GCC's target pragma, or Clang's
+// attribute pragma giving every function in the region the target attribute.
+#if defined(__clang__)
+#define NEMF_KERNELS_TARGET_PUSH(isa) \
+    _Pragma(NEMF_KERNELS_STR(clang attribute push(__attribute__((target(isa))), apply_to = function)))
+#define NEMF_KERNELS_TARGET_POP _Pragma("clang attribute pop")
+#define NEMF_KERNELS_STR(x) #x
+#else
+#define NEMF_KERNELS_TARGET_PUSH(isa) _Pragma("GCC push_options") _Pragma(NEMF_KERNELS_STR(GCC target(isa)))
+#define NEMF_KERNELS_TARGET_POP _Pragma("GCC pop_options")
+#define NEMF_KERNELS_STR(x) #x
+#endif
+
 // ---- rt_avx512: AVX-512 F + BW + VL + DQ, with FMA and F16C (the integer products without VNNI) ----
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx2,fma,f16c")
+NEMF_KERNELS_TARGET_PUSH("avx512f,avx512bw,avx512vl,avx512dq,avx2,fma,f16c")
 #undef NEMF_KERNELS_BACKEND_NS
 #define NEMF_KERNELS_BACKEND_NS rt_avx512
 #define NEMF_KERNELS_AVX512 1
@@ -47,12 +61,11 @@
 #undef NEMF_KERNELS_F16C
 #undef NEMF_KERNELS_Q8_SIMD
 #undef NEMF_KERNELS_INT_SIMD
-#pragma GCC pop_options
+NEMF_KERNELS_TARGET_POP
 
 // ---- rt_avx512_vnni: the integer families again with AVX-512 VNNI (vpdpwssd, vpdpbusd); its f32 calls are
 // rt_avx512's (VNNI changes no f32 code) -----------------------------------------------------------------
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx512vnni,avx2,fma,f16c")
+NEMF_KERNELS_TARGET_PUSH("avx512f,avx512bw,avx512vl,avx512dq,avx512vnni,avx2,fma,f16c")
 #undef NEMF_KERNELS_BACKEND_NS
 #define NEMF_KERNELS_BACKEND_NS rt_avx512_vnni
 #define NEMF_KERNELS_AVX512 1
@@ -70,11 +83,10 @@
 #undef NEMF_KERNELS_VNNI
 #undef NEMF_KERNELS_Q8_SIMD
 #undef NEMF_KERNELS_INT_SIMD
-#pragma GCC pop_options
+NEMF_KERNELS_TARGET_POP
 
 // ---- rt_avx2: AVX2 + FMA + F16C ---------------------------------------------------------------------
-#pragma GCC push_options
-#pragma GCC target("avx2,fma,f16c")
+NEMF_KERNELS_TARGET_PUSH("avx2,fma,f16c")
 #undef NEMF_KERNELS_BACKEND_NS
 #define NEMF_KERNELS_BACKEND_NS rt_avx2
 #define NEMF_KERNELS_AVX2 1
@@ -89,7 +101,7 @@
 #undef NEMF_KERNELS_F16C
 #undef NEMF_KERNELS_Q8_SIMD
 #undef NEMF_KERNELS_INT_SIMD
-#pragma GCC pop_options
+NEMF_KERNELS_TARGET_POP
 
 // ---- rt_scalar: the translation unit's own flags (baseline x86-64: SSE2) ---------------------------
 #undef NEMF_KERNELS_BACKEND_NS
@@ -155,13 +167,18 @@ inline constexpr kernel_table avx512_vnni_table =
     NEMF_KERNELS_TABLE(rt_avx512, rt_avx512_vnni, backend_choice::avx512_vnni, "avx512_vnni");
 #undef NEMF_KERNELS_TABLE
 
+// CPUID leaf 1, ECX bit 29 (Clang 14's __builtin_cpu_supports does not know "f16c").
+inline bool cpu_has_f16c() noexcept {
+    unsigned a = 0, b = 0, c = 0, d = 0;
+    return __get_cpuid(1, &a, &b, &c, &d) != 0 && (c & bit_F16C) != 0;
+}
 inline bool cpu_has(backend_choice b) noexcept {
     __builtin_cpu_init();
     switch (b) {
         case backend_choice::automatic:
         case backend_choice::scalar: return true;
         case backend_choice::avx2:
-            return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+            return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && cpu_has_f16c();
         case backend_choice::avx512:
             return cpu_has(backend_choice::avx2) && __builtin_cpu_supports("avx512f") &&
                    __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
