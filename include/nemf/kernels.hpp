@@ -4,17 +4,18 @@
 //
 // One backend is chosen at compile time from the compiler's target macros: avx512, avx2 (+ FMA), neon
 // (aarch64) or scalar; NEMF_FORCE_SCALAR forces the scalar one. The library adds no compiler flags: a
-// consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. A baseline x86-64
-// build with GCC or Clang (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches at run time
-// instead: backend_name is "dispatch", and every call runs the avx512 (with VNNI where the CPU has
+// consumer who wants SIMD builds with e.g. -mavx2 -mfma, -mavx512f or -march=native. A baseline
+// x86-64 build with GCC or Clang (no -mavx2 -mfma, no -mavx512f; unless NEMF_NO_DISPATCH) dispatches
+// at run time instead: backend_name is "dispatch", and every call runs the avx512 (with VNNI where the CPU has
 // it), avx2 or scalar kernels, the best the CPU has (chosen once per process; force_backend picks
 // one), with the bits that backend's compile-time build gives. Every call lives in the inline
 // namespace nemf::kernels::NEMF_KERNELS_BACKEND_NS, so translation units built with different flags
 // do not mix kernel definitions. The implementations are in nemf/detail/kernels/, one
 // file per arithmetic family (float, int_exact, int8_dynamic) with one file per backend beside it.
 //
-// Everything is noexcept, allocates nothing, keeps no state and never reads outside the arrays it is
-// given (tails use masked loads or a zero-padded copy).
+// Everything is noexcept, allocates nothing, keeps no state (but a dispatch build's one pointer to
+// the chosen backend's calls) and never reads outside the arrays it is given (tails use masked loads
+// or a zero-padded copy).
 //
 // Summation order of the f32 products. Row-major (gemv_accumulate, gemm_accumulate, dot): every dot
 // product W[o,:] . x is accumulated in one vector register, lane by lane over the columns in steps of

@@ -115,7 +115,8 @@ void kernel_battery() {
         for (std::uint32_t rows : kRows) {
             for (bool bf16 : {false, true}) {
                 const weights w = make_weights(rows, n, bf16);
-                for (nemf::dtype t : {nemf::dtype::f32, nemf::dtype::f16, nemf::dtype::bf16, nemf::dtype::i8, nemf::dtype::i16}) {
+                for (nemf::dtype t :
+                     {nemf::dtype::f32, nemf::dtype::f16, nemf::dtype::bf16, nemf::dtype::i8, nemf::dtype::i16}) {
                     if ((t == nemf::dtype::bf16) != bf16 && (t == nemf::dtype::f16 || t == nemf::dtype::bf16)) continue;
                     if (bf16 && t != nemf::dtype::bf16) continue;
                     const nemf::weight_view v = w.view(t);
@@ -261,13 +262,14 @@ int main(int argc, char** argv) {
     int i = 2;
     if (argc > 3 && std::strcmp(argv[2], "--force") == 0) {
         const std::string b = argv[3];
-        const k::backend_choice c = b == "scalar" ? k::backend_choice::scalar
-                                    : b == "avx2" ? k::backend_choice::avx2
-                                    : b == "avx512" ? k::backend_choice::avx512
+        const k::backend_choice c = b == "scalar"        ? k::backend_choice::scalar
+                                    : b == "avx2"        ? k::backend_choice::avx2
+                                    : b == "avx512"      ? k::backend_choice::avx512
                                     : b == "avx512_vnni" ? k::backend_choice::avx512_vnni
-                                                    : k::backend_choice::automatic;
+                                                         : k::backend_choice::automatic;
         if (k::force_backend(c) != nemf::status::ok) {
-            std::fprintf(stderr, "dispatch_dump: this build or CPU cannot run %s (build: %s)\n", argv[3], k::backend_name);
+            std::fprintf(stderr, "dispatch_dump: this build or CPU cannot run %s (build: %s)\n", argv[3],
+                         k::backend_name);
             return 77;
         }
         i = 4;

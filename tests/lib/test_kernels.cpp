@@ -16,6 +16,9 @@
 
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#if defined(NEMF_KERNELS_DISPATCH)
+#include <cpuid.h>
+#endif
 #include "decode_support.hpp"
 
 namespace k = nemf::kernels;
@@ -60,7 +63,9 @@ TEST_CASE("force_backend runs the backends this build and this CPU can run and r
     CHECK(std::strcmp(k::backend_name, "dispatch") == 0);
     // automatic: the best of the three the CPU has (what __builtin_cpu_supports says).
     __builtin_cpu_init();
-    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+    unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;  // F16C: CPUID leaf 1, ECX bit 29
+    const bool f16c = __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0;
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && f16c;
     const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
     const bool vnni = avx512 && __builtin_cpu_supports("avx512vnni");

@@ -1,15 +1,15 @@
 // nemf kernels: run-time dispatch (backend "dispatch", see backend.hpp), and force_backend /
 // active_backend for every build. Part of nemf/kernels.hpp (the contract is there).
 //
-// A dispatch build compiles the avx512, avx2 and scalar backends into this translation unit from the
-// same sources as the compile-time backends (and the integer families once more with AVX-512 VNNI): the
-// SIMD ones under target pragmas (GCC's target, Clang's attribute push), each in a plain (not inline) namespace rt_avx512, rt_avx512_vnni,
-// rt_avx2, rt_scalar of nemf::kernels, so no definition is shared
-// with a translation unit built with other flags. The public calls (inline namespace dispatch) go
-// through a table of function pointers: one indirect call per product or per layer, not per element.
-// The table is chosen at the first call from __builtin_cpu_supports (which also checks that the OS
-// saves the vector registers; F16C from cpuid) or by force_backend; a function-local static makes
-// that first choice thread-safe.
+// A dispatch build compiles the avx512, avx2 and scalar backends into this translation unit from the same
+// sources as the compile-time backends (and the integer families once more with AVX-512 VNNI): the SIMD
+// ones under target pragmas (GCC's target, Clang's attribute push), each in a plain (not inline) namespace
+// rt_avx512, rt_avx512_vnni, rt_avx2, rt_scalar of nemf::kernels, so no definition is shared with a
+// translation unit built with other flags. The public calls (inline namespace dispatch) go through a table
+// of function pointers: one indirect call per kernel call (a whole product, at least one row of it; a whole
+// layer), never per element. The table is chosen at the first call from __builtin_cpu_supports (which also
+// checks that the OS saves the vector registers; F16C from cpuid) or by force_backend; a function-local
+// static makes that first choice thread-safe.
 #pragma once
 
 #include <atomic>
