@@ -2,7 +2,8 @@
 // kernels against the portable scalar ones and against double-precision closed forms (odd sizes,
 // every tail), and batched decode against single-frame decode: within float tolerance (the batched
 // passes use the feature-major kernels), bit-identical across pass sizes, thread splits and characters.
-// Built twice: with this machine's SIMD (NEMF_NATIVE) and with NEMF_FORCE_SCALAR.
+// Built with this machine's SIMD (NEMF_NATIVE), with NEMF_FORCE_SCALAR and with baseline x86-64 flags
+// (run-time dispatch, tests/lib/dispatch_tests.cmake).
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -15,6 +16,9 @@
 
 #include "nemf/nemf.hpp"
 #include "test_support.hpp"
+#if defined(NEMF_KERNELS_DISPATCH)
+#include <cpuid.h>
+#endif
 #include "decode_support.hpp"
 
 namespace k = nemf::kernels;
@@ -46,6 +50,42 @@ TEST_CASE("the selected backend is reported") {
 #if defined(NEMF_FORCE_SCALAR)
     CHECK(std::strcmp(k::backend_name, "scalar") == 0);
 #endif
+}
+
+TEST_CASE("force_backend runs the backends this build and this CPU can run and refuses the others") {
+    REQUIRE(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);
+    const std::string chosen = k::active_backend();
+    MESSAGE("active backend: " << chosen);
+    const k::backend_choice choices[] = {k::backend_choice::scalar, k::backend_choice::avx2, k::backend_choice::avx512,
+                                         k::backend_choice::avx512_vnni};
+    const char* names[] = {"scalar", "avx2", "avx512", "avx512_vnni"};
+#if defined(NEMF_KERNELS_DISPATCH)
+    CHECK(std::strcmp(k::backend_name, "dispatch") == 0);
+    // automatic: the best of the three the CPU has (what __builtin_cpu_supports says).
+    __builtin_cpu_init();
+    unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;  // F16C: CPUID leaf 1, ECX bit 29
+    const bool f16c = __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0;
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && f16c;
+    const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                        __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+    const bool vnni = avx512 && __builtin_cpu_supports("avx512vnni");
+    CHECK(chosen == (vnni ? "avx512_vnni" : avx512 ? "avx512" : avx2 ? "avx2" : "scalar"));
+    const bool runs[] = {true, avx2, avx512, vnni};
+    for (int i = 0; i < 4; ++i) {
+        const std::string before = k::active_backend();
+        const nemf::status s = k::force_backend(choices[i]);
+        CHECK((s == nemf::status::ok) == runs[i]);
+        CHECK(std::string(k::active_backend()) == (runs[i] ? names[i] : before));
+    }
+#else
+    CHECK(chosen.compare(0, std::strlen(k::backend_name), k::backend_name) == 0);  // avx512 or avx512_vnni
+    for (int i = 0; i < 4; ++i) {
+        CHECK((k::force_backend(choices[i]) == nemf::status::ok) == (chosen == names[i]));
+        CHECK(std::string(k::active_backend()) == chosen);
+    }
+#endif
+    CHECK(k::force_backend(k::backend_choice::automatic) == nemf::status::ok);
+    CHECK(std::string(k::active_backend()) == chosen);
 }
 
 TEST_CASE("dot matches the double-precision sum for every size and tail") {
