@@ -114,10 +114,13 @@ inline std::size_t batch_workspace_size_bytes(const model& m, std::size_t frames
 // the model has root_transform, joint copies, global -> local, forward kinematics. Only what
 // `outputs` asks for is computed (with no global output the global blocks are skipped).
 //
-// Numerics: a frame's outputs do not depend on the other frames of its job but for one choice: a pass
-// of one frame (count 1, or a one-frame workspace) multiplies with per-row dot products, a pass of more
-// frames with the frames in the vector lanes, and the two orders of summation differ in the last bits
-// (tests/lib/test_kernels.cpp bounds the difference).
+// Numerics: a frame's outputs do not depend on the other frames of its job but for one choice, the
+// size of its pass (count, or what the workspace holds, whichever is smaller). With float32
+// activations a pass of 1 to 16 frames multiplies with per-row dot products, a frame block at a time
+// (each weight row read once per block), and gives every frame decode_frame's bits; a pass of more
+// frames puts the frames in the vector lanes, whose order of summation differs in the last bits
+// (tests/lib/test_kernels.cpp tests the first bitwise and bounds the second). Small jobs (a few
+// characters per tick) therefore cost less per frame than decode_frame calls (docs/speed.md).
 struct decode_job {
     // Inputs.
     const latent_binding* bindings = nullptr;

@@ -14,14 +14,16 @@
 //
 // Summation order of the f32 products. Row-major (gemv_accumulate, gemm_accumulate, dot): every dot
 // product W[o,:] . x is accumulated in one vector register, lane by lane over the columns in steps of
-// the vector width (the tail zero-padded), then reduced by a fixed tree; the order depends only on n,
-// so gemm_accumulate gives, frame by frame, the same bits as gemv_accumulate. Feature-major
-// (gemm_t_accumulate): each output is one FMA chain over k in order, whatever the blocking. The two
-// orders differ, so feature-major results differ from row-major ones in the last bits (as do
-// layer_norm_relu_t and bias_layer_norm_relu, and, for int8 / int16 weights, where the row scale is
-// applied): batched decoding is not bit-identical to single-frame decoding. They agree to within f32
-// rounding of the sums; tests/lib/test_kernels.cpp bounds |batched - single| by 1e-5 on the heads and
-// 1e-4 on every decoded output, for every model and storage type it has.
+// the vector width (the tail zero-padded), then reduced by a fixed tree (and, for int8 / int16 rows,
+// multiplied by the row scale and added in one fused step where the target has FMA); the order
+// depends only on n, so gemm_accumulate gives, frame by frame, the same bits as gemv_accumulate, for
+// every storage type. Feature-major (gemm_t_accumulate): each output is one FMA chain over k in
+// order, whatever the blocking. The two orders differ, so feature-major results differ from row-major
+// ones in the last bits (as do layer_norm_relu_t and bias_layer_norm_relu, and, for int8 / int16
+// weights, where the row scale is applied): decode passes of more than 16 frames (feature-major) are
+// not bit-identical to single-frame decoding, passes of 2..16 frames (gemm_accumulate) are. They agree
+// to within f32 rounding of the sums; tests/lib/test_kernels.cpp bounds |batched - single| by 1e-5 on
+// the heads and 1e-4 on every decoded output, for every model and storage type it has.
 #pragma once
 
 #include <cstddef>
@@ -55,6 +57,12 @@ inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t 
 // int16 views sum q[o, k] * x[k] in f32 and multiply the row's sum by its scale; f16 / bf16 convert
 // in registers.  y[o] += sum_k W(o, k) x[k]  for o < w.rows, k < w.cols.
 inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept;
+
+// Batched over a weight_view: y[f * ldy + o] += sum_k W(o, k) x[f * ldx + k]  for o < w.rows, f < batch.
+// Each block of weight rows is read (and converted) once for a block of frames; bit-identical to
+// gemv_accumulate(w, x + f * ldx, y + f * ldy) frame by frame.
+inline void gemm_accumulate(const weight_view& w, const float* x, std::size_t ldx, std::size_t batch, float* y,
+                            std::size_t ldy) noexcept;
 
 // The transposed product, for gradients: x[k] += sum_o W(o, k) y[o]  for k < w.cols, o < w.rows.
 inline void gemv_t_accumulate(const weight_view& w, const float* y, float* x) noexcept;

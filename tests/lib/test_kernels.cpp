@@ -1,7 +1,8 @@
 // Tests of include/nemf/kernels.hpp and of the batched decode of field.hpp: the compile-time selected
 // kernels against the portable scalar ones and against double-precision closed forms (odd sizes,
-// every tail), and batched decode against single-frame decode: within float tolerance (the batched
-// passes use the feature-major kernels), bit-identical across pass sizes, thread splits and characters.
+// every tail), and batched decode against single-frame decode: bit-identical for passes of up to 16
+// frames (row-major kernels), within float tolerance for larger ones (the feature-major kernels), and
+// those bit-identical across pass sizes, thread splits and characters.
 // Built twice: with this machine's SIMD (NEMF_NATIVE) and with NEMF_FORCE_SCALAR.
 #include <doctest/doctest.h>
 
@@ -386,7 +387,7 @@ TEST_CASE("f16 and bf16 convert exactly: every finite f16, the bf16 bit rule, SI
     CHECK(nemf::is_finite_bf16(0x7F7F));
 }
 
-TEST_CASE("weight views of every precision: dequantize, gemv, gemv_t and gemm_t against double sums") {
+TEST_CASE("weight views of every precision: dequantize, gemv, gemm, gemv_t and gemm_t against double sums") {
     for (nemf::dtype type : kTypes) {
         for (std::uint32_t rows : {1u, 3u, 8u, 13u}) {
             for (std::uint32_t n : {1u, 5u, 15u, 16u, 17u, 33u, 100u, 1038u}) {
@@ -419,6 +420,22 @@ TEST_CASE("weight views of every precision: dequantize, gemv, gemv_t and gemm_t 
                     gemv_ok = gemv_ok && std::fabs(y[r] - e) <= 2.0 * (n + 6) * std::numeric_limits<float>::epsilon() * mag;
                 }
                 CHECK(gemv_ok);
+                // Batched row-major over the view: frame by frame the bits of gemv_accumulate (every
+                // batch 1..16, so every register block of frames and every rest block), nothing else written.
+                for (std::size_t batch = 1; batch <= 16; ++batch) {
+                    const std::size_t ldx = n + 3, ldy = rows + 2;
+                    const std::vector<float> xb = random_floats(batch * ldx, n * 7 + std::uint32_t(batch));
+                    const std::vector<float> yb0 = random_floats(batch * ldy, rows + std::uint32_t(batch));
+                    std::vector<float> yb = yb0, ys = yb0;
+                    k::gemm_accumulate(w, xb.data(), ldx, batch, yb.data(), ldy);
+                    for (std::size_t f = 0; f < batch; ++f) k::gemv_accumulate(w, xb.data() + f * ldx, ys.data() + f * ldy);
+                    INFO("batch " << batch);
+                    CHECK(std::memcmp(yb.data(), ys.data(), yb.size() * sizeof(float)) == 0);
+                    bool rest_untouched = true;
+                    for (std::size_t f = 0; f < batch; ++f)
+                        for (std::size_t o = rows; o < ldy; ++o) rest_untouched = rest_untouched && yb[f * ldy + o] == yb0[f * ldy + o];
+                    CHECK(rest_untouched);
+                }
                 // x += W^T y
                 const std::vector<float> yy = random_floats(rows, rows * 3 + 1), x0 = random_floats(n, 77);
                 std::vector<float> xt = x0;
@@ -588,8 +605,10 @@ TEST_CASE("decode_job over many frames equals one-frame jobs frame by frame") {
         REQUIRE(nemf::decode_frame(clip.b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(single.out, a, i)) ==
                 nemf::status::ok);
 
-    // Passes of 1 frame are the single-frame path, bit for bit; passes of 16..128 frames agree with
-    // each other bit for bit (every lane accumulates alone) and with single frames within tolerance.
+    // Passes of up to 16 frames (workspaces of 1..16 frames per pass: 300 = 18 passes of 16 and one
+    // of 12) run the row-major kernels and give the single-frame bits; passes of more frames (64 or 128
+    // per pass: 4 of 64 and a 44, or 2 of 128 and a 44, none of 16 or fewer) run feature-major and agree
+    // with each other bit for bit (every lane accumulates alone) and with single frames within tolerance.
     frame_arrays reference(a, count);
     bool have_reference = false;
     for (std::size_t frames_per_pass : {std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{64}, std::size_t{128},
@@ -608,9 +627,8 @@ TEST_CASE("decode_job over many frames equals one-frame jobs frame by frame") {
         INFO("frames per pass " << frames_per_pass << ": max |batch - single| = " << d << " (heads " << dh << ")");
         CHECK(dh <= kBatchHeadTolerance);
         CHECK(d <= kBatchTolerance);
-        if (frames_per_pass == 1) CHECK(same_as_single);
-        if (frames_per_pass >= 3) {
-            // 300 = passes of 16 (18 and a 12) or of 128 (2 and a 44): no pass of one frame.
+        if (frames_per_pass <= 16) CHECK(same_as_single);
+        if (frames_per_pass > 16) {
             if (!have_reference) {
                 reference = batch;  // (its out pointers are not used)
                 have_reference = true;
@@ -687,6 +705,89 @@ TEST_CASE("a batched decode_job agrees with decode_frame within the batch bounds
                      << dq << "; max |batch - single| " << d << " (heads " << dh << ")");
         CHECK(dh <= kBatchHeadTolerance);
         CHECK(d <= kBatchTolerance);
+        ++tested;
+    }
+    CHECK(tested >= 5);
+}
+
+// Jobs of 1..16 frames of one clip, or one frame of each of 1..16 characters, run in one row-major
+// pass: every output has the bits of decode_frame, for every model and storage type the build tree
+// has; the workspace batch_workspace_size_bytes(m, count) is enough (bytes past it are never written,
+// at an odd address too). A pass of 1..16 frames at the end of a longer job does the same.
+TEST_CASE("small decode_jobs (1..16 frames or characters) give decode_frame's bits, every model and storage type") {
+    std::vector<std::string> paths = {std::string(NEMF_SOURCE_DIR) + "/models/default.nemf"};
+    for (const char* f : {"small_v1.nemf", "small_v2_int8.nemf", "small_v3.nemf", "small_v3_int8.nemf"})
+        paths.push_back(nemf_test::fixture_path(f));
+#ifdef NEMF_PRECISION_DIR
+    for (const char* f : {"small_f16", "small_bf16", "small_int16", "small_int8", "small_int8_int16head", "default_dense.f16",
+                          "default_dense.bf16", "default_dense.int16", "default_dense.int8", "default_dense.int8_int16head"})
+        paths.push_back(std::string(NEMF_PRECISION_DIR) + "/" + f + ".nemf");
+#endif
+    std::size_t tested = 0;
+    for (const std::string& path : paths) {
+        nemf_test::aligned_buffer bytes;
+        if (!nemf_test::read_file(path, bytes)) {
+            MESSAGE("no " << path << ": skipped");
+            continue;
+        }
+        nemf::model m;
+        REQUIRE_MESSAGE(nemf::model::create(bytes.data(), bytes.size(), m).ok(), path);
+        const auto& a = m.arch();
+        const std::size_t max_count = 16;
+        std::vector<bound_clip> clips;
+        clips.reserve(max_count);
+        for (std::uint32_t c = 0; c < max_count; ++c) clips.emplace_back(m, 300 + 5 * c);
+        std::vector<nemf::latent_binding> who(max_count);
+        std::vector<float> t(max_count);
+        for (std::size_t i = 0; i < max_count; ++i) {
+            who[i] = clips[i].b;
+            t[i] = nemf::frame_to_t(m, double(i) * 1.37 - 3.0);
+        }
+        // decode_frame of every (character, t) pair the jobs below decode.
+        frame_arrays clip_single(a, max_count), char_single(a, max_count);
+        aligned_buffer ws1(nemf::workspace_size_bytes(m));
+        for (std::size_t i = 0; i < max_count; ++i) {
+            REQUIRE(nemf::decode_frame(clips[0].b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(clip_single.out, a, i)) ==
+                    nemf::status::ok);
+            REQUIRE(nemf::decode_frame(who[i], t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(char_single.out, a, i)) ==
+                    nemf::status::ok);
+        }
+        bool clip_same = true, char_same = true, guard_kept = true;
+        for (std::size_t count = 1; count <= max_count; ++count) {
+            const std::size_t bytes_needed = nemf::batch_workspace_size_bytes(m, count);
+            const std::size_t guard = 256;
+            std::vector<unsigned char> ws(bytes_needed + guard + 3);
+            unsigned char* base = ws.data() + 3;  // an odd address: the job aligns it itself
+            std::memset(base + bytes_needed, 0xA5, guard);
+            frame_arrays clip_job(a, count), char_job(a, count);
+            REQUIRE(nemf_test::frames_clip(clips[0].b, t.data(), count, base, bytes_needed, clip_job.out) == nemf::status::ok);
+            REQUIRE(nemf_test::frames_characters(who.data(), t.data(), count, base, bytes_needed, char_job.out) ==
+                    nemf::status::ok);
+            for (std::size_t g = 0; g < guard; ++g) guard_kept = guard_kept && base[bytes_needed + g] == 0xA5;
+            for (std::size_t i = 0; i < count; ++i) {
+                clip_same = clip_same && clip_job.same_frame(clip_single, i, i, a);
+                char_same = char_same && char_job.same_frame(char_single, i, i, a);
+            }
+        }
+        INFO(path);
+        CHECK(clip_same);
+        CHECK(char_same);
+        CHECK(guard_kept);
+        // 128 + 5 frames with a 128-frame workspace: the last pass (5 frames) has decode_frame's bits.
+        const std::size_t long_count = 133;
+        std::vector<float> tl(long_count);
+        for (std::size_t i = 0; i < long_count; ++i) tl[i] = nemf::frame_to_t(m, double(i) * 0.41);
+        frame_arrays long_job(a, long_count), tail_single(a, long_count);
+        aligned_buffer wsl(nemf::batch_workspace_size_bytes(m, 128));
+        REQUIRE(nemf_test::frames_clip(clips[1].b, tl.data(), long_count, wsl.data(), wsl.size(), long_job.out) ==
+                nemf::status::ok);
+        bool tail_same = true;
+        for (std::size_t i = 128; i < long_count; ++i) {
+            REQUIRE(nemf::decode_frame(clips[1].b, tl[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(tail_single.out, a, i)) ==
+                    nemf::status::ok);
+            tail_same = tail_same && long_job.same_frame(tail_single, i, i, a);
+        }
+        CHECK(tail_same);
         ++tested;
     }
     CHECK(tested >= 5);

@@ -19,15 +19,21 @@ namespace detail {
 // Frames one pass of the batched network evaluation handles at most: the activations of a pass
 // (about 0.5 MB at hidden 1024) stay in L2 while each block of weight rows streams past them.
 constexpr std::size_t batch_pass_frames = 128;
+// Passes of 2 up to this many frames (float32 activations) run frame-major through the row-major
+// kernels (gemm_accumulate: each block of weight rows read once for a block of frames, each frame's
+// sums in the order of a one-frame pass): they give decode_frame's bits and do not pay for the 16
+// lanes of a feature-major pass. Larger passes run feature-major. Chosen by measurement (docs/speed.md).
+constexpr std::size_t small_pass_frames = 16;
 
 // Float offsets of the workspace parts (after aligning the base to 64 bytes). A workspace holds
 // `capacity` frames per pass: 1, or a multiple of kernels::lane_multiple up to batch_pass_frames.
 //   post:      single-frame scratch of the post-processing (joint matrices, FK);
-//   act:       two activation buffers [h | PE(t)] — frame-major rows for a pass of one frame, else
-//              feature-major (frames in the lanes, `lanes` = capacity floats per feature row);
-//   heads_t:   feature-major local and global head rows (passes of more than one frame);
-//   quant:     passes of more than one frame: the 8-bit quad rows of h and PE and their per-frame
-//              scales (activation_arithmetic::dynamic_int8);
+//   act:       two activation buffers [h | PE(t)] — frame-major rows (`act` floats each) for a pass of
+//              up to small_pass_frames frames, else feature-major (frames in the lanes, `lanes` =
+//              capacity floats per feature row);
+//   heads_t:   feature-major local and global head rows (feature-major passes);
+//   quant:     feature-major passes: the 8-bit quad rows of h and PE and their per-frame scales
+//              (activation_arithmetic::dynamic_int8);
 //   heads:     frame-major local and global head rows of the pass (what post-processing reads).
 struct workspace_layout {
     std::size_t joint_g, joint_l, fk_g, pos, post_total;
@@ -46,7 +52,10 @@ struct workspace_layout {
         global = round_floats(a.global_out);
     }
     std::size_t act_floats(std::size_t capacity) const noexcept {
-        return capacity == 1 ? 2 * act : 2 * in_rows * capacity;
+        const std::size_t rows = capacity < small_pass_frames ? capacity : small_pass_frames;
+        const std::size_t frame_major = 2 * act * rows;
+        if (capacity == 1) return frame_major;
+        return 2 * in_rows * capacity > frame_major ? 2 * in_rows * capacity : frame_major;
     }
     std::size_t heads_t_floats(std::size_t capacity) const noexcept {
         return capacity == 1 ? 0 : (std::size_t{arch->local_out} + arch->global_out) * capacity;
@@ -150,6 +159,64 @@ inline status heads_pass_one(const model& m, const latent_binding& b, float t, f
     return status::ok;
 }
 
+// One pass of 2..small_pass_frames frames, frame-major: the arithmetic of heads_pass_one for every
+// frame (gemm_accumulate is gemv_accumulate frame by frame, bias_layer_norm_relu per frame), so each
+// frame's heads have the bits of a one-frame pass, while each block of weight rows is read once for
+// a block of frames. Frame f uses bindings[f * binding_step] and t[f]; heads as heads_pass_many.
+inline status heads_pass_rows(const model& m, const latent_binding* bindings, std::size_t binding_step, const float* t,
+                              std::size_t n, float* ws, float* local, std::size_t local_ld, float* global,
+                              std::size_t global_ld) noexcept {
+    NEMF_ASSERT(n <= small_pass_frames);
+    const architecture& a = m.arch();
+    const workspace_layout lay(a);
+    const std::size_t ld = lay.act;  // floats per frame row
+    const std::uint32_t H = a.hidden, pe_w = a.pe_width();
+    float* cur = ws + lay.act_a();
+    float* nxt = cur + n * ld;
+    for (std::size_t f = 0; f < n; ++f) {
+        layers::positional_encoding(t[f], a.pe_bandwidth, cur + f * ld + H);
+        for (std::uint32_t k = 0; k < pe_w; ++k) nxt[f * ld + H + k] = cur[f * ld + H + k];
+    }
+    const std::uint32_t last = (global != nullptr) ? a.num_layers - 1 : a.local_head_layer;
+    for (std::uint32_t i = 0; i <= last; ++i) {
+        const layer_info& l = a.layers[i];
+        for (std::size_t f = 0; f < n; ++f) {
+            const float* c = bindings[f * binding_step].layer_constants(i);
+            float* row = nxt + f * ld;
+            for (std::uint32_t o = 0; o < H; ++o) row[o] = c[o];
+        }
+        if (l.col_h != layer_info::no_column && l.col_pe != layer_info::no_column && l.col_pe == l.col_h + H) {
+            kernels::gemm_accumulate(l.columns(l.col_h, H + pe_w), cur, ld, n, nxt, ld);
+        } else {
+            if (l.col_h != layer_info::no_column) kernels::gemm_accumulate(l.columns(l.col_h, H), cur, ld, n, nxt, ld);
+            if (l.col_pe != layer_info::no_column)
+                kernels::gemm_accumulate(l.columns(l.col_pe, pe_w), cur + H, ld, n, nxt, ld);
+        }
+        if (l.layer_norm || l.relu)
+            for (std::size_t f = 0; f < n; ++f)
+                kernels::bias_layer_norm_relu(nxt + f * ld, H, nullptr, l.layer_norm ? l.ln_weight : nullptr, l.ln_bias,
+                                              a.layer_norm_eps, l.relu);
+        if (i == a.local_head_layer && local != nullptr) {
+            for (std::size_t f = 0; f < n; ++f)
+                for (std::uint32_t o = 0; o < a.local_out; ++o) local[f * local_ld + o] = m.local_head_bias()[o];
+            kernels::gemm_accumulate(m.local_head_weights(), nxt, ld, n, local, local_ld);
+            for (std::size_t f = 0; f < n; ++f)
+                if (!layers::all_finite(local + f * local_ld, a.local_out)) return status::non_finite_output;
+        }
+        float* tmp = cur;
+        cur = nxt;
+        nxt = tmp;
+    }
+    if (global != nullptr) {
+        for (std::size_t f = 0; f < n; ++f)
+            for (std::uint32_t o = 0; o < a.global_out; ++o) global[f * global_ld + o] = m.global_head_bias()[o];
+        kernels::gemm_accumulate(m.global_head_weights(), cur, ld, n, global, global_ld);
+        for (std::size_t f = 0; f < n; ++f)
+            if (!layers::all_finite(global + f * global_ld, a.global_out)) return status::non_finite_output;
+    }
+    return status::ok;
+}
+
 // Copies feature-major head rows (rows x lanes) out to frame-major rows of the first n frames.
 inline bool heads_out(const float* ht, std::size_t lanes, std::uint32_t rows, std::size_t n, float* out,
                       std::size_t out_ld) noexcept {
@@ -161,10 +228,11 @@ inline bool heads_out(const float* ht, std::size_t lanes, std::uint32_t rows, st
     return true;
 }
 
-// One pass of 2..capacity frames, feature-major: frames in the vector lanes (capacity lanes, the
-// padding lanes evaluated at t = 0 with the first frame's binding and ignored). Frame f uses
-// bindings[f * binding_step] and t[f]; heads go to local[f * local_ld] and global[f * global_ld]
-// (either may be null; with global null the global blocks are skipped).
+// One pass of small_pass_frames + 1..capacity frames (any count from 2 with Q8), feature-major: frames
+// in the vector lanes (capacity lanes, the padding lanes evaluated at t = 0 with the first frame's
+// binding and ignored). Frame f uses bindings[f * binding_step] and t[f]; heads go to
+// local[f * local_ld] and global[f * global_ld] (either may be null; with global null the global
+// blocks are skipped).
 // With Q8 (activation_arithmetic::dynamic_int8) the int8 matrices multiply 8-bit quantized inputs; a
 // template parameter, so that callers of the float calls only (firmware) carry no 8-bit code.
 template <bool Q8>
@@ -264,6 +332,8 @@ inline status heads_pass(const model& m, const latent_binding* bindings, std::si
                          std::size_t n, float* ws, std::size_t capacity, float* local, std::size_t local_ld,
                          float* global, std::size_t global_ld) noexcept {
     if (n == 1 && !Q8) return heads_pass_one(m, bindings[0], t[0], ws, local, global);
+    if (n <= small_pass_frames && !Q8)
+        return heads_pass_rows(m, bindings, binding_step, t, n, ws, local, local_ld, global, global_ld);
     return heads_pass_many<Q8>(m, bindings, binding_step, t, n, ws, capacity, local, local_ld, global, global_ld);
 }
 

@@ -86,6 +86,18 @@ inline void dequantize_segment(const T* w, std::uint32_t n, const float* scale, 
     }
 }
 
+// y + scale * s: one fused multiply-add where the compiler reports a fast one (__FP_FAST_FMAF,
+// FP_FAST_FMAF: std::fma is then one instruction), else the plain expression. Written out because
+// GCC's contraction of a * b + c differed between register blocks of different shapes, so that
+// gemm_accumulate did not give gemv_accumulate's bits for int8 / int16 rows.
+inline float scaled_add(float y, float scale, float s) noexcept {
+#if defined(__FP_FAST_FMAF) || defined(FP_FAST_FMAF)
+    return std::fma(scale, s, y);
+#else
+    return y + scale * s;
+#endif
+}
+
 // Register block: R weight rows times F frames. y[f * ldy + r] += W[r, 0:n] . x[f * ldx + 0:n], the
 // weights of type T converted to f32 in registers (weight_loader); with `scales` (int8 / int16 rows)
 // the sum of row r is multiplied by scales[r] before it is added.
@@ -129,12 +141,26 @@ inline void dense_block(const T* w, std::size_t w_stride, const float* x, std::s
         NEMF_KERNEL_UNROLL
         for (int r = 0; r < R; ++r) {
             const float s = S::sum(acc[r][f]);
-            y[static_cast<std::size_t>(f) * ldy + static_cast<std::size_t>(r)] += scales != nullptr ? scales[r] * s : s;
+            float& yo = y[static_cast<std::size_t>(f) * ldy + static_cast<std::size_t>(r)];
+            yo = scales != nullptr ? scaled_add(yo, scales[r], s) : yo + s;
         }
     }
 }
 
-// Rows in blocks of R (then single rows), frames in blocks of F (then single frames).
+// The last `rest` (< F) frames of a row block in one register block of `rest` frames, so that the
+// block's weights are loaded once for all of them (the blocking changes no sum).
+template <class S, int R, int F, class T>
+inline void dense_block_rest(std::size_t rest, const T* w, std::size_t w_stride, const float* x, std::size_t ldx,
+                             std::uint32_t n, float* y, std::size_t ldy, const float* scales) noexcept {
+    if constexpr (F > 1) {
+        if (rest == static_cast<std::size_t>(F - 1))
+            dense_block<S, R, F - 1>(w, w_stride, x, ldx, n, y, ldy, scales);
+        else
+            dense_block_rest<S, R, F - 1>(rest, w, w_stride, x, ldx, n, y, ldy, scales);
+    }
+}
+
+// Rows in blocks of R (then single rows), frames in blocks of F (then one block of the rest).
 template <class S, int R, int F, class T>
 inline void dense_rows(const T* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
                        std::uint32_t n, std::size_t batch, float* y, std::size_t ldy,
@@ -145,14 +171,14 @@ inline void dense_rows(const T* w, std::size_t w_stride, std::uint32_t rows, con
         const float* so = scales ? scales + o : nullptr;
         std::size_t f = 0;
         for (; f + F <= batch; f += F) dense_block<S, R, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
-        for (; f < batch; ++f) dense_block<S, R, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
+        if (f < batch) dense_block_rest<S, R, F>(batch - f, wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
     }
     for (; o < rows; ++o) {
         const T* wo = w + static_cast<std::size_t>(o) * w_stride;
         const float* so = scales ? scales + o : nullptr;
         std::size_t f = 0;
         for (; f + F <= batch; f += F) dense_block<S, 1, F>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
-        for (; f < batch; ++f) dense_block<S, 1, 1>(wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
+        if (f < batch) dense_block_rest<S, 1, F>(batch - f, wo, w_stride, x + f * ldx, ldx, n, y + f * ldy + o, ldy, so);
     }
 }
 
@@ -284,6 +310,18 @@ inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t 
 inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept {
     detail::with_weights(w, [&](auto p, const float* scales) {
         detail::dense_rows<detail::ops, detail::gemv_rows, 1>(p, w.stride, w.rows, x, 0, w.cols, 1, y, 0, scales);
+    });
+}
+
+inline void gemm_accumulate(const weight_view& w, const float* x, std::size_t ldx, std::size_t batch, float* y,
+                            std::size_t ldy) noexcept {
+    if (batch == 1) {
+        gemv_accumulate(w, x, y);
+        return;
+    }
+    detail::with_weights(w, [&](auto p, const float* scales) {
+        detail::dense_rows<detail::ops, detail::gemm_rows, detail::gemm_frames>(p, w.stride, w.rows, x, ldx, w.cols, batch,
+                                                                                 y, ldy, scales);
     });
 }
 
