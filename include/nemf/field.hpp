@@ -115,12 +115,14 @@ inline std::size_t batch_workspace_size_bytes(const model& m, std::size_t frames
 // `outputs` asks for is computed (with no global output the global blocks are skipped).
 //
 // Numerics: a frame's outputs do not depend on the other frames of its job but for one choice, the
-// size of its pass (count, or what the workspace holds, whichever is smaller). With float32
-// activations a pass of 1 to 16 frames multiplies with per-row dot products, a frame block at a time
-// (each weight row read once per block), and gives every frame decode_frame's bits; a pass of more
-// frames puts the frames in the vector lanes, whose order of summation differs in the last bits
-// (tests/lib/test_kernels.cpp tests the first bitwise and bounds the second). Small jobs (a few
-// characters per tick) therefore cost less per frame than decode_frame calls (docs/speed.md).
+// size of the pass it falls in (a job runs in passes of as many frames as the workspace holds, the
+// last one shorter). With float32
+// activations a pass of 1 to 16 frames (1 to 6 with the scalar kernels: kernels::row_major_batch_frames)
+// multiplies with per-row dot products, a block of frames at a time (each weight row read once per
+// block), and gives every frame decode_frame's bits; a pass of more frames puts the frames in the
+// vector lanes, whose order of summation differs in the last bits (tests/lib/test_kernels.cpp tests
+// the first bitwise and bounds the second). So small jobs (a few characters per tick) cost no more
+// per frame than decode_frame calls, and with SIMD kernels less (docs/speed.md).
 struct decode_job {
     // Inputs.
     const latent_binding* bindings = nullptr;

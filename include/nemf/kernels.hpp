@@ -20,9 +20,9 @@
 // every storage type. Feature-major (gemm_t_accumulate): each output is one FMA chain over k in
 // order, whatever the blocking. The two orders differ, so feature-major results differ from row-major
 // ones in the last bits (as do layer_norm_relu_t and bias_layer_norm_relu, and, for int8 / int16
-// weights, where the row scale is applied): decode passes of more than 16 frames (feature-major) are
-// not bit-identical to single-frame decoding, passes of 2..16 frames (gemm_accumulate) are. They agree
-// to within f32 rounding of the sums; tests/lib/test_kernels.cpp bounds |batched - single| by 1e-5 on
+// weights, where the row scale is applied): decode passes of more than row_major_batch_frames frames
+// (feature-major) are not bit-identical to single-frame decoding, smaller passes (gemm_accumulate) are.
+// They agree to within f32 rounding of the sums; tests/lib/test_kernels.cpp bounds |batched - single| by 1e-5 on
 // the heads and 1e-4 on every decoded output, for every model and storage type it has.
 #pragma once
 
@@ -71,6 +71,16 @@ inline void gemv_t_accumulate(const weight_view& w, const float* y, float* x) no
 // round_up(lanes, lane_multiple) readable and writable floats (the padding lanes compute garbage
 // that the caller ignores; keep them finite).
 constexpr std::size_t lane_multiple = 16;
+
+// Batches of up to this many frames are cheaper through gemm_accumulate (row-major, each frame's sums
+// in gemv_accumulate's order) than through one feature-major pass of lane_multiple lanes, as measured
+// on x86-64 (docs/speed.md): 16 with SIMD kernels, 6 with the scalar ones (their gemm_accumulate costs
+// what one-frame products cost). Decode passes of 2..row_major_batch_frames frames use gemm_accumulate.
+#if defined(NEMF_KERNELS_HAVE_SIMD)
+constexpr std::size_t row_major_batch_frames = 16;
+#else
+constexpr std::size_t row_major_batch_frames = 6;
+#endif
 
 // Feature-major ("transposed") batched dense, frames in the vector lanes:
 // yt[o * ldy + f] += sum_k W[o, k] * xt[k * ldx + f]  for o < rows, f < lanes (padded as above). Every

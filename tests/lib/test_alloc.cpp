@@ -190,7 +190,7 @@ TEST_CASE("the batched decode calls make no heap allocation") {
                    nemf::status::ok;
     ok = ok && nemf_test::frames_clip(b[1], t.data() + 50, 100, ws.data(), ws_bytes,
                                    nemf::frame_outputs_at(out, m.arch(), 50)) == nemf::status::ok;
-    // Small jobs (one row-major pass of 2..16 frames or characters).
+    // Small jobs (one pass of 4 or 16 frames, of 16 or 3 characters).
     ok = ok && nemf_test::frames_clip(b[0], t.data(), 4, ws.data(), ws_bytes, out) == nemf::status::ok;
     ok = ok && nemf_test::frames_characters(who, t.data(), 16, ws.data(), ws_bytes, out) == nemf::status::ok;
     ok = ok && nemf_test::heads_characters(who, t.data(), 3, ws.data(), ws_bytes, local.data(), global.data()) ==

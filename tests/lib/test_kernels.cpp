@@ -605,37 +605,41 @@ TEST_CASE("decode_job over many frames equals one-frame jobs frame by frame") {
         REQUIRE(nemf::decode_frame(clip.b, t[i], ws1.data(), ws1.size(), nemf::frame_outputs_at(single.out, a, i)) ==
                 nemf::status::ok);
 
-    // Passes of up to 16 frames (workspaces of 1..16 frames per pass: 300 = 18 passes of 16 and one
-    // of 12) run the row-major kernels and give the single-frame bits; passes of more frames (64 or 128
-    // per pass: 4 of 64 and a 44, or 2 of 128 and a 44, none of 16 or fewer) run feature-major and agree
-    // with each other bit for bit (every lane accumulates alone) and with single frames within tolerance.
+    // Passes of up to small_pass_frames frames (16 with SIMD kernels, 6 scalar) run the row-major
+    // kernels and give the single-frame bits; larger passes run feature-major and agree with each other
+    // bit for bit (every lane accumulates alone) and with single frames within tolerance. 300 frames in
+    // passes of 128 (2 and a 44, the reference), 1, 16 (18 and a 12), 64 (4 and a 44) and 128 again.
+    const std::size_t small = nemf::detail::small_pass_frames;
     frame_arrays reference(a, count);
     bool have_reference = false;
-    for (std::size_t frames_per_pass : {std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{64}, std::size_t{128},
+    for (std::size_t frames_per_pass : {std::size_t{128}, std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{64},
                                         std::size_t{1000}}) {
         aligned_buffer ws(nemf::batch_workspace_size_bytes(m, frames_per_pass) + 3);
         frame_arrays batch(a, count);
         // An odd workspace address: the calls align it themselves.
         REQUIRE(nemf_test::frames_clip(clip.b, t.data(), count, ws.data() + 3, ws.size() - 3, batch.out) == nemf::status::ok);
+        const std::size_t cap = nemf::detail::pass_capacity(frames_per_pass);
+        if (!have_reference) {
+            reference = batch;  // (its out pointers are not used)
+            have_reference = true;
+        }
         double d = 0, dh = 0;
-        bool same_as_single = true, same_as_reference = true;
+        bool expected_bits = true;
+        std::size_t row_major = 0;
         for (std::size_t i = 0; i < count; ++i) {
             d = std::max(d, batch.diff(single, i, i, a));
             dh = std::max(dh, batch.head_diff(single, i, i, a));
-            same_as_single = same_as_single && batch.same_frame(single, i, i, a);
+            const std::size_t first = i / cap * cap, pass = std::min(cap, count - first);
+            row_major += pass <= small ? 1 : 0;
+            expected_bits = expected_bits && (pass <= small ? batch.same_frame(single, i, i, a) : batch.same_frame(reference, i, i, a));
         }
-        INFO("frames per pass " << frames_per_pass << ": max |batch - single| = " << d << " (heads " << dh << ")");
+        INFO("frames per pass " << frames_per_pass << " (" << row_major << " frames in row-major passes): max |batch - single| = "
+                                << d << " (heads " << dh << ")");
         CHECK(dh <= kBatchHeadTolerance);
         CHECK(d <= kBatchTolerance);
-        if (frames_per_pass <= 16) CHECK(same_as_single);
-        if (frames_per_pass > 16) {
-            if (!have_reference) {
-                reference = batch;  // (its out pointers are not used)
-                have_reference = true;
-            }
-            for (std::size_t i = 0; i < count; ++i) same_as_reference = same_as_reference && batch.same_frame(reference, i, i, a);
-            CHECK(same_as_reference);
-        }
+        CHECK(expected_bits);
+        if (cap <= small) CHECK(row_major == count);
+        if (cap == 128) CHECK(row_major == 0);
 
         std::vector<float> local(count * a.local_out), global(count * a.global_out), local_only(count * a.local_out);
         REQUIRE(nemf_test::heads_clip(clip.b, t.data(), count, ws.data(), ws.size(), local.data(), global.data()) ==
@@ -710,11 +714,12 @@ TEST_CASE("a batched decode_job agrees with decode_frame within the batch bounds
     CHECK(tested >= 5);
 }
 
-// Jobs of 1..16 frames of one clip, or one frame of each of 1..16 characters, run in one row-major
-// pass: every output has the bits of decode_frame, for every model and storage type the build tree
-// has; the workspace batch_workspace_size_bytes(m, count) is enough (bytes past it are never written,
-// at an odd address too). A pass of 1..16 frames at the end of a longer job does the same.
-TEST_CASE("small decode_jobs (1..16 frames or characters) give decode_frame's bits, every model and storage type") {
+// Jobs of 1..16 frames of one clip, or one frame of each of 1..16 characters, run in one pass, row-major
+// up to small_pass_frames (16; 6 with the scalar kernels): every output has the bits of decode_frame,
+// for every model and storage type the build tree has (larger counts within the batch bounds); the
+// workspace batch_workspace_size_bytes(m, count) is enough (bytes past it are never written, at an odd
+// address too). A pass of 5 frames at the end of a longer job gives decode_frame's bits too.
+TEST_CASE("small decode_jobs (up to 16 frames or characters, 6 scalar) give decode_frame's bits, every model and storage type") {
     std::vector<std::string> paths = {std::string(NEMF_SOURCE_DIR) + "/models/default.nemf"};
     for (const char* f : {"small_v1.nemf", "small_v2_int8.nemf", "small_v3.nemf", "small_v3_int8.nemf"})
         paths.push_back(nemf_test::fixture_path(f));
@@ -753,6 +758,8 @@ TEST_CASE("small decode_jobs (1..16 frames or characters) give decode_frame's bi
                     nemf::status::ok);
         }
         bool clip_same = true, char_same = true, guard_kept = true;
+        std::size_t bitwise = 0;
+        double d = 0;
         for (std::size_t count = 1; count <= max_count; ++count) {
             const std::size_t bytes_needed = nemf::batch_workspace_size_bytes(m, count);
             const std::size_t guard = 256;
@@ -765,15 +772,22 @@ TEST_CASE("small decode_jobs (1..16 frames or characters) give decode_frame's bi
                     nemf::status::ok);
             for (std::size_t g = 0; g < guard; ++g) guard_kept = guard_kept && base[bytes_needed + g] == 0xA5;
             for (std::size_t i = 0; i < count; ++i) {
-                clip_same = clip_same && clip_job.same_frame(clip_single, i, i, a);
-                char_same = char_same && char_job.same_frame(char_single, i, i, a);
+                if (count <= nemf::detail::small_pass_frames) {
+                    clip_same = clip_same && clip_job.same_frame(clip_single, i, i, a);
+                    char_same = char_same && char_job.same_frame(char_single, i, i, a);
+                    ++bitwise;
+                } else {  // scalar kernels: counts 7..16 are one feature-major pass
+                    d = std::max({d, clip_job.diff(clip_single, i, i, a), char_job.diff(char_single, i, i, a)});
+                }
             }
         }
-        INFO(path);
+        INFO(path << ": " << bitwise << " frames compared bitwise, the others within " << d);
         CHECK(clip_same);
         CHECK(char_same);
         CHECK(guard_kept);
-        // 128 + 5 frames with a 128-frame workspace: the last pass (5 frames) has decode_frame's bits.
+        CHECK(bitwise >= 21);  // counts 1..6 at least
+        CHECK(d <= kBatchTolerance);
+        // 128 + 5 frames with a 128-frame workspace: the last pass (5 frames, row-major) has decode_frame's bits.
         const std::size_t long_count = 133;
         std::vector<float> tl(long_count);
         for (std::size_t i = 0; i < long_count; ++i) tl[i] = nemf::frame_to_t(m, double(i) * 0.41);

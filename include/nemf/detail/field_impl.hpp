@@ -19,11 +19,12 @@ namespace detail {
 // Frames one pass of the batched network evaluation handles at most: the activations of a pass
 // (about 0.5 MB at hidden 1024) stay in L2 while each block of weight rows streams past them.
 constexpr std::size_t batch_pass_frames = 128;
-// Passes of 2 up to this many frames (float32 activations) run frame-major through the row-major
-// kernels (gemm_accumulate: each block of weight rows read once for a block of frames, each frame's
-// sums in the order of a one-frame pass): they give decode_frame's bits and do not pay for the 16
-// lanes of a feature-major pass. Larger passes run feature-major. Chosen by measurement (docs/speed.md).
-constexpr std::size_t small_pass_frames = 16;
+// Passes of 2 up to this many frames (float32 activations; 16 with SIMD kernels, 6 with the scalar
+// ones) run frame-major through the row-major kernels (gemm_accumulate: each block of weight rows read
+// once for a block of frames, each frame's sums in the order of a one-frame pass): they give
+// decode_frame's bits and do not pay for the 16 lanes of a feature-major pass. Larger passes run
+// feature-major. Chosen by measurement (kernels::row_major_batch_frames, docs/speed.md).
+constexpr std::size_t small_pass_frames = kernels::row_major_batch_frames;
 
 // Float offsets of the workspace parts (after aligning the base to 64 bytes). A workspace holds
 // `capacity` frames per pass: 1, or a multiple of kernels::lane_multiple up to batch_pass_frames.
