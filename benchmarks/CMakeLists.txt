@@ -9,6 +9,10 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(nemf_bench PRIVATE -ffp-contract=fast)  # the FMA probe
 endif()
 
+# Small jobs (1..16 frames or characters per call) against one-frame calls.
+add_executable(small_jobs small_jobs.cpp)
+target_link_libraries(small_jobs PRIVATE nemf::nemf nemf_dev_flags)
+
 # The hand-written Eigen 3.4 baseline, when libeigen3-dev is installed (benchmarks/run reports it as
 # skipped otherwise).
 find_package(Eigen3 3.4 CONFIG QUIET)

@@ -1,11 +1,13 @@
 // nemf's side of benchmarks/run: machine limits probed in this run, then per-frame decode cost of a
-// model at batch 1 and batch 128 (one thread, in the blob's weight precision), as JSON lines on stdout (text on stderr).
+// model at batch 1, 4, 16 and 128 (one thread, in the blob's weight precision), as JSON lines on stdout (text on stderr).
 //   nemf_bench --probe [--smoke]
 //   nemf_bench --model FILE --name NAME [--smoke] [--runs N]
 //   nemf_bench --model FILE --sizes      (latent sizes and naive per-frame work, for the ORT driver)
 // Batch 1 is one one-frame decode_job (heads only) per frame; batch 128 one decode_job over 128 t of one
 // clip. "poses" records add the post-processing (decode_frame, and a decode_job with quaternions and
-// positions); "characters" decodes 128 frames of 8 different bindings in one decode_job.
+// positions); "characters" decodes 128 frames of 8 different bindings in one decode_job. Small jobs:
+// batch 4 and 16 of one clip ("heads") and of one binding per frame ("heads_characters"), and
+// "heads_characters_singles" (batch 4): the same 4 character frames as 4 one-frame jobs.
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -221,6 +223,45 @@ int main(int argc, char** argv) {
     crowd.binding_count = std::size_t(batch);
     const bench::stats sc = time_runs(runs, batch, [&] { ok &= crowd.run() == nemf::status::ok; });
     std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", batch, sc, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+
+    // Small jobs (passes of 2..16 frames run row-major, bit-identical to decode_frame): 4 and 16 t of
+    // one clip, and one frame of each of 4 and 16 entries (characters f % 8) per call, with 4x the runs
+    // (short calls, noisy machine). Then four one-frame calls of 4 characters against one call of the
+    // same 4, alternated within each run so that both see the same machine state; ratio on stderr.
+    const int small_runs = 4 * runs;
+    for (int small : {4, 16}) {
+        nemf::decode_job clip_job = heads;
+        clip_job.count = std::size_t(small);
+        const bench::stats sf = time_runs(small_runs, small, [&] { ok &= clip_job.run() == nemf::status::ok; });
+        std::printf("%s\n", bench::json_record("nemf", name, "heads", small, sf, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+        if (small == 4) continue;  // 4 characters: the paired loop below
+        nemf::decode_job chars = crowd;
+        chars.count = chars.binding_count = std::size_t(small);
+        const bench::stats sk = time_runs(small_runs, small, [&] { ok &= chars.run() == nemf::status::ok; });
+        std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", small, sk, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+    }
+    {
+        nemf::decode_job chars = crowd;
+        chars.count = chars.binding_count = 4;
+        std::vector<double> singles, joint;
+        for (int r = -1; r < small_runs; ++r) {  // r = -1: warm-up
+            auto t0 = bench::clock::now();
+            for (int i = 0; i < 4; ++i) {
+                nemf::decode_job o = crowd.frames(std::size_t(i), 1);
+                ok &= o.run() == nemf::status::ok;
+            }
+            const double ms_singles = bench::ms_since(t0);
+            t0 = bench::clock::now();
+            ok &= chars.run() == nemf::status::ok;
+            const double ms_joint = bench::ms_since(t0);
+            if (r >= 0) singles.push_back(ms_singles / 4), joint.push_back(ms_joint / 4);
+        }
+        const bench::stats s4 = bench::summarize(singles), c4 = bench::summarize(joint);
+        std::printf("%s\n", bench::json_record("nemf", name, "heads_characters", 4, c4, w.folded_bytes, w.folded_flops, extra, prec).c_str());
+        std::printf("%s\n", bench::json_record("nemf", name, "heads_characters_singles", 4, s4, w.folded_bytes * 4, w.folded_flops, extra, prec).c_str());
+        std::fprintf(stderr, "nemf %s %s: 4 characters in one decode_job %.4f ms/frame, as 4 one-frame jobs %.4f ms/frame: ratio %.2f\n",
+                     name, prec, c4.median, s4.median, c4.median / s4.median);
+    }
 
     // int8 weights with 8-bit activations quantized per frame (activation_arithmetic::dynamic_int8).
     const bool int8 = (!m.mixed_weight_precision() && m.weight_precision() == nemf::dtype::i8) || int16_head;

@@ -8,8 +8,8 @@ namespace nemf {
 namespace kernels {
 inline namespace NEMF_KERNELS_BACKEND_NS {
 namespace detail {
-// gemm: one frame per register block (blocks of 2 frames were slower than one-frame products on
-// x86-64 without SIMD, docs/speed.md), each block of 4 rows then used by every frame from L1.
+// gemm: one frame per register block (blocks of 2 rows x 2 frames were slower than one-frame
+// products on x86-64, docs/speed.md); each block of 4 rows is then used by every frame from L1.
 constexpr int gemv_rows = 4, gemm_rows = 4, gemm_frames = 1;
 constexpr int gemm_t_rows = 2, gemm_t_vecs = 1;
 }  // namespace detail
