@@ -17,6 +17,10 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCH
   target_compile_definitions(nemf_bench_portable PRIVATE NEMF_BENCH_PORTABLE)
 endif()
 
+# Small jobs (1..16 frames or characters per call) against one-frame calls.
+add_executable(small_jobs small_jobs.cpp)
+target_link_libraries(small_jobs PRIVATE nemf::nemf nemf_dev_flags)
+
 # The hand-written Eigen 3.4 baseline, when libeigen3-dev is installed (benchmarks/run reports it as
 # skipped otherwise).
 find_package(Eigen3 3.4 CONFIG QUIET)
