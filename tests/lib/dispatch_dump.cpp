@@ -136,6 +136,12 @@ void kernel_battery() {
                         k::gemm_t_accumulate(v, xt.data(), lanes, lanes, yt.data(), lanes);
                         put(yt);
                     }
+                    for (std::size_t batch : {std::size_t{3}, std::size_t{16}}) {  // the small passes' kernel
+                        const std::vector<float> xb = floats(batch * (n + 1));
+                        std::vector<float> yb = floats(batch * (rows + 2));
+                        k::gemm_accumulate(v, xb.data(), n + 1, batch, yb.data(), rows + 2);
+                        put(yb);
+                    }
                 }
                 if (bf16) continue;
                 // Raw f32 rows: gemv, gemm (batch 2 .. 130), gemm_t.

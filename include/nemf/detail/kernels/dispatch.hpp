@@ -131,6 +131,7 @@ struct kernel_table {
     void (*gemv)(const float*, std::size_t, std::uint32_t, const float*, std::uint32_t, float*) noexcept;
     void (*gemm)(const float*, std::size_t, std::uint32_t, const float*, std::size_t, std::uint32_t, std::size_t, float*,
                  std::size_t) noexcept;
+    void (*gemm_view)(const weight_view&, const float*, std::size_t, std::size_t, float*, std::size_t) noexcept;
     void (*gemv_view)(const weight_view&, const float*, float*) noexcept;
     void (*gemv_t_view)(const weight_view&, const float*, float*) noexcept;
     void (*gemm_t)(const float*, std::size_t, std::uint32_t, const float*, std::size_t, std::uint32_t, std::size_t, float*,
@@ -155,7 +156,8 @@ struct kernel_table {
 // F: the namespace of the f32 calls, I: of the integer ones (exact and dynamic int8).
 #define NEMF_KERNELS_TABLE(F, I, ID, NAME)                                                                      \
     kernel_table {                                                                                              \
-        ID, NAME, &F::dot, &F::gemv_accumulate, &F::gemm_accumulate, &F::gemv_accumulate, &F::gemv_t_accumulate, \
+        ID, NAME, &F::dot, &F::gemv_accumulate, &F::gemm_accumulate, &F::gemm_accumulate, &F::gemv_accumulate,   \
+            &F::gemv_t_accumulate,                                                                              \
             &F::gemm_t_accumulate, &F::gemm_t_accumulate, &F::dequantize, &F::bias_layer_norm_relu,              \
             &F::layer_norm_relu_t, &I::dot_i8_i16, &I::int_macs_per_step, &I::int_mac_probe, &I::quantize_u8_t,  \
             &I::gemm_t_accumulate_u8, &I::u8_macs_per_step, &I::u8_mac_probe                                    \
@@ -216,6 +218,10 @@ inline void gemv_accumulate(const float* w, std::size_t w_stride, std::uint32_t 
 inline void gemm_accumulate(const float* w, std::size_t w_stride, std::uint32_t rows, const float* x, std::size_t ldx,
                             std::uint32_t n, std::size_t batch, float* y, std::size_t ldy) noexcept {
     detail::active().gemm(w, w_stride, rows, x, ldx, n, batch, y, ldy);
+}
+inline void gemm_accumulate(const weight_view& w, const float* x, std::size_t ldx, std::size_t batch, float* y,
+                            std::size_t ldy) noexcept {
+    detail::active().gemm_view(w, x, ldx, batch, y, ldy);
 }
 inline void gemv_accumulate(const weight_view& w, const float* x, float* y) noexcept { detail::active().gemv_view(w, x, y); }
 inline void gemv_t_accumulate(const weight_view& w, const float* y, float* x) noexcept {
