@@ -400,38 +400,15 @@ inline result renavigate(const model& m, const float* path, std::uint32_t frames
     float* best = ws + bl.best;
     for (std::uint32_t k = 0; k < Zl; ++k) z[k] = z_l[k];
     for (std::uint32_t k = Zl; k < Z; ++k) z[k] = z_g[k - Zl];
-    for (std::uint32_t k = 0; k < Z; ++k) am[k] = av[k] = 0.0f, best[k] = z[k];
-    double best_e = 0.0, pow1 = 1.0, pow2 = 1.0;
-    std::uint32_t it = 0;
-    for (;; ++it) {
-        double e = 0.0;
-        result er = detail::renavigate_evaluate(m, path, frames, reference, opt, ch, lay, ws, z, z + Zl, true, e, g, g + Zl);
-        if (!er) {
-            if (it == 0) return er;
-            r = er;  // keep the best latents found before the failure
-            report.reason = stop_reason::error;
-            break;
-        }
-        if (opt.energy_log && it < opt.energy_log_capacity) opt.energy_log[it] = static_cast<float>(e);
-        if (it == 0) {
-            report.initial_energy = static_cast<float>(e);
-            best_e = e;
-        } else if (e < best_e) {
-            best_e = e;
-            report.best_iteration = it;
-            for (std::uint32_t k = 0; k < Z; ++k) best[k] = z[k];
-        }
-        if (it >= opt.max_iterations) {
-            report.reason = stop_reason::iterations;
-            break;
-        }
-        detail::adam_step(it, opt.learning_rate, opt.lr_step, opt.lr_gamma, opt.beta1, opt.beta2, opt.adam_eps, Z, g, am, av, z,
-                          pow1, pow2);
-    }
-    report.iterations = it;
-    report.best_energy = static_cast<float>(best_e);
-    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = best[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = best[k];
+    detail::adam_settings as;
+    as.max_iterations = opt.max_iterations, as.lr_step = opt.lr_step, as.learning_rate = opt.learning_rate;
+    as.lr_gamma = opt.lr_gamma, as.beta1 = opt.beta1, as.beta2 = opt.beta2, as.eps = opt.adam_eps;
+    as.energy_log = opt.energy_log, as.energy_log_capacity = opt.energy_log_capacity;
+    r = detail::adam_minimise(as, Z, z, g, am, av, best, report, [&](const float* zz, float* gg, double& e) noexcept {
+        return detail::renavigate_evaluate(m, path, frames, reference, opt, ch, lay, ws, zz, zz + Zl, true, e, gg, gg + Zl);
+    });
+    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = z[k];
+    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = z[k];
     return r;
 }
 

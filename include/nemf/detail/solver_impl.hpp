@@ -166,6 +166,69 @@ inline void adam_step(std::uint32_t it, float learning_rate, std::uint32_t lr_st
     }
 }
 
+// Adam's settings as the solver and re-navigating take them (solver_options, renavigate_options).
+struct adam_settings {
+    std::uint32_t max_iterations = 0, lr_step = 1;
+    float learning_rate = 0.1f, lr_gamma = 1.0f, beta1 = 0.9f, beta2 = 0.999f, eps = 1e-8f;
+    std::uint64_t time_budget_us = 0;
+    std::uint64_t (*clock_us)(void* user) = nullptr;
+    void* clock_user = nullptr;
+    std::uint32_t patience = 0;
+    float min_relative_improvement = 0.0f;
+    float* energy_log = nullptr;
+    std::uint32_t energy_log_capacity = 0;
+};
+
+// Adam from z (Z floats; in: the start, out: the best point seen, also when the budget runs out or a
+// later evaluation fails). eval(z, g, e) returns a result and writes the energy e and its gradient g at z.
+// g, am, av and best are Z floats of workspace each. The stop rules are solver_options' (solver.hpp).
+template <class Eval>
+result adam_minimise(const adam_settings& s, std::uint32_t Z, float* z, float* g, float* am, float* av, float* best,
+                     solver_report& report, Eval&& eval) noexcept {
+    result r;
+    for (std::uint32_t k = 0; k < Z; ++k) am[k] = av[k] = 0.0f, best[k] = z[k];
+    const std::uint64_t start = s.clock_us ? s.clock_us(s.clock_user) : 0;
+    double best_e = 0.0, ref_e = 0.0, pow1 = 1.0, pow2 = 1.0;
+    std::uint32_t last_gain = 0, it = 0;
+    for (;; ++it) {
+        double e = 0.0;
+        result er = eval(static_cast<const float*>(z), g, e);
+        if (!er) {
+            if (it == 0) return er;
+            r = er;  // keep the best point found before the failure
+            report.reason = stop_reason::error;
+            break;
+        }
+        if (s.energy_log && it < s.energy_log_capacity) s.energy_log[it] = static_cast<float>(e);
+        if (it == 0) {
+            report.initial_energy = static_cast<float>(e);
+            best_e = ref_e = e;
+        } else if (e < best_e) {
+            best_e = e;
+            report.best_iteration = it;
+            for (std::uint32_t k = 0; k < Z; ++k) best[k] = z[k];
+        }
+        if (e < ref_e * (1.0 - double(s.min_relative_improvement))) ref_e = e, last_gain = it;
+        if (it >= s.max_iterations) {
+            report.reason = stop_reason::iterations;
+            break;
+        }
+        if (s.clock_us && s.time_budget_us > 0 && s.clock_us(s.clock_user) - start >= s.time_budget_us) {
+            report.reason = stop_reason::time_budget;
+            break;
+        }
+        if (s.patience > 0 && it - last_gain >= s.patience) {
+            report.reason = stop_reason::converged;
+            break;
+        }
+        adam_step(it, s.learning_rate, s.lr_step, s.lr_gamma, s.beta1, s.beta2, s.eps, Z, g, am, av, z, pow1, pow2);
+    }
+    report.iterations = it;
+    report.best_energy = static_cast<float>(best_e);
+    for (std::uint32_t k = 0; k < Z; ++k) z[k] = best[k];
+    return r;
+}
+
 // Checks the target and the mask, and prepares the target's root-frame global rotations and
 // positions in the workspace. Returns the number of observed frames (0 on error, r set).
 inline std::uint32_t prepare_target(const model& m, const motion_view& tg, const std::uint8_t* observed, const solver_layout& lay,
@@ -411,50 +474,17 @@ inline result solve_latents(const model& m, const motion_view& target, const std
     float* best = ws + lay.best;
     for (std::uint32_t k = 0; k < Zl; ++k) z[k] = z_l[k];
     for (std::uint32_t k = Zl; k < Z; ++k) z[k] = z_g[k - Zl];
-    for (std::uint32_t k = 0; k < Z; ++k) am[k] = av[k] = 0.0f, best[k] = z[k];
-    const std::uint64_t start = opt.clock_us ? opt.clock_us(opt.clock_user) : 0;
-    double best_e = 0.0, ref_e = 0.0;
-    std::uint32_t last_gain = 0;
-    double bc1 = 1.0, bc2 = 1.0;
-    std::uint32_t it = 0;
-    for (;; ++it) {
-        double e = 0.0;
-        result er = detail::evaluate_energy(m, target, observed, n, f0, opt.weights, ch, lay, ws, z, z + Zl, true, e, g, g + Zl);
-        if (!er) {
-            if (it == 0) return er;
-            r = er;  // keep the best latents found before the failure
-            report.reason = stop_reason::error;
-            break;
-        }
-        if (opt.energy_log && it < opt.energy_log_capacity) opt.energy_log[it] = static_cast<float>(e);
-        if (it == 0) {
-            report.initial_energy = static_cast<float>(e);
-            best_e = ref_e = e;
-        } else if (e < best_e) {
-            best_e = e;
-            report.best_iteration = it;
-            for (std::uint32_t k = 0; k < Z; ++k) best[k] = z[k];
-        }
-        if (e < ref_e * (1.0 - double(opt.min_relative_improvement))) ref_e = e, last_gain = it;
-        if (it >= opt.max_iterations) {
-            report.reason = stop_reason::iterations;
-            break;
-        }
-        if (opt.clock_us && opt.time_budget_us > 0 && opt.clock_us(opt.clock_user) - start >= opt.time_budget_us) {
-            report.reason = stop_reason::time_budget;
-            break;
-        }
-        if (opt.patience > 0 && it - last_gain >= opt.patience) {
-            report.reason = stop_reason::converged;
-            break;
-        }
-        detail::adam_step(it, opt.learning_rate, opt.lr_step, opt.lr_gamma, opt.beta1, opt.beta2, opt.adam_eps, Z, g, am, av, z,
-                          bc1, bc2);
-    }
-    report.iterations = it;
-    report.best_energy = static_cast<float>(best_e);
-    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = best[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = best[k];
+    detail::adam_settings as;
+    as.max_iterations = opt.max_iterations, as.lr_step = opt.lr_step, as.learning_rate = opt.learning_rate;
+    as.lr_gamma = opt.lr_gamma, as.beta1 = opt.beta1, as.beta2 = opt.beta2, as.eps = opt.adam_eps;
+    as.time_budget_us = opt.time_budget_us, as.clock_us = opt.clock_us, as.clock_user = opt.clock_user;
+    as.patience = opt.patience, as.min_relative_improvement = opt.min_relative_improvement;
+    as.energy_log = opt.energy_log, as.energy_log_capacity = opt.energy_log_capacity;
+    r = detail::adam_minimise(as, Z, z, g, am, av, best, report, [&](const float* zz, float* gg, double& e) noexcept {
+        return detail::evaluate_energy(m, target, observed, n, f0, opt.weights, ch, lay, ws, zz, zz + Zl, true, e, gg, gg + Zl);
+    });
+    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = z[k];
+    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = z[k];
     return r;
 }
 
