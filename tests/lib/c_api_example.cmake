@@ -1,12 +1,12 @@
-# The C example of docs/c_api.md compiles as C99 and runs as written.
+# The C example of docs/c_api.md, and the same in README.md, compiles as C99 and runs as written.
 #
 # Included from lib/c_api_tests.cmake, this file defines the test; run as a script (cmake -P) at build time, it
-# writes the test's source: the first ```c block of docs/c_api.md pasted into the body of
+# writes the test's source: the first ```c block of the document (DOC) pasted into the body of
 #     void c_api_example(const void* blob, size_t blob_size, const float* z_l, const float* z_g,
 #                        void (*log)(const char* format, ...))
 # followed by a record of `err.code` (the block's last status). main() reads the model into a 64-byte-aligned
 # buffer and passes zero latents of the model's sizes; the test fails when the block returns early, logs, or
-# ends with an error. The source is regenerated whenever docs/c_api.md changes.
+# ends with an error. The source is regenerated whenever the document changes.
 if(CMAKE_SCRIPT_MODE_FILE)
   file(READ "${DOC}" text)
   string(FIND "${text}" "```c\n" begin)
@@ -56,23 +56,26 @@ int main(int argc, char** argv) {
     fclose(f);
     c_api_example(blob, (size_t)size, z, z, record_failure); /* zero latents (the model's are at most 4096) */
     free(mem);
-    printf(\"docs/c_api.md example: %s\\n\", last == NEMF_OK && !logged ? \"ok\" : \"failed\");
+    printf(\"${DOC} example: %s\\n\", last == NEMF_OK && !logged ? \"ok\" : \"failed\");
     return last == NEMF_OK && !logged ? 0 : 1;
 }
 ")
   return()
 endif()
 
-set(NEMF_C_EXAMPLE_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/c_api_example.c)
-add_custom_command(OUTPUT ${NEMF_C_EXAMPLE_SOURCE}
-                   COMMAND ${CMAKE_COMMAND} -DDOC=${PROJECT_SOURCE_DIR}/docs/c_api.md -DOUT=${NEMF_C_EXAMPLE_SOURCE}
-                           -P ${CMAKE_CURRENT_LIST_FILE}
-                   DEPENDS ${PROJECT_SOURCE_DIR}/docs/c_api.md ${CMAKE_CURRENT_LIST_FILE}
-                   COMMENT "Extracting the C example of docs/c_api.md")
-add_executable(c_api_example ${NEMF_C_EXAMPLE_SOURCE})
-set_target_properties(c_api_example PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
-target_link_libraries(c_api_example PRIVATE nemf::c nemf_dev_flags)
-if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(c_api_example PRIVATE -Wall -Wextra -pedantic)
-endif()
-add_test(NAME c_api_example COMMAND c_api_example ${PROJECT_SOURCE_DIR}/models/default.nemf)
+function(nemf_c_example name doc)
+  set(source ${CMAKE_CURRENT_BINARY_DIR}/${name}.c)
+  add_custom_command(OUTPUT ${source}
+                     COMMAND ${CMAKE_COMMAND} -DDOC=${doc} -DOUT=${source} -P ${PROJECT_SOURCE_DIR}/tests/lib/c_api_example.cmake
+                     DEPENDS ${doc} ${PROJECT_SOURCE_DIR}/tests/lib/c_api_example.cmake
+                     COMMENT "Extracting the C example of ${doc}")
+  add_executable(${name} ${source})
+  set_target_properties(${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  target_link_libraries(${name} PRIVATE nemf::c nemf_dev_flags)
+  if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${name} PRIVATE -Wall -Wextra -pedantic)
+  endif()
+  add_test(NAME ${name} COMMAND ${name} ${PROJECT_SOURCE_DIR}/models/default.nemf)
+endfunction()
+nemf_c_example(c_api_example ${PROJECT_SOURCE_DIR}/docs/c_api.md)
+nemf_c_example(c_api_example_readme ${PROJECT_SOURCE_DIR}/README.md)
