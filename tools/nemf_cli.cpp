@@ -1,6 +1,6 @@
 // nemf: the command-line tool.
 //   nemf info MODEL
-//   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json
+//   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json|OUT.bvh
 //   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--mirror-average] [--report R.json]
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
@@ -190,6 +190,9 @@ struct decode_args {
     double seconds = -1.0;
 };
 
+bool write_clip(const char* cmd, const nemf::motion::bvh_clip& c, const std::string& path);
+bool write_latent_bvh(const char* cmd, const nemf::model& m, const nemf::motion::reconstruction& rec, nemf::motion::bvh_clip& out);
+
 int run_decode(const decode_args& args) {
     blob_file f;
     nemf::model m;
@@ -233,6 +236,23 @@ int run_decode(const decode_args& args) {
         return 1;
     }
 
+    const std::string& out_path = args.output;
+    if (out_path.size() > 4 && out_path.compare(out_path.size() - 4, 4, ".bvh") == 0) {
+        // BVH of the model's skeleton: frames i / F, the root path from the origin (decode_latent).
+        using namespace nemf::motion;
+        const double origin[3] = {0, 0, 0};
+        reconstruction rec;
+        const prep_result pr = decode_latent(m, z_l, z_g, fps, static_cast<std::size_t>(frames), origin, rec);
+        if (!pr) {
+            std::cerr << "nemf decode: " << pr.message << "\n";
+            return 1;
+        }
+        bvh_clip bvh;
+        if (!write_latent_bvh("decode", m, rec, bvh) || !write_clip("decode", bvh, out_path)) return 1;
+        std::printf("decoded %lld frames at %g fps into %s (BVH, %u joints, metres); decode %.4f ms per frame\n", frames, fps,
+                    out_path.c_str(), a.num_joints, rec.decode_ms_total / double(frames));
+        return 0;
+    }
     std::vector<float> binding(nemf::binding_size_bytes(m) / sizeof(float));
     nemf::latent_binding b;
     const nemf::result rb = nemf::bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(),
@@ -1064,7 +1084,7 @@ int main(int argc, char** argv) {
     auto* frames_opt = decode->add_option("--frames", d.frames, "number of frames N")->check(CLI::PositiveNumber);
     auto* seconds_opt = decode->add_option("--seconds", d.seconds, "duration S: N = floor(S * F)")->check(CLI::NonNegativeNumber);
     frames_opt->excludes(seconds_opt);
-    decode->add_option("-o,--output", d.output, "output JSON file")->required();
+    decode->add_option("-o,--output", d.output, "output JSON file, or a BVH file (name ending in .bvh: the model's skeleton, root path from the origin)")->required();
 
     reconstruct_args ra;
     CLI::App* recon = app.add_subcommand("reconstruct", "Encode a BVH clip window by window and decode it back as BVH");

@@ -78,3 +78,15 @@ if(TARGET nemf_cli AND TARGET nemf_motion)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/renavigate_cli_test.cmake)
   set_tests_properties(renavigate_cli PROPERTIES TIMEOUT 600)
 endif()
+
+# Single-motion fitting and its BVH decode (tests/tools/fit_cli_test.cmake).
+if(TARGET nemf_cli AND NEMF_PYTHON_TESTS)
+  if(NOT DEFINED NEMF_SHARED_DIR)
+    set(NEMF_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared")
+  endif()
+  add_test(NAME fit_cli
+           COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
+                   -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/fit_cli_work
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/fit_cli_test.cmake)
+  set_tests_properties(fit_cli PROPERTIES TIMEOUT 600)
+endif()

@@ -567,15 +567,16 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
     const segment_info* s_vel = a.find_segment(channel_meaning::root_velocity);
     const segment_info* s_h = a.find_segment(channel_meaning::root_height);
     if (!m.has_skeleton()) return prep_fail("the model has no skeleton");
-    if (!a.find_segment(channel_meaning::root_orientation_6d) || !s_vel || !s_h || s_vel->head != head_id::global ||
-        s_h->head != head_id::global)
-        return prep_fail("the model's global head lacks root orientation, velocity or height");
+    if (!a.find_segment(channel_meaning::root_orientation_6d) || !s_vel || !s_h)
+        return prep_fail("the model has no root orientation, velocity or height output");
     if (!(fps > 0.0) || !std::isfinite(fps) || frames == 0 || frames > 10000000) return prep_fail("bad fps or frame count");
     std::vector<float> binding(binding_size_bytes(m) / sizeof(float));
     latent_binding b;
     const result rb = bind(m, z_l.data(), z_l.size(), z_g.data(), z_g.size(), binding.data(), binding.size() * sizeof(float), b);
     if (!rb) return prep_fail(std::string("bind: ") + rb.message);
-    std::vector<float> times(frames), gh(frames * a.global_out), vel(frames * 3), height(frames), traj(frames * 3);
+    // Root velocity and height: the global head's (generative models) or the local head's (single-motion models).
+    std::vector<float> times(frames), gh(frames * a.global_out), lh(frames * a.local_out), vel(frames * 3), height(frames),
+        traj(frames * 3);
     for (std::size_t i = 0; i < frames; ++i) times[i] = seconds_to_t(m, static_cast<double>(i) / fps);
     std::vector<glm::mat3> lr(frames * J), rr(frames);
     std::vector<glm::vec3> lp(frames * J);
@@ -584,7 +585,8 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
     fo.local_rotations = lr.data();
     fo.positions = lp.data();
     fo.root_orientation = rr.data();
-    fo.global_head = gh.data();
+    fo.global_head = a.global_out ? gh.data() : nullptr;
+    fo.local_head = lh.data();
     const auto t0 = std::chrono::steady_clock::now();
     decode_job job;
     job.bindings = &b;
@@ -615,12 +617,13 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
         }
         m3::identity(&out.local_rot[i * J * 9]);
         impl::mat3_to_rowmajor(rr[i], &out.root_rot[i * 9]);
-        const float* g = gh.data() + i * a.global_out;
+        const float* gv = s_vel->head == head_id::global ? gh.data() + i * a.global_out : lh.data() + i * a.local_out;
+        const float* gz = s_h->head == head_id::global ? gh.data() + i * a.global_out : lh.data() + i * a.local_out;
         for (int c = 0; c < 3; ++c) {
-            vel[i * 3 + c] = g[s_vel->first + c];
-            out.root_vel[i * 3 + c] = g[s_vel->first + c];
+            vel[i * 3 + c] = gv[s_vel->first + c];
+            out.root_vel[i * 3 + c] = gv[s_vel->first + c];
         }
-        height[i] = g[s_h->first];
+        height[i] = gz[s_h->first];
     }
     const float o[3] = {float(origin[0]), float(origin[1]), float(origin[2])};
     const status si = integrate_root_trajectory(vel.data(), height.data(), static_cast<std::uint32_t>(frames), 1,
