@@ -14,10 +14,12 @@ root height), t = 2k / frames - 1. Loss (§11.2): geodesic(root orientation) + g
 batch; the step with the lowest loss is kept. Our deviations, measured (docs/real_motion.md): hidden 256 (the
 authors' 1024 costs far more per step on a CPU), learning rate 1e-3 cosine-decayed to 1e-5 (the authors: 1e-4
 constant), a CPU-time budget (--minutes) instead of 500 steps per 32 frames, and a positional-encoding bandwidth
-that grows with the window (round(log2(frames)), 4..9; the authors' 7 for every length): t spans [-1, 1) whatever
-the length, so with 7 frequencies a 64-frame fit's highest one turns 2 radians per frame and the field wiggles
-between the frames it was fitted on (a 64-frame fit, hidden 64, 1,500 steps: mean joint speeds 14 % apart at 30 and
-120 fps with 7 frequencies, 5 % with 6), while a 128-frame fit with 7 (about 1 radian per frame) stays within 2 %.
+that grows with the window (round(log2(frames)) - 1, 4..8; the authors' 7 for every length): t spans [-1, 1)
+whatever the length, and where the highest frequency turns 1 radian or more per frame the field wiggles between the
+frames it was fitted on. Measured, mean joint speeds of the decode at 30 and 120 fps: a 64-frame fit (hidden 64,
+1,500 steps) 14 % apart with 7 frequencies (2 radians per frame), 5 % with 6; 256 frames with 8 (1 radian) 2.2 %,
+512 frames with 9 (1 radian) 17.6 %; 128 frames with 7 (1 radian) 0.8 %. At half a radian per frame (the default)
+see docs/real_motion.md.
 
 Report (--report, and printed): MPE (cm, root-relative positions on the clip's skeleton), MRE (degrees, local
 rotations of joints 1..J-1), MOE (degrees, root orientation), MTE (cm, root path), as the authors' src/evaluation.py,
@@ -133,8 +135,8 @@ def main(argv=None):
     ap.add_argument("--start", type=float, default=0.0, help="first frame's time in seconds after the T-pose frame (default 0)")
     ap.add_argument("--hidden", type=int, default=256, help="hidden width (default 256; the authors' 1024)")
     ap.add_argument("--bandwidth", type=int, default=None,
-                    help="positional-encoding frequencies 2^0 .. 2^(n-1) (default: round(log2(frames)), 4..9, so the highest "
-                         "turns about 1 radian per frame; the authors' 7 whatever the length)")
+                    help="positional-encoding frequencies 2^0 .. 2^(n-1) (default: round(log2(frames)) - 1, 4..8, so the "
+                         "highest turns about half a radian per frame; the authors' 7 whatever the length)")
     ap.add_argument("--minutes", type=float, default=None,
                     help="CPU-time budget in minutes (default: 1.5 per 128 frames, at most 10)")
     ap.add_argument("--iters", type=int, default=None, help="stop after this many Adam steps (default: the budget)")
@@ -161,7 +163,7 @@ def main(argv=None):
         print("nemf_tools.fit: %s has %d frames at 30 fps; frames %d..%d do not fit" % (a.clip, T, start, start + a.frames - 1),
               file=sys.stderr)
         return 2
-    bandwidth = a.bandwidth if a.bandwidth is not None else min(9, max(4, int(round(math.log2(a.frames)))))
+    bandwidth = a.bandwidth if a.bandwidth is not None else min(8, max(4, int(round(math.log2(a.frames))) - 1))
     if not 1 <= bandwidth <= 16:
         print("nemf_tools.fit: --bandwidth must be 1..16", file=sys.stderr)
         return 2
