@@ -35,7 +35,6 @@ import time
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from . import convert as nemf_convert
 from . import motion as nm
@@ -44,14 +43,11 @@ from . import reference as ref
 FPS = 30.0
 
 
-def six_to_mat(x):
-    a1, a2 = x[..., :3], x[..., 3:]
-    b1 = F.normalize(a1, dim=-1)
-    b2 = F.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
-    return torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], -2)
+six_to_mat = ref.rotation_6d_to_matrix  # rows-6D, the reference's Gram-Schmidt
 
 
 def geodesic(a, b):
+    """Angle (radians) between rotation batches, acos clamped at +-(1 - 1e-7) as the authors' src/nemf/losses.py."""
     c = ((a * b).sum((-1, -2)) - 1.0) * 0.5
     return torch.acos(torch.clamp(c, -1.0 + 1e-7, 1.0 - 1e-7))
 
