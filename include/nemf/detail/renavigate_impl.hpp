@@ -384,32 +384,21 @@ inline result renavigate(const model& m, const float* path, std::uint32_t frames
     if (!detail::check_renavigate(m, frames, reference, opt, r, ch)) return r;
     const architecture& a = m.arch();
     if ((a.z_l_size && !z_l) || (a.z_g_size && !z_g)) return detail::fail(r, status::null_argument).text("latent pointer is null"), r;
-    if (!(opt.learning_rate > 0.0f) || !std::isfinite(opt.learning_rate) || !(opt.lr_gamma > 0.0f) || opt.lr_step == 0 ||
-        !(opt.beta1 >= 0.0f && opt.beta1 < 1.0f) || !(opt.beta2 >= 0.0f && opt.beta2 < 1.0f) || !(opt.adam_eps > 0.0f))
-        return detail::fail(r, status::bad_argument).text("learning rate, schedule or Adam parameters out of range"), r;
-    const detail::renavigate_layout lay(a, frames, reference.frames);
-    float* ws = detail::renavigate_workspace(m, frames, reference.frames, lay, workspace, workspace_bytes, r);
-    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, opt, lay, ws, r)) return r;
-
-    const detail::solver_layout& bl = lay.base;
-    const std::uint32_t Zl = a.z_l_size, Z = a.z_l_size + a.z_g_size;
-    float* z = ws + bl.z;
-    float* g = ws + bl.grad;
-    float* am = ws + bl.adam_m;
-    float* av = ws + bl.adam_v;
-    float* best = ws + bl.best;
-    for (std::uint32_t k = 0; k < Zl; ++k) z[k] = z_l[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z[k] = z_g[k - Zl];
     detail::adam_settings as;
     as.max_iterations = opt.max_iterations, as.lr_step = opt.lr_step, as.learning_rate = opt.learning_rate;
     as.lr_gamma = opt.lr_gamma, as.beta1 = opt.beta1, as.beta2 = opt.beta2, as.eps = opt.adam_eps;
     as.energy_log = opt.energy_log, as.energy_log_capacity = opt.energy_log_capacity;
-    r = detail::adam_minimise(as, Z, z, g, am, av, best, report, [&](const float* zz, float* gg, double& e) noexcept {
-        return detail::renavigate_evaluate(m, path, frames, reference, opt, ch, lay, ws, zz, zz + Zl, true, e, gg, gg + Zl);
-    });
-    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = z[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = z[k];
-    return r;
+    if (!detail::check_adam(as, r)) return r;
+    const detail::renavigate_layout lay(a, frames, reference.frames);
+    float* ws = detail::renavigate_workspace(m, frames, reference.frames, lay, workspace, workspace_bytes, r);
+    if (!ws || !detail::prepare_renavigate(m, path, frames, reference, opt, lay, ws, r)) return r;
+
+    const std::uint32_t Zl = a.z_l_size;
+    return detail::adam_minimise(as, lay.base, ws, Zl, a.z_g_size, z_l, z_g, report,
+                                 [&](const float* zz, float* gg, double& e) noexcept {
+                                     return detail::renavigate_evaluate(m, path, frames, reference, opt, ch, lay, ws, zz, zz + Zl,
+                                                                        true, e, gg, gg + Zl);
+                                 });
 }
 
 }  // namespace nemf

@@ -179,13 +179,32 @@ struct adam_settings {
     std::uint32_t energy_log_capacity = 0;
 };
 
-// Adam from z (Z floats; in: the start, out: the best point seen, also when the budget runs out or a
-// later evaluation fails). eval(z, g, e) returns a result and writes the energy e and its gradient g at z.
-// g, am, av and best are Z floats of workspace each. The stop rules are solver_options' (solver.hpp).
+// Refuses a learning rate, schedule or Adam parameter out of range (before any workspace is touched).
+inline bool check_adam(const adam_settings& s, result& r) noexcept {
+    if (!(s.learning_rate > 0.0f) || !std::isfinite(s.learning_rate) || !(s.lr_gamma > 0.0f) || s.lr_step == 0 ||
+        !(s.beta1 >= 0.0f && s.beta1 < 1.0f) || !(s.beta2 >= 0.0f && s.beta2 < 1.0f) || !(s.eps > 0.0f)) {
+        fail(r, status::bad_argument).text("learning rate, schedule or Adam parameters out of range");
+        return false;
+    }
+    return true;
+}
+
+// Adam on (z_l, z_g) (in: the start, out: the best point seen, also when the budget runs out or a later
+// evaluation fails), in the solver layout's z, grad, adam_m, adam_v and best parts of ws. eval(z, g, e)
+// returns a result and writes the energy e and its gradient g at z (z_l then z_g, Zl + Zg floats each).
+// The stop rules are solver_options' (solver.hpp).
 template <class Eval>
-result adam_minimise(const adam_settings& s, std::uint32_t Z, float* z, float* g, float* am, float* av, float* best,
-                     solver_report& report, Eval&& eval) noexcept {
+result adam_minimise(const adam_settings& s, const solver_layout& lay, float* ws, std::uint32_t Zl, std::uint32_t Zg,
+                     float* z_l, float* z_g, solver_report& report, Eval&& eval) noexcept {
     result r;
+    const std::uint32_t Z = Zl + Zg;
+    float* z = ws + lay.z;
+    float* g = ws + lay.grad;
+    float* am = ws + lay.adam_m;
+    float* av = ws + lay.adam_v;
+    float* best = ws + lay.best;
+    for (std::uint32_t k = 0; k < Zl; ++k) z[k] = z_l[k];
+    for (std::uint32_t k = 0; k < Zg; ++k) z[Zl + k] = z_g[k];
     for (std::uint32_t k = 0; k < Z; ++k) am[k] = av[k] = 0.0f, best[k] = z[k];
     const std::uint64_t start = s.clock_us ? s.clock_us(s.clock_user) : 0;
     double best_e = 0.0, ref_e = 0.0, pow1 = 1.0, pow2 = 1.0;
@@ -225,7 +244,8 @@ result adam_minimise(const adam_settings& s, std::uint32_t Z, float* z, float* g
     }
     report.iterations = it;
     report.best_energy = static_cast<float>(best_e);
-    for (std::uint32_t k = 0; k < Z; ++k) z[k] = best[k];
+    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = best[k];
+    for (std::uint32_t k = 0; k < Zg; ++k) z_g[k] = best[Zl + k];
     return r;
 }
 
@@ -456,9 +476,13 @@ inline result solve_latents(const model& m, const motion_view& target, const std
     if (!detail::check_solver_model(m, target.frames, r, ch) || !detail::check_weights(opt.weights, ch, r)) return r;
     const architecture& a = m.arch();
     if ((a.z_l_size && !z_l) || (a.z_g_size && !z_g)) return detail::fail(r, status::null_argument).text("latent pointer is null"), r;
-    if (!(opt.learning_rate > 0.0f) || !std::isfinite(opt.learning_rate) || !(opt.lr_gamma > 0.0f) || opt.lr_step == 0 ||
-        !(opt.beta1 >= 0.0f && opt.beta1 < 1.0f) || !(opt.beta2 >= 0.0f && opt.beta2 < 1.0f) || !(opt.adam_eps > 0.0f))
-        return detail::fail(r, status::bad_argument).text("learning rate, schedule or Adam parameters out of range"), r;
+    detail::adam_settings as;
+    as.max_iterations = opt.max_iterations, as.lr_step = opt.lr_step, as.learning_rate = opt.learning_rate;
+    as.lr_gamma = opt.lr_gamma, as.beta1 = opt.beta1, as.beta2 = opt.beta2, as.eps = opt.adam_eps;
+    as.time_budget_us = opt.time_budget_us, as.clock_us = opt.clock_us, as.clock_user = opt.clock_user;
+    as.patience = opt.patience, as.min_relative_improvement = opt.min_relative_improvement;
+    as.energy_log = opt.energy_log, as.energy_log_capacity = opt.energy_log_capacity;
+    if (!detail::check_adam(as, r)) return r;
     const detail::solver_layout lay(a, target.frames);
     float* ws = detail::solver_workspace(m, target.frames, lay, workspace, workspace_bytes, "solver", r);
     if (!ws) return r;
@@ -466,26 +490,10 @@ inline result solve_latents(const model& m, const motion_view& target, const std
     const std::uint32_t n = detail::prepare_target(m, target, observed, lay, ws, f0, r);
     if (n == 0) return r;
 
-    const std::uint32_t Zl = a.z_l_size, Z = a.z_l_size + a.z_g_size;
-    float* z = ws + lay.z;
-    float* g = ws + lay.grad;
-    float* am = ws + lay.adam_m;
-    float* av = ws + lay.adam_v;
-    float* best = ws + lay.best;
-    for (std::uint32_t k = 0; k < Zl; ++k) z[k] = z_l[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z[k] = z_g[k - Zl];
-    detail::adam_settings as;
-    as.max_iterations = opt.max_iterations, as.lr_step = opt.lr_step, as.learning_rate = opt.learning_rate;
-    as.lr_gamma = opt.lr_gamma, as.beta1 = opt.beta1, as.beta2 = opt.beta2, as.eps = opt.adam_eps;
-    as.time_budget_us = opt.time_budget_us, as.clock_us = opt.clock_us, as.clock_user = opt.clock_user;
-    as.patience = opt.patience, as.min_relative_improvement = opt.min_relative_improvement;
-    as.energy_log = opt.energy_log, as.energy_log_capacity = opt.energy_log_capacity;
-    r = detail::adam_minimise(as, Z, z, g, am, av, best, report, [&](const float* zz, float* gg, double& e) noexcept {
+    const std::uint32_t Zl = a.z_l_size;
+    return detail::adam_minimise(as, lay, ws, Zl, a.z_g_size, z_l, z_g, report, [&](const float* zz, float* gg, double& e) noexcept {
         return detail::evaluate_energy(m, target, observed, n, f0, opt.weights, ch, lay, ws, zz, zz + Zl, true, e, gg, gg + Zl);
     });
-    for (std::uint32_t k = 0; k < Zl; ++k) z_l[k] = z[k];
-    for (std::uint32_t k = Zl; k < Z; ++k) z_g[k - Zl] = z[k];
-    return r;
 }
 
 inline std::size_t decode_window_size_bytes(const model& m, std::uint32_t frames) noexcept {
