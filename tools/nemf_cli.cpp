@@ -29,6 +29,7 @@
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "motion/renavigate_tool.hpp"
+#include "motion/skeleton_map_json.hpp"
 #include "nemf/nemf.hpp"
 
 namespace {
@@ -238,9 +239,22 @@ int run_decode(const decode_args& args) {
 
     const std::string& out_path = args.output;
     if (out_path.size() > 4 && out_path.compare(out_path.size() - 4, 4, ".bvh") == 0) {
-        // BVH of the model's skeleton: frames i / F, the root path from the origin (decode_latent).
+        // BVH of the model's skeleton: frames i / F, the root path from "origin" (metres; nemf encode writes
+        // the window's first root position) or from (0, 0, 0) (decode_latent).
         using namespace nemf::motion;
-        const double origin[3] = {0, 0, 0};
+        double origin[3] = {0, 0, 0};
+        if (zj.contains("origin")) {
+            const nlohmann::json& o = zj["origin"];
+            bool ok = o.is_array() && o.size() == 3;
+            for (std::size_t k = 0; ok && k < 3; ++k) {
+                ok = o[k].is_number() && std::isfinite(o[k].get<double>());
+                if (ok) origin[k] = o[k].get<double>();
+            }
+            if (!ok) {
+                std::cerr << "nemf decode: '" << args.z << "': \"origin\" must be three finite numbers (metres)\n";
+                return 1;
+            }
+        }
         reconstruction rec;
         const prep_result pr = decode_latent(m, z_l, z_g, fps, static_cast<std::size_t>(frames), origin, rec);
         if (!pr) {
@@ -355,18 +369,45 @@ bool load_model(const char* cmd, const std::string& path, blob_file& f, nemf::mo
     return true;
 }
 
-bool load_clip(const char* cmd, const std::string& path, const nemf::model& m, nemf::motion::bvh_clip& clip,
-               nemf::motion::prepared_clip& prep) {
-    const nemf::motion::bvh_result br = nemf::motion::read_bvh_file(path, clip);
+// How a command reads its BVH input: --first-frame and --skeleton-map (the same flags everywhere).
+struct clip_options {
+    std::string first_frame = "auto";
+    std::string skeleton_map;  // empty: the model's own map (SMAP, or CMU for older blobs)
+};
+
+void add_clip_options(CLI::App* c, clip_options& o) {
+    c->add_option("--first-frame", o.first_frame,
+                  "frame 0 of the BVH: auto (default: dropped only when it is a rest pose unlike frame 1, as the CMU "
+                  "T-pose), motion (kept) or rest (dropped)");
+    c->add_option("--skeleton-map", o.skeleton_map,
+                  "JSON map of your BVH's joint names, unit and up axis onto the model's joints (default: the model's "
+                  "own map; weights_format.md section 11)");
+}
+
+bool load_clip(const char* cmd, const std::string& path, const nemf::model& m, const clip_options& co,
+               nemf::motion::bvh_clip& clip, nemf::motion::prepared_clip& prep, nemf::motion::skeleton_map& map) {
+    using namespace nemf::motion;
+    first_frame ff;
+    if (!parse_first_frame(co.first_frame, ff)) {
+        std::cerr << "nemf " << cmd << ": --first-frame must be auto, motion or rest (got '" << co.first_frame << "')\n";
+        return false;
+    }
+    prep_result mr = co.skeleton_map.empty() ? model_skeleton_map(m, map) : user_skeleton_map(m, co.skeleton_map, map);
+    if (!mr) {
+        std::cerr << "nemf " << cmd << ": " << mr.message << "\n";
+        return false;
+    }
+    const bvh_result br = read_bvh_file(path, clip);
     if (!br) {
         // read_bvh_file's messages name the file where the failure is not on a line; lines get it here
         std::cerr << "nemf " << cmd << ": " << (br.message.find(path) == std::string::npos ? path + ": " : std::string())
                   << br.message << "\n";
         return false;
     }
-    const nemf::motion::prep_result pr = nemf::motion::prepare_cmu(clip, prep, double(m.arch().fps));
+    const prep_result pr = prepare(clip, map, prep, double(m.arch().fps), ff);
     if (!pr) {
-        std::cerr << "nemf " << cmd << ": " << path << ": cannot prepare it as a CMU clip: " << pr.message << "\n";
+        std::cerr << "nemf " << cmd << ": " << path << ": cannot prepare it with the skeleton map '" << map.name
+                  << "': " << pr.message << "\n";
         return false;
     }
     return true;
@@ -394,6 +435,7 @@ struct reconstruct_args {
     unsigned stride = 64;
     unsigned refine = 0;  // latent optimisation iterations after encoding (the authors' motion reconstruction, src/application.py)
     bool mirror_average = false;  // also decode the mirror image and average (reconstruct_options)
+    clip_options clip;
 };
 
 int run_reconstruct(const reconstruct_args& args) {
@@ -403,7 +445,8 @@ int run_reconstruct(const reconstruct_args& args) {
     if (!load_model("reconstruct", args.model, f, m)) return 1;
     bvh_clip clip;
     prepared_clip prep;
-    if (!load_clip("reconstruct", args.input, m, clip, prep)) return 1;
+    skeleton_map map;
+    if (!load_clip("reconstruct", args.input, m, args.clip, clip, prep, map)) return 1;
     const double model_fps = double(m.arch().fps);
     const double fps = args.fps > 0.0 ? args.fps : model_fps;
     if (!std::isfinite(fps) || fps > 10000.0) {
@@ -415,7 +458,7 @@ int run_reconstruct(const reconstruct_args& args) {
         std::cerr << "nemf reconstruct: --stride must be between 1 and " << W / 2 << "\n";
         return 2;
     }
-    const double duration = cmu_duration_seconds(clip);
+    const double duration = duration_seconds(clip, prep.dropped_first_frame);
     reconstruct_options opt;
     opt.fps = fps;
     opt.stride = args.stride;
@@ -428,7 +471,7 @@ int run_reconstruct(const reconstruct_args& args) {
         return 1;
     }
     bvh_clip out;
-    r = reconstruction_to_bvh(clip, prep.poses.skel.names, rec, cmu_unit_to_metres, out);
+    r = reconstruction_to_bvh(clip, map.source, rec, map.unit_to_metres, out);
     if (!r) {
         std::cerr << "nemf reconstruct: " << r.message << "\n";
         return 1;
@@ -498,7 +541,7 @@ int run_reconstruct(const reconstruct_args& args) {
         for (std::size_t k = 0; k < met.mre_per_joint_deg.size(); ++k)
             pj[prep.poses.skel.names[k]] = {{"mpe_cm", met.mpe_per_joint_cm[k]}, {"mre_deg", met.mre_per_joint_deg[k]}};
         e["per_joint"] = pj;
-        e["definition"] = "the paper's reconstruction metrics (the authors' src/evaluation.py) against the input prepared by prepare_cmu, on the model's frames: MPE mean |pos - gt| "
+        e["definition"] = "the paper's reconstruction metrics (the authors' src/evaluation.py) against the input prepared by prepare() with the model's skeleton map, on the model's frames: MPE mean |pos - gt| "
                           "of root-relative, orientation-free FK positions (all joints), gt = FK of the input's true local "
                           "rotations on the model's skeleton (the authors train on one skeleton); mpe_own_skeleton_cm the same "
                           "with gt = the input's positions on its own captured skeleton; MRE mean geodesic of local rotations "
@@ -533,15 +576,135 @@ int run_reconstruct(const reconstruct_args& args) {
 // A decoded latent as a BVH of the model's skeleton (metres).
 bool write_latent_bvh(const char* cmd, const nemf::model& m, const nemf::motion::reconstruction& rec, nemf::motion::bvh_clip& out) {
     using namespace nemf::motion;
+    // The model's map (SMAP, or CMU for older blobs with its joints); without one: SKEL's names, metres.
+    skeleton_map map;
+    if (!model_skeleton_map(m, map)) {
+        if (m.has_skeleton_map()) {
+            const prep_result mr = model_skeleton_map(m, map);
+            std::cerr << "nemf " << cmd << ": " << mr.message << "\n";
+            return false;
+        }
+        map = skeleton_map();
+        for (std::uint32_t j = 0; m.has_skeleton() && j < m.skeleton().num_joints; ++j) map.model.push_back(m.skeleton().joint_name(j));
+        map.source = map.model;
+    }
     bvh_clip skel;
     std::vector<std::string> names;
-    prep_result r = model_skeleton_bvh(m, skel, names);
-    if (r) r = reconstruction_to_bvh(skel, names, rec, 1.0, out);
+    prep_result r = model_skeleton_bvh(m, map, skel, names);
+    if (r) r = reconstruction_to_bvh(skel, names, rec, map.unit_to_metres, out);
     if (!r) {
         std::cerr << "nemf " << cmd << ": " << r.message << "\n";
         return false;
     }
     return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// encode: the latents of a clip's windows (what reconstruct decodes), as JSON that decode --z reads.
+
+struct encode_args {
+    clip_options clip;
+    std::string model, input, output;
+    double start = 0.0;
+    unsigned frames = 0;
+    unsigned stride = 64;
+};
+
+// Frames [first, first + count) of `f` as features of their own (the same values).
+nemf::motion::motion_features slice_features(const nemf::motion::motion_features& f, std::size_t first, std::size_t count) {
+    nemf::motion::motion_features out = f;
+    out.frames = count;
+    for (nemf::motion::feature_array& a : out.arrays) {
+        const std::size_t pf = a.per_frame();
+        a.data.assign(f.find(a.name)->data.begin() + static_cast<std::ptrdiff_t>(first * pf),
+                      f.find(a.name)->data.begin() + static_cast<std::ptrdiff_t>((first + count) * pf));
+    }
+    return out;
+}
+
+int run_encode(const encode_args& args, bool start_given, bool frames_given) {
+    using namespace nemf::motion;
+    blob_file f;
+    nemf::model m;
+    if (!load_model("encode", args.model, f, m)) return 1;
+    if (!std::isfinite(args.start) || args.start < 0.0) {
+        std::cerr << "nemf encode: --start must be a non-negative number of seconds\n";
+        return 2;
+    }
+    const std::uint32_t L = m.encoder(nemf::encoder_id::local).input_frames;
+    const std::uint32_t W = frames_given ? args.frames : L;
+    if (W < 1 || W > L) {
+        std::cerr << "nemf encode: --frames must be between 1 and the encoders' window of " << L << " frames\n";
+        return 2;
+    }
+    if (args.stride < 1 || args.stride > L) {
+        std::cerr << "nemf encode: --stride must be between 1 and " << L << "\n";
+        return 2;
+    }
+    bvh_clip clip;
+    prepared_clip prep;
+    skeleton_map map;
+    if (!load_clip("encode", args.input, m, args.clip, clip, prep, map)) return 1;
+    const double fps = double(m.arch().fps);
+    const std::size_t T = prep.features.frames;
+    const feature_array* tr = prep.features.find("trans");
+    std::vector<long long> starts;
+    motion_features part;
+    const motion_features* src = &prep.features;
+    if (start_given || frames_given) {  // one window of W frames (shorter than the encoders' window: padded)
+        const long long first = std::llround(args.start * fps);
+        if (static_cast<unsigned long long>(first) + W > T) {
+            std::cerr << "nemf encode: " << args.input << " is too short: it has " << T << " frames at " << fps
+                      << " fps; a " << W << "-frame window from --start " << args.start << " s (frame " << first
+                      << ") needs " << first + W << "\n";
+            return 1;
+        }
+        part = slice_features(prep.features, static_cast<std::size_t>(first), W);
+        src = &part;
+        starts.push_back(first);
+    } else {
+        starts = window_starts(T, L, args.stride);  // reconstruct's windows
+    }
+    nlohmann::json windows = nlohmann::json::array();
+    for (long long s0 : starts) {
+        std::vector<float> z_l, z_g;
+        const prep_result r = encode_window(m, *src, src == &part ? 0 : s0, z_l, z_g);
+        if (!r) {
+            std::cerr << "nemf encode: " << r.message << "\n";
+            return 1;
+        }
+        const std::size_t o = static_cast<std::size_t>(s0) * 3;
+        nlohmann::json w;
+        w["start_frame"] = s0;
+        w["start_seconds"] = double(s0) / fps;
+        w["frames"] = src == &part ? W : std::min<std::size_t>(L, T - static_cast<std::size_t>(s0));
+        w["origin"] = {tr->data[o], tr->data[o + 1], tr->data[o + 2]};
+        w["z_l"] = z_l;
+        w["z_g"] = z_g;
+        windows.push_back(w);
+    }
+    nlohmann::json out;
+    out["model"] = args.model;
+    out["input"] = args.input;
+    out["skeleton_map"] = map.name;
+    out["fps"] = fps;
+    out["window_frames"] = L;
+    out["first_frame_dropped"] = prep.dropped_first_frame;
+    out["definition"] = "z = the encoders' mean (mu) of each window of the prepared clip (frame 0 after --first-frame, "
+                        "at the model's fps); origin: the window's first root position, metres, world frame; the "
+                        "top-level z_l / z_g / origin are the first window's, which nemf decode --z reads";
+    out["z_l"] = windows[0]["z_l"];
+    out["z_g"] = windows[0]["z_g"];
+    out["origin"] = windows[0]["origin"];
+    out["windows"] = windows;
+    std::ofstream o(args.output);
+    if (!o || !(o << out.dump(1) << "\n")) {
+        std::cerr << "nemf encode: cannot write '" << args.output << "'\n";
+        return 1;
+    }
+    std::printf("encoded %zu window%s of %s (%zu frames at %g fps) into %s\n", starts.size(), starts.size() == 1 ? "" : "s",
+                args.input.c_str(), T, fps, args.output.c_str());
+    return 0;
 }
 
 struct sample_args {
@@ -589,6 +752,7 @@ int run_sample(const sample_args& args) {
 }
 
 struct interpolate_args {
+    clip_options clip;
     std::string model, a, b, output;
     unsigned steps = 10;
     double fps = 0.0;
@@ -611,7 +775,9 @@ int run_interpolate(const interpolate_args& args) {
     }
     bvh_clip ca, cb;
     prepared_clip pa, pb;
-    if (!load_clip("interpolate", args.a, m, ca, pa) || !load_clip("interpolate", args.b, m, cb, pb)) return 1;
+    skeleton_map map;
+    if (!load_clip("interpolate", args.a, m, args.clip, ca, pa, map) || !load_clip("interpolate", args.b, m, args.clip, cb, pb, map))
+        return 1;
     std::vector<float> zla, zga, zlb, zgb;
     prep_result r = encode_window(m, pa.features, 0, zla, zga);
     if (r) r = encode_window(m, pb.features, 0, zlb, zgb);
@@ -655,6 +821,7 @@ int run_interpolate(const interpolate_args& args) {
 // inbetween (tools/motion/inbetween_tool.hpp does the work).
 
 struct inbetween_args {
+    clip_options clip;
     std::string model, input, output, report, method = "nemf";
     unsigned gap = 0, every = 0;
     unsigned iters = 600;
@@ -699,13 +866,14 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     }
     bvh_clip clip;
     prepared_clip prep;
-    if (!load_clip("inbetween", args.input, m, clip, prep)) return 1;
+    skeleton_map map;
+    if (!load_clip("inbetween", args.input, m, args.clip, clip, prep, map)) return 1;
     const double fps = double(a.fps);
     const long long first = std::llround(args.start * fps);
     const std::size_t T = prep.features.frames;
     if (static_cast<unsigned long long>(first) + W > T) {
         std::cerr << "nemf inbetween: " << args.input << " is too short: it has " << T << " frames at " << fps << " fps ("
-                  << double(T - 1) / fps << " s after its T-pose frame); a " << W << "-frame window from --start "
+                  << double(T - 1) / fps << " s from its first frame kept); a " << W << "-frame window from --start "
                   << args.start << " s (frame " << first << ") needs " << first + W << "\n";
         return 1;
     }
@@ -733,7 +901,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         return 1;
     }
     bvh_clip out;
-    r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(res.motion), cmu_unit_to_metres, out);
+    r = reconstruction_to_bvh(clip, map.source, window_as_reconstruction(res.motion), map.unit_to_metres, out);
     if (!r) {
         std::cerr << "nemf inbetween: " << r.message << "\n";
         return 1;
@@ -855,6 +1023,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
 // renavigate (tools/motion/renavigate_tool.hpp does the work).
 
 struct renavigate_args {
+    clip_options clip;
     // The defaults are the recipe measured best on the validation walks (docs/renavigating.md): 100 Adam
     // steps from the encoders of the reroot motion, the trajectory weighted 30 (the authors: 600 steps, 1),
     // feet locked for nemf; reroot stays the plain baseline unless --lock-feet.
@@ -953,7 +1122,8 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
     }
     bvh_clip clip;
     prepared_clip prep;
-    if (!load_clip("renavigate", args.input, m, clip, prep)) return 1;
+    skeleton_map map;
+    if (!load_clip("renavigate", args.input, m, args.clip, clip, prep, map)) return 1;
     const double fps = double(m.arch().fps);
     const long long first = std::llround(args.start * fps);
     const std::size_t T = prep.features.frames;
@@ -995,7 +1165,7 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
         return 1;
     }
     bvh_clip out;
-    r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(res.motion), cmu_unit_to_metres, out);
+    r = reconstruction_to_bvh(clip, map.source, window_as_reconstruction(res.motion), map.unit_to_metres, out);
     if (!r) {
         std::cerr << "nemf renavigate: " << r.message << "\n";
         return 1;
@@ -1003,7 +1173,7 @@ int run_renavigate_cmd(const renavigate_args& args, bool line_given, bool circle
     if (!write_clip("renavigate", out, args.output)) return 1;
     if (!args.reference_out.empty()) {
         bvh_clip rb;
-        r = reconstruction_to_bvh(clip, prep.poses.skel.names, window_as_reconstruction(ref), cmu_unit_to_metres, rb);
+        r = reconstruction_to_bvh(clip, map.source, window_as_reconstruction(ref), map.unit_to_metres, rb);
         if (!r) {
             std::cerr << "nemf renavigate: " << r.message << "\n";
             return 1;
@@ -1079,7 +1249,8 @@ int main(int argc, char** argv) {
     decode_args d;
     CLI::App* decode = app.add_subcommand("decode", "Decode frames i = 0..N-1 at i/F seconds into JSON");
     decode->add_option("MODEL", d.model, "model blob (.nemf)")->required();
-    decode->add_option("--z", d.z, "latents as JSON {\"z_l\": [...], \"z_g\": [...]} (zeros when absent)");
+    decode->add_option("--z", d.z, "latents as JSON {\"z_l\": [...], \"z_g\": [...], \"origin\": [x, y, z]} (nemf encode "
+                                   "writes it; zeros when absent; origin: where a BVH output's root path starts, metres)");
     decode->add_option("--fps", d.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
     auto* frames_opt = decode->add_option("--frames", d.frames, "number of frames N")->check(CLI::PositiveNumber);
     auto* seconds_opt = decode->add_option("--seconds", d.seconds, "duration S: N = floor(S * F)")->check(CLI::NonNegativeNumber);
@@ -1089,7 +1260,7 @@ int main(int argc, char** argv) {
     reconstruct_args ra;
     CLI::App* recon = app.add_subcommand("reconstruct", "Encode a BVH clip window by window and decode it back as BVH");
     recon->add_option("MODEL", ra.model, "model blob (.nemf) with encoders")->required();
-    recon->add_option("IN", ra.input, "input BVH (CMU skeleton)")->required();
+    recon->add_option("IN", ra.input, "input BVH (joints the model's skeleton map, or --skeleton-map, finds)")->required();
     recon->add_option("-o,--output", ra.output, "output BVH")->required();
     recon->add_option("--fps", ra.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
     recon->add_option("--stride", ra.stride, "window stride in model frames, at most half a window (default 64)")->check(CLI::PositiveNumber);
@@ -1098,6 +1269,19 @@ int main(int argc, char** argv) {
     recon->add_flag("--mirror-average", ra.mirror_average,
                     "also encode and decode the left-right mirror image and average the two (twice the cost)");
     recon->add_option("--report", ra.report, "JSON report: decode time, errors, foot skating");
+    add_clip_options(recon, ra.clip);
+
+    encode_args ea;
+    CLI::App* enc = app.add_subcommand("encode", "Encode a BVH clip's windows into latents z_l, z_g (JSON that decode --z reads)");
+    enc->add_option("MODEL", ea.model, "model blob (.nemf) with encoders")->required();
+    enc->add_option("IN", ea.input, "input BVH (joints the model's skeleton map, or --skeleton-map, finds)")->required();
+    enc->add_option("-o,--output", ea.output, "output JSON: z_l, z_g and origin of the first window, and every window's")->required();
+    auto* enc_start = enc->add_option("--start", ea.start, "one window from this many seconds (default: every window reconstruct uses)");
+    auto* enc_frames = enc->add_option("--frames", ea.frames, "one window of W frames (default and maximum: the encoders' window)")
+                           ->check(CLI::PositiveNumber);
+    enc->add_option("--stride", ea.stride, "window stride in model frames when encoding every window (default 64)")
+        ->check(CLI::PositiveNumber);
+    add_clip_options(enc, ea.clip);
 
     sample_args sa;
     CLI::App* sample = app.add_subcommand("sample", "Decode z ~ N(0, I) as a BVH of the model's skeleton");
@@ -1115,11 +1299,12 @@ int main(int argc, char** argv) {
     interp->add_option("-o,--output", ia.output, "output BVH (the steps one after another)")->required();
     interp->add_option("--steps", ia.steps, "interpolants, endpoints excluded (default 10)")->check(CLI::PositiveNumber);
     interp->add_option("--fps", ia.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
+    add_clip_options(interp, ia.clip);
 
     inbetween_args ba;
     CLI::App* inb = app.add_subcommand("inbetween", "Fill hidden frames of a BVH window: NeMF latent optimisation or a baseline");
     inb->add_option("MODEL", ba.model, "model blob (.nemf) with encoders")->required();
-    inb->add_option("IN", ba.input, "input BVH (CMU skeleton)")->required();
+    inb->add_option("IN", ba.input, "input BVH (joints the model's skeleton map, or --skeleton-map, finds)")->required();
     inb->add_option("-o,--output", ba.output, "output BVH: the window's frames at the model's fps")->required();
     auto* gap_opt = inb->add_option("--gap", ba.gap, "hide N frames e..e+N-1, e = (W - N) // 2")->check(CLI::PositiveNumber);
     auto* every_opt = inb->add_option("--every", ba.every, "observe frames 0, K, 2K, ... and the last")->check(CLI::PositiveNumber);
@@ -1127,7 +1312,7 @@ int main(int argc, char** argv) {
     inb->add_option("--method", ba.method, "nemf (default), slerp or inertialization");
     inb->add_option("--iters", ba.iters, "Adam iterations for nemf (default 600; 0: encoder initialisation only)")
         ->check(CLI::Range(0u, 100000u));
-    inb->add_option("--start", ba.start, "window start in seconds after the T-pose frame (default 0)")->check(CLI::NonNegativeNumber);
+    inb->add_option("--start", ba.start, "window start in seconds from the first frame kept (default 0)")->check(CLI::NonNegativeNumber);
     inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
     inb->add_flag("--lock-feet", ba.lock_feet, "hold feet in floor contact in place on the generated frames (two-bone IK)");
@@ -1139,11 +1324,12 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(1u, 64u));
     inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 16)")
         ->check(CLI::Range(1u, 100000u));
+    add_clip_options(inb, ba.clip);
 
     renavigate_args rn;
     CLI::App* ren = app.add_subcommand("renavigate", "Redirect a BVH motion along a new root path, keeping its style (He et al. 2022: re-navigating)");
     ren->add_option("MODEL", rn.model, "model blob (.nemf) with encoders")->required();
-    ren->add_option("REF", rn.input, "reference BVH (CMU skeleton)")->required();
+    ren->add_option("REF", rn.input, "reference BVH (joints the model's skeleton map, or --skeleton-map, finds)")->required();
     ren->add_option("-o,--output", rn.output, "output BVH: W frames at the model's fps")->required();
     ren->add_option("--path", rn.path, "target path as JSON {\"points\": [[x, z], ...]}: one ground point (metres) per output frame");
     auto* line_opt = ren->add_option("--line", rn.line, "a straight path of METRES along the reference's first heading");
@@ -1161,6 +1347,7 @@ int main(int argc, char** argv) {
     ren->add_option("--lr", rn.lr, "Adam learning rate (default 0.1)")->check(CLI::PositiveNumber);
     ren->add_option("--report", rn.report, "JSON report: trajectory error, style distance, foot skating, solve time, the path");
     ren->add_option("--write-reference", rn.reference_out, "also write the reference window as the tool read it (BVH, the model's fps)");
+    add_clip_options(ren, rn.clip);
 
     try {
         app.parse(argc, argv);
@@ -1169,6 +1356,7 @@ int main(int argc, char** argv) {
     }
     if (*info) return run_info(info_model);
     if (*recon) return run_reconstruct(ra);
+    if (*enc) return run_encode(ea, enc_start->count() > 0, enc_frames->count() > 0);
     if (*sample) return run_sample(sa);
     if (*interp) return run_interpolate(ia);
     if (*inb) return run_inbetween_cmd(ba, gap_opt->count() > 0, every_opt->count() > 0);

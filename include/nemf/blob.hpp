@@ -321,6 +321,11 @@ public:
 
     bool has_skeleton() const noexcept { return skeleton_.parents != nullptr; }
     const skeleton_view& skeleton() const noexcept { return skeleton_; }
+    // The skeleton map (weights_format.md §11): JSON text (UTF-8, not NUL-terminated) naming the source
+    // joints the model was trained on; the tools read it. Null / 0 when the blob has no SMAP section.
+    bool has_skeleton_map() const noexcept { return skeleton_map_ != nullptr; }
+    const char* skeleton_map() const noexcept { return skeleton_map_; }
+    std::size_t skeleton_map_size() const noexcept { return skeleton_map_size_; }
 
     std::uint32_t format() const noexcept { return version_; }
     std::size_t size_bytes() const noexcept { return static_cast<std::size_t>(total_size_); }
@@ -352,6 +357,8 @@ private:
     nemf::dtype weight_dtype_ = nemf::dtype::f32;
     bool mixed_dtype_ = false;
     skeleton_view skeleton_{};
+    const char* skeleton_map_ = nullptr;
+    std::size_t skeleton_map_size_ = 0;
     encoder_program local_encoder_{};
     encoder_program global_encoder_{};
     fixed_program fixed_{};

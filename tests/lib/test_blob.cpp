@@ -497,3 +497,73 @@ TEST_CASE("v3: flag bit 2 is refused before version 3, without a latent, or with
     CHECK(r.code == nemf::status::unsupported_version);
     CHECK_MESSAGE(contains(r, "1..3"), r.message);
 }
+
+// weights_format.md §11: the SMAP section (the skeleton map's JSON text), checked as text, never parsed.
+TEST_CASE("SMAP: the skeleton map text is exposed as stored; bad text gets bad_skeleton with the byte") {
+    const aligned_buffer good = load_fixture("small_v1_smap.nemf");
+    const aligned_buffer plain = load_fixture("small_v1.nemf");
+    nemf::model m, p;
+    REQUIRE(nemf::model::create(good.data(), good.size(), m));
+    REQUIRE(nemf::model::create(plain.data(), plain.size(), p));
+    CHECK(!p.has_skeleton_map());
+    CHECK(p.skeleton_map() == nullptr);
+    CHECK(p.skeleton_map_size() == 0);
+    REQUIRE(m.has_skeleton_map());
+    // The section table entry of SMAP: the exposed bytes are exactly the section's.
+    const std::uint32_t kind = nemf::blob_layout::kind_skeleton_map;
+    std::uint64_t off = 0, size = 0, entry = 0;
+    for (std::uint32_t i = 0; i < get_u32(good.data() + 28); ++i) {
+        const std::uint64_t e = get_u64(good.data() + 32) + 32 * std::uint64_t(i);
+        if (get_u32(good.data() + e) == kind) off = get_u64(good.data() + e + 8), size = get_u64(good.data() + e + 16), entry = e;
+    }
+    REQUIRE(off != 0);
+    CHECK(reinterpret_cast<const unsigned char*>(m.skeleton_map()) == good.data() + off);
+    CHECK(m.skeleton_map_size() == size);
+    const std::string text(m.skeleton_map(), m.skeleton_map_size());
+    CHECK(text.front() == '{');
+    CHECK(text.find("\"bandai-namco\"") != std::string::npos);
+    // The rest of the blob is small_v1's model: the same decode, bit for bit.
+    std::vector<float> zl(16, 0.25f), zg(8, -0.5f), mem1(nemf::binding_size_bytes(m) / 4), mem2(mem1.size());
+    nemf::latent_binding b1, b2;
+    REQUIRE(nemf::bind(m, zl.data(), zl.size(), zg.data(), zg.size(), mem1.data(), mem1.size() * 4, b1));
+    REQUIRE(nemf::bind(p, zl.data(), zl.size(), zg.data(), zg.size(), mem2.data(), mem2.size() * 4, b2));
+    std::vector<unsigned char> ws(nemf::workspace_size_bytes(m));
+    std::vector<float> h1(m.arch().local_out), h2(h1.size());
+    nemf::frame_outputs o1, o2;
+    o1.local_head = h1.data();
+    o2.local_head = h2.data();
+    REQUIRE(nemf::decode_frame(b1, 0.3f, ws.data(), ws.size(), o1) == nemf::status::ok);
+    REQUIRE(nemf::decode_frame(b2, 0.3f, ws.data(), ws.size(), o2) == nemf::status::ok);
+    CHECK(std::memcmp(h1.data(), h2.data(), h1.size() * 4) == 0);
+
+    auto edit = [&](auto&& change) { return edited(good, change); };
+    const std::size_t at = static_cast<std::size_t>(off) + text.find("bandai-namco");  // inside a JSON string
+    nemf::result r = edit([&](aligned_buffer& b) { b.data()[at] = 0; });
+    CHECK(r.code == nemf::status::bad_skeleton);
+    CHECK(contains(r, "SMAP: control character at byte"));
+    r = edit([&](aligned_buffer& b) { b.data()[at] = 0x7f; });
+    CHECK(contains(r, "SMAP: control character"));
+    r = edit([&](aligned_buffer& b) { b.data()[at] = 0xff; });
+    CHECK(r.code == nemf::status::bad_skeleton);
+    CHECK(contains(r, "SMAP: invalid UTF-8 at byte"));
+    r = edit([&](aligned_buffer& b) { b.data()[at] = 0xc0, b.data()[at + 1] = 0x80; });  // overlong NUL
+    CHECK(contains(r, "invalid UTF-8"));
+    r = edit([&](aligned_buffer& b) { b.data()[at] = 0xed, b.data()[at + 1] = 0xa0, b.data()[at + 2] = 0x80; });  // surrogate
+    CHECK(contains(r, "invalid UTF-8"));
+    r = edit([&](aligned_buffer& b) { b.data()[at] = 0xe2, b.data()[at + 1] = 0x82; });  // truncated 3-byte sequence
+    CHECK(contains(r, "invalid UTF-8"));
+    r = edit([&](aligned_buffer& b) { b.data()[off] = '['; });
+    CHECK(contains(r, "SMAP: does not start with '{'"));
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + entry + 16, 1); });
+    CHECK(contains(r, "SMAP: size 1 is not in 2..65536"));
+    // Accepted: blanks before '{', a tab, and two-, three- and four-byte UTF-8 (é, €, 𝄞) inside a string.
+    r = edit([&](aligned_buffer& b) {
+        b.data()[off] = ' ';
+        b.data()[off + 1] = '{';
+        b.data()[at] = '\t';
+        b.data()[at + 1] = 0xc3, b.data()[at + 2] = 0xa9;
+        b.data()[at + 3] = 0xe2, b.data()[at + 4] = 0x82, b.data()[at + 5] = 0xac;
+        b.data()[at + 6] = 0xf0, b.data()[at + 7] = 0x9d, b.data()[at + 8] = 0x84, b.data()[at + 9] = 0x9e;
+    });
+    CHECK(r);
+}

@@ -2,20 +2,7 @@
 file(REMOVE_RECURSE ${WORK})
 file(MAKE_DIRECTORY ${WORK})
 
-function(run expect_success)
-  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
-  message(STATUS "$ ${ARGN}\n${out}${err}")
-  if(expect_success AND NOT rc EQUAL 0)
-    message(FATAL_ERROR "failed (exit ${rc})")
-  elseif(NOT expect_success AND rc EQUAL 0)
-    message(FATAL_ERROR "should have failed")
-  endif()
-  if(NOT expect_success AND err STREQUAL "")
-    message(FATAL_ERROR "failed without a message")
-  endif()
-  set(last_out "${out}" PARENT_SCOPE)
-  set(last_err "${err}" PARENT_SCOPE)
-endfunction()
+include(${CMAKE_CURRENT_LIST_DIR}/cli_run.cmake)
 
 set(small ${SOURCE}/tests/fixtures/small_v1.nemf)
 

@@ -1,8 +1,9 @@
 // Writes the prepared features (the authors' encoder inputs) and normalisation statistics of one CMU clip
 // in motion_prep.hpp's text exchange format, for the Python cross-check (test_motion.CrossCheck).
 // The optional frame rate (e.g. 45) exercises slerp between source frames, which 120 -> 30 never
-// needs; a fourth argument "mirror" dumps the left-right mirror image (mirror_prepared). Exit 77 (CTest:
-// skipped) when the clip is absent.
+// needs; a fourth argument "mirror" dumps the left-right mirror image (mirror_prepared), "map=MAP.json" prepares
+// the clip with that skeleton map (motion/skeleton_map_json.hpp; builds with nlohmann/json only) instead of
+// the CMU one. Exit 77 (CTest: skipped) when the clip is absent.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -10,10 +11,15 @@
 
 #include "motion/bvh.hpp"
 #include "motion/motion_prep.hpp"
+#if __has_include(<nlohmann/json.hpp>)
+#include "motion/skeleton_map_json.hpp"
+#define NEMF_DUMP_MAPS 1
+#endif
 
 int main(int argc, char** argv) {
-    if (argc < 3 || argc > 5 || (argc == 5 && std::string(argv[4]) != "mirror")) {
-        std::fprintf(stderr, "usage: motion_features_dump CLIP.bvh OUT.txt [FPS (default 30)] [mirror]\n");
+    const std::string opt = argc == 5 ? argv[4] : "";
+    if (argc < 3 || argc > 5 || (argc == 5 && opt != "mirror" && opt.compare(0, 4, "map=") != 0)) {
+        std::fprintf(stderr, "usage: motion_features_dump CLIP.bvh OUT.txt [FPS (default 30)] [mirror | map=MAP.json]\n");
         return 2;
     }
     if (std::FILE* probe = std::fopen(argv[1], "rb")) {
@@ -31,8 +37,20 @@ int main(int argc, char** argv) {
     }
     mo::prepared_clip prep;
     const double fps = argc >= 4 ? std::atof(argv[3]) : 30.0;
-    mo::prep_result p = mo::prepare_cmu(clip, prep, fps);
-    if (p && argc == 5) {
+    mo::prep_result p;
+    if (opt.compare(0, 4, "map=") == 0) {
+#ifdef NEMF_DUMP_MAPS
+        mo::skeleton_map map;
+        p = mo::read_skeleton_map_file(opt.substr(4), map);
+        if (p) p = mo::prepare(clip, map, prep, fps);
+#else
+        std::printf("skipped: built without nlohmann/json, which map= needs\n");
+        return 77;
+#endif
+    } else {
+        p = mo::prepare_cmu(clip, prep, fps);
+    }
+    if (p && opt == "mirror") {
         mo::prepared_clip mirrored;
         p = mo::mirror_prepared(prep, mirrored);
         prep = std::move(mirrored);

@@ -31,21 +31,28 @@ if(TARGET nemf_motion)
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/motion_work)
   # 30 fps (the model's rate: every 4th source frame), 45 fps (slerp between source frames), and the
   # left-right mirror image at 30 fps (mirror_prepared against nemf_motion.prepare_cmu(mirror=True)).
-  foreach(variant 30 45 30_mirror)
-    string(REPLACE "_mirror" "" fps ${variant})
+  # And a Bandai Namco clip with its skeleton map (joint_Root folded, centimetres, no T-pose frame).
+  foreach(variant 30 45 30_mirror 30_bandai)
+    string(REGEX REPLACE "_.*" "" fps ${variant})
     set(mirror_arg "")
     set(mirror_env 0)
+    set(map_env "")
+    set(clip_file ${NEMF_MOTION_CLIP})
     if(variant MATCHES "_mirror")
       set(mirror_arg mirror)
       set(mirror_env 1)
+    elseif(variant MATCHES "_bandai")
+      set(mirror_arg map=${PROJECT_SOURCE_DIR}/models/maps/bandai_namco.json)
+      set(map_env ${PROJECT_SOURCE_DIR}/models/maps/bandai_namco.json)
+      set(clip_file ${NEMF_SHARED_DIR}/data/mocap/bandai/dataset-1/dataset-1_walk_normal_001.bvh)
     endif()
     set(features "${CMAKE_CURRENT_BINARY_DIR}/motion_work/features_cpp_${variant}fps.txt")
-    add_test(NAME motion_features_cpp_${variant}fps COMMAND motion_features_dump ${NEMF_MOTION_CLIP} ${features} ${fps} ${mirror_arg})
+    add_test(NAME motion_features_cpp_${variant}fps COMMAND motion_features_dump ${clip_file} ${features} ${fps} ${mirror_arg})
     set_tests_properties(motion_features_cpp_${variant}fps PROPERTIES FIXTURES_SETUP motion_features_${variant} SKIP_RETURN_CODE 77)
-    if(NEMF_PYTHON_TESTS AND EXISTS ${NEMF_MOTION_CLIP})  # absent: motion_features_cpp_* report the skip
+    if(NEMF_PYTHON_TESTS AND EXISTS ${clip_file})  # absent: motion_features_cpp_* report the skip
       add_test(NAME motion_features_crosscheck_${variant}fps
-               COMMAND ${CMAKE_COMMAND} -E env NEMF_CPP_FEATURES=${features} NEMF_CPP_FEATURES_CLIP=${NEMF_MOTION_CLIP}
-                       NEMF_CPP_FEATURES_FPS=${fps} NEMF_CPP_FEATURES_MIRROR=${mirror_env}
+               COMMAND ${CMAKE_COMMAND} -E env NEMF_CPP_FEATURES=${features} NEMF_CPP_FEATURES_CLIP=${clip_file}
+                       NEMF_CPP_FEATURES_FPS=${fps} NEMF_CPP_FEATURES_MIRROR=${mirror_env} NEMF_CPP_FEATURES_MAP=${map_env}
                        PYTHONPATH=${NEMF_PYTHON_PATH} ${NEMF_PYTHON} -m unittest -v test_motion.CrossCheck
                WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/tools/python)
       set_tests_properties(motion_features_crosscheck_${variant}fps PROPERTIES FIXTURES_REQUIRED motion_features_${variant} TIMEOUT 300)
@@ -89,4 +96,16 @@ if(TARGET nemf_cli AND NEMF_PYTHON_TESTS)
                    -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/fit_cli_work
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/fit_cli_test.cmake)
   set_tests_properties(fit_cli PROPERTIES TIMEOUT 600)
+endif()
+
+# Skeleton maps, --first-frame, nemf encode / decode --z (tests/tools/skeleton_cli_test.cmake).
+if(TARGET nemf_cli AND NEMF_PYTHON_TESTS)
+  if(NOT DEFINED NEMF_SHARED_DIR)
+    set(NEMF_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared")
+  endif()
+  add_test(NAME skeleton_cli
+           COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
+                   -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/skeleton_cli_work
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/skeleton_cli_test.cmake)
+  set_tests_properties(skeleton_cli PROPERTIES TIMEOUT 600)
 endif()

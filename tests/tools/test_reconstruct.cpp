@@ -190,7 +190,7 @@ TEST_CASE("reconstruct a validation clip of the shipped model: BVH, seams, frame
     prepared_clip prep;
     const prep_result pr = prepare_cmu(clip, prep, double(m.arch().fps));
     REQUIRE_MESSAGE(pr.ok, pr.message);
-    const double duration = cmu_duration_seconds(clip);
+    const double duration = duration_seconds(clip, true);
     const std::size_t J = m.arch().num_joints;
 
     // 30 fps (the model's): metrics, seams.
@@ -321,7 +321,7 @@ TEST_CASE("a clip shorter than one window is padded") {
     reconstruction rec;
     reconstruct_options o;
     o.fps = 60.0;
-    const prep_result rr = reconstruct(m, prep, cmu_duration_seconds(clip), o, rec);
+    const prep_result rr = reconstruct(m, prep, duration_seconds(clip, true), o, rec);
     REQUIRE_MESSAGE(rr.ok, rr.message);
     MESSAGE("02_01: " << prep.features.frames << " frames at 30 fps, padded by " << rec.padded_frames << ", "
                       << rec.frames << " frames at 60 fps");
@@ -343,7 +343,7 @@ TEST_CASE("seams: joint speed near window boundaries against the whole clip (05_
         REQUIRE(read_bvh_file(std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/" + name + ".bvh", clip).ok);
         prepared_clip prep;
         REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
-        const double duration = cmu_duration_seconds(clip);
+        const double duration = duration_seconds(clip, true);
         for (double fps : {30.0, 60.0}) {
             reconstruction rec, cut;
             reconstruct_options o;
@@ -490,7 +490,7 @@ TEST_CASE("mirror_average: mirroring the input mirrors the output (06_11)") {
 
     reconstruct_options o;
     o.mirror_average = true;
-    const double dur = cmu_duration_seconds(clip);
+    const double dur = duration_seconds(clip, true);
     reconstruction ra, rb, plain;
     prep_result r = reconstruct(m, x, dur, o, ra);
     REQUIRE_MESSAGE(r.ok, r.message);

@@ -139,12 +139,14 @@ struct inbetween_settings {
     std::uint32_t time_shift_frames = 16;
 };
 
-// The CMU subset's legs (hip, knee, ankle, toe) for nemf::lock_feet; false when the skeleton lacks them.
+// The skeleton map's legs (hip, knee, ankle, toe) for nemf::lock_feet, the CMU subset's on a skeleton no map
+// prepared; false when the skeleton lacks them.
 inline bool cmu_feet(const skeleton& skel, std::vector<foot_joints>& out) {
     out.clear();
-    for (const char* side : {"Left", "Right"}) {
-        const std::string s(side);
-        const int h = skel.find(s + "UpLeg"), k = skel.find(s + "Leg"), a = skel.find(s + "Foot"), t = skel.find(s + "ToeBase");
+    std::vector<std::array<std::string, 4>> legs = skel.feet;
+    if (legs.empty()) legs = {{"LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase"}, {"RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"}};
+    for (const auto& leg : legs) {
+        const int h = skel.find(leg[0]), k = skel.find(leg[1]), a = skel.find(leg[2]), t = skel.find(leg[3]);
         if (h <= 0 || k < 0 || a < 0 || t < 0) return false;
         out.push_back(foot_joints{std::uint32_t(h), std::uint32_t(k), std::uint32_t(a), std::uint32_t(t)});
     }
@@ -154,7 +156,7 @@ inline bool cmu_feet(const skeleton& skel, std::vector<foot_joints>& out) {
 // nemf::lock_feet with the CMU legs, y up, the authors' src/evaluation.py's contact heights.
 inline prep_result lock_cmu_feet(const skeleton& skel, const std::vector<std::uint8_t>& observed, motion_window& w) {
     std::vector<foot_joints> feet;
-    if (!cmu_feet(skel, feet)) return prep_fail("the skeleton lacks the CMU leg joints (…UpLeg, …Leg, …Foot, …ToeBase)");
+    if (!cmu_feet(skel, feet)) return prep_fail("the skeleton lacks the skeleton map's leg joints (hip, knee, ankle, toe)");
     const fk_skeleton k = fk_skeleton_of(skel);
     std::vector<std::uint8_t> scratch(w.frames);
     motion_span span = w.span();
@@ -190,8 +192,11 @@ using nemf::blend_motions;
 // partner's local rotation conjugated by M = diag(-1, 1, 1), the root orientation is conjugated, the root
 // translation mirrored); positions are FK of the result over `skel`. Mirroring twice gives the window back.
 inline prep_result mirror_window(const motion_window& in, const skeleton& skel, motion_window& out) {
+    std::vector<std::pair<std::string, std::string>> pairs;
+    prep_result r = mirror_pairs_of(skel, pairs);
+    if (!r) return r;
     std::vector<std::size_t> partner;
-    prep_result r = mirror_partners(skel, cmu_mirror_pairs(), partner);
+    r = mirror_partners(skel, pairs, partner);
     if (!r) return r;
     if (partner.size() != in.joints) return prep_fail("mirror_window: the skeleton and the window have different joints");
     out = in;
@@ -741,11 +746,8 @@ inline prep_result inbetween_metrics_of(const motion_window& gt, const motion_wi
     out.npss = out.npss_parts.value();
     // Foot skating.
     std::vector<int> feet;
-    for (const char* name : {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"}) {
-        const int j = skel.find(name);
-        if (j < 0) return prep_fail(std::string("no foot joint '") + name + "'");
-        feet.push_back(j);
-    }
+    const prep_result fr = skating_feet(skel, feet);
+    if (!fr) return fr;
     std::vector<std::uint8_t> use = gap_mode ? hidden : std::vector<std::uint8_t>(T, 1);
     out.foot_skating_cm = foot_skating_on(wp, T, J, feet, floor_height, gt.fps, use, out.foot_skating_frames);
     std::size_t dummy = 0;

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <string>
@@ -58,6 +59,11 @@ struct skeleton {
     std::vector<std::string> names;
     std::vector<int> parents;     // parents[j] < j, parents[0] = -1
     std::vector<double> offsets;  // J x 3 (the BVH OFFSETs, or folded offsets after select_joints)
+    // From the skeleton map prepare() used (empty on a skeleton no map prepared, which the tools read
+    // with the CMU map's joints): the legs [hip, knee, ankle, toe] (left, right) and the mirror pairs.
+    std::vector<std::array<std::string, 4>> feet;
+    bool has_mirror = false;
+    std::vector<std::pair<std::string, std::string>> mirror_pairs;
     std::size_t size() const noexcept { return names.size(); }
     int find(const std::string& n) const noexcept {
         for (std::size_t j = 0; j < names.size(); ++j)
@@ -209,29 +215,29 @@ inline std::vector<std::string> cmu_contact_joints() {
 // CMU lengths are in units of 0.45 inch ("units: length 0.45" in the ASF files): 0.0254/0.45 m.
 constexpr double cmu_unit_to_metres = 0.0254 / 0.45;
 
-// Keeps the named joints (the root must be among them), in the input's order. A kept joint's new
-// local transform is the product of the dropped joints' transforms between it and its nearest kept
-// ancestor, times its own: exact FK of the kept joints, per frame. Its new offset must then be the
-// same in every frame (within 1e-9 of the clip's length scale): otherwise a dropped joint was
-// animated and moves it, and the call fails naming the joint to keep.
-inline prep_result select_joints(const pose_sequence& in, const std::vector<std::string>& keep, pose_sequence& out) {
+// Keeps the named joints in the order of `keep` (a kept joint's nearest kept ancestor must come before it,
+// and only the first has none: the new root), renamed to `rename` when given. A kept joint's new local
+// transform is the product of the dropped joints' transforms between it and its nearest kept ancestor (for
+// the new root: every joint above it), times its own: exact FK of the kept joints, per frame. Its new
+// offset must then be the same in every frame (within 1e-9 of the clip's length scale): otherwise a
+// dropped joint was animated and moves it, and the call fails naming the joint to keep.
+inline prep_result select_joints(const pose_sequence& in, const std::vector<std::string>& keep, pose_sequence& out,
+                                 const std::vector<std::string>* rename = nullptr) {
     const std::size_t J = in.joints();
+    if (keep.empty()) return prep_fail("no joints to keep");
+    if (rename != nullptr && rename->size() != keep.size()) return prep_fail("rename: one name per kept joint");
     std::vector<int> new_index(J, -1);
+    std::vector<std::size_t> kept;
     for (const std::string& n : keep) {
         const int j = in.skel.find(n);
         if (j < 0) return prep_fail("joint '" + n + "' is not in the clip");
-        new_index[static_cast<std::size_t>(j)] = 0;
+        if (new_index[static_cast<std::size_t>(j)] >= 0) return prep_fail("joint '" + n + "' is named twice");
+        new_index[static_cast<std::size_t>(j)] = static_cast<int>(kept.size());
+        kept.push_back(static_cast<std::size_t>(j));
     }
-    if (new_index[0] < 0) return prep_fail("the root joint '" + in.skel.names[0] + "' must be kept");
-    std::vector<std::size_t> kept;
-    for (std::size_t j = 0; j < J; ++j)
-        if (new_index[j] >= 0) {
-            new_index[j] = static_cast<int>(kept.size());
-            kept.push_back(j);
-        }
     const std::size_t K = kept.size();
     pose_sequence r;
-    for (std::size_t j : kept) r.skel.names.push_back(in.skel.names[j]);
+    for (std::size_t k = 0; k < K; ++k) r.skel.names.push_back(rename != nullptr ? (*rename)[k] : in.skel.names[kept[k]]);
     r.fps = in.fps;
     r.frames = in.frames;
     r.rotations.assign(in.frames * K * 9, 0.0);
@@ -241,13 +247,17 @@ inline prep_result select_joints(const pose_sequence& in, const std::vector<std:
     const double tol = 1e-9 * (scale > 1.0 ? scale : 1.0);
     for (std::size_t kk = 0; kk < K; ++kk) {
         const std::size_t j = kept[kk];
-        std::vector<std::size_t> path;  // dropped joints from the kept ancestor down to j's parent
+        std::vector<std::size_t> path;  // dropped joints from the kept ancestor (or the clip's root) down to j's parent
         int p = in.skel.parents[j];
         while (p >= 0 && new_index[static_cast<std::size_t>(p)] < 0) {
             path.insert(path.begin(), static_cast<std::size_t>(p));
             p = in.skel.parents[static_cast<std::size_t>(p)];
         }
-        if (kk > 0 && p < 0) return prep_fail("joint '" + in.skel.names[j] + "' has no kept ancestor");
+        if (kk > 0 && p < 0)
+            return prep_fail("joint '" + in.skel.names[j] + "' has no kept ancestor: the first joint must be the root of the others");
+        if (p >= 0 && new_index[static_cast<std::size_t>(p)] >= static_cast<int>(kk))
+            return prep_fail("joint '" + in.skel.names[j] + "' is listed before its parent '" +
+                             in.skel.names[static_cast<std::size_t>(p)] + "'");
         r.skel.parents.push_back(p < 0 ? -1 : new_index[static_cast<std::size_t>(p)]);
         for (std::size_t f = 0; f < in.frames; ++f) {
             double R[9], T[3], tmp[9], v[3];
@@ -516,24 +526,133 @@ inline prep_result normalisation_stats(const std::vector<const motion_features*>
     return prep_result();
 }
 
-// The whole CMU pipeline: Euler -> matrices, drop frame 0 (T-pose), resample to `fps`, subset,
-// metres, features.
+// A skeleton map (weights_format.md §11; models/maps/*.json; motion/skeleton_map_json.hpp reads one): the
+// model's joints and the source BVH joints they read, the unit, up axis, contacts, legs and mirror.
+struct skeleton_map {
+    std::string name;
+    double unit_to_metres = 1.0;
+    int up_axis = 1;
+    std::vector<std::string> model, source;              // model joint i reads source joint i
+    std::vector<std::string> contacts;                   // 8 model joints, the reference's CONTACTS_IDX order
+    std::vector<std::array<std::string, 4>> feet;        // [hip, knee, ankle, toe] left, right
+    bool has_mirror = false;                             // mirror plane x = 0 of the world and every joint frame
+    std::vector<std::pair<std::string, std::string>> mirror_pairs;
+    std::vector<std::string> untwist;
+
+    // The features' options: contacts, up axis, the toes as floor joints.
+    feature_options features() const {
+        feature_options o;
+        o.up_axis = up_axis;
+        o.contact_joints = contacts;
+        if (feet.size() == 2) o.floor_joints = {feet[0][3], feet[1][3]};
+        return o;
+    }
+};
+
+// The CMU cgspeed map, as models/maps/cmu_cgspeed.json says (a test compares the two): what the tools use
+// for a model without a SMAP section whose joints are these.
+inline skeleton_map cmu_map() {
+    skeleton_map m;
+    m.name = "cmu-cgspeed";
+    m.unit_to_metres = cmu_unit_to_metres;
+    m.up_axis = 1;
+    m.model = cmu_subset();
+    m.source = m.model;
+    m.contacts = cmu_contact_joints();
+    m.feet = {{"LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase"}, {"RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"}};
+    m.has_mirror = true;
+    m.mirror_pairs = {{"LeftUpLeg", "RightUpLeg"}, {"LeftLeg", "RightLeg"},         {"LeftFoot", "RightFoot"},
+                      {"LeftToeBase", "RightToeBase"}, {"LeftArm", "RightArm"}, {"LeftForeArm", "RightForeArm"},
+                      {"LeftHand", "RightHand"}};
+    m.untwist = {"LeftFoot", "RightFoot", "LeftHand", "RightHand"};
+    return m;
+}
+
+// The foot-skating joints (the authors' src/evaluation.py order: left ankle, right ankle, left toe, right
+// toe) as indices into `skel`, from its map's legs (the CMU names on a skeleton no map prepared).
+inline prep_result skating_feet(const skeleton& skel, std::vector<int>& out) {
+    std::vector<std::string> names = {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"};
+    if (skel.feet.size() == 2) names = {skel.feet[0][2], skel.feet[1][2], skel.feet[0][3], skel.feet[1][3]};
+    out.clear();
+    for (const std::string& n : names) {
+        const int j = skel.find(n);
+        if (j < 0) return prep_fail("no foot joint '" + n + "'");
+        out.push_back(j);
+    }
+    return prep_result();
+}
+
+// What happens to a clip's frame 0 (--first-frame): auto_detect drops it only when first_frame_is_rest().
+enum class first_frame { auto_detect, motion, rest };
+inline bool parse_first_frame(const std::string& s, first_frame& out) {
+    if (s == "auto") out = first_frame::auto_detect;
+    else if (s == "motion") out = first_frame::motion;
+    else if (s == "rest") out = first_frame::rest;
+    else return false;
+    return true;
+}
+
+// The auto rule (nemf_tools.motion.first_frame_is_rest is the same): frame 0 is a rest pose written before
+// the motion (the CMU conversions' T-pose) when every rotation channel of frame 0 is a whole number of
+// degrees, the root's rotation channels are all 0, and some joint's local rotation differs from frame 1's
+// by at least 10 degrees. Captured frames have fractional angles; a hand-set rest pose does not. All 78
+// cmu_mb clips qualify and none of the 712 Bandai Namco clips does (tests/tools/python/test_motion.py).
+inline bool first_frame_is_rest(const bvh_clip& clip) {
+    if (clip.num_frames < 2 || clip.joints.empty()) return false;
+    const double* f0 = clip.frame(0);
+    for (const bvh_joint& jt : clip.joints)
+        for (std::size_t c = 0; c < jt.channels.size(); ++c)
+            if (is_rotation(jt.channels[c])) {
+                const double v = f0[jt.first_channel + c];
+                if (v != std::round(v) || (jt.parent < 0 && v != 0.0)) return false;
+            }
+    pose_sequence s;
+    if (!to_pose_sequence(clip, s)) return false;
+    double worst = 0.0;
+    for (std::size_t j = 0; j < s.joints(); ++j) {
+        const double* A = s.rot(0, j);
+        const double* B = s.rot(1, j);
+        double tr = 0.0;
+        for (int k = 0; k < 9; ++k) tr += A[k] * B[k];  // trace(A^T B)
+        double c = (tr - 1.0) * 0.5;
+        c = c > 1.0 ? 1.0 : (c < -1.0 ? -1.0 : c);
+        worst = std::fmax(worst, std::acos(c) * (180.0 / 3.14159265358979323846));
+    }
+    return worst >= 10.0;
+}
+
+// A prepared clip: the map's joints (model names), metres, at fps, and its features.
 struct prepared_clip {
     pose_sequence poses;  // subset, metres, at fps
     motion_features features;
+    bool dropped_first_frame = false;  // frame 0 was removed as a rest pose
 };
 
-inline prep_result prepare_cmu(const bvh_clip& clip, prepared_clip& out, double fps = 30.0,
-                               const feature_options& opt = {}) {
+// The whole pipeline: Euler -> matrices, frame 0 dropped per `ff`, resample to `fps`, the map's joints
+// (renamed to the model's), metres, features. `opt`: feature options other than the map's (tests).
+inline prep_result prepare(const bvh_clip& clip, const skeleton_map& map, prepared_clip& out, double fps = 30.0,
+                           first_frame ff = first_frame::auto_detect, const feature_options* opt = nullptr) {
     pose_sequence raw, rs;
     prep_result r = to_pose_sequence(clip, raw);
     if (!r) return r;
-    if (raw.frames < 2) return prep_fail("need the T-pose frame and at least one more");
-    drop_frames(raw, 1);
+    const bool drop = ff == first_frame::rest || (ff == first_frame::auto_detect && first_frame_is_rest(clip));
+    if (raw.frames < (drop ? 3u : 2u))
+        return prep_fail(drop ? "need the rest-pose frame and at least two more" : "need at least two frames");
+    if (drop) drop_frames(raw, 1);
+    out.dropped_first_frame = drop;
     if (!(r = resample(raw, fps, rs))) return r;
-    if (!(r = select_joints(rs, cmu_subset(), out.poses))) return r;
-    scale_lengths(out.poses, cmu_unit_to_metres);
-    return compute_features(out.poses, out.features, opt);
+    if (!(r = select_joints(rs, map.source, out.poses, &map.model))) return r;
+    scale_lengths(out.poses, map.unit_to_metres);
+    out.poses.skel.feet = map.feet;
+    out.poses.skel.has_mirror = map.has_mirror;
+    out.poses.skel.mirror_pairs = map.mirror_pairs;
+    return compute_features(out.poses, out.features, opt != nullptr ? *opt : map.features());
+}
+
+// prepare() with the CMU map.
+inline prep_result prepare_cmu(const bvh_clip& clip, prepared_clip& out, double fps = 30.0,
+                               const feature_options& opt = {}) {
+    return prepare(clip, cmu_map(), out, fps, first_frame::auto_detect, &opt);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -582,10 +701,24 @@ inline void mirror_vector(const T* v, T* out) noexcept {
     out[0] = -v[0], out[1] = v[1], out[2] = v[2];
 }
 
-inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out,
-                                const std::vector<std::pair<std::string, std::string>>& pairs = cmu_mirror_pairs()) {
+// The skeleton's mirror pairs (skeleton_map), the CMU pairs for a skeleton no map prepared; fails when the
+// map has no mirror.
+inline prep_result mirror_pairs_of(const skeleton& skel, std::vector<std::pair<std::string, std::string>>& pairs) {
+    if (skel.feet.empty() && !skel.has_mirror) {
+        pairs = cmu_mirror_pairs();
+        return prep_result();
+    }
+    if (!skel.has_mirror) return prep_fail("the skeleton map has no mirror plane (its \"mirror\" is null)");
+    pairs = skel.mirror_pairs;
+    return prep_result();
+}
+
+inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out) {
+    std::vector<std::pair<std::string, std::string>> pairs;
+    prep_result r = mirror_pairs_of(in.skel, pairs);
+    if (!r) return r;
     std::vector<std::size_t> partner;
-    const prep_result r = mirror_partners(in.skel, pairs, partner);
+    r = mirror_partners(in.skel, pairs, partner);
     if (!r) return r;
     out = in;
     const std::size_t J = in.joints();

@@ -299,8 +299,10 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
     prepared_clip mirror;
     std::vector<std::size_t> partner;
     if (opt.mirror_average) {
-        prep_result r = mirror_prepared(in, mirror);
-        if (r) r = mirror_partners(in.poses.skel, cmu_mirror_pairs(), partner);
+        std::vector<std::pair<std::string, std::string>> pairs;
+        prep_result r = mirror_pairs_of(in.poses.skel, pairs);
+        if (r) r = mirror_prepared(in, mirror);
+        if (r) r = mirror_partners(in.poses.skel, pairs, partner);
         if (!r) return r;
     }
     // Accumulators.
@@ -442,12 +444,13 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
     return prep_result();
 }
 
-// Seconds from the input's first non-T-pose frame (frame 1) to its last, at the snapped source rate
-// prepare_cmu uses.
-inline double cmu_duration_seconds(const bvh_clip& clip) noexcept {
+// Seconds from the input's first prepared frame (frame 1 when prepare() dropped frame 0 as a rest pose,
+// else frame 0) to its last, at the snapped source rate prepare() uses.
+inline double duration_seconds(const bvh_clip& clip, bool dropped_first_frame) noexcept {
     const double fps = frame_rate(clip.frame_time);
-    if (!(fps > 0.0) || clip.num_frames < 2) return 0.0;
-    return static_cast<double>(clip.num_frames - 2) / fps;
+    const std::size_t first = dropped_first_frame ? 1 : 0;
+    if (!(fps > 0.0) || clip.num_frames < first + 1) return 0.0;
+    return static_cast<double>(clip.num_frames - 1 - first) / fps;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -483,22 +486,39 @@ inline void euler_to_matrix(const int axes[3], const double deg[3], double* R) n
 
 // ---------------------------------------------------------------------------------------------
 // The reconstruction as a BVH with the input's hierarchy, offsets, channel layout and length unit
-// (`unit_to_metres`: metres per file unit). Joints of the model (matched by name) get the decoded local
-// rotations; every other joint its rest rotation (identity) and rest translation (its OFFSET). The
-// root's position channels get the integrated trajectory and its rotation the decoded world root
-// orientation (prepare_cmu keeps the file's world frame, so no axis change).
-inline prep_result reconstruction_to_bvh(const bvh_clip& input, const std::vector<std::string>& model_joints,
+// (`unit_to_metres`: metres per file unit). `source_joints[j]` is the BVH joint model joint j was read from
+// (the skeleton map's source names). Those joints get the decoded local rotations; every other joint its rest
+// rotation (identity) and rest translation (its OFFSET). The model's root gets the integrated trajectory
+// and the decoded world root orientation, relative to the rest transform of the BVH joints above it (the
+// Bandai Namco files' static joint_Root; none in CMU files); prepare() keeps the file's world frame, so no
+// axis change.
+inline prep_result reconstruction_to_bvh(const bvh_clip& input, const std::vector<std::string>& source_joints,
                                          const reconstruction& rec, double unit_to_metres, bvh_clip& out) {
     if (input.joints.empty() || input.joints[0].parent >= 0) return prep_fail("the input has no root joint");
-    if (model_joints.size() != rec.joints) return prep_fail("joint name count differs from the reconstruction");
+    if (source_joints.size() != rec.joints) return prep_fail("joint name count differs from the reconstruction");
     const std::size_t JB = input.joints.size();
     std::vector<int> model_index(JB, -1);
-    for (std::size_t j = 0; j < model_joints.size(); ++j) {
-        const int b = input.find(model_joints[j]);
-        if (b < 0) return prep_fail("model joint '" + model_joints[j] + "' is not in the BVH");
+    for (std::size_t j = 0; j < source_joints.size(); ++j) {
+        const int b = input.find(source_joints[j]);
+        if (b < 0) return prep_fail("model joint '" + source_joints[j] + "' is not in the BVH");
         model_index[static_cast<std::size_t>(b)] = static_cast<int>(j);
     }
-    if (model_index[0] != 0) return prep_fail("the BVH root is not the model's root");
+    std::size_t root_b = 0;  // the BVH joint of the model's root
+    while (root_b < JB && model_index[root_b] != 0) ++root_b;
+    // The rest translation of the BVH joints above the model's root (identity rotations, OFFSETs): the
+    // model root's world position minus it is what its own channels hold.
+    double above[3] = {0.0, 0.0, 0.0};
+    for (int a = input.joints[root_b].parent; a >= 0; a = input.joints[static_cast<std::size_t>(a)].parent) {
+        if (model_index[static_cast<std::size_t>(a)] >= 0) return prep_fail("a model joint lies above the model's root");
+        for (int k = 0; k < 3; ++k) above[k] += input.joints[static_cast<std::size_t>(a)].offset[k];
+    }
+    if (rec.joints > 0) {
+        bool has_pos[3] = {false, false, false};
+        for (channel ch : input.joints[root_b].channels)
+            if (!is_rotation(ch)) has_pos[channel_axis(ch)] = true;
+        if (!has_pos[0] || !has_pos[1] || !has_pos[2])
+            return prep_fail("the BVH joint of the model's root ('" + input.joints[root_b].name + "') has no position channels");
+    }
     // Joints whose rotation must be written need three distinct rotation axes.
     std::vector<std::array<int, 3>> axes(JB);
     std::vector<std::array<int, 3>> cols(JB);
@@ -530,7 +550,7 @@ inline prep_result reconstruction_to_bvh(const bvh_clip& input, const std::vecto
             const int mj = model_index[j];
             double R[9];
             m3::identity(R);
-            if (j == 0)
+            if (j == root_b)
                 for (int c = 0; c < 9; ++c) R[c] = rec.root_rot[f * 9 + c];
             else if (mj >= 0)
                 for (int c = 0; c < 9; ++c) R[c] = rec.local_rot[(f * rec.joints + static_cast<std::size_t>(mj)) * 9 + c];
@@ -543,8 +563,9 @@ inline prep_result reconstruction_to_bvh(const bvh_clip& input, const std::vecto
                 if (is_rotation(ch)) {
                     v = rn < 3 ? deg[rn] : 0.0;
                     ++rn;
-                } else if (j == 0) {
-                    v = rec.trans[f * 3 + static_cast<std::size_t>(channel_axis(ch))] * inv;
+                } else if (j == root_b) {
+                    const int ax = channel_axis(ch);
+                    v = rec.trans[f * 3 + static_cast<std::size_t>(ax)] * inv - above[ax];
                 } else {
                     v = jt.offset[channel_axis(ch)];
                 }
@@ -633,23 +654,26 @@ inline prep_result decode_latent(const model& m, const std::vector<float>& z_l, 
     return prep_result();
 }
 
-// The model's own skeleton as a BVH hierarchy (metres, no frames): root channels Xposition Yposition
-// Zposition Zrotation Yrotation Xrotation, other joints Zrotation Yrotation Xrotation (CMU's order);
-// leaves get an End Site a quarter of their own offset further on.
-inline prep_result model_skeleton_bvh(const model& m, bvh_clip& out, std::vector<std::string>& names) {
+// The model's own skeleton as a BVH hierarchy with the map's source joint names, in the map's length unit
+// (offsets / unit_to_metres; no frames): root channels Xposition Yposition Zposition Zrotation Yrotation
+// Xrotation, other joints Zrotation Yrotation Xrotation (CMU's order); leaves get an End Site a quarter of
+// their own offset further on. `names` are the joint names written.
+inline prep_result model_skeleton_bvh(const model& m, const skeleton_map& map, bvh_clip& out, std::vector<std::string>& names) {
     out = bvh_clip();
     names.clear();
     if (!m.has_skeleton()) return prep_fail("the model has no skeleton");
     const skeleton_view& s = m.skeleton();
+    if (map.source.size() != s.num_joints) return prep_fail("the skeleton map does not have the model's joints");
     std::size_t col = 0;
     for (std::uint32_t j = 0; j < s.num_joints; ++j) {
         bvh_joint jt;
-        jt.name = s.joint_name(j);
+        jt.name = map.source[j];
         for (char& c : jt.name)
             if (c == ' ' || c == '\t' || c == '{' || c == '}') c = '_';
         if (jt.name.empty()) jt.name = "joint" + std::to_string(j);
         jt.parent = s.parents[j];
-        for (int k = 0; k < 3; ++k) jt.offset[k] = j == 0 ? 0.0 : static_cast<double>(s.offsets[3 * j + k]);
+        for (int k = 0; k < 3; ++k)
+            jt.offset[k] = j == 0 ? 0.0 : static_cast<double>(s.offsets[3 * j + k]) / map.unit_to_metres;
         if (j == 0) jt.channels = {channel::x_position, channel::y_position, channel::z_position};
         jt.channels.push_back(channel::z_rotation);
         jt.channels.push_back(channel::y_rotation);
@@ -820,14 +844,10 @@ inline prep_result reconstruction_metrics(const prepared_clip& in, const reconst
     out.moe_deg = oe / double(T);
     out.mte_cm = 100.0 * te / double(T);
     out.fde_cm = 100.0 * fe / double(J);
-    const std::vector<std::string> feet_names = {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"};
     const std::vector<double> thr = {0.08, 0.08, 0.04, 0.04};
     std::vector<int> feet;
-    for (const std::string& n : feet_names) {
-        const int j = in.poses.skel.find(n);
-        if (j < 0) return prep_fail("no foot joint '" + n + "'");
-        feet.push_back(j);
-    }
+    const prep_result fr = skating_feet(in.poses.skel, feet);
+    if (!fr) return fr;
     out.foot_skating_cm = foot_skating_cm(wr, rec.frames, J, feet, thr, f.floor_height, rec.fps);
     out.foot_skating_input_cm = foot_skating_cm(wg, f.frames, J, feet, thr, f.floor_height, f.fps);
     return prep_result();

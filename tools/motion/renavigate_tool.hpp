@@ -262,11 +262,8 @@ inline prep_result renavigate_measures_of(const model& m, const skeleton& skel, 
     if (!r) return prep_fail(std::string("style distance: ") + r.message);
     res.style_distance = d;
     std::vector<int> feet;
-    for (const char* name : {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"}) {
-        const int j = skel.find(name);
-        if (j < 0) return prep_fail(std::string("no foot joint '") + name + "'");
-        feet.push_back(j);
-    }
+    const prep_result fr = skating_feet(skel, feet);
+    if (!fr) return fr;
     std::vector<double> wo, wr;
     impl::world_positions(out, wo);
     impl::world_positions(ref, wr);

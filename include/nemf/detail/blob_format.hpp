@@ -41,6 +41,7 @@ constexpr std::uint32_t kind_skeleton = fourcc('S', 'K', 'E', 'L');
 constexpr std::uint32_t kind_local_encoder = fourcc('L', 'E', 'N', 'C');
 constexpr std::uint32_t kind_global_encoder = fourcc('G', 'E', 'N', 'C');
 constexpr std::uint32_t kind_fixed_point = fourcc('F', 'X', 'P', 'T');
+constexpr std::uint32_t kind_skeleton_map = fourcc('S', 'M', 'A', 'P');
 }  // namespace blob_layout
 
 namespace detail {

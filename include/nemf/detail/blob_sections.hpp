@@ -34,7 +34,7 @@ struct section_span {
     std::uint64_t size = 0;
 };
 struct blob_sections {
-    section_span arch, tensors, skeleton, fixed;
+    section_span arch, tensors, skeleton, fixed, skeleton_map;
     section_span encoders[2];  // LENC, GENC
 };
 
@@ -176,6 +176,7 @@ inline bool read_section_table(const blob_header& h, blob_sections& out, result&
                               : kind == kind_local_encoder  ? &out.encoders[0]
                               : kind == kind_global_encoder ? &out.encoders[1]
                               : kind == kind_fixed_point    ? &out.fixed
+                              : kind == kind_skeleton_map   ? &out.skeleton_map
                                                             : nullptr;  // unknown kinds are skipped
         if (known == nullptr) continue;
         if (sversion != 1) return bad().text(" has layout version ").num(sversion).text(", expected 1"), false;
@@ -668,6 +669,46 @@ inline bool read_skeleton(section_span skel, const architecture& a, skeleton_vie
     out.parents = reinterpret_cast<const std::int32_t*>(parents);
     out.offsets = reinterpret_cast<const float*>(offsets);
     out.names = reinterpret_cast<const char*>(names);
+    return true;
+}
+
+// weights_format.md §11: the SMAP section is 2..65536 bytes of UTF-8 text (no NUL, no control character
+// but tab, LF and CR, no DEL) whose first non-blank character is '{'. Its JSON is the tools' to read.
+inline bool read_skeleton_map(section_span s, const char*& text, std::size_t& size, result& r) noexcept {
+    auto bad = [&]() -> message_writer { return fail(r, status::bad_skeleton).text("SMAP: "); };
+    if (s.size < 2 || s.size > 65536) return bad().text("size ").num(s.size).text(" is not in 2..65536"), false;
+    const unsigned char* p = s.data;
+    const std::size_t n = static_cast<std::size_t>(s.size);
+    bool seen_brace = false;
+    for (std::size_t i = 0; i < n;) {
+        const unsigned char c = p[i];
+        if (c < 0x80) {
+            if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7f)
+                return bad().text("control character at byte ").num(i), false;
+            if (!seen_brace && c != ' ' && c != '\t' && c != '\n' && c != '\r') {
+                if (c != '{') return bad().text("does not start with '{'"), false;
+                seen_brace = true;
+            }
+            ++i;
+            continue;
+        }
+        // A UTF-8 sequence of 2..4 bytes, shortest form, no surrogates, at most U+10FFFF.
+        const std::size_t len = (c & 0xe0) == 0xc0 ? 2 : (c & 0xf0) == 0xe0 ? 3 : (c & 0xf8) == 0xf0 ? 4 : 0;
+        if (len == 0 || i + len > n) return bad().text("invalid UTF-8 at byte ").num(i), false;
+        std::uint32_t cp = c & (len == 2 ? 0x1fu : len == 3 ? 0x0fu : 0x07u);
+        for (std::size_t k = 1; k < len; ++k) {
+            if ((p[i + k] & 0xc0) != 0x80) return bad().text("invalid UTF-8 at byte ").num(i), false;
+            cp = (cp << 6) | (p[i + k] & 0x3fu);
+        }
+        const std::uint32_t least = len == 2 ? 0x80u : len == 3 ? 0x800u : 0x10000u;
+        if (cp < least || cp > 0x10ffffu || (cp >= 0xd800u && cp <= 0xdfffu))
+            return bad().text("invalid UTF-8 at byte ").num(i), false;
+        if (!seen_brace) return bad().text("does not start with '{'"), false;
+        i += len;
+    }
+    if (!seen_brace) return bad().text("does not start with '{'"), false;
+    text = reinterpret_cast<const char*>(p);
+    size = n;
     return true;
 }
 

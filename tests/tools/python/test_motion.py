@@ -261,6 +261,73 @@ class Prep(unittest.TestCase):
             self.assertIn("line 30:", r.stderr)
 
 
+class SkeletonMaps(unittest.TestCase):
+    """nemf_tools.skeleton_map and prepare() with the committed maps; the --first-frame auto rule on every clip."""
+
+    def test_committed_maps_load_and_name_their_joints(self):
+        from nemf_tools import skeleton_map as sm
+        cmu, bandai = sm.load("cmu"), sm.load("bandai")
+        self.assertEqual(cmu.model, nm.CMU_SUBSET)
+        self.assertEqual(cmu.contacts, nm.CMU_CONTACT_JOINTS)
+        self.assertEqual(cmu.mirror_pairs, nm.CMU_MIRROR_PAIRS)
+        self.assertAlmostEqual(cmu.unit, nm.CMU_UNIT_TO_METRES, places=15)
+        self.assertEqual(len(bandai.model), 21)
+        self.assertFalse(bandai.has_mirror)
+        self.assertEqual(bandai.unit, 0.01)
+
+    def test_bad_maps_name_the_fault(self):
+        from nemf_tools import skeleton_map as sm
+        good = sm.load("cmu").raw
+        cases = [({"unit_to_metres": -1}, "unit_to_metres"), ({"up": "w"}, "up must"),
+                 ({"contacts": ["Hips"]}, "8 model joints"), ({"feet": [["Hips"]]}, "feet must"),
+                 ({"contacts": ["Nope"] * 8}, "'Nope', which is not a model joint"),
+                 ({"joints": [["Hips", "Hips"], ["Hips", "Spine"]]}, "named twice"),
+                 ({"mirror": {"axis": 0, "pairs": [["LeftLeg", "Nope"]]}}, "'Nope'")]
+        for change, text in cases:
+            with self.assertRaises(sm.MapError) as e:
+                sm.SkeletonMap(dict(good, **change))
+            self.assertIn(text, str(e.exception))
+        with self.assertRaises(sm.MapError):
+            sm.SkeletonMap({k: v for k, v in good.items() if k != "feet"})
+
+    @need_mocap
+    def test_first_frame_auto_drops_every_cmu_tpose_and_no_bandai_frame(self):
+        for folder, expected in (("cmu_mb", True), ("bandai/dataset-1", False), ("bandai/dataset-2", False)):
+            files = sorted((MOCAP / folder).glob("*.bvh"))
+            if not files:
+                self.skipTest("no %s" % (MOCAP / folder))
+            flags = [nm.first_frame_is_rest(nm.read_bvh(str(f))) for f in files]
+            self.assertEqual(sum(flags), len(files) if expected else 0, folder)
+        c = nm.read_bvh(str(MOCAP / "cmu_mb" / "05_01.bvh"))
+        c.motion = c.motion[1:]
+        self.assertFalse(nm.first_frame_is_rest(c))
+        p_auto, _ = nm.prepare(c, "cmu")
+        p_motion, _ = nm.prepare(c, "cmu", first_frame="motion")
+        np.testing.assert_array_equal(p_auto.rot, p_motion.rot)
+
+    @need_mocap
+    def test_bandai_clip_prepares_on_its_map(self):
+        clip = MOCAP / "bandai" / "dataset-1" / "dataset-1_walk_normal_001.bvh"
+        if not clip.exists():
+            self.skipTest("no %s" % clip)
+        c = nm.read_bvh(str(clip))
+        p, f = nm.prepare(c, "bandai")
+        self.assertEqual(p.names[0], "Hips")
+        self.assertEqual(len(p.names), 21)
+        self.assertEqual(p.frames, c.motion.shape[0])  # 30 fps, nothing dropped
+        # joint_Root is static at the origin: the root translation is the Hips position channels, in metres
+        np.testing.assert_allclose(f["trans"][0], c.motion[0, 6:9] * 0.01, atol=1e-12)
+        # FK of the subset reproduces the full skeleton's world positions of the kept joints
+        full = nm.world_positions(nm.to_poses(c)) * 0.01
+        sub = nm.world_positions(p)
+        idx = [c.names.index(n) for n in p.names]
+        np.testing.assert_allclose(sub, full[:, idx], atol=1e-9)
+        with self.assertRaises(ValueError):
+            nm.prepare(c, "bandai", mirror=True)
+        with self.assertRaises(ValueError):
+            nm.prepare(c, "cmu")
+
+
 class CrossCheck(unittest.TestCase):
     """C++ features (motion_features_dump) against the Python ones on the same clip: <= 1e-5."""
 
@@ -271,8 +338,9 @@ class CrossCheck(unittest.TestCase):
             self.skipTest("run by CTest's motion_features_crosscheck (NEMF_CPP_FEATURES unset)")
         fps = float(os.environ.get("NEMF_CPP_FEATURES_FPS", "30"))
         mirror = os.environ.get("NEMF_CPP_FEATURES_MIRROR", "0") == "1"
+        smap = os.environ.get("NEMF_CPP_FEATURES_MAP", "") or "cmu"
         cpp = nm.read_features_text(path)
-        p, feats = nm.prepare_cmu(nm.read_bvh(clip), fps, mirror=mirror)
+        p, feats = nm.prepare(nm.read_bvh(clip), smap, fps, mirror=mirror)
         diffs = nm.compare(feats, nm.normalisation_stats([feats]), cpp)
         diffs["floor_height"] = abs(feats["floor_height"] - float(cpp["floor_height"][0]))
         for k, v in diffs.items():

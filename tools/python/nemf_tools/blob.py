@@ -58,7 +58,9 @@ ALIGN = 64
 KIND_ARCH = b"ARCH"
 KIND_TENS = b"TENS"
 KIND_SKEL = b"SKEL"
-KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT")
+KIND_SMAP = b"SMAP"  # skeleton map (weights_format.md §11): JSON text
+SMAP_MAX_SIZE = 65536
+KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT", KIND_SMAP)
 
 MODEL_GENERATIVE = 1
 MODEL_SINGLE_MOTION = 2
@@ -539,14 +541,37 @@ def _check_tensor_name(name):
     return name.encode("ascii")
 
 
-def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None):
+def check_skeleton_map_text(raw):
+    """The SMAP rules of weights_format.md §11 (what nemf::model::create checks): 2..65536 bytes of UTF-8 without
+    NUL or other control characters but tab, CR and LF, starting with '{' after optional whitespace. Returns
+    the text (its JSON content is the tools' to check: nemf_tools.skeleton_map)."""
+    raw = bytes(raw)
+    if not 2 <= len(raw) <= SMAP_MAX_SIZE:
+        raise BlobError("SMAP: size %d is not in 2..%d" % (len(raw), SMAP_MAX_SIZE))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise BlobError("SMAP: not UTF-8")
+    if any(ord(c) < 32 and c not in "\t\r\n" or ord(c) == 127 for c in text):
+        raise BlobError("SMAP: control character")
+    if not text.lstrip(" \t\r\n").startswith("{"):
+        raise BlobError("SMAP: does not start with '{'")
+    return text
+
+
+def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None, skeleton_map=None):
     """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
     StoredTensor), in the given order; version 3 when a layer stores its latent columns apart, else
     version 1 when every tensor is f32, else version 2.
     ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
     list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
-    section of nemf_tools.fixed). The architecture and skeleton are checked first (BlobError)."""
+    section of nemf_tools.fixed). ``skeleton_map``: optional JSON text of the SMAP section (§11).
+    The architecture and skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
+    smap_bytes = None
+    if skeleton_map is not None:
+        smap_bytes = skeleton_map.encode("utf-8") if isinstance(skeleton_map, str) else bytes(skeleton_map)
+        check_skeleton_map_text(smap_bytes)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
         raise BlobError("need 1..4096 tensors")
@@ -578,8 +603,10 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None)
         if kind not in (KIND_LENC, KIND_GENC):
             raise BlobError("unknown encoder section %r" % kind)
         sections.append((kind, pack_encoder(encoders[kind], tensor_index)))
+    if smap_bytes is not None:
+        sections.append((KIND_SMAP, smap_bytes))
     for kind, content in extra_sections or ():
-        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC) or not content:
+        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC, KIND_SMAP) or not content:
             raise BlobError("extra section %r: need a new FourCC and non-empty content" % (kind,))
         sections.append((bytes(kind), bytes(content)))
     table_offset = HEADER_SIZE
@@ -647,7 +674,8 @@ def rewrite_blob(info, tensors, extra_sections=None):
     skel = info["skeleton"]
     if skel is not None:
         skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
-    return write_blob(info["arch"], tensors, skel, encoders, extra_sections=extra_sections)
+    return write_blob(info["arch"], tensors, skel, encoders, extra_sections=extra_sections,
+                      skeleton_map=info.get("skeleton_map"))
 
 
 def blob_crc(data, total_size=None):
@@ -925,7 +953,13 @@ def read_blob(data, check_crc=True, check_padding=True):
                     raise BlobError("%s refers to tensor %r, which is %s; encoder tensors must be f32"
                                     % (kind.decode(), entries[ref]["name"], DTYPE_NAMES[entries[ref]["dtype"]]))
 
+    skeleton_map = None
+    if KIND_SMAP in sections:
+        moff, msize = sections[KIND_SMAP]
+        skeleton_map = check_skeleton_map_text(mv[moff:moff + msize])
+
     return {
+        "skeleton_map": skeleton_map,
         "encoders": encoders,
         "header": {"format_version": version, "total_size": total, "checksum": crc, "section_count": nsec,
                    "section_table_offset": table_off, "flags": flags},

@@ -406,7 +406,7 @@ def analyse_state_dict(state_dict, clip_length=128, fps=30.0, skeleton="auto"):
 
 def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=None, global_encoder=None,
           encoder_frames=None, joint_copies="auto", local_stats=None, global_stats=None, precision="f32",
-          calibrate="none", calibration=None, latent_columns="apart", int16_head=False):
+          calibrate="none", calibration=None, latent_columns="apart", int16_head=False, skeleton_map=None):
     """analyse_state_dict + write the blob + read it back through the strict reader. local_encoder /
     global_encoder: optional state_dicts of the authors' LocalEncoder / GlobalEncoder (nemf_tools.encoders;
     a local encoder may also use the GlobalEncoder's residual-block structure), written as LENC / GENC encoder
@@ -421,7 +421,8 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
     latent_columns: "apart" (default; format v3, weights_format.md §4.1 flag bit 2: each block's z_l / z_g
     columns stored after its [h, PE] rows, which the per-frame products then read contiguously) or
     "inline" (the authors' (out, in) rows as they are; format v1 / v2). The values are the same.
-    int16_head (precision int8): the local head and the block it reads stored in int16 (a mixed blob)."""
+    int16_head (precision int8): the local head and the block it reads stored in int16 (a mixed blob).
+    skeleton_map: the JSON text of the model's skeleton map (nemf_tools.skeleton_map), written as SMAP."""
     if latent_columns not in ("apart", "inline"):
         raise ConversionError("latent_columns must be apart or inline, not %r" % (latent_columns,))
     if precision not in nb.PRECISIONS:
@@ -469,7 +470,7 @@ def build(state_dict, clip_length=128, fps=30.0, skeleton="auto", local_encoder=
         conv.blob = nb.write_blob(conv.arch, nemf_quantize.quantize_tensors(conv.arch, conv.tensors, precision, calibrate,
                                                                  int16_head=int16_head,
                                                                  **(calibration or {})),
-                                  conv.skeleton, encoders)
+                                  conv.skeleton, encoders, skeleton_map=skeleton_map)
         nb.read_blob(conv.blob)
     except nb.BlobError as e:
         raise ConversionError(str(e))

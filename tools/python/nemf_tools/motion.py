@@ -330,24 +330,31 @@ def resample(p, fps):
     return Poses(p.names, p.parents, p.offsets, fps, rot, trans)
 
 
-def select_joints(p, keep):
-    """Keeps `keep` (input order); folds the dropped joints between a kept joint and its kept
-    ancestor into it; raises ValueError if that makes a kept joint's offset vary over frames."""
+def select_joints(p, keep, rename=None):
+    """Keeps the joints `keep`, in that order (a kept joint's nearest kept ancestor must come before it,
+    and exactly one kept joint has none: the new root); folds the dropped joints between a kept joint and
+    its kept ancestor (or above the new root) into it; raises ValueError naming a missing joint, or a
+    dropped joint that makes a kept joint's offset vary over frames. rename: the new names (default keep)."""
+    for n in keep:
+        if n not in p.names:
+            raise ValueError("the clip has no joint '%s'" % n)
     idx = [p.names.index(n) for n in keep]
-    if 0 not in idx:
-        raise ValueError("the root must be kept")
-    kept = sorted(idx)
-    new = {j: i for i, j in enumerate(kept)}
+    new = {j: i for i, j in enumerate(idx)}
     scale = max(1.0, float(np.abs(p.offsets).max()))
-    rot = np.zeros((p.frames, len(kept), 3, 3))
-    trans = np.zeros((p.frames, len(kept), 3))
+    rot = np.zeros((p.frames, len(idx), 3, 3))
+    trans = np.zeros((p.frames, len(idx), 3))
     parents, offsets = [], []
-    for k, j in enumerate(kept):
+    for k, j in enumerate(idx):
         path = []
         a = p.parents[j]
         while a >= 0 and a not in new:
             path.insert(0, a)
             a = p.parents[a]
+        if a >= 0 and new[a] >= k:
+            raise ValueError("joint '%s' is listed before its parent '%s'" % (p.names[j], p.names[a]))
+        if a < 0 and k != 0:
+            raise ValueError("joint '%s' has no kept ancestor: the first joint must be the root of the others"
+                             % p.names[j])
         R = np.tile(np.eye(3), (p.frames, 1, 1))
         t = np.zeros((p.frames, 3))
         for d in path + [j]:
@@ -362,7 +369,8 @@ def select_joints(p, keep):
                 raise ValueError("joint '%s' moves relative to its kept parent: keep '%s'"
                                  % (p.names[j], p.names[path[-1]] if path else p.names[j]))
             offsets.append(list(t[0]))
-    return Poses([p.names[j] for j in kept], parents, offsets, p.fps, rot, trans)
+    names = list(rename) if rename is not None else [p.names[j] for j in idx]
+    return Poses(names, parents, offsets, p.fps, rot, trans)
 
 
 def scale_lengths(p, factor):
@@ -523,25 +531,79 @@ def untwist_half_turns(p, joints=CMU_UNTWIST_JOINTS):
     return Poses(p.names, p.parents, p.offsets, p.fps, rot, p.trans), changed
 
 
-def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, untwist=False, **feature_options):
-    """speed != 1 time-warps the clip (data augmentation): it is resampled at fps / speed frames per
-    second of capture time and then played at fps, so speed 1.25 is 25 % faster."""
+FIRST_FRAME_CHOICES = ("auto", "motion", "rest")
+REST_JUMP_MIN_DEG = 10.0  # auto: a rest frame differs from frame 1 by at least this much at some joint
+
+
+def frame_steps_deg(p):
+    """(T-1,) the largest joint-rotation change (degrees, over every joint's local rotation) between
+    consecutive frames."""
+    return _geodesic_deg(p.rot[:-1], p.rot[1:]).max(axis=1) if p.frames > 1 else np.zeros(0)
+
+
+def first_frame_is_rest(clip):
+    """The --first-frame auto rule (motion_prep.hpp has the same): frame 0 of a BVH clip is a rest pose written
+    before the motion (as the CMU conversions' T-pose) when every rotation channel of frame 0 is a whole number
+    of degrees, the root's rotation channels are all 0, and some joint's rotation differs from frame 1 by at
+    least REST_JUMP_MIN_DEG. A captured frame has fractional angles; a hand-set rest pose does not. Clips of
+    fewer than 2 frames never qualify."""
+    if clip.motion.shape[0] < 2:
+        return False
+    rot_cols, root_cols, col = [], [], 0
+    for j, chans in enumerate(clip.channels):
+        for c in chans:
+            if c >= 3:
+                rot_cols.append(col)
+                if clip.parents[j] < 0:
+                    root_cols.append(col)
+            col += 1
+    f0 = clip.motion[0]
+    if not np.all(f0[rot_cols] == np.round(f0[rot_cols])) or np.any(f0[root_cols] != 0):
+        return False
+    two = Clip()
+    two.names, two.parents, two.offsets, two.channels = clip.names, clip.parents, clip.offsets, clip.channels
+    two.frame_time, two.motion = clip.frame_time, clip.motion[:2]
+    return bool(frame_steps_deg(to_poses(two))[0] >= REST_JUMP_MIN_DEG)
+
+
+def prepare(clip, smap, fps=30.0, speed=1.0, mirror=False, untwist=False, first_frame="auto", **feature_options):
+    """A BVH clip on the model skeleton of skeleton map `smap` (nemf_tools.skeleton_map): Euler channels to
+    matrices, frame 0 dropped per `first_frame` ("rest": always, "motion": never, "auto": first_frame_is_rest),
+    resampled to `fps`, the map's joints (renamed to the model's names; the others folded or dropped), metres,
+    then the encoder features. speed != 1 time-warps the clip (data augmentation): it is resampled at fps / speed
+    frames per second of capture time and then played at fps, so speed 1.25 is 25 % faster."""
+    from . import skeleton_map as sm
+    smap = sm.load(smap)
+    if first_frame not in FIRST_FRAME_CHOICES:
+        raise ValueError("first_frame must be one of %s" % ", ".join(FIRST_FRAME_CHOICES))
     p = to_poses(clip)
-    if p.frames < 2:
-        raise ValueError("need the T-pose frame and at least one more")
     if not speed > 0:
         raise ValueError("speed must be > 0")
-    p = drop_frames(p, 1)
+    drop = first_frame == "rest" or (first_frame == "auto" and first_frame_is_rest(clip))
+    if p.frames < 1 + int(drop) + 1:
+        raise ValueError("need at least two frames%s" % (" after the rest-pose frame" if drop else ""))
+    if drop:
+        p = drop_frames(p, 1)
     p = resample(p, fps / speed)
     if speed != 1.0:
         p = Poses(p.names, p.parents, p.offsets, fps, p.rot, p.trans)
-    p = select_joints(p, CMU_SUBSET)
-    p = scale_lengths(p, CMU_UNIT_TO_METRES)
+    p = select_joints(p, smap.source, rename=smap.model)
+    p = scale_lengths(p, smap.unit)
     if untwist:  # training-data clean-up (untwist_half_turns); the C++ preparation has no such step
-        p, _ = untwist_half_turns(p)
+        p, _ = untwist_half_turns(p, smap.untwist)
     if mirror:
-        p = mirror_poses(p)
-    return p, compute_features(p, **feature_options)
+        if not smap.has_mirror:
+            raise ValueError("skeleton map %s has no mirror plane" % (smap.name or "?"))
+        p = mirror_poses(p, smap.mirror_pairs, smap.mirror_axis)
+    opts = dict(up_axis=smap.up_axis, contact_joints=smap.contacts, floor_joints=smap.floor_joints)
+    opts.update(feature_options)
+    return p, compute_features(p, **opts)
+
+
+def prepare_cmu(clip, fps=30.0, speed=1.0, mirror=False, untwist=False, first_frame="auto", **feature_options):
+    """prepare() with the CMU cgspeed map (models/maps/cmu_cgspeed.json)."""
+    from . import skeleton_map as sm
+    return prepare(clip, sm.CMU_MAP, fps, speed, mirror, untwist, first_frame, **feature_options)
 
 
 def read_features_text(path):

@@ -72,6 +72,7 @@ schedules are iteration-based when --iterations is given and ends before --minut
 """
 import argparse
 import csv
+import fnmatch
 import json
 import math
 import os
@@ -86,6 +87,7 @@ from . import convert as nemf_convert
 from . import encoders as ne
 from . import motion as nm
 from . import reference as ref
+from . import skeleton_map as nsm
 
 # How the reports record the command line that made them (run from the repository root).
 COMMAND = "PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.train"
@@ -104,17 +106,38 @@ def variant_name(name, speed, mirror):
     return name + ("" if speed == 1.0 else "@%gx" % speed) + ("~mirror" if mirror else "")
 
 
-def load_clips(data_dir, names, variants=((1.0, False),), untwist=False):
+BANDAI_VALIDATION = "dataset-1_*_proud_*,dataset-2_*_008"  # the Bandai Namco default: one style, one take
+
+
+def list_clips(data_dir):
+    """Clip names: the paths of every .bvh under data_dir (subfolders included), relative, without .bvh."""
+    out = []
+    for root, _, files in os.walk(data_dir):
+        for f in files:
+            if f.endswith(".bvh"):
+                out.append(os.path.relpath(os.path.join(root, f), data_dir)[:-4])
+    return sorted(out)
+
+
+def is_validation(name, patterns):
+    """name (a clip path under --data) matches one of the comma-separated fnmatch patterns (on its file name)."""
+    base = os.path.basename(name)
+    return any(fnmatch.fnmatchcase(base, p.strip()) for p in patterns.split(",") if p.strip())
+
+
+def load_clips(data_dir, names, variants=((1.0, False),), untwist=False, smap=None):
     """variant name -> (poses, features) for the given clips under data_dir, each in every
     (speed, mirror) variant; variants[0] should be (1.0, False), the clip as it is. untwist: the
-    training-data clean-up motion.untwist_half_turns (feet and hands)."""
+    training-data clean-up motion.untwist_half_turns (the map's untwist joints). smap: the skeleton map
+    (default CMU cgspeed)."""
     clips = {}
     names = sorted(names)
+    smap = smap or nsm.load("cmu")
     for i, name in enumerate(names):
         bvh = nm.read_bvh(os.path.join(data_dir, name + ".bvh"))
         for speed, mirror in variants:
-            clips[variant_name(name, speed, mirror)] = nm.prepare_cmu(bvh, fps=FPS, speed=speed, mirror=mirror,
-                                                                     untwist=untwist)
+            clips[variant_name(name, speed, mirror)] = nm.prepare(bvh, smap, fps=FPS, speed=speed, mirror=mirror,
+                                                                  untwist=untwist)
         sys.stderr.write("\rpreparing clips %d/%d" % (i + 1, len(names)))
     sys.stderr.write("\n")
     return clips
@@ -626,9 +649,9 @@ METRIC_DEFINITIONS = {
 
 
 def mirror_partners(names, pairs=None):
-    """partner[j]: the joint j mirrors onto (motion.CMU_MIRROR_PAIRS), itself when unpaired."""
+    """partner[j]: the joint j mirrors onto (default: the CMU map's pairs), itself when unpaired."""
     partner = list(range(len(names)))
-    for a, b in (pairs or nm.CMU_MIRROR_PAIRS):
+    for a, b in (pairs or nsm.load("cmu").mirror_pairs):
         i, j = names.index(a), names.index(b)
         partner[i], partner[j] = j, i
     return partner
@@ -797,7 +820,14 @@ def load_blob_weights(tr, tensors, logvar_bias):
 def main(argv=None):
     p = argparse.ArgumentParser(prog="nemf_tools.train", description=__doc__.splitlines()[0])
     p.add_argument("--out", help="output folder (required for training; with --evaluate: where evaluation.json goes)")
-    p.add_argument("--data", default=os.path.join(REPO, "..", "shared", "data", "mocap", "cmu_mb"))
+    p.add_argument("--data", default=os.path.join(REPO, "..", "shared", "data", "mocap", "cmu_mb"),
+                   help="folder of BVH clips (subfolders included)")
+    p.add_argument("--skeleton-map", default="", metavar="MAP",
+                   help="skeleton map JSON (models/maps/; the short names cmu and bandai work too); default: "
+                        "cmu, or bandai when --data holds Bandai Namco clips (joint_Root at the top)")
+    p.add_argument("--validation", default="", metavar="PATTERNS",
+                   help="comma-separated file-name patterns of the validation clips (never trained on); default: "
+                        "the 8 CMU clips of VALIDATION_CLIPS with the CMU map, %s with the Bandai map" % BANDAI_VALIDATION)
     p.add_argument("--minutes", type=float, default=55.0, help="wall-clock budget for the optimisation")
     p.add_argument("--iterations", type=int, default=1000000, help="iteration cap (whichever ends first)")
     p.add_argument("--seed", type=int, default=0)
@@ -883,17 +913,30 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     t0 = time.time()
 
-    names = sorted(f[:-4] for f in os.listdir(args.data) if f.endswith(".bvh"))
-    val_names = [n for n in VALIDATION_CLIPS if n in names]
-    train_names = [n for n in names if n not in VALIDATION_CLIPS]
+    names = list_clips(args.data)
+    if not names:
+        sys.exit("nemf_train: no .bvh files under %s" % args.data)
+    if not args.skeleton_map:
+        first = nm.read_bvh(os.path.join(args.data, names[0] + ".bvh"))
+        args.skeleton_map = "bandai" if first.names[0] == "joint_Root" else "cmu"
+    try:
+        smap = nsm.load(args.skeleton_map)
+    except nsm.MapError as e:
+        sys.exit("nemf_train: %s" % e)
+    if args.mirror and not smap.has_mirror:
+        sys.exit("nemf_train: --mirror: the skeleton map %s has no mirror plane" % (smap.name or args.skeleton_map))
+    if not args.validation:
+        args.validation = ",".join(VALIDATION_CLIPS) if smap.name == "cmu-cgspeed" else BANDAI_VALIDATION
+    val_names = [n for n in names if is_validation(n, args.validation)]
+    train_names = [n for n in names if n not in val_names]
     if args.smoke:
         val_names = val_names[:1]
-        train_names = [n for n in train_names if n in ("02_05", "05_02", "06_13", "09_01")][:3]
-    clips = load_clips(args.data, train_names, variants, untwist=args.untwist)
-    clips.update(load_clips(args.data, val_names))  # validation clips as captured, never cleaned
+        train_names = [n for n in train_names if n in ("02_05", "05_02", "06_13", "09_01")][:3] or train_names[:3]
+    clips = load_clips(args.data, train_names, variants, untwist=args.untwist, smap=smap)
+    clips.update(load_clips(args.data, val_names, smap=smap))  # validation clips as captured, never cleaned
     poses = clips[train_names[0]][0]
     skeleton = {"names": poses.names, "parents": poses.parents, "offsets": np.asarray(poses.offsets).tolist(),
-                "up": "y"}
+                "up": "xyz"[smap.up_axis]}
     if init_skeleton is not None:  # the model's skeleton (FK offsets) is the blob's
         if list(init_skeleton["names"]) != list(poses.names) or list(init_skeleton["parents"]) != list(poses.parents):
             sys.exit("nemf_train: --init-blob %s has another hierarchy than the training clips" % args.init_blob)
@@ -1054,7 +1097,7 @@ def main(argv=None):
     load = lambda name: torch.load(os.path.join(args.out, name), map_location="cpu")  # noqa: E731
     conv = nemf_convert.build(load("nemf.pth"), WINDOW, FPS, skeleton, load("local_encoder.pth"),
                               load("global_encoder.pth"), WINDOW, joint_copies=[],
-                              local_stats=(lm, ls), global_stats=(gm, gs))
+                              local_stats=(lm, ls), global_stats=(gm, gs), skeleton_map=smap.text())
     blob_path = os.path.join(args.out, "model.nemf")
     with open(blob_path, "wb") as f:
         f.write(conv.blob)
@@ -1064,6 +1107,7 @@ def main(argv=None):
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,
               "padded_clips": padded, "variants": [variant_name("", sp, mi) or "as captured" for sp, mi in variants],
               "train_windows": len(train), "validation_windows": len(val),
+              "skeleton_map": smap.name, "data": args.data, "validation_patterns": args.validation,
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
                                                          "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
