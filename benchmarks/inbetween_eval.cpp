@@ -27,6 +27,7 @@
 #include "bench_common.hpp"
 #include "motion/bvh.hpp"
 #include "motion/inbetween_tool.hpp"
+#include "motion/skeleton_map_json.hpp"
 #include "motion/motion_prep.hpp"
 #include "nemf/nemf.hpp"
 
@@ -39,14 +40,14 @@ struct clip_data {
     prepared_clip prep;
 };
 
-bool load_clip(const std::string& path, double fps, clip_data& out, std::string& error) {
+bool load_clip(const std::string& path, const skeleton_map& map, double fps, clip_data& out, std::string& error) {
     bvh_clip c;
     const bvh_result br = read_bvh_file(path, c);
     if (!br) {
         error = path + ": " + br.message;
         return false;
     }
-    const prep_result pr = prepare_cmu(c, out.prep, fps);
+    const prep_result pr = prepare(c, map, out.prep, fps);
     if (!pr) {
         error = path + ": " + pr.message;
         return false;
@@ -74,7 +75,7 @@ int main(int argc, char** argv) {
     unsigned time_shifts = 1, shift_frames = 16;
     CLI::App app{"In-betweening evaluation on the validation clips (see the top of benchmarks/inbetween_eval.cpp)"};
     app.add_option("--model", model_path, "model blob");
-    app.add_option("--data", data, "folder of the CMU BVH clips");
+    app.add_option("--data", data, "folder of the model's BVH clips (the names in --clips are relative to it)");
     app.add_option("--clips", clips_json, "training report naming validation_clips and train_clips");
     app.add_option("--methods", methods, "slerp, inertialization, nemf")->delimiter(',');
     app.add_option("--iters", iters, "solver iterations (nemf)")->check(CLI::Range(0u, 1000000u));
@@ -127,6 +128,12 @@ int main(int argc, char** argv) {
         return 1;
     }
     const nemf::model& model = lm.m;
+    skeleton_map map;  // the model's (SMAP, or CMU for older blobs)
+    const prep_result mr = model_skeleton_map(model, map);
+    if (!mr) {
+        std::cerr << "inbetween_eval: " << mr.message << "\n";
+        return 1;
+    }
     const double fps = double(model.arch().fps);
     const std::uint32_t W = model.arch().clip_length;
 
@@ -143,7 +150,7 @@ int main(int argc, char** argv) {
             clip_data c;
             c.name = name;
             std::string error;
-            if (!load_clip(data + "/" + name + ".bvh", fps, c, error)) {
+            if (!load_clip(data + "/" + name + ".bvh", map, fps, c, error)) {
                 std::cerr << "inbetween_eval: " << error << "\n";
                 return false;
             }

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# The main job, from a fresh clone: build nemf, reconstruct a held-out CMU clip at 60 fps with the shipped
-# model, sample two new motions, interpolate between two clips, in-between a 1-second gap (NeMF and SLERP),
-# and draw them. Everything lands in demo_out/; the errors and the per-frame decode cost are printed.
+# The main job, from a fresh clone: build nemf; with each shipped model (the CMU one, then the Bandai Namco
+# one), reconstruct a held-out clip, score the validation clips, sample two new motions, in-between a
+# 1-second gap (NeMF with the default recipe, and SLERP); with the CMU model also interpolate between two
+# clips and re-navigate a walk; draw them. Everything lands in demo_out/; the errors and the per-frame
+# decode cost are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONPATH="$PWD/tools/python${PYTHONPATH:+:$PYTHONPATH}"  # the nemf_tools package
@@ -40,8 +42,9 @@ echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02
 "$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
 "$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
 "$nemf" interpolate "$model" "$data/05_01.bvh" "$data/06_02.bvh" -o "$out/interpolate_05_01_06_02.bvh" --steps 3
-echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF latent optimisation and SLERP"
-"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_nemf.bvh" --gap 30 --iters 25 --mirror-average --time-shifts 3 --shift-frames 24 --lock-feet \
+echo "== in-betweening a 1-second gap of 05_01 (frames 49..78 hidden): NeMF latent optimisation (the defaults: mirror"
+echo "   image and three time shifts, 25 iterations each, feet locked) and SLERP"
+"$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_nemf.bvh" --gap 30 \
   --report "$out/05_01_inbetween_nemf.json"
 "$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
   --report "$out/05_01_inbetween_slerp.json"
@@ -60,6 +63,37 @@ echo "== pictures"
 /usr/bin/python3 -m nemf_tools.plot "$out/05_01_renavigate_reference.bvh" "$out"/05_01_renavigate_{line,circle,sine}.bvh \
   -o "$out/05_01_renavigate.png" --labels "reference (05_01),line 4 m,circle r 1.5 m,sine 0.5 m / 4 m" \
   --paths ",$out/05_01_renavigate_line.json,$out/05_01_renavigate_circle.json,$out/05_01_renavigate_sine.json"
+echo "== the Bandai Namco model (models/bandai.nemf, CC BY-NC 4.0: non-commercial use only, as its training data)"
+bmodel=models/bandai.nemf
+bdata=../shared/data/mocap/bandai
+if [ -f "$bmodel" ] && [ -d "$bdata" ]; then
+  bclip=dataset-1/dataset-1_walk_proud_001  # the "proud" style is held out of training
+  "$nemf" info "$bmodel" | head -3
+  echo "== reconstructing $bclip (a style the model never saw)"
+  "$nemf" reconstruct "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_walk_proud_reconstructed.bvh" --report "$out/bandai_walk_proud_report.json"
+  echo "== the Bandai validation takes (never trained on), encode then decode"
+  mkdir -p "$out/bandai_validation"
+  for clip in $(/usr/bin/python3 -c 'import json; print(" ".join(json.load(open("models/bandai_train_report.json"))["validation_clips"]))'); do
+    "$nemf" reconstruct "$bmodel" "$bdata/$clip.bvh" -o "$out/bandai_validation/$(basename "$clip").bvh" \
+      --report "$out/bandai_validation/$(basename "$clip").json" > /dev/null
+  done
+  /usr/bin/python3 -m nemf_tools.summary "$out"/bandai_validation/*.json --label "Bandai validation takes: stride 64"
+  echo "== sampling two new motions"
+  "$nemf" sample "$bmodel" -o "$out/bandai_sample_1.bvh" --seed 1
+  "$nemf" sample "$bmodel" -o "$out/bandai_sample_2.bvh" --seed 2
+  echo "== in-betweening a 1-second gap of $bclip: NeMF (defaults) and SLERP"
+  "$nemf" inbetween "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_inbetween_nemf.bvh" --gap 30 --report "$out/bandai_inbetween_nemf.json"
+  "$nemf" inbetween "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_inbetween_slerp.bvh" --gap 30 --method slerp \
+    --report "$out/bandai_inbetween_slerp.json"
+  /usr/bin/python3 -m nemf_tools.plot "$bdata/$bclip.bvh" "$out/bandai_walk_proud_reconstructed.bvh" -o "$out/bandai_walk_proud.png" \
+    --labels "walk (proud) input,reconstruction"
+  /usr/bin/python3 -m nemf_tools.plot "$out/bandai_sample_1.bvh" "$out/bandai_sample_2.bvh" -o "$out/bandai_samples.png" \
+    --labels "Bandai sample 1,Bandai sample 2"
+  /usr/bin/python3 -m nemf_tools.plot "$out/bandai_inbetween_nemf.bvh" "$out/bandai_inbetween_slerp.bvh" \
+    -o "$out/bandai_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
+else
+  echo "   (skipped: needs $bmodel and $bdata)"
+fi
 echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, validation/*/CLIP.{bvh,json}, sample_1.bvh, sample_2.bvh,"
 echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01_renavigate_{line,circle,sine}.{bvh,json},"
-echo "   05_01.png, samples.png, 05_01_inbetween.png, 05_01_renavigate.png"
+echo "   05_01.png, samples.png, 05_01_inbetween.png, 05_01_renavigate.png; bandai_*.{bvh,json,png}, bandai_validation/"

@@ -824,13 +824,15 @@ struct inbetween_args {
     clip_options clip;
     std::string model, input, output, report, method = "nemf";
     unsigned gap = 0, every = 0;
-    unsigned iters = 600;
+    // The defaults are the best recipe measured (docs/inbetweening.md): six solves of 25 iterations (the
+    // mirror image and three time shifts of 24 frames, averaged), feet locked.
+    unsigned iters = 25;
     double start = 0.0;
     unsigned frames = 0;  // 0: the model's clip length
-    bool lock_feet = false;
-    bool mirror_average = false;  // nemf: also in-between the mirror image and average it in
-    unsigned time_shifts = 1;     // nemf: views shifted in time by 0, +S, -S, ... frames, averaged
-    unsigned shift_frames = 16;   // S
+    bool lock_feet = false, no_lock_feet = false;            // default: on for nemf, off for the baselines
+    bool mirror_average = false, no_mirror_average = false;  // default: on for nemf when the skeleton map has a mirror
+    unsigned time_shifts = 3;     // nemf: views shifted in time by 0, +S, -S, ... frames, averaged
+    unsigned shift_frames = 24;   // S
 };
 
 int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_given) {
@@ -886,8 +888,13 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     inbetween_settings settings;
     settings.method = method;
     settings.solver.max_iterations = args.iters;
-    settings.lock_feet = args.lock_feet;
-    settings.mirror_average = args.mirror_average;
+    const bool is_nemf = method == inbetween_method::nemf;
+    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && is_nemf);
+    if (args.mirror_average && !prep.poses.skel.has_mirror) {
+        std::cerr << "nemf inbetween: --mirror-average: the skeleton map '" << map.name << "' has no mirror plane\n";
+        return 2;
+    }
+    settings.mirror_average = args.mirror_average || (!args.no_mirror_average && is_nemf && prep.poses.skel.has_mirror);
     settings.time_shift_views = args.time_shifts;
     settings.time_shift_frames = args.shift_frames;
     if (args.time_shifts > 1 && args.shift_frames >= W) {
@@ -937,7 +944,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
                 met.observed_max_rotation_deg, met.observed_max_position_mm);
     if (method == inbetween_method::nemf && args.iters > 0)
         std::printf("solve: %u iterations%s in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
-                    args.mirror_average || args.time_shifts > 1
+                    settings.mirror_average || args.time_shifts > 1
                         ? " (and as many on each mirrored or time-shifted view; the energies are the window's)"
                         : "",
                     res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
@@ -948,7 +955,8 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         j["input"] = args.input;
         j["output"] = args.output;
         j["method"] = method_name(method);
-        j["mirror_average"] = args.mirror_average;  // true: the energy log is the unmirrored solve's
+        j["mirror_average"] = settings.mirror_average;  // true: the energy log is the unmirrored solve's
+        j["lock_feet"] = settings.lock_feet;
         j["time_shift_views"] = method == inbetween_method::nemf ? args.time_shifts : 1u;  // >1: the energy log is view 0's
         j["time_shift_frames"] = args.shift_frames;
         j["fps"] = fps;
@@ -1310,19 +1318,24 @@ int main(int argc, char** argv) {
     auto* every_opt = inb->add_option("--every", ba.every, "observe frames 0, K, 2K, ... and the last")->check(CLI::PositiveNumber);
     gap_opt->excludes(every_opt);
     inb->add_option("--method", ba.method, "nemf (default), slerp or inertialization");
-    inb->add_option("--iters", ba.iters, "Adam iterations for nemf (default 600; 0: encoder initialisation only)")
+    inb->add_option("--iters", ba.iters, "Adam iterations per solve for nemf (default 25; 0: encoder initialisation only)")
         ->check(CLI::Range(0u, 100000u));
     inb->add_option("--start", ba.start, "window start in seconds from the first frame kept (default 0)")->check(CLI::NonNegativeNumber);
     inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
-    inb->add_flag("--lock-feet", ba.lock_feet, "hold feet in floor contact in place on the generated frames (two-bone IK)");
-    inb->add_flag("--mirror-average", ba.mirror_average,
-                  "nemf: also in-between the left-right mirror image and average the two (twice the cost)");
+    auto* ib_lock = inb->add_flag("--lock-feet", ba.lock_feet,
+                                  "hold feet in floor contact in place on the generated frames (two-bone IK; default for nemf)");
+    inb->add_flag("--no-lock-feet", ba.no_lock_feet, "leave the feet as the method made them (default for the baselines)")
+        ->excludes(ib_lock);
+    auto* ib_mirror = inb->add_flag("--mirror-average", ba.mirror_average,
+                                    "nemf: also in-between the left-right mirror image and average the two (twice the cost; "
+                                    "default when the skeleton map has a mirror)");
+    inb->add_flag("--no-mirror-average", ba.no_mirror_average, "nemf: no mirror image")->excludes(ib_mirror);
     inb->add_option("--time-shifts", ba.time_shifts,
                     "nemf: in-between N views of the window shifted by 0, +S, -S, +2S, ... frames and average them "
-                    "(N times the cost; default 1)")
+                    "(N times the cost; default 3)")
         ->check(CLI::Range(1u, 64u));
-    inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 16)")
+    inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 24)")
         ->check(CLI::Range(1u, 100000u));
     add_clip_options(inb, ba.clip);
 

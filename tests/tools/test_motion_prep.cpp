@@ -251,8 +251,14 @@ TEST_CASE("dropping an animated zero-offset joint with offset children is refuse
         CHECK(!r.ok);
         CHECK(r.message.find(std::string("keep '") + animated + "'") != std::string::npos);
     }
-    std::vector<std::string> no_root = {"LeftLeg"};
-    CHECK(!mo::select_joints(full, no_root, sub).ok);
+    // One kept joint may sit below the clip's root (the joints above it are folded into it: Bandai Namco's
+    // joint_Root), but only one: a second joint without a kept ancestor is refused, as is a child before its parent.
+    std::vector<std::string> leg_root = {"LeftLeg", "LeftFoot"};
+    CHECK(mo::select_joints(full, leg_root, sub).ok);
+    std::vector<std::string> two_roots = {"LeftLeg", "RightLeg"};
+    CHECK(mo::select_joints(full, two_roots, sub).message.find("no kept ancestor") != std::string::npos);
+    std::vector<std::string> child_first = {"Hips", "LeftFoot", "LeftUpLeg"};
+    CHECK(mo::select_joints(full, child_first, sub).message.find("listed before its parent") != std::string::npos);
     std::vector<std::string> missing = {"Hips", "Tail"};
     CHECK(!mo::select_joints(full, missing, sub).ok);
 }
@@ -424,3 +430,61 @@ TEST_CASE("folding a constant joint with an offset and a rotation is exact; an a
     CHECK(!r.ok);
     CHECK(r.message.find("keep 'helper'") != std::string::npos);
 }
+
+// --first-frame auto (motion_prep.hpp first_frame_is_rest, the twin of nemf_tools.motion's; the Python test runs it
+// over every clip): the CMU T-pose frame qualifies, a captured frame does not.
+TEST_CASE("first_frame_is_rest: CMU T-pose frames yes, captured first frames no; prepare() keeps them") {
+    if (!shared_present()) return;
+    mo::bvh_clip c;
+    REQUIRE(mo::read_bvh_file(mocap("cmu_mb/05_01.bvh"), c));
+    CHECK(mo::first_frame_is_rest(c));
+    mo::prepared_clip with, without, kept;
+    REQUIRE(mo::prepare(c, mo::cmu_map(), with));
+    CHECK(with.dropped_first_frame);
+    mo::bvh_clip cut = c;  // the same clip without its T-pose frame
+    cut.motion.erase(cut.motion.begin(), cut.motion.begin() + static_cast<std::ptrdiff_t>(c.num_channels()));
+    cut.num_frames -= 1;
+    CHECK(!mo::first_frame_is_rest(cut));
+    REQUIRE(mo::prepare(cut, mo::cmu_map(), without));
+    CHECK(!without.dropped_first_frame);
+    CHECK(without.poses.frames == with.poses.frames);  // 120 -> 30 fps: the same frames either way
+    CHECK(without.poses.rotations == with.poses.rotations);
+    REQUIRE(mo::prepare(c, mo::cmu_map(), kept, 30.0, mo::first_frame::motion));
+    CHECK(!kept.dropped_first_frame);
+    mo::bvh_clip b;
+    const std::string bandai = mocap("bandai/dataset-1/dataset-1_walk_normal_001.bvh");
+    if (mo::read_bvh_file(bandai, b)) CHECK(!mo::first_frame_is_rest(b));
+}
+
+#if __has_include(<nlohmann/json.hpp>)
+#include "motion/skeleton_map_json.hpp"
+// cmu_map() (the tools' map for blobs without SMAP) is models/maps/cmu_cgspeed.json, field by field.
+TEST_CASE("cmu_map() is models/maps/cmu_cgspeed.json; the Bandai Namco map reads a Bandai clip") {
+    mo::skeleton_map j, b;
+    REQUIRE(mo::read_skeleton_map_file(std::string(NEMF_SOURCE_DIR) + "/models/maps/cmu_cgspeed.json", j));
+    const mo::skeleton_map c = mo::cmu_map();
+    CHECK(j.name == c.name);
+    CHECK(j.unit_to_metres == c.unit_to_metres);
+    CHECK(j.up_axis == c.up_axis);
+    CHECK(j.model == c.model);
+    CHECK(j.source == c.source);
+    CHECK(j.contacts == c.contacts);
+    CHECK(j.feet == c.feet);
+    CHECK(j.has_mirror == c.has_mirror);
+    CHECK(j.mirror_pairs == c.mirror_pairs);
+    CHECK(j.untwist == c.untwist);
+    REQUIRE(mo::read_skeleton_map_file(std::string(NEMF_SOURCE_DIR) + "/models/maps/bandai_namco.json", b));
+    CHECK(!b.has_mirror);
+    if (!shared_present()) return;
+    mo::bvh_clip clip;
+    if (!mo::read_bvh_file(mocap("bandai/dataset-1/dataset-1_walk_normal_001.bvh"), clip)) return;
+    mo::prepared_clip p;
+    REQUIRE(mo::prepare(clip, b, p));
+    CHECK(p.poses.skel.names.size() == 21);
+    CHECK(p.poses.skel.names[0] == "Hips");
+    CHECK(p.poses.frames == clip.num_frames);
+    CHECK(p.poses.trans(0, 0)[1] == doctest::Approx(clip.frame(0)[7] * 0.01));  // Hips Yposition, cm -> m
+    mo::prepared_clip mirrored;
+    CHECK(!mo::mirror_prepared(p, mirrored));  // the map has no mirror plane
+}
+#endif

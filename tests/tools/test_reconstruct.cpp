@@ -273,21 +273,23 @@ TEST_CASE("reconstruct a validation clip of the shipped model: BVH, seams, frame
             CHECK(back.joints[j].channels == clip.joints[j].channels);
             for (int k = 0; k < 3; ++k) CHECK(back.joints[j].offset[k] == clip.joints[j].offset[k]);
         }
-        // Re-preparing the written BVH (its frame 0 is a real pose, so frame f + 1 of the reconstruction
-        // is frame f of the re-prepared clip) gives the reconstruction's local rotations, root
-        // orientation and root path back: Euler order, folding of the helper joints and units agree.
+        // Re-preparing the written BVH (its frame 0 is a real pose, which --first-frame auto keeps, so frame
+        // f of the reconstruction is frame f of the re-prepared clip) gives the reconstruction's local
+        // rotations, root orientation and root path back: Euler order, folding of the helper joints and units agree.
         if (fps == 30.0) {
             prepared_clip p2;
             const prep_result r2 = prepare_cmu(back, p2, 30.0);
             REQUIRE_MESSAGE(r2.ok, r2.message);
+            CHECK(!p2.dropped_first_frame);
+            CHECK(p2.features.frames == rec.frames);
             const auto* rot2 = p2.features.find("rotmat");
             const auto* tr2 = p2.features.find("trans");
             double dr = 0, dt = 0;
-            for (std::size_t f = 0; f + 1 < rec.frames && f < p2.features.frames; ++f) {
+            for (std::size_t f = 0; f < rec.frames && f < p2.features.frames; ++f) {
                 for (std::size_t k = 9; k < J * 9; ++k)
-                    dr = std::fmax(dr, std::fabs(rot2->data[f * J * 9 + k] - rec.local_rot[(f + 1) * J * 9 + k]));
-                for (int k = 0; k < 9; ++k) dr = std::fmax(dr, std::fabs(p2.poses.rot(f, 0)[k] - rec.root_rot[(f + 1) * 9 + k]));
-                for (int k = 0; k < 3; ++k) dt = std::fmax(dt, std::fabs(tr2->data[f * 3 + k] - rec.trans[(f + 1) * 3 + k]));
+                    dr = std::fmax(dr, std::fabs(rot2->data[f * J * 9 + k] - rec.local_rot[f * J * 9 + k]));
+                for (int k = 0; k < 9; ++k) dr = std::fmax(dr, std::fabs(p2.poses.rot(f, 0)[k] - rec.root_rot[f * 9 + k]));
+                for (int k = 0; k < 3; ++k) dt = std::fmax(dt, std::fabs(tr2->data[f * 3 + k] - rec.trans[f * 3 + k]));
             }
             MESSAGE("BVH written and re-prepared vs the reconstruction: max rotation matrix difference " << dr
                                                                                                      << ", root path " << dt << " m");
