@@ -4,8 +4,10 @@ reroot baseline, plain and with --lock-feet; prints a markdown table of trajecto
 
     /usr/bin/python3 benchmarks/renavigate_eval.py --nemf build/release/tools/nemf [--iters N] [--json OUT.json]
 
-The walks are the CMU validation walks of models/default.nemf (models/README.md: 05_01, 07_05), read from
-../shared/data/mocap/cmu_mb.
+The walks are, by default, the CMU validation walks of models/default.nemf (models/README.md: 05_01, 07_05), read from
+../shared/data/mocap/cmu_mb; --model, --data and --clips name others (the Bandai Namco model's held-out walks:
+--model models/bandai.nemf --data ../shared/data/mocap/bandai
+--clips dataset-1/dataset-1_walk_proud_001,dataset-2/dataset-2_walk_normal_008).
 """
 import argparse
 import json
@@ -26,13 +28,14 @@ def main(argv=None):
     ap.add_argument("--nemf", required=True, help="the nemf command-line tool")
     ap.add_argument("--model", default=str(ROOT / "models" / "default.nemf"), help="model blob (default: the shipped one)")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "mocap" / "cmu_mb"), help="folder of the walks")
+    ap.add_argument("--clips", default=",".join(CLIPS), help="comma-separated clip names under --data (no .bvh)")
     ap.add_argument("--iters", type=int, default=None, help="Adam iterations (default: the tool's)")
     ap.add_argument("--extra", default="", help="more nemf renavigate flags for the nemf method, one string")
     ap.add_argument("--json", help="all reports as one JSON file")
     args = ap.parse_args(argv)
     rows, reports = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for clip in CLIPS:
+        for clip in [c for c in args.clips.split(",") if c]:
             for name, flags in PATHS:
                 case = {}
                 for method, more in (("nemf", []), ("reroot", []), ("reroot+lock", ["--lock-feet"])):

@@ -683,9 +683,13 @@ def validate_mirror_average(tr, val, val_mirror, names):
 
 
 def evaluate_blob(args):
-    """--evaluate-blob BLOB: the validation numbers (the authors' src/evaluation.py) of a converted model on VALIDATION_CLIPS,
-    encode then decode (z = mu), plain and with the mirror image averaged in; no training."""
+    """--evaluate-blob BLOB: the validation numbers (the authors' src/evaluation.py) of a converted model on its validation
+    clips (--validation; default as for training, by the blob's skeleton map: SMAP, else CMU), encode then decode
+    (z = mu), plain and, when the map has a mirror, with the mirror image averaged in; no training."""
     tensors, sk = read_init_blob(args)
+    with open(args.init_blob, "rb") as f:
+        smap_text = nemf_convert.nb.read_blob(f.read())["skeleton_map"]
+    smap = nsm.SkeletonMap(json.loads(smap_text), args.init_blob) if smap_text else nsm.load(args.skeleton_map or "cmu")
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
@@ -694,23 +698,28 @@ def evaluate_blob(args):
     args.dropout = 0.0
     tr = Trainer(args, skeleton, blob_stats(tensors))
     load_blob_weights(tr, tensors, args.init_logvar)
-    names = [n for n in VALIDATION_CLIPS if os.path.exists(os.path.join(args.data, n + ".bvh"))]
+    patterns = args.validation or (",".join(VALIDATION_CLIPS) if smap.name == "cmu-cgspeed" else BANDAI_VALIDATION)
+    names = [n for n in list_clips(args.data) if is_validation(n, patterns)]
     if not names:
         sys.exit("nemf_train: none of the validation clips is under " + args.data)
-    clips = load_clips(args.data, names, ((1.0, False), (1.0, True)))
+    variants = ((1.0, False), (1.0, True)) if smap.has_mirror else ((1.0, False),)
+    clips = load_clips(args.data, names, variants, smap=smap)
     off = np.asarray(skeleton["offsets"])
     val = WindowSet(clips, names, WINDOW // 2, args.global_input, model_offsets=off, parents=skeleton["parents"])
-    val_m = WindowSet(clips, [variant_name(n, 1.0, True) for n in names], WINDOW // 2, args.global_input,
-                      model_offsets=off, parents=skeleton["parents"])
     v = tr.validate(val)
-    mv = validate_mirror_average(tr, val, val_m, skeleton["names"])
-    print("%s: %d validation windows of %d clips" % (args.init_blob, len(val), len(names)))
-    print("encode then decode: MPE %.4f cm, MRE %.4f deg; with the mirror image averaged in: MPE %.4f cm, MRE %.4f deg"
-          % (v["mpe_cm"], v["mre_deg"], mv["mpe_cm"], mv["mre_deg"]))
+    mv = None
+    if smap.has_mirror:
+        val_m = WindowSet(clips, [variant_name(n, 1.0, True) for n in names], WINDOW // 2, args.global_input,
+                          model_offsets=off, parents=skeleton["parents"])
+        mv = validate_mirror_average(tr, val, val_m, skeleton["names"])
+    print("%s: %d validation windows of %d clips (%d shorter than a window: not scored)" % (
+        args.init_blob, len(val), len(val.names), len(val.skipped)))
+    print("encode then decode: MPE %.4f cm, MRE %.4f deg" % (v["mpe_cm"], v["mre_deg"]) +
+          ("; with the mirror image averaged in: MPE %.4f cm, MRE %.4f deg" % (mv["mpe_cm"], mv["mre_deg"]) if mv else ""))
     if args.out:
         os.makedirs(args.out, exist_ok=True)
         with open(os.path.join(args.out, "evaluation.json"), "w") as f:
-            json.dump({"blob": args.init_blob, "validation_clips": names, "validation_windows": len(val),
+            json.dump({"blob": args.init_blob, "validation_clips": val.names, "validation_windows": len(val),
                        "validation": v, "mirror_average": mv, "metric_definitions": METRIC_DEFINITIONS}, f, indent=2)
     return 0
 
@@ -730,11 +739,12 @@ def evaluate(args, argv):
     with open(os.path.join(d, "skeleton.json")) as f:
         skeleton = json.load(f)
     stats = dict(np.load(os.path.join(d, "stats.npz")))
-    names = sorted(f[:-4] for f in os.listdir(args.data) if f.endswith(".bvh"))
+    names = list_clips(args.data)
     val_names = [n for n in trained.get("validation_clips", VALIDATION_CLIPS) if n in names]
     if not val_names:
         sys.exit("nemf_train: none of the validation clips is under " + args.data)
-    clips = load_clips(args.data, val_names)
+    smap = nsm.load(args.skeleton_map or trained.get("skeleton_map_file", "cmu"))
+    clips = load_clips(args.data, val_names, smap=smap)
     for n in val_names:
         if list(clips[n][0].parents) != list(skeleton["parents"]):
             sys.exit("nemf_train: clip %s has another hierarchy than the model" % n)
@@ -1107,7 +1117,8 @@ def main(argv=None):
               "train_clips": train_names, "validation_clips": val_names, "skipped_clips": skipped,
               "padded_clips": padded, "variants": [variant_name("", sp, mi) or "as captured" for sp, mi in variants],
               "train_windows": len(train), "validation_windows": len(val),
-              "skeleton_map": smap.name, "data": args.data, "validation_patterns": args.validation,
+              "skeleton_map": smap.name, "skeleton_map_file": args.skeleton_map, "data": args.data,
+              "validation_patterns": args.validation,
               "blob_bytes": len(conv.blob), "parameters": conv.parameter_count, "seed": args.seed,
               "config": {k: getattr(args, k) for k in ("hidden", "z_local", "z_global", "encoder_channels", "batch",
                                                          "lr", "lr_final", "weight_decay", "dropout", "lambda_kl",
