@@ -37,12 +37,12 @@ cmake -S . -B build/asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNEMF_SANITIZE=addre
 cmake --build build/asan -j "$jobs"
 ctest --test-dir build/asan --output-on-failure -j 1
 
-echo "== 4/6 libFuzzer (blob validation + decode; BVH reader), ${NEMF_FUZZ_SECONDS:-30} s each (${SECONDS} s since start)"
+echo "== 4/6 libFuzzer (blob validation + decode; BVH reader; skeleton maps), ${NEMF_FUZZ_SECONDS:-30} s each (${SECONDS} s since start)"
 CXX=clang++-14 cmake -S . -B build/fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNEMF_BUILD_FUZZERS=ON \
       -DNEMF_BUILD_TOOLS=OFF -DNEMF_BUILD_BENCHMARKS=OFF -DNEMF_PYTHON_TESTS=OFF -DNEMF_GENERATE_GOLDEN=OFF \
       -DNEMF_FUZZ_SECONDS="${NEMF_FUZZ_SECONDS:-30}"
-cmake --build build/fuzz -j "$jobs" --target fuzz_blob fuzz_bvh
-ctest --test-dir build/fuzz --output-on-failure -R "^fuzz_(blob|bvh)$"
+cmake --build build/fuzz -j "$jobs" --target fuzz_blob fuzz_bvh fuzz_skeleton_map
+ctest --test-dir build/fuzz --output-on-failure -R "^fuzz_(blob|bvh|skeleton_map)$"
 
 echo "== 5/6 aarch64 cross build, tests under qemu-user (${SECONDS} s since start)"
 # Header-only dependencies from a folder of their own: the host's /usr/include must not leak in.

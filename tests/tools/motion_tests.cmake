@@ -72,6 +72,21 @@ if(NEMF_BUILD_FUZZERS AND TARGET nemf_motion)
                    -dict=${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_bvh.dict
                    -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_bvh ${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_corpus_bvh)
   set_tests_properties(fuzz_bvh PROPERTIES TIMEOUT 300)
+  # Skeleton maps (JSON): needs nlohmann/json.
+  find_package(nlohmann_json 3 CONFIG QUIET)
+  if(nlohmann_json_FOUND)
+    add_executable(fuzz_skeleton_map tools/fuzz_skeleton_map.cpp)
+    target_link_libraries(fuzz_skeleton_map PRIVATE nemf_motion nlohmann_json::nlohmann_json)
+    target_compile_definitions(fuzz_skeleton_map PRIVATE JSON_NOEXCEPTION)
+    target_compile_options(fuzz_skeleton_map PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1)
+    target_link_options(fuzz_skeleton_map PRIVATE -fsanitize=fuzzer,address,undefined)
+    file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_skeleton_map)
+    add_test(NAME fuzz_skeleton_map
+             COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
+                     $<TARGET_FILE:fuzz_skeleton_map> -max_total_time=${NEMF_FUZZ_SECONDS} -seed=1 -max_len=4096
+                     -print_final_stats=1 ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work_skeleton_map ${PROJECT_SOURCE_DIR}/models/maps)
+    set_tests_properties(fuzz_skeleton_map PROPERTIES TIMEOUT 300)
+  endif()
 endif()
 
 # `nemf renavigate` end to end (tests/tools/renavigate_cli_test.cmake).
