@@ -663,6 +663,12 @@ int run_encode(const encode_args& args, bool start_given, bool frames_given) {
         src = &part;
         starts.push_back(first);
     } else {
+        if (T < L) {
+            std::cerr << "nemf encode: " << args.input << " has " << T << " frames at " << fps
+                      << " fps, fewer than the encoders' " << L << "-frame window: give --frames N (N <= " << T
+                      << ") to encode N frames, padded by repeating the last as nemf reconstruct does\n";
+            return 1;
+        }
         starts = window_starts(T, L, args.stride);  // reconstruct's windows
     }
     nlohmann::json windows = nlohmann::json::array();

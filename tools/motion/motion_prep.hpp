@@ -276,9 +276,11 @@ inline prep_result select_joints(const pose_sequence& in, const std::vector<std:
             if (kk > 0 && f > 0)
                 for (int c = 0; c < 3; ++c)
                     if (std::fabs(T[c] - r.trans(0, kk)[c]) > tol) {
-                        std::string who = path.empty() ? in.skel.names[j] : in.skel.names[path.back()];
+                        if (path.empty())
+                            return prep_fail("joint '" + in.skel.names[j] + "' has position channels that change (frame " +
+                                             std::to_string(f) + "): only the root may move; the map expects a fixed offset");
                         return prep_fail("joint '" + in.skel.names[j] + "' moves relative to its kept parent (frame " +
-                                         std::to_string(f) + "): keep '" + who + "'");
+                                         std::to_string(f) + "): keep '" + in.skel.names[path.back()] + "'");
                     }
         }
         const double* o = kk == 0 ? in.skel.offsets.data() + 3 * j : r.trans(0, kk);

@@ -366,8 +366,10 @@ def select_joints(p, keep, rename=None):
             offsets.append([0.0, 0.0, 0.0])
         else:
             if np.abs(t - t[0]).max() > 1e-9 * scale:
-                raise ValueError("joint '%s' moves relative to its kept parent: keep '%s'"
-                                 % (p.names[j], p.names[path[-1]] if path else p.names[j]))
+                if not path:
+                    raise ValueError("joint '%s' has position channels that change: only the root may move; the map "
+                                     "expects a fixed offset" % p.names[j])
+                raise ValueError("joint '%s' moves relative to its kept parent: keep '%s'" % (p.names[j], p.names[path[-1]]))
             offsets.append(list(t[0]))
     names = list(rename) if rename is not None else [p.names[j] for j in idx]
     return Poses(names, parents, offsets, p.fps, rot, trans)
