@@ -112,6 +112,11 @@ if(TARGET nemf_cli)
     set_tests_properties(cli PROPERTIES FIXTURES_REQUIRED golden_paper)
   endif()
   set_tests_properties(cli PROPERTIES ENVIRONMENT PYTHONPATH=${NEMF_PYTHON_PATH})  # its training step
+  # nemf sample with the PRIO prior (writes its blobs with nemf_tools.blob; needs numpy).
+  add_test(NAME sample_prior_cli COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON}
+                                         -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/sample_prior_work
+                                         -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/sample_prior_cli_test.cmake)
+  set_tests_properties(sample_prior_cli PROPERTIES ENVIRONMENT PYTHONPATH=${NEMF_PYTHON_PATH})
 endif()
 
 # Every combination of the build options configures and builds (tests/tools/build_options_test.cmake).

@@ -2,7 +2,7 @@
 //   nemf info MODEL
 //   nemf decode MODEL [--z Z.json] [--fps F] (--frames N | --seconds S) -o OUT.json|OUT.bvh
 //   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--mirror-average] [--report R.json]
-//   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S]
+//   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S] [--prior auto|standard]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
 //   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
 //                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet] [--mirror-average]
@@ -124,7 +124,10 @@ int run_info(const std::string& path) {
     if (a.has_global_head()) std::printf(", global head after layer %u", a.global_head_layer);
     std::printf(")\n");
     std::printf("PE bandwidth   %u (width %u)\n", a.pe_bandwidth, a.pe_width());
-    std::printf("latents        z_l %u, z_g %u\n", a.z_l_size, a.z_g_size);
+    std::printf("latents        z_l %u, z_g %u", a.z_l_size, a.z_g_size);
+    if (m.has_prior())
+        std::printf("; PRIO prior (Gaussian, rank %u; nemf sample draws from it)", m.prior().rank);
+    std::printf("\n");
     std::printf("heads          local %u, global %u\n", a.local_out, a.global_out);
     std::printf("clip           %u frames at %g fps (t = 2k/%u - 1)\n", a.clip_length, double(a.fps), a.clip_length);
     std::printf("joints         %u, root transform %s\n", a.num_joints, a.root_transform ? "on (joint 0 := I)" : "off");
@@ -717,6 +720,7 @@ struct sample_args {
     std::string model, output;
     unsigned long long seed = 0;
     double fps = 0.0, seconds = -1.0;
+    std::string prior = "auto";  // auto: the blob's PRIO prior when it has one, else N(0, I); standard: N(0, I)
 };
 
 int run_sample(const sample_args& args) {
@@ -736,13 +740,31 @@ int run_sample(const sample_args& args) {
         std::cerr << "nemf sample: --seconds * --fps gives no frame\n";
         return 2;
     }
-    // z ~ N(0, I): Box-Muller over a 64-bit Mersenne Twister (the same numbers on every platform).
+    // Standard normals by Box-Muller over a 64-bit Mersenne Twister (the same numbers on every platform).
     std::mt19937_64 rng(args.seed);
     auto uniform = [&rng]() { return (double(rng() >> 11) + 0.5) * (1.0 / 9007199254740992.0); };
-    auto normal = [&uniform]() { return std::sqrt(-2.0 * std::log(uniform())) * std::cos(6.283185307179586 * uniform()); };
+    auto normal = [&uniform]() {
+        const double u1 = uniform();  // two statements: the order of the draws is fixed, not the compiler's
+        const double u2 = uniform();
+        return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+    };
+    const bool use_prior = args.prior == "auto" && m.has_prior();
+    const std::size_t dim = std::size_t{a.z_l_size} + a.z_g_size;
+    std::vector<double> z(dim);
+    for (double& v : z) v = normal();  // e ~ N(0, I_dim): z itself under N(0, I)
+    if (use_prior) {
+        // weights_format.md §12: z = mean + scale * e + factor^T u, u ~ N(0, I_rank) drawn after e.
+        const nemf::prior_view& p = m.prior();
+        for (std::size_t i = 0; i < dim; ++i) z[i] = double(p.mean[i]) + double(p.scale[i]) * z[i];
+        for (std::uint32_t k = 0; k < p.rank; ++k) {
+            const double u = normal();
+            const float* row = p.factor + std::size_t{k} * dim;
+            for (std::size_t i = 0; i < dim; ++i) z[i] += double(row[i]) * u;
+        }
+    }
     std::vector<float> z_l(a.z_l_size), z_g(a.z_g_size);
-    for (float& v : z_l) v = float(normal());
-    for (float& v : z_g) v = float(normal());
+    for (std::size_t i = 0; i < z_l.size(); ++i) z_l[i] = float(z[i]);
+    for (std::size_t i = 0; i < z_g.size(); ++i) z_g[i] = float(z[z_l.size() + i]);
     const double origin[3] = {0, 0, 0};
     reconstruction rec;
     const prep_result r = decode_latent(m, z_l, z_g, fps, frames, origin, rec);
@@ -752,8 +774,8 @@ int run_sample(const sample_args& args) {
     }
     bvh_clip out;
     if (!write_latent_bvh("sample", m, rec, out) || !write_clip("sample", out, args.output)) return 1;
-    std::printf("sampled z ~ N(0, I) (seed %llu) into %s: %zu frames at %g fps, %u joints (metres); decode %.4f ms per frame\n",
-                args.seed, args.output.c_str(), frames, fps, a.num_joints, rec.decode_ms_total / double(frames));
+    std::printf("sampled z ~ %s (seed %llu) into %s: %zu frames at %g fps, %u joints (metres); decode %.4f ms per frame\n",
+                use_prior ? "the blob's PRIO prior" : "N(0, I)", args.seed, args.output.c_str(), frames, fps, a.num_joints, rec.decode_ms_total / double(frames));
     return 0;
 }
 
@@ -1298,12 +1320,17 @@ int main(int argc, char** argv) {
     add_clip_options(enc, ea.clip);
 
     sample_args sa;
-    CLI::App* sample = app.add_subcommand("sample", "Decode z ~ N(0, I) as a BVH of the model's skeleton");
+    CLI::App* sample = app.add_subcommand(
+        "sample", "Decode z drawn from the blob's PRIO prior (or N(0, I) without one) as a BVH of the model's skeleton");
     sample->add_option("MODEL", sa.model, "model blob (.nemf)")->required();
     sample->add_option("-o,--output", sa.output, "output BVH")->required();
     sample->add_option("--seed", sa.seed, "random seed (default 0)");
     sample->add_option("--fps", sa.fps, "output frame rate F (default: the model's)")->check(CLI::PositiveNumber);
     sample->add_option("--seconds", sa.seconds, "duration (default: one clip length)")->check(CLI::PositiveNumber);
+    sample->add_option("--prior", sa.prior,
+                       "auto (default): the blob's PRIO prior when it has one (weights_format.md section 12), else N(0, I); "
+                       "standard: N(0, I)")
+        ->check(CLI::IsMember({"auto", "standard"}));
 
     interpolate_args ia;
     CLI::App* interp = app.add_subcommand("interpolate", "Decode latent interpolations between two BVH clips (He et al. 2022: latent interpolation)");

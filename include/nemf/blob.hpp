@@ -201,6 +201,15 @@ struct skeleton_view {
     }
 };
 
+// The PRIO section's Gaussian prior over z = [z_l, z_g] (weights_format.md §12), pointing into the blob.
+struct prior_view {
+    std::uint32_t dim = 0;           // z_l_size + z_g_size
+    std::uint32_t rank = 0;          // rows of `factor` (0: a diagonal Gaussian)
+    const float* mean = nullptr;     // [dim]
+    const float* scale = nullptr;    // [dim], >= 0
+    const float* factor = nullptr;   // [rank][dim] row-major; covariance = diag(scale^2) + factor^T factor
+};
+
 // Encoder programs (weights_format.md §7): a straight-line program over channel-major buffers.
 enum class encoder_op : std::uint32_t {
     conv1d = 1,
@@ -326,6 +335,10 @@ public:
     bool has_skeleton_map() const noexcept { return skeleton_map_ != nullptr; }
     const char* skeleton_map() const noexcept { return skeleton_map_; }
     std::size_t skeleton_map_size() const noexcept { return skeleton_map_size_; }
+    // The latent prior (weights_format.md §12): z = mean + scale * e + factor^T u with e ~ N(0, I_dim),
+    // u ~ N(0, I_rank), z = [z_l, z_g]. dim 0 / null pointers when the blob has no PRIO section.
+    bool has_prior() const noexcept { return prior_.mean != nullptr; }
+    const prior_view& prior() const noexcept { return prior_; }
 
     std::uint32_t format() const noexcept { return version_; }
     std::size_t size_bytes() const noexcept { return static_cast<std::size_t>(total_size_); }
@@ -359,6 +372,7 @@ private:
     skeleton_view skeleton_{};
     const char* skeleton_map_ = nullptr;
     std::size_t skeleton_map_size_ = 0;
+    prior_view prior_{};
     encoder_program local_encoder_{};
     encoder_program global_encoder_{};
     fixed_program fixed_{};

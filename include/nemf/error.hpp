@@ -51,6 +51,7 @@ enum class status : std::uint32_t {
     bad_argument,            // another argument out of range
     bad_encoder,             // LENC / GENC encoder program malformed
     bad_fixed_point,         // FXPT (integer-only decoder) section malformed
+    bad_prior,               // PRIO (latent prior) section malformed
 };
 
 // Stable, human-readable name of a status code.
@@ -84,6 +85,7 @@ constexpr const char* status_name(status s) noexcept {
         case status::non_finite_output: return "non_finite_output";
         case status::bad_argument: return "bad_argument";
         case status::bad_fixed_point: return "bad_fixed_point";
+        case status::bad_prior: return "bad_prior";
     }
     return "unknown_status";
 }

@@ -70,7 +70,8 @@ typedef enum nemf_status {
     NEMF_NON_FINITE_OUTPUT,
     NEMF_BAD_ARGUMENT,      /* another argument out of range (a size that differs from the model's) */
     NEMF_BAD_ENCODER,
-    NEMF_BAD_FIXED_POINT
+    NEMF_BAD_FIXED_POINT,
+    NEMF_BAD_PRIOR          /* PRIO (latent prior) section malformed */
 } nemf_status;
 
 #define NEMF_MESSAGE_CAPACITY 200

@@ -567,3 +567,78 @@ TEST_CASE("SMAP: the skeleton map text is exposed as stored; bad text gets bad_s
     });
     CHECK(r);
 }
+
+TEST_CASE("PRIO: the latent prior is exposed as stored; each malformed field gets bad_prior with a message") {
+    const aligned_buffer good = load_fixture("small_v1_prio.nemf");
+    const aligned_buffer plain = load_fixture("small_v1.nemf");
+    nemf::model m, p;
+    REQUIRE(nemf::model::create(good.data(), good.size(), m));
+    REQUIRE(nemf::model::create(plain.data(), plain.size(), p));
+    CHECK(!p.has_prior());
+    CHECK(p.prior().mean == nullptr);
+    REQUIRE(m.has_prior());
+    const nemf::architecture& a = m.arch();
+    const std::uint32_t dim = a.z_l_size + a.z_g_size;
+    const std::uint32_t kind = nemf::blob_layout::kind_prior;
+    std::uint64_t off = 0, size = 0, entry = 0;
+    for (std::uint32_t i = 0; i < get_u32(good.data() + 28); ++i) {
+        const std::uint64_t e = get_u64(good.data() + 32) + 32 * std::uint64_t(i);
+        if (get_u32(good.data() + e) == kind) off = get_u64(good.data() + e + 8), size = get_u64(good.data() + e + 16), entry = e;
+    }
+    REQUIRE(off != 0);
+    const nemf::prior_view& pv = m.prior();
+    CHECK(pv.dim == dim);
+    CHECK(pv.rank == get_u32(good.data() + off + 8));
+    CHECK(pv.rank == 2);  // the fixture's (tests/fixtures/README.md)
+    CHECK(size == 32 + 4ull * dim * (2 + pv.rank));
+    CHECK(reinterpret_cast<const unsigned char*>(pv.mean) == good.data() + off + 32);
+    CHECK(pv.scale == pv.mean + dim);
+    CHECK(pv.factor == pv.scale + dim);
+    CHECK(pv.mean[0] == doctest::Approx(-0.5));  // mean[i] = i / dim - 0.5, scale 0.25
+    CHECK(pv.scale[dim - 1] == doctest::Approx(0.25));
+
+    auto edit = [&](auto&& change) { return edited(good, change); };
+    struct bad_case {
+        const char* what;
+        std::uint64_t at;  // from the section's start
+        std::uint32_t value;
+        const char* message;
+    };
+    const float nan = std::numeric_limits<float>::quiet_NaN(), neg = -1.0f;
+    std::uint32_t nan_bits, neg_bits;
+    std::memcpy(&nan_bits, &nan, 4);
+    std::memcpy(&neg_bits, &neg, 4);
+    const bad_case cases[] = {
+        {"z_l size", 0, a.z_l_size + 1, "PRIO: latent sizes"},
+        {"z_g size", 4, a.z_g_size + 1, "PRIO: latent sizes"},
+        {"rank past dim", 8, dim + 1, "PRIO: rank"},
+        {"rank not matching the size", 8, 1, "PRIO: size"},
+        {"flags", 12, 1, "PRIO: flags or reserved bytes are not zero"},
+        {"reserved", 28, 1, "PRIO: flags or reserved bytes are not zero"},
+        {"NaN mean", 32, nan_bits, "PRIO: value 0 is not finite"},
+        {"NaN factor", 32 + 4ull * (2 * dim + 3), nan_bits, "is not finite"},
+        {"negative scale", 32 + 4ull * (dim + 1), neg_bits, "PRIO: scale 1 is negative"},
+    };
+    for (const bad_case& c : cases) {
+        CAPTURE(c.what);
+        const nemf::result r = edit([&](aligned_buffer& b) { put_u32(b.data() + off + c.at, c.value); });
+        CHECK(r.code == nemf::status::bad_prior);
+        CHECK(contains(r, c.message));
+    }
+    nemf::result r = edit([&](aligned_buffer& b) { put_u64(b.data() + entry + 16, 16); });
+    CHECK(r.code == nemf::status::bad_prior);
+    CHECK(contains(r, "smaller than its 32-byte header"));
+    r = edit([&](aligned_buffer& b) { put_u64(b.data() + entry + 16, size - 4); });
+    CHECK(r.code == nemf::status::bad_prior);
+    CHECK(contains(r, "is not 32 + 4 dim (2 + rank)"));
+    r = edit([&](aligned_buffer& b) { put_u32(b.data() + entry + 4, 2); });  // layout version
+    CHECK(r.code == nemf::status::bad_section_table);
+    // Accepted: rank 0 (a diagonal prior) with the size cut to match, and a zero scale.
+    r = edit([&](aligned_buffer& b) {
+        put_u32(b.data() + off + 8, 0);
+        put_u64(b.data() + entry + 16, 32 + 8ull * dim);
+        put_u32(b.data() + off + 32 + 4ull * dim, 0);
+    });
+    CHECK(r);
+    CHECK(std::string(nemf::status_name(nemf::status::bad_prior)) == "bad_prior");
+}

@@ -35,6 +35,7 @@ inline result model::create(const void* data, std::size_t size, model& out, cons
         (s.skeleton.data == nullptr || detail::read_skeleton(s.skeleton, m.arch_, m.skeleton_, r)) &&
         (s.skeleton_map.data == nullptr ||
          detail::read_skeleton_map(s.skeleton_map, m.skeleton_map_, m.skeleton_map_size_, r)) &&
+        (s.prior.data == nullptr || detail::read_prior(s.prior, m.arch_, m.prior_, r)) &&
         (s.encoders[0].data == nullptr ||
          detail::read_encoder(s.encoders[0], tt, m.arch_.z_l_size, "LENC", m.local_encoder_, r)) &&
         (s.encoders[1].data == nullptr ||

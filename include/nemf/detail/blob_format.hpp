@@ -42,6 +42,8 @@ constexpr std::uint32_t kind_local_encoder = fourcc('L', 'E', 'N', 'C');
 constexpr std::uint32_t kind_global_encoder = fourcc('G', 'E', 'N', 'C');
 constexpr std::uint32_t kind_fixed_point = fourcc('F', 'X', 'P', 'T');
 constexpr std::uint32_t kind_skeleton_map = fourcc('S', 'M', 'A', 'P');
+constexpr std::uint32_t kind_prior = fourcc('P', 'R', 'I', 'O');
+constexpr std::uint32_t prior_header_size = 32;  // weights_format.md §12
 }  // namespace blob_layout
 
 namespace detail {

@@ -34,7 +34,7 @@ struct section_span {
     std::uint64_t size = 0;
 };
 struct blob_sections {
-    section_span arch, tensors, skeleton, fixed, skeleton_map;
+    section_span arch, tensors, skeleton, fixed, skeleton_map, prior;
     section_span encoders[2];  // LENC, GENC
 };
 
@@ -177,6 +177,7 @@ inline bool read_section_table(const blob_header& h, blob_sections& out, result&
                               : kind == kind_global_encoder ? &out.encoders[1]
                               : kind == kind_fixed_point    ? &out.fixed
                               : kind == kind_skeleton_map   ? &out.skeleton_map
+                              : kind == kind_prior          ? &out.prior
                                                             : nullptr;  // unknown kinds are skipped
         if (known == nullptr) continue;
         if (sversion != 1) return bad().text(" has layout version ").num(sversion).text(", expected 1"), false;
@@ -709,6 +710,40 @@ inline bool read_skeleton_map(section_span s, const char*& text, std::size_t& si
     if (!seen_brace) return bad().text("does not start with '{'"), false;
     text = reinterpret_cast<const char*>(p);
     size = n;
+    return true;
+}
+
+// weights_format.md §12: the PRIO section, a Gaussian prior over z = [z_l, z_g] (dim = z_l_size + z_g_size):
+// a 32-byte header (u32 z_l_size, u32 z_g_size, both ARCH's; u32 rank k in 0..dim; u32 flags = 0; 16 zero
+// bytes), then f32 mean[dim], f32 scale[dim] (each finite and >= 0) and f32 factor[k][dim] (finite); the
+// size is exactly 32 + 4 dim (2 + k). The values are checked whatever verify_finite says: the prior is small.
+inline bool read_prior(section_span s, const architecture& a, prior_view& out, result& r) noexcept {
+    using namespace blob_layout;
+    auto bad = [&]() -> message_writer { return fail(r, status::bad_prior).text("PRIO: "); };
+    if (s.size < prior_header_size) return bad().text("size ").num(s.size).text(" is smaller than its 32-byte header"), false;
+    const std::uint32_t zl = load_u32(s.data), zg = load_u32(s.data + 4), k = load_u32(s.data + 8);
+    if (zl != a.z_l_size || zg != a.z_g_size)
+        return bad().text("latent sizes ").num(zl).text(" + ").num(zg).text(" differ from ARCH's ").num(a.z_l_size)
+                   .text(" + ").num(a.z_g_size),
+               false;
+    const std::uint32_t dim = zl + zg;
+    if (dim == 0) return bad().text("the model has no latent"), false;
+    if (k > dim) return bad().text("rank ").num(k).text(" exceeds the latent size ").num(dim), false;
+    if (load_u32(s.data + 12) != 0 || !is_zero(s.data + 16, 16))
+        return bad().text("flags or reserved bytes are not zero"), false;
+    const std::uint64_t expected = prior_header_size + 4ull * dim * (2ull + k);
+    if (s.size != expected) return bad().text("size ").num(s.size).text(" is not 32 + 4 dim (2 + rank) = ").num(expected), false;
+    const unsigned char* v = s.data + prior_header_size;
+    for (std::uint64_t i = 0; i < std::uint64_t{dim} * (2ull + k); ++i) {
+        const float x = load_f32(v + 4 * i);
+        if (!std::isfinite(x)) return bad().text("value ").num(i).text(" is not finite"), false;
+        if (i >= dim && i < 2ull * dim && x < 0.0f) return bad().text("scale ").num(i - dim).text(" is negative"), false;
+    }
+    out.dim = dim;
+    out.rank = k;
+    out.mean = reinterpret_cast<const float*>(v);
+    out.scale = out.mean + dim;
+    out.factor = out.scale + dim;
     return true;
 }
 

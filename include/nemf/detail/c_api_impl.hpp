@@ -74,6 +74,7 @@ NEMF_C_SAME_CODE(NEMF_NON_FINITE_OUTPUT, non_finite_output);
 NEMF_C_SAME_CODE(NEMF_BAD_ARGUMENT, bad_argument);
 NEMF_C_SAME_CODE(NEMF_BAD_ENCODER, bad_encoder);
 NEMF_C_SAME_CODE(NEMF_BAD_FIXED_POINT, bad_fixed_point);
+NEMF_C_SAME_CODE(NEMF_BAD_PRIOR, bad_prior);
 #undef NEMF_C_SAME_CODE
 
 // Copies r into err (when given) and returns its code.

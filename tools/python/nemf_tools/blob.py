@@ -60,7 +60,9 @@ KIND_TENS = b"TENS"
 KIND_SKEL = b"SKEL"
 KIND_SMAP = b"SMAP"  # skeleton map (weights_format.md §11): JSON text
 SMAP_MAX_SIZE = 65536
-KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT", KIND_SMAP)
+KIND_PRIO = b"PRIO"  # latent prior (weights_format.md §12)
+PRIO_HEADER_SIZE = 32
+KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT", KIND_SMAP, KIND_PRIO)
 
 MODEL_GENERATIVE = 1
 MODEL_SINGLE_MOTION = 2
@@ -559,13 +561,54 @@ def check_skeleton_map_text(raw):
     return text
 
 
-def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None, skeleton_map=None):
+def pack_prior(prior, arch):
+    """The PRIO section (weights_format.md §12) of ``prior``, a dict with mean (dim,), scale (dim,) and factor
+    (rank, dim) for z = [z_l, z_g]: z = mean + scale * e + factor^T u. Checked as nemf::model::create checks it."""
+    zl, zg = int(arch["z_l_size"]), int(arch["z_g_size"])
+    dim = zl + zg
+    mean = np.asarray(prior["mean"], dtype="<f4").reshape(-1)
+    scale = np.asarray(prior["scale"], dtype="<f4").reshape(-1)
+    factor = np.asarray(prior.get("factor", np.zeros((0, dim))), dtype="<f4")
+    if factor.ndim != 2:
+        raise BlobError("PRIO: factor must be (rank, dim)")
+    if dim == 0 or mean.shape != (dim,) or scale.shape != (dim,) or factor.shape[1] != dim or factor.shape[0] > dim:
+        raise BlobError("PRIO: need mean and scale of %d values and a factor of (rank <= %d, %d)" % (dim, dim, dim))
+    values = np.concatenate([mean, scale, factor.reshape(-1)])
+    if not np.all(np.isfinite(values)) or np.any(scale < 0):
+        raise BlobError("PRIO: values must be finite and the scales >= 0")
+    return struct.pack("<4I16x", zl, zg, factor.shape[0], 0) + values.tobytes()
+
+
+def unpack_prior(raw, arch):
+    """The dict of pack_prior from a PRIO section's bytes (the rules of weights_format.md §12; BlobError)."""
+    raw = bytes(raw)
+    if len(raw) < PRIO_HEADER_SIZE:
+        raise BlobError("PRIO: size %d is smaller than its 32-byte header" % len(raw))
+    zl, zg, rank, flags = struct.unpack_from("<4I", raw, 0)
+    if zl != arch["z_l_size"] or zg != arch["z_g_size"]:
+        raise BlobError("PRIO: latent sizes %d + %d differ from ARCH's %d + %d" % (zl, zg, arch["z_l_size"],
+                                                                                  arch["z_g_size"]))
+    dim = zl + zg
+    if dim == 0 or rank > dim:
+        raise BlobError("PRIO: rank %d not in 0..%d" % (rank, dim))
+    if flags or any(raw[16:32]):
+        raise BlobError("PRIO: flags or reserved bytes are not zero")
+    if len(raw) != PRIO_HEADER_SIZE + 4 * dim * (2 + rank):
+        raise BlobError("PRIO: size %d is not 32 + 4 dim (2 + rank)" % len(raw))
+    v = np.frombuffer(raw, dtype="<f4", offset=PRIO_HEADER_SIZE).astype(np.float32)
+    if not np.all(np.isfinite(v)) or np.any(v[dim:2 * dim] < 0):
+        raise BlobError("PRIO: values must be finite and the scales >= 0")
+    return {"mean": v[:dim].copy(), "scale": v[dim:2 * dim].copy(), "factor": v[2 * dim:].reshape(rank, dim).copy()}
+
+
+def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None, skeleton_map=None, prior=None):
     """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
     StoredTensor), in the given order; version 3 when a layer stores its latent columns apart, else
     version 1 when every tensor is f32, else version 2.
     ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
     list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
-    section of nemf_tools.fixed). ``skeleton_map``: optional JSON text of the SMAP section (§11).
+    section of nemf_tools.fixed). ``skeleton_map``: optional JSON text of the SMAP section (§11). ``prior``:
+    optional latent prior of the PRIO section (§12), the dict of pack_prior.
     The architecture and skeleton are checked first (BlobError)."""
     arch_bytes = pack_arch(arch)
     smap_bytes = None
@@ -573,6 +616,7 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
         smap_bytes = skeleton_map.encode("utf-8") if isinstance(skeleton_map, str) else bytes(skeleton_map)
         check_skeleton_map_text(smap_bytes)
     skel_bytes = pack_skeleton(skeleton, arch["num_joints"]) if skeleton is not None else None
+    prio_bytes = pack_prior(prior, arch) if prior is not None else None
     if not 1 <= len(tensors) <= MAX_TENSORS:
         raise BlobError("need 1..4096 tensors")
     arrays = []
@@ -605,8 +649,11 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
         sections.append((kind, pack_encoder(encoders[kind], tensor_index)))
     if smap_bytes is not None:
         sections.append((KIND_SMAP, smap_bytes))
+    if prio_bytes is not None:
+        sections.append((KIND_PRIO, prio_bytes))
     for kind, content in extra_sections or ():
-        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC, KIND_SMAP) or not content:
+        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC, KIND_SMAP,
+                                      KIND_PRIO) or not content:
             raise BlobError("extra section %r: need a new FourCC and non-empty content" % (kind,))
         sections.append((bytes(kind), bytes(content)))
     table_offset = HEADER_SIZE
@@ -653,8 +700,9 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
     return bytes(buf)
 
 
-def rewrite_blob(info, tensors, extra_sections=None):
-    """A blob with the architecture, skeleton and encoder programs of ``info`` (a read_blob dict) and the
+def rewrite_blob(info, tensors, extra_sections=None, prior=False):
+    """A blob with the architecture, skeleton, encoder programs, skeleton map and (unless ``prior`` is given:
+    a pack_prior dict, or None for no PRIO section) latent prior of ``info`` (a read_blob dict) and the
     given tensors (same names, any storage) and extra sections: what tools that re-store a blob's tensors
     (nemf_tools.quantize) or add a section (nemf_tools.fixed) write."""
     entries = info["tensor_entries"]
@@ -675,7 +723,7 @@ def rewrite_blob(info, tensors, extra_sections=None):
     if skel is not None:
         skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
     return write_blob(info["arch"], tensors, skel, encoders, extra_sections=extra_sections,
-                      skeleton_map=info.get("skeleton_map"))
+                      skeleton_map=info.get("skeleton_map"), prior=info.get("prior") if prior is False else prior)
 
 
 def blob_crc(data, total_size=None):
@@ -764,7 +812,8 @@ def read_blob(data, check_crc=True, check_padding=True):
     sections and tensor data is zero when check_padding). Returns a dict with keys
     header, sections, arch, tensors (name -> float32 numpy array: a read-only view for f32 tensors, the
     dequantized values the runtime uses for the others), stored (name -> StoredTensor), tensor_entries,
-    skeleton (dict or None), unknown_sections. Raises BlobError."""
+    skeleton (dict or None), skeleton_map (text or None), prior (the PRIO dict of pack_prior or None),
+    unknown_sections. Raises BlobError."""
     data = bytes(data) if not isinstance(data, (bytes, bytearray, memoryview)) else data
     mv = memoryview(data)
     if len(mv) < HEADER_SIZE:
@@ -958,7 +1007,13 @@ def read_blob(data, check_crc=True, check_padding=True):
         moff, msize = sections[KIND_SMAP]
         skeleton_map = check_skeleton_map_text(mv[moff:moff + msize])
 
+    prior = None
+    if KIND_PRIO in sections:
+        poff, psize = sections[KIND_PRIO]
+        prior = unpack_prior(mv[poff:poff + psize], arch)
+
     return {
+        "prior": prior,
         "skeleton_map": skeleton_map,
         "encoders": encoders,
         "header": {"format_version": version, "total_size": total, "checksum": crc, "section_count": nsec,
