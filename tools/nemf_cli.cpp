@@ -740,7 +740,8 @@ int run_sample(const sample_args& args) {
         std::cerr << "nemf sample: --seconds * --fps gives no frame\n";
         return 2;
     }
-    // Standard normals by Box-Muller over a 64-bit Mersenne Twister (the same numbers on every platform).
+    // Standard normals by Box-Muller over a 64-bit Mersenne Twister (its integers are the same on every platform;
+    // std::log / std::cos may differ in the last bit between C libraries).
     std::mt19937_64 rng(args.seed);
     auto uniform = [&rng]() { return (double(rng() >> 11) + 0.5) * (1.0 / 9007199254740992.0); };
     auto normal = [&uniform]() {
