@@ -677,7 +677,9 @@ int run_encode(const encode_args& args, bool start_given, bool frames_given) {
     nlohmann::json windows = nlohmann::json::array();
     for (long long s0 : starts) {
         std::vector<float> z_l, z_g;
-        const prep_result r = encode_window(m, *src, src == &part ? 0 : s0, z_l, z_g);
+        // One --start / --frames window: the whole clip's poses, the window cut to its W frames (the
+        // velocities at its ends take the clip's neighbouring frames, as the sliced features do).
+        const prep_result r = encode_window(m, prep.features, s0, z_l, z_g, src == &part ? static_cast<std::uint32_t>(W) : 0u);
         if (!r) {
             std::cerr << "nemf encode: " << r.message << "\n";
             return 1;

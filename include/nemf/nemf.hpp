@@ -6,9 +6,9 @@
 //   r = nemf::bind(m, z_l, m.arch().z_l_size, z_g, m.arch().z_g_size, mem, nemf::binding_size_bytes(m), b);
 //   nemf::decode_frame(b, nemf::seconds_to_t(m, 0.5), ws, nemf::workspace_size_bytes(m), outputs);
 //
-// Many frames or many characters: nemf::decode_job (field.hpp). Latents from poses: encoder.hpp; latents
-// from sparse targets: solver.hpp; in-betweening baselines and constraints: inbetween.hpp; the integer-only
-// decoder: fixed_point.hpp.
+// Many frames or many characters: nemf::decode_job (field.hpp). Latents from poses: motion.hpp (the
+// encoders' input features and windows, over encoder.hpp); latents from sparse targets: solver.hpp;
+// in-betweening baselines and constraints: inbetween.hpp; the integer-only decoder: fixed_point.hpp.
 // The C API is nemf/nemf.h (C99; not included here, docs/c_api.md).
 #pragma once
 
@@ -29,3 +29,4 @@
 #include "nemf/inbetween.hpp"
 #include "nemf/soft_dtw.hpp"
 #include "nemf/renavigate.hpp"
+#include "nemf/motion.hpp"

@@ -257,6 +257,64 @@ TEST_CASE("encode makes no heap allocation") {
     CHECK(during == 0);
 }
 
+TEST_CASE("the motion front end (encoder_features, encode_window, the window sampler, reconstruct_clip) makes no heap allocation") {
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    const std::uint32_t J = m.arch().num_joints, T = 200;
+    std::vector<glm::quat> q(std::size_t{T} * J);
+    std::vector<glm::vec3> tr(T);
+    for (std::uint32_t t = 0; t < T; ++t) {
+        for (std::uint32_t j = 0; j < J; ++j) {
+            const float a = 0.01f * static_cast<float>(t + j);
+            glm::quat& x = q[std::size_t{t} * J + j];
+            x.w = std::cos(a);
+            x.x = std::sin(a);
+            x.y = 0.0f;
+            x.z = 0.0f;
+        }
+        tr[t] = glm::vec3(0.0f, 0.9f, 0.05f * static_cast<float>(t));
+    }
+    nemf::pose_view v;
+    v.frames = T;
+    v.joints = J;
+    v.local_rotations = q.data();
+    v.root_translations = tr.data();
+    std::vector<float> xl(nemf::encoder_input_floats(m, nemf::encoder_id::local)),
+        xg(nemf::encoder_input_floats(m, nemf::encoder_id::global)), zl(m.arch().z_l_size), zg(m.arch().z_g_size);
+    nemf_test::aligned_buffer fw(nemf::encoder_features_workspace_size_bytes(m)), ew(nemf::encode_window_workspace_size_bytes(m));
+    std::uint32_t starts[4] = {};
+    const std::uint32_t N = 318;  // 199 model frames at 48 fps
+    std::vector<glm::quat> rq(std::size_t{N} * J);
+    std::vector<glm::vec3> rt(N), rp(std::size_t{N} * J);
+    nemf_test::aligned_buffer rw(nemf::reconstruct_clip_workspace_size_bytes(m, N));
+
+    const long before = g_allocations.load();
+    const std::size_t n = nemf::window_starts(T, 128, 64, starts, 4);
+    const double w = nemf::window_weight(10.0, 128, 0, n);
+    const nemf::result a = nemf::encoder_features(m, v, starts[n - 1], xl.data(), xl.size(), xg.data(), xg.size(), fw.data(), fw.size());
+    const nemf::result b = nemf::encode_window(m, v, starts[1], zl.data(), zl.size(), zg.data(), zg.size(), ew.data(), ew.size());
+    nemf::clip_span span;
+    span.frames = N;
+    span.local_rotations = rq.data();
+    span.root_translations = rt.data();
+    span.positions = rp.data();
+    nemf::clip_options co;
+    co.fps = 48.0f;
+    const nemf::result d = nemf::reconstruct_clip(m, v, co, span, rw.data(), rw.size());
+    v.frames = 0;
+    const nemf::result c = nemf::encode_window(m, v, 0, zl.data(), zl.size(), zg.data(), zg.size(), ew.data(), ew.size());
+    const long during = g_allocations.load() - before;
+    CHECK(d.ok());
+    CHECK(n == 3);
+    CHECK(w == 1.0);
+    CHECK(a.ok());
+    CHECK(b.ok());
+    CHECK(c.code == nemf::status::bad_argument);
+    CHECK(during == 0);
+}
+
 TEST_CASE("the latent solver's hot path makes no heap allocation") {
     nemf_test::aligned_buffer bytes;
     REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));

@@ -21,6 +21,12 @@ if(TARGET nemf_motion)
   add_test(NAME reconstruct COMMAND test_reconstruct)
   set_tests_properties(reconstruct PROPERTIES TIMEOUT 900)
 
+  # The library's motion front end (include/nemf/motion.hpp) against the tools' double features; skips without the clip.
+  nemf_test(test_motion_front)
+  target_link_libraries(test_motion_front PRIVATE nemf_motion)
+  target_compile_definitions(test_motion_front PRIVATE NEMF_SHARED_DIR="${NEMF_SHARED_DIR}")
+  add_test(NAME motion_front_tools COMMAND test_motion_front)
+
   # Cross-check: C++ writes the features of one clip, the Python twin computes and compares them.
   add_executable(motion_features_dump tools/motion_features_dump.cpp)
   target_link_libraries(motion_features_dump PRIVATE nemf_motion nemf_dev_flags)

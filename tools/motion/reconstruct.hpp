@@ -40,6 +40,8 @@ namespace motion {
 // row 2 their cross product; a forward axis within 1e-6 of vertical counts as yaw 0), as
 // nemf_tools.train's heading_velocity. Computed in double from the double features, then stored as
 // float. Frame index start + t is clamped to the clip (edge frames repeat when the window runs past it).
+// The encoder input the tools feed comes from the library's float twin (nemf::encoder_features, through
+// encode_window below); this double version stays for the cross-checks (tests/tools/test_motion_front.cpp).
 inline prep_result window_features(const motion_features& f, long long start, std::uint32_t frames, std::uint32_t J,
                                    std::vector<float>& local, std::vector<float>& global,
                                    std::uint32_t global_channels = 6) {
@@ -84,47 +86,102 @@ inline prep_result window_features(const motion_features& f, long long start, st
     return prep_result();
 }
 
-// Encodes the window of `f` starting at frame `start` into z_l, z_g (z = mu).
-inline prep_result encode_window(const model& m, const motion_features& f, long long start, std::vector<float>& z_l,
-                                 std::vector<float>& z_g) {
-    const encoder_program& lp = m.encoder(encoder_id::local);
-    const encoder_program& gp = m.encoder(encoder_id::global);
-    if (!lp.present || !gp.present) return prep_fail("the model has no local and global encoders");
-    const std::uint32_t J = m.arch().num_joints;
-    if (lp.input_channels != 15 * J || (gp.input_channels != 6 && gp.input_channels != 9) ||
-        gp.input_frames != lp.input_frames)
-        return prep_fail("the encoders' inputs are not the 15 * joints + 6 (or 9) channel layout this tool builds");
-    std::vector<float> xl, xg;
-    prep_result r = window_features(f, start, lp.input_frames, J, xl, xg, gp.input_channels);
-    if (!r) return r;
-    std::vector<unsigned char> wl(encoder_workspace_size_bytes(m, encoder_id::local)),
-        wg(encoder_workspace_size_bytes(m, encoder_id::global));
-    z_l.assign(lp.output_size, 0.0f);
-    z_g.assign(gp.output_size, 0.0f);
-    status s = encode(m, encoder_id::local, xl.data(), xl.size(), wl.data(), wl.size(), z_l.data());
-    if (s != status::ok) return prep_fail(std::string("local encoder: ") + status_name(s));
-    s = encode(m, encoder_id::global, xg.data(), xg.size(), wg.data(), wg.size(), z_g.data());
-    if (s != status::ok) return prep_fail(std::string("global encoder: ") + status_name(s));
+// The clip of features `f` as library poses (nemf::pose_view, include/nemf/motion.hpp): the local
+// rotations of joints 1.. from `rotmat`, joint 0's from `root_orient` (rows-6D, row 2 = row 0 x row 1),
+// root translations from `trans`, and the skeleton the features were computed on, recovered from frame
+// 0's FK: offset_j = G_parent^T (pos_j - pos_parent), G from `global_xform` (the parents are the model's).
+struct feature_poses {
+    std::vector<glm::quat> rotations;
+    std::vector<glm::vec3> translations;
+    std::vector<float> offsets;
+    pose_view view() const {
+        pose_view v;
+        v.frames = static_cast<std::uint32_t>(translations.size());
+        v.joints = static_cast<std::uint32_t>(offsets.size() / 3);
+        v.local_rotations = rotations.data();
+        v.root_translations = translations.data();
+        v.offsets = offsets.data();
+        return v;
+    }
+};
+
+inline prep_result poses_of_features(const model& m, const motion_features& f, feature_poses& out) {
+    const feature_array* rm = f.find("rotmat");
+    const feature_array* ro = f.find("root_orient");
+    const feature_array* tr = f.find("trans");
+    const feature_array* p = f.find("pos");
+    const feature_array* gx = f.find("global_xform");
+    if (!rm || !ro || !tr || !p || !gx) return prep_fail("features lack rotmat/root_orient/trans/pos/global_xform");
+    if (!m.has_skeleton()) return prep_fail("the model has no skeleton");
+    const std::size_t J = m.arch().num_joints, T = f.frames;
+    if (T == 0) return prep_fail("no frames");
+    if (T > 0xffffffffu) return prep_fail("too many frames");
+    if (p->per_frame() != J * 3 || rm->per_frame() != J * 9) return prep_fail("features have a different joint count than the model");
+    out.rotations.assign(T * J, glm::quat());
+    out.translations.assign(T, glm::vec3(0.0f));
+    out.offsets.assign(J * 3, 0.0f);
+    double q[4], R[9];
+    for (std::size_t t = 0; t < T; ++t) {
+        const double* six = &ro->data[t * 6];
+        for (int k = 0; k < 6; ++k) R[k] = six[k];
+        R[6] = six[1] * six[5] - six[2] * six[4];
+        R[7] = six[2] * six[3] - six[0] * six[5];
+        R[8] = six[0] * six[4] - six[1] * six[3];
+        for (std::size_t j = 0; j < J; ++j) {
+            rot::quat_from_matrix(j == 0 ? R : &rm->data[(t * J + j) * 9], q);
+            glm::quat& o = out.rotations[t * J + j];  // w-first members (no four-argument constructor)
+            o.w = float(q[0]);
+            o.x = float(q[1]);
+            o.y = float(q[2]);
+            o.z = float(q[3]);
+        }
+        out.translations[t] = glm::vec3(float(tr->data[t * 3]), float(tr->data[t * 3 + 1]), float(tr->data[t * 3 + 2]));
+    }
+    const std::int32_t* parents = m.skeleton().parents;
+    for (std::size_t j = 1; j < J; ++j) {
+        const std::size_t a = static_cast<std::size_t>(parents[j]);
+        const double* g = &gx->data[a * 6];
+        const double G[9] = {g[0], g[1], g[2], g[3], g[4], g[5], g[1] * g[5] - g[2] * g[4], g[2] * g[3] - g[0] * g[5],
+                             g[0] * g[4] - g[1] * g[3]};
+        double d[3];
+        for (int k = 0; k < 3; ++k) d[k] = p->data[j * 3 + k] - p->data[a * 3 + k];
+        for (int k = 0; k < 3; ++k) out.offsets[j * 3 + k] = float(G[k] * d[0] + G[3 + k] * d[1] + G[6 + k] * d[2]);
+    }
     return prep_result();
 }
 
-// Window starts over a clip of T frames (see the top of the file).
-inline std::vector<long long> window_starts(std::size_t T, std::uint32_t W, std::uint32_t stride) {
-    std::vector<long long> s;
-    if (T <= W || stride == 0) return {0};
-    const long long last = static_cast<long long>(T - W);
-    for (long long x = 0; x < last; x += stride) s.push_back(x);
-    s.push_back(last);
-    return s;
+// Encodes the window of `f` starting at frame `start` into z_l, z_g (z = mu) through the library's front
+// end (nemf::encode_window, include/nemf/motion.hpp: float features from the poses of f on the skeleton f
+// was computed on). A start past the clip's end encodes its last frame repeated, as window_features does.
+// window_frames > 0: the window covers only frames start .. start + window_frames - 1 of f and repeats the
+// last of them (nemf::encode_window's window_frames: f's features cut to those frames).
+inline prep_result encode_window(const model& m, const motion_features& f, long long start, std::vector<float>& z_l,
+                                 std::vector<float>& z_g, std::uint32_t window_frames = 0) {
+    if (start < 0) return prep_fail("negative window start");
+    feature_poses fp;
+    prep_result pr = poses_of_features(m, f, fp);
+    if (!pr) return pr;
+    const std::size_t T = f.frames;
+    const std::uint32_t s = static_cast<std::uint32_t>(static_cast<std::size_t>(start) < T ? static_cast<std::size_t>(start) : T - 1);
+    std::vector<unsigned char> ws(encode_window_workspace_size_bytes(m));
+    z_l.assign(m.encoder(encoder_id::local).output_size, 0.0f);
+    z_g.assign(m.encoder(encoder_id::global).output_size, 0.0f);
+    const result r =
+        nemf::encode_window(m, fp.view(), s, z_l.data(), z_l.size(), z_g.data(), z_g.size(), ws.data(), ws.size(), window_frames);
+    if (!r) return prep_fail(r.message);
+    return prep_result();
 }
 
-// Blend weight of window frame u (0 .. W) of window `index` of `count`.
+// Window starts over a clip of T frames (see the top of the file; nemf::window_starts).
+inline std::vector<long long> window_starts(std::size_t T, std::uint32_t W, std::uint32_t stride) {
+    std::vector<std::uint32_t> s(nemf::window_count(T, W, stride));
+    nemf::window_starts(T, W, stride, s.data(), s.size());
+    return std::vector<long long>(s.begin(), s.end());
+}
+
+// Blend weight of window frame u (0 .. W) of window `index` of `count` (nemf::window_weight).
 inline double window_weight(double u, std::uint32_t W, std::size_t index, std::size_t count) noexcept {
-    const double half = 0.5 * W;
-    if ((index == 0 && u <= half) || (index + 1 == count && u >= half)) return 1.0;
-    if (u < 0.0 || u > W) return 0.0;
-    const double s = std::sin(3.14159265358979323846 * (u + 0.5) / W);
-    return s * s;
+    return nemf::window_weight(u, W, index, count);
 }
 
 struct reconstruct_options {
@@ -321,7 +378,7 @@ inline prep_result reconstruct(const model& m, const prepared_clip& in, double d
         idx.clear();
         wts.clear();
         for (std::size_t i = 0; i < N; ++i) {
-            const double u = static_cast<double>(i) / fps * model_fps - static_cast<double>(s0);
+            const double u = nemf::window_frame(i, fps, model_fps, static_cast<std::uint32_t>(s0));
             double w;
             if (opt.blend) {
                 w = window_weight(u, W, k, K);
