@@ -38,7 +38,7 @@ done
 /usr/bin/python3 -m nemf_tools.summary "$out"/validation/plain/*.json --label "plain: stride 64"
 /usr/bin/python3 -m nemf_tools.summary "$out"/validation/mirror_stride32/*.json --label "--mirror-average --stride 32"
 echo "   (the real-motion issue's goal: MPE <= 5 cm and MRE <= 8 deg)"
-echo "== sampling two new motions (z ~ N(0, I)) and interpolating 05_01 -> 06_02"
+echo "== sampling two new motions (z from the blob's PRIO prior, docs/samples.md) and interpolating 05_01 -> 06_02"
 "$nemf" sample "$model" -o "$out/sample_1.bvh" --seed 1 --fps 60
 "$nemf" sample "$model" -o "$out/sample_2.bvh" --seed 2 --fps 60
 "$nemf" interpolate "$model" "$data/05_01.bvh" "$data/06_02.bvh" -o "$out/interpolate_05_01_06_02.bvh" --steps 3

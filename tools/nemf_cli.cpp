@@ -266,7 +266,7 @@ int run_decode(const decode_args& args) {
         }
         bvh_clip bvh;
         if (!write_latent_bvh("decode", m, rec, bvh) || !write_clip("decode", bvh, out_path)) return 1;
-        std::printf("decoded %lld frames at %g fps into %s (BVH, %u joints, metres); decode %.4f ms per frame\n", frames, fps,
+        std::printf("decoded %lld frames at %g fps into %s (BVH, %u joints: the training skeleton's names, offsets and unit); decode %.4f ms per frame\n", frames, fps,
                     out_path.c_str(), a.num_joints, rec.decode_ms_total / double(frames));
         return 0;
     }
@@ -777,7 +777,7 @@ int run_sample(const sample_args& args) {
     }
     bvh_clip out;
     if (!write_latent_bvh("sample", m, rec, out) || !write_clip("sample", out, args.output)) return 1;
-    std::printf("sampled z ~ %s (seed %llu) into %s: %zu frames at %g fps, %u joints (metres); decode %.4f ms per frame\n",
+    std::printf("sampled z ~ %s (seed %llu) into %s: %zu frames at %g fps, %u joints (the training skeleton's names, offsets and unit); decode %.4f ms per frame\n",
                 use_prior ? "the blob's PRIO prior" : "N(0, I)", args.seed, args.output.c_str(), frames, fps, a.num_joints, rec.decode_ms_total / double(frames));
     return 0;
 }

@@ -39,7 +39,7 @@ run(TRUE ${NEMF} sample ${WORK}/prior.nemf -o ${WORK}/c.bvh --seed 5 --prior sta
 if(NOT last_out MATCHES "N\\(0, I\\)")
   message(FATAL_ERROR "nemf sample --prior standard does not say N(0, I)")
 endif()
-run(TRUE ${NEMF} sample ${default_model} -o ${WORK}/d.bvh --seed 5)
+run(TRUE ${NEMF} sample ${default_model} -o ${WORK}/d.bvh --seed 5 --prior standard)
 run(TRUE ${NEMF} sample ${WORK}/prior.nemf -o ${WORK}/e.bvh --seed 6)
 run(TRUE ${NEMF} sample ${WORK}/point.nemf -o ${WORK}/p1.bvh --seed 1)
 run(TRUE ${NEMF} sample ${WORK}/point.nemf -o ${WORK}/p2.bvh --seed 2)
@@ -56,7 +56,7 @@ function(same a b expect)
 endfunction()
 same(a.bvh b.bvh TRUE)    # deterministic per seed
 same(a.bvh c.bvh FALSE)   # the prior is used
-same(c.bvh d.bvh TRUE)    # --prior standard is the plain model's N(0, I)
+same(c.bvh d.bvh TRUE)    # --prior standard is N(0, I) whatever prior the blob carries
 same(a.bvh e.bvh FALSE)   # the seed matters
 same(p1.bvh p2.bvh TRUE)  # zero spread: z = mean whatever the seed
 same(p1.bvh a.bvh FALSE)
