@@ -4,7 +4,7 @@ import runpy
 import sys
 
 COMMANDS = ("blob", "blob_to_c", "calibrate", "convert", "encoder_golden", "export_onnx", "fit", "fixed", "golden",
-            "latent", "motion", "plot", "prior", "quantize", "renavigate", "rotation_errors", "soft_dtw", "strip", "summary", "train")
+            "latent", "maps", "motion", "plot", "prior", "quantize", "renavigate", "rotation_errors", "soft_dtw", "strip", "summary", "train")
 
 
 def main(argv=None):

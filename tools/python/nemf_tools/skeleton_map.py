@@ -17,15 +17,11 @@ A map is a small JSON object (models/maps/*.json; weights_format.md §11 stores 
     untwist         model joints whose half turns about their own bone the training clean-up may remove
 The root's local +z is taken as its forward axis (heading), as for both committed maps.
 
-    /usr/bin/python3 -m nemf_tools.skeleton_map check MAP.json [CLIP.bvh]
-    /usr/bin/python3 -m nemf_tools.skeleton_map set BLOB.nemf MAP.json -o OUT.nemf   (store the map as SMAP)
-    /usr/bin/python3 -m nemf_tools.skeleton_map show BLOB.nemf                      (print a blob's map)
+`nemf_tools.maps` is the command line (check a map against a clip, store it in a blob, show a blob's map).
 """
 
-import argparse
 import json
 import os
-import sys
 
 REPO = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", ".."))
 MAPS_DIR = os.path.join(REPO, "models", "maps")
@@ -132,60 +128,3 @@ def load(spec):
     except (UnicodeDecodeError, ValueError) as e:
         raise MapError("%s: not JSON: %s" % (path, e))
     return SkeletonMap(d, os.path.basename(path))
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="nemf_tools.skeleton_map", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("check", help="validate a map, and that a BVH clip has its joints")
-    c.add_argument("map")
-    c.add_argument("bvh", nargs="?")
-    st = sub.add_parser("set", help="write a copy of a blob with this map as its SMAP section (tensors unchanged)")
-    st.add_argument("blob")
-    st.add_argument("map")
-    st.add_argument("-o", "--output", required=True)
-    sh = sub.add_parser("show", help="print a blob's SMAP text")
-    sh.add_argument("blob")
-    a = ap.parse_args(argv)
-    from . import blob as nb
-    from . import motion as nm
-    if a.cmd in ("set", "show"):
-        try:
-            with open(a.blob, "rb") as f:
-                data = f.read()
-            info = nb.read_blob(data)
-            if a.cmd == "show":
-                if info["skeleton_map"] is None:
-                    print("error: %s has no SMAP section" % a.blob, file=sys.stderr)
-                    return 1
-                print(info["skeleton_map"])
-                return 0
-            m = load(a.map)
-            if info["skeleton"] is not None and list(info["skeleton"]["names"]) != m.model:
-                raise MapError("%s: its model joints are not the blob's SKEL joints" % a.map)
-            info["skeleton_map"] = m.text()
-            out = nb.rewrite_blob(info, [(e["name"], info["stored"][e["name"]]) for e in info["tensor_entries"]],
-                                  extra_sections=[(k.encode("latin-1"), bytes(memoryview(data)[o:o + n]))
-                                                  for k, (o, n, _) in sorted(info["unknown_sections"].items())])
-            with open(a.output, "wb") as f:
-                f.write(out)
-            print("%s: wrote %s with the map %s (%d bytes)" % (a.blob, a.output, m.name, len(out)))
-            return 0
-        except (OSError, MapError, nb.BlobError) as e:
-            print("error: %s" % e, file=sys.stderr)
-            return 1
-    try:
-        m = load(a.map)
-        if a.bvh:
-            p, _ = nm.prepare(nm.read_bvh(a.bvh), m)
-            print("%s: %d model joints found in %s (%d frames)" % (a.map, len(m.model), a.bvh, p.frames))
-        else:
-            print("%s: valid (%d model joints)" % (a.map, len(m.model)))
-    except (MapError, nm.BVHError, ValueError, OSError) as e:
-        print("error: %s" % e, file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
