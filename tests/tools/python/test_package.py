@@ -12,7 +12,7 @@ import tool_runner
 
 PACKAGE = Path(tool_runner.PACKAGE_ROOT) / "nemf_tools"
 MODULES = sorted(p.stem for p in PACKAGE.glob("*.py") if p.stem not in ("__init__", "__main__"))
-COMMANDS = ("blob", "blob_to_c", "calibrate", "convert", "encoder_golden", "export_onnx", "fit", "fixed", "golden",
+COMMANDS = ("blob", "blob_to_c", "calibrate", "convert", "direct", "encoder_golden", "export_onnx", "fit", "fixed", "golden",
             "latent", "maps", "motion", "plot", "prior", "quantize", "renavigate", "rotation_errors", "soft_dtw", "strip", "summary", "train")
 
 

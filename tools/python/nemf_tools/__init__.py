@@ -15,10 +15,11 @@ imports it back):
     soft_dtw        PyTorch reference of soft-DTW and its divergence (golden of include/nemf/soft_dtw.hpp)
     renavigate      PyTorch reference of the re-navigating energy (include/nemf/renavigate.hpp), timed solves
     fit             single-motion NeMF fitting: one clip as f(t), written as a single-motion blob
+    direct          the in-betweening encoders (LENM / GENM): z in one pass from a window's observed frames
 
 Commands, run from the repository root as ``PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.NAME``
 (or ``-m nemf_tools NAME``): blob, convert, quantize, calibrate, fixed, motion, latent, train, golden,
-encoder_golden, export_onnx, plot, summary, rotation_errors, blob_to_c, strip, soft_dtw, renavigate, fit. ``--help`` on each.
+encoder_golden, export_onnx, plot, summary, rotation_errors, blob_to_c, strip, soft_dtw, renavigate, fit, direct. ``--help`` on each.
 Shared flag meanings: ``--precision`` is always the storage precision of weight matrices
 (f32, f16, bf16, int16, int8); ``-o/--output`` a file written; ``--out-dir`` / ``--out`` a folder written.
 """

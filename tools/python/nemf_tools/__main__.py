@@ -3,7 +3,7 @@
 import runpy
 import sys
 
-COMMANDS = ("blob", "blob_to_c", "calibrate", "convert", "encoder_golden", "export_onnx", "fit", "fixed", "golden",
+COMMANDS = ("blob", "blob_to_c", "calibrate", "convert", "direct", "encoder_golden", "export_onnx", "fit", "fixed", "golden",
             "latent", "maps", "motion", "plot", "prior", "quantize", "renavigate", "rotation_errors", "soft_dtw", "strip", "summary", "train")
 
 

@@ -62,7 +62,8 @@ KIND_SMAP = b"SMAP"  # skeleton map (weights_format.md §11): JSON text
 SMAP_MAX_SIZE = 65536
 KIND_PRIO = b"PRIO"  # latent prior (weights_format.md §12)
 PRIO_HEADER_SIZE = 32
-KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT", KIND_SMAP, KIND_PRIO)
+KNOWN_KINDS = (KIND_ARCH, KIND_TENS, KIND_SKEL, b"NORM", b"LENC", b"GENC", b"ROOT", KIND_SMAP, KIND_PRIO, b"LENM",
+               b"GENM")
 
 MODEL_GENERATIVE = 1
 MODEL_SINGLE_MOTION = 2
@@ -114,6 +115,12 @@ _SKEL_HEADER = struct.Struct("<IIII")
 # Encoder programs (weights_format.md §7).
 KIND_LENC = b"LENC"
 KIND_GENC = b"GENC"
+# The in-betweening encoders (weights_format.md §13): LENC / GENC programs whose input has one more
+# channel, the last, the per-frame observed mask (1 observed, 0 hidden).
+KIND_LENM = b"LENM"
+KIND_GENM = b"GENM"
+ENCODER_KINDS = (KIND_LENC, KIND_GENC, KIND_LENM, KIND_GENM)
+INBETWEEN_OF = {KIND_LENM: KIND_LENC, KIND_GENM: KIND_GENC}  # masked encoder -> its plain encoder
 ENCODER_HEADER = struct.Struct("<8I")
 ENCODER_OP = struct.Struct("<5I4I2fI")
 assert ENCODER_HEADER.size == 32 and ENCODER_OP.size == 48
@@ -605,7 +612,7 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
     """Return the bytes of a blob. ``tensors``: list of (name, array-like) written as f32, or (name,
     StoredTensor), in the given order; version 3 when a layer stores its latent columns apart, else
     version 1 when every tensor is f32, else version 2.
-    ``encoders``: optional {b"LENC" | b"GENC": program} (see pack_encoder). ``extra_sections``: optional
+    ``encoders``: optional {b"LENC" | b"GENC" | b"LENM" | b"GENM": program} (see pack_encoder). ``extra_sections``: optional
     list of (FourCC bytes, content bytes) written after them with layout version 1 (the optional FXPT
     section of nemf_tools.fixed). ``skeleton_map``: optional JSON text of the SMAP section (§11). ``prior``:
     optional latent prior of the PRIO section (§12), the dict of pack_prior.
@@ -644,16 +651,21 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
         sections.append((KIND_SKEL, skel_bytes))
     tensor_index = {name: i for i, (name, _) in enumerate(tensors)}
     for kind in sorted((encoders or {}).keys()):
-        if kind not in (KIND_LENC, KIND_GENC):
+        if kind not in ENCODER_KINDS:
             raise BlobError("unknown encoder section %r" % kind)
+        plain = INBETWEEN_OF.get(kind)
+        if plain is not None:
+            if plain not in encoders:
+                raise BlobError("%s needs the %s section" % (kind.decode(), plain.decode()))
+            check_inbetween_shape(kind.decode(), encoders[kind], encoders[plain])
         sections.append((kind, pack_encoder(encoders[kind], tensor_index)))
     if smap_bytes is not None:
         sections.append((KIND_SMAP, smap_bytes))
     if prio_bytes is not None:
         sections.append((KIND_PRIO, prio_bytes))
     for kind, content in extra_sections or ():
-        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_LENC, KIND_GENC, KIND_SMAP,
-                                      KIND_PRIO) or not content:
+        if len(kind) != 4 or kind in (KIND_ARCH, KIND_TENS, KIND_SKEL, KIND_SMAP, KIND_PRIO) + ENCODER_KINDS \
+                or not content:
             raise BlobError("extra section %r: need a new FourCC and non-empty content" % (kind,))
         sections.append((bytes(kind), bytes(content)))
     table_offset = HEADER_SIZE
@@ -700,11 +712,23 @@ def write_blob(arch, tensors, skeleton=None, encoders=None, extra_sections=None,
     return bytes(buf)
 
 
-def rewrite_blob(info, tensors, extra_sections=None, prior=False):
+def check_inbetween_shape(label, prog, plain):
+    """The §13 rule: an in-betweening encoder (LENM / GENM) takes its plain encoder's input_frames and
+    input_channels + 1 channels (the mask last) and has its output_size (BlobError)."""
+    if (prog["input_channels"] != plain["input_channels"] + 1 or prog["input_frames"] != plain["input_frames"]
+            or prog["output_size"] != plain["output_size"]):
+        raise BlobError("%s: input %d x %d frames -> %d differs from its plain encoder's %d + 1 x %d -> %d" % (
+            label, prog["input_channels"], prog["input_frames"], prog["output_size"], plain["input_channels"],
+            plain["input_frames"], plain["output_size"]))
+
+
+def rewrite_blob(info, tensors, extra_sections=None, prior=False, add_encoders=None):
     """A blob with the architecture, skeleton, encoder programs, skeleton map and (unless ``prior`` is given:
     a pack_prior dict, or None for no PRIO section) latent prior of ``info`` (a read_blob dict) and the
     given tensors (same names, any storage) and extra sections: what tools that re-store a blob's tensors
-    (nemf_tools.quantize) or add a section (nemf_tools.fixed) write."""
+    (nemf_tools.quantize) or add a section (nemf_tools.fixed) write. ``add_encoders``: optional
+    {kind: program with tensor names} added to (or replacing) the blob's encoder programs (nemf_tools.direct
+    adds LENM / GENM; their tensors must be among ``tensors``)."""
     entries = info["tensor_entries"]
 
     def name_of(i):
@@ -719,6 +743,7 @@ def rewrite_blob(info, tensors, extra_sections=None, prior=False):
             "ops": [{"op": op["op"], "src": op["src"], "dst": op["dst"], "weight": name_of(op["weight"]),
                      "bias": name_of(op["bias"]), "p": op["p"], "f": op["f"]} for op in prog["ops"]],
         }
+    encoders.update(add_encoders or {})
     skel = info["skeleton"]
     if skel is not None:
         skel = dict(skel, offsets=[[float(v) for v in o] for o in skel["offsets"]])
@@ -991,7 +1016,7 @@ def read_blob(data, check_crc=True, check_padding=True):
         check_skeleton({"names": names, "parents": parents, "offsets": offsets.tolist(), "up": "xyz"[up]}, J)
 
     encoders = {}
-    for kind in (KIND_LENC, KIND_GENC):
+    for kind in ENCODER_KINDS:
         if kind in sections:
             eoff, esize = sections[kind]
             encoders[kind.decode()] = unpack_encoder(bytes(mv[eoff:eoff + esize]))
@@ -1001,6 +1026,12 @@ def read_blob(data, check_crc=True, check_padding=True):
                 if ref != NO_TENSOR and ref < len(entries) and entries[ref]["dtype"] != DTYPE_F32:
                     raise BlobError("%s refers to tensor %r, which is %s; encoder tensors must be f32"
                                     % (kind.decode(), entries[ref]["name"], DTYPE_NAMES[entries[ref]["dtype"]]))
+
+    for kind, plain in INBETWEEN_OF.items():
+        if kind.decode() in encoders:
+            if plain.decode() not in encoders:
+                raise BlobError("%s needs the %s section" % (kind.decode(), plain.decode()))
+            check_inbetween_shape(kind.decode(), encoders[kind.decode()], encoders[plain.decode()])
 
     skeleton_map = None
     if KIND_SMAP in sections:
