@@ -224,7 +224,10 @@ enum class encoder_op : std::uint32_t {
     linear_out = 10,
 };
 
-enum class encoder_id : std::uint32_t { local = 0, global = 1 };
+// local / global: the LENC / GENC encoders (weights_format.md §7); inbetween_local / inbetween_global: the
+// in-betweening encoders LENM / GENM (§13), whose input is their plain encoder's plus a last channel, the
+// per-frame observed mask (1 observed, 0 hidden).
+enum class encoder_id : std::uint32_t { local = 0, global = 1, inbetween_local = 2, inbetween_global = 3 };
 
 // One op, resolved: pointers into the blob and the shapes validation derived.
 struct encoder_op_info {
@@ -319,9 +322,15 @@ public:
     nemf::dtype weight_precision() const noexcept { return weight_dtype_; }
     bool mixed_weight_precision() const noexcept { return mixed_dtype_; }
 
-    // The encoder program that maps a feature window to z_l (local) or z_g (global); check .present.
+    // The encoder program that maps a feature window to z_l (local, inbetween_local) or z_g (global,
+    // inbetween_global); check .present (an out-of-range id gives a program that is not present).
     const encoder_program& encoder(encoder_id id) const noexcept {
-        return id == encoder_id::local ? local_encoder_ : global_encoder_;
+        const auto i = static_cast<std::uint32_t>(id);
+        return i < 4 ? encoders_[i] : encoders_[4];
+    }
+    // Whether the model has both in-betweening encoders (LENM and GENM, weights_format.md §13).
+    bool has_inbetween_encoders() const noexcept {
+        return encoders_[2].present && encoders_[3].present;
     }
 
     // The integer-only decoder's parameters (fixed_point.hpp); check has_fixed_point().
@@ -373,8 +382,7 @@ private:
     const char* skeleton_map_ = nullptr;
     std::size_t skeleton_map_size_ = 0;
     prior_view prior_{};
-    encoder_program local_encoder_{};
-    encoder_program global_encoder_{};
+    encoder_program encoders_[5]{};  // by encoder_id; [4] stays absent (what an out-of-range id gets)
     fixed_program fixed_{};
     static void reset(model& m) noexcept;  // m = a default (invalid) model, built in place
     friend struct detail::encoder_reader;  // reads the tensor table to resolve encoder ops

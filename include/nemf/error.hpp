@@ -49,7 +49,7 @@ enum class status : std::uint32_t {
     non_finite_input,        // t or z is NaN or infinite
     non_finite_output,       // the network produced NaN or infinity (weights out of range)
     bad_argument,            // another argument out of range
-    bad_encoder,             // LENC / GENC encoder program malformed
+    bad_encoder,             // LENC / GENC / LENM / GENM encoder program malformed
     bad_fixed_point,         // FXPT (integer-only decoder) section malformed
     bad_prior,               // PRIO (latent prior) section malformed
 };

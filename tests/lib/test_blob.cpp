@@ -642,3 +642,106 @@ TEST_CASE("PRIO: the latent prior is exposed as stored; each malformed field get
     CHECK(r);
     CHECK(std::string(nemf::status_name(nemf::status::bad_prior)) == "bad_prior");
 }
+
+TEST_CASE("LENM / GENM: the in-betweening encoders are read like LENC / GENC with the mask channel; bad ones get bad_encoder") {
+    // tests/fixtures/small_v1_inbetween.nemf: small_v1.nemf with tiny LENC (6 channels), GENC (3), LENM (7),
+    // GENM (4) over 16 frames, and under the unknown FourCC XENM (skipped by the library) a valid 8-channel
+    // program to z_l, swapped in below as a LENM that does not fit LENC (tests/fixtures/README.md).
+    const aligned_buffer good = load_fixture("small_v1_inbetween.nemf");
+    nemf::model m;
+    REQUIRE(nemf::model::create(good.data(), good.size(), m));
+    REQUIRE(m.has_inbetween_encoders());
+    using nemf::encoder_id;
+    const nemf::encoder_program &lenc = m.encoder(encoder_id::local), &genc = m.encoder(encoder_id::global);
+    const nemf::encoder_program &lenm = m.encoder(encoder_id::inbetween_local), &genm = m.encoder(encoder_id::inbetween_global);
+    REQUIRE((lenc.present && genc.present && lenm.present && genm.present));
+    CHECK(lenm.input_channels == lenc.input_channels + 1);
+    CHECK(genm.input_channels == genc.input_channels + 1);
+    CHECK(lenm.input_channels == 7);
+    CHECK(lenm.input_frames == lenc.input_frames);
+    CHECK(lenm.output_size == m.arch().z_l_size);
+    CHECK(genm.output_size == m.arch().z_g_size);
+    CHECK(!m.encoder(static_cast<encoder_id>(7)).present);
+    // A blob without the sections has none.
+    const aligned_buffer plain = load_fixture("small_v1.nemf");
+    nemf::model p;
+    REQUIRE(nemf::model::create(plain.data(), plain.size(), p));
+    CHECK(!p.has_inbetween_encoders());
+    CHECK(!p.encoder(encoder_id::inbetween_local).present);
+    // The same encoders through the same encode() call: a finite latent.
+    std::vector<float> x(std::size_t{lenm.input_channels} * lenm.input_frames, 0.25f), z(lenm.output_size);
+    std::vector<unsigned char> ws(nemf::encoder_workspace_size_bytes(m, encoder_id::inbetween_local));
+    REQUIRE(!ws.empty());
+    REQUIRE(nemf::encode(m, encoder_id::inbetween_local, x.data(), x.size(), ws.data(), ws.size(), z.data()) ==
+            nemf::status::ok);
+    for (float v : z) CHECK(std::isfinite(v));
+
+    // Section table entries by kind.
+    auto entry_of = [&](const aligned_buffer& b, std::uint32_t kind) -> std::uint64_t {
+        for (std::uint32_t i = 0; i < get_u32(b.data() + 28); ++i) {
+            const std::uint64_t e = get_u64(b.data() + 32) + 32 * std::uint64_t(i);
+            if (get_u32(b.data() + e) == kind) return e;
+        }
+        return 0;
+    };
+    const std::uint32_t k_lenm = nemf::blob_layout::kind_inbetween_local_encoder;
+    const std::uint32_t k_xenm = nemf::blob_layout::fourcc('X', 'E', 'N', 'M');
+    const std::uint32_t k_lenc = nemf::blob_layout::kind_local_encoder;
+    REQUIRE(entry_of(good, k_lenm) != 0);
+    REQUIRE(entry_of(good, k_xenm) != 0);
+    const std::uint64_t lenm_off = section_offset(good, k_lenm);
+
+    // A valid program whose input is not LENC's + 1 channels.
+    nemf::result r = edited(good, [&](aligned_buffer& b) {
+        put_u32(b.data() + entry_of(good, k_lenm), nemf::blob_layout::fourcc('Y', 'E', 'N', 'M'));
+        put_u32(b.data() + entry_of(good, k_xenm), k_lenm);
+    });
+    CHECK(r.code == nemf::status::bad_encoder);
+    CHECK(contains(r, "LENM: input 8 channels x 16 frames is not its plain encoder's 6 + 1 x 16"));
+    // Without its plain encoder.
+    r = edited(good, [&](aligned_buffer& b) { put_u32(b.data() + entry_of(good, k_lenc), nemf::blob_layout::fourcc('Z', 'E', 'N', 'C')); });
+    CHECK(r.code == nemf::status::bad_encoder);
+    CHECK(contains(r, "LENM: needs its plain encoder (LENC)"));
+    // The LENC / GENC validation applies: corrupted header fields and ops.
+    struct bad_case {
+        const char* what;
+        std::uint64_t at;
+        std::uint32_t value;
+        const char* message;
+    };
+    const bad_case cases[] = {
+        {"input channels", 0, 0, "LENM: input channels/frames out of range"},
+        {"num_buffers", 8, 99, "LENM: num_buffers out of range"},
+        {"num_ops", 12, 0, "LENM: num_ops out of range"},
+        {"output size", 16, m.arch().z_l_size + 1, "LENM: output_size"},
+        {"reserved", 28, 1, "LENM: reserved field is not zero"},
+        {"op 0 opcode", 32, 77, "LENM: op 0"},
+        {"op 0 weight index", 32 + 12, 100000, "LENM: op 0"},
+    };
+    for (const bad_case& c : cases) {
+        CAPTURE(c.what);
+        r = edited(good, [&](aligned_buffer& b) { put_u32(b.data() + lenm_off + c.at, c.value); });
+        CHECK(r.code == nemf::status::bad_encoder);
+        CHECK(contains(r, c.message));
+        // a failed create leaves no in-betweening encoder behind
+        aligned_buffer b = good;
+        put_u32(b.data() + lenm_off + c.at, c.value);
+        reseal(b);
+        nemf::model q;
+        REQUIRE(nemf::model::create(good.data(), good.size(), q));
+        CHECK(!nemf::model::create(b.data(), b.size(), q));
+        CHECK(!q.has_inbetween_encoders());
+    }
+    // Random corruption of the LENM bytes: rejected or still a valid model, never a crash.
+    std::mt19937 rng(22);
+    int refused = 0;
+    for (int i = 0; i < 2000; ++i) {
+        aligned_buffer b = good;
+        const std::uint64_t size = get_u64(b.data() + entry_of(good, k_lenm) + 16);
+        b.data()[lenm_off + rng() % size] ^= static_cast<unsigned char>(1u << (rng() % 8));
+        reseal(b);
+        nemf::model q;
+        if (!nemf::model::create(b.data(), b.size(), q)) ++refused;
+    }
+    CHECK(refused > 0);
+}

@@ -37,9 +37,13 @@ inline result model::create(const void* data, std::size_t size, model& out, cons
          detail::read_skeleton_map(s.skeleton_map, m.skeleton_map_, m.skeleton_map_size_, r)) &&
         (s.prior.data == nullptr || detail::read_prior(s.prior, m.arch_, m.prior_, r)) &&
         (s.encoders[0].data == nullptr ||
-         detail::read_encoder(s.encoders[0], tt, m.arch_.z_l_size, "LENC", m.local_encoder_, r)) &&
+         detail::read_encoder(s.encoders[0], tt, m.arch_.z_l_size, "LENC", m.encoders_[0], r)) &&
         (s.encoders[1].data == nullptr ||
-         detail::read_encoder(s.encoders[1], tt, m.arch_.z_g_size, "GENC", m.global_encoder_, r)) &&
+         detail::read_encoder(s.encoders[1], tt, m.arch_.z_g_size, "GENC", m.encoders_[1], r)) &&
+        (s.encoders[2].data == nullptr ||
+         detail::read_inbetween_encoder(s.encoders[2], tt, m.arch_.z_l_size, "LENM", m.encoders_[0], m.encoders_[2], r)) &&
+        (s.encoders[3].data == nullptr ||
+         detail::read_inbetween_encoder(s.encoders[3], tt, m.arch_.z_g_size, "GENM", m.encoders_[1], m.encoders_[3], r)) &&
         (s.fixed.data == nullptr ||
          detail::read_fixed_point(s.fixed, m.arch_, d.local_weights, d.global_weights, m.fixed_, r));
     if (!ok) {

@@ -257,6 +257,25 @@ inline bool read_encoder(section_span sec, const tensor_table& tt, std::uint32_t
     return true;
 }
 
+// An in-betweening encoder section (LENM / GENM, weights_format.md §13): an encoder program as read_encoder
+// reads it, whose input is its plain encoder's (`plain`, LENC / GENC, which must be present) plus one channel
+// (the observed mask, last) over the same frames.
+inline bool read_inbetween_encoder(section_span sec, const tensor_table& tt, std::uint32_t latent_size, const char* label,
+                                   const encoder_program& plain, encoder_program& prog, result& r) noexcept {
+    if (!plain.present)
+        return encoder_error(r, label).text("needs its plain encoder (").text(label[0] == 'L' ? "LENC" : "GENC")
+                   .text(")"),
+               false;
+    if (!read_encoder(sec, tt, latent_size, label, prog, r)) return false;
+    if (prog.input_channels != plain.input_channels + 1 || prog.input_frames != plain.input_frames) {
+        encoder_error(r, label).text("input ").num(prog.input_channels).text(" channels x ").num(prog.input_frames)
+            .text(" frames is not its plain encoder's ").num(plain.input_channels).text(" + 1 x ").num(plain.input_frames);
+        prog = encoder_program{};
+        return false;
+    }
+    return true;
+}
+
 // Resolves the ops of one of a model's encoder programs, in order, from the blob bytes create validated
 // (encode() uses it). next() repeats the op's validation, so bytes changed after create give false
 // (encode: status::invalid_model), never an out-of-bounds read.
@@ -269,7 +288,10 @@ struct encoder_reader {
 
     encoder_reader(const model& m, encoder_id id) noexcept
         : tt{m.bytes_, m.tensor_table_, m.tensor_count_}, prog(m.encoder(id)),
-          label(id == encoder_id::local ? "LENC" : "GENC") {
+          label(id == encoder_id::local            ? "LENC"
+                : id == encoder_id::global           ? "GENC"
+                : id == encoder_id::inbetween_local  ? "LENM"
+                                                     : "GENM") {
         sh.written[0] = true;  // buffer 0 holds the input window
         sh.channels[0] = prog.input_channels;
         sh.frames[0] = prog.input_frames;

@@ -35,7 +35,7 @@ struct section_span {
 };
 struct blob_sections {
     section_span arch, tensors, skeleton, fixed, skeleton_map, prior;
-    section_span encoders[2];  // LENC, GENC
+    section_span encoders[4];  // LENC, GENC, LENM, GENM
 };
 
 // The tensor table once read_tensor_table accepted it (weights_format.md §5).
@@ -175,6 +175,8 @@ inline bool read_section_table(const blob_header& h, blob_sections& out, result&
                               : kind == kind_skeleton       ? &out.skeleton
                               : kind == kind_local_encoder  ? &out.encoders[0]
                               : kind == kind_global_encoder ? &out.encoders[1]
+                              : kind == kind_inbetween_local_encoder  ? &out.encoders[2]
+                              : kind == kind_inbetween_global_encoder ? &out.encoders[3]
                               : kind == kind_fixed_point    ? &out.fixed
                               : kind == kind_skeleton_map   ? &out.skeleton_map
                               : kind == kind_prior          ? &out.prior
