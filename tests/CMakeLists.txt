@@ -93,7 +93,7 @@ set_tests_properties(field_golden_paper field_golden_single_motion PROPERTIES TI
 # Heap-allocation counting replaces malloc; sanitizers replace it too, so it runs in plain builds.
 if(NOT NEMF_SANITIZE)
   nemf_test(test_alloc)
-  add_test(NAME no_allocation_in_decode COMMAND test_alloc)
+  add_test(NAME no_allocation_in_decode COMMAND test_alloc "--test-case-exclude=direct*")
   if(NEMF_GENERATE_GOLDEN)
     set_tests_properties(no_allocation_in_decode PROPERTIES FIXTURES_REQUIRED golden_encoders)
   endif()

@@ -1,5 +1,6 @@
 // nemf: in-betweening — motion windows, observation masks, the classic baselines (SLERP,
 // inertialization) and the constraint step that makes any method's output honour its observed frames.
+// Also direct_latents: the in-betweening encoders' z from a window's observed frames (at the end).
 //
 // Conventions at this boundary: a motion window is frame-major caller memory at the model's frame
 // rate; rotation matrices are row-major float[9] acting on column vectors (v' = R v); local joint
@@ -15,6 +16,7 @@
 #include <cstdint>
 
 #include "nemf/error.hpp"
+#include "nemf/motion.hpp"
 
 namespace nemf {
 
@@ -161,7 +163,33 @@ inline result lock_feet(const std::uint8_t* observed, const std::int32_t* parent
                         const foot_joints* feet, std::uint32_t num_feet, const foot_lock_settings& st,
                         std::uint8_t* scratch, motion_span& motion) noexcept;
 
+// ---------------------------------------------------------------------------------------------
+// Direct in-betweening (issue #22): z = [z_l, z_g] in one pass from a window's observed frames, by the
+// in-betweening encoders LENM / GENM of a model that has them (weights_format.md §13; nemf_tools.direct
+// trains them). Conventions at this boundary are motion.hpp's pose_view: frame-major poses at the model's
+// fps on its skeleton, w-first unit quaternions (glm::quat, parent-relative; joint 0's the root's world
+// orientation), root translation in metres, y up (the 9-channel global input needs a y-up model).
+//
+// `window` holds frames 0 .. frames-1 of the window (frames <= the encoders' input_frames, normally the
+// model's clip length); `observed` frames bytes, non-zero = observed. Only the observed frames of
+// `window` are read and checked (finite, quaternion length >= 1e-3); the hidden ones may hold anything.
+// The call fills each hidden frame with the SLERP in-between of the observed frames around it
+// (slerp_inbetween's arithmetic on the quaternions: shortest-arc slerp in double, translation linear,
+// hold before the first / after the last observed frame), computes the plain encoders' features of the
+// filled window (encoder_features, start 0; frames past `frames` repeat the last), appends the mask
+// channel (1 observed, 0 hidden; 0 on frames past `frames`) and runs LENM and GENM: z_l (z_l_size
+// floats) and z_g (z_g_size floats), z = mu. Decode them (decode_window) and apply honour_constraints
+// for an in-between whose observed frames are exact.
+// Errors (a result with a message; nothing allocated or thrown): a model without LENM / GENM, a mask with
+// no observed frame or only one, a window longer than the encoders take, the pose_view's joints not the
+// model's, bad observed values, z sizes, a workspace below direct_latents_workspace_size_bytes.
+inline std::size_t direct_latents_workspace_size_bytes(const model& m) noexcept;  // 0: the model has no LENM / GENM
+inline result direct_latents(const model& m, const pose_view& window, const std::uint8_t* observed, float* z_l,
+                             std::size_t z_l_size, float* z_g, std::size_t z_g_size, void* workspace,
+                             std::size_t workspace_bytes) noexcept;
+
 }  // namespace nemf
 
 #include "nemf/detail/inbetween_impl.hpp"
 #include "nemf/detail/foot_lock.hpp"
+#include "nemf/detail/direct_impl.hpp"

@@ -14,6 +14,7 @@
 #include "nemf/nemf.hpp"
 #include "nemf/solver.hpp"
 #include "nemf/renavigate.hpp"
+#include "nemf/inbetween.hpp"
 #include "test_support.hpp"
 #include "decode_support.hpp"
 
@@ -312,6 +313,51 @@ TEST_CASE("the motion front end (encoder_features, encode_window, the window sam
     CHECK(a.ok());
     CHECK(b.ok());
     CHECK(c.code == nemf::status::bad_argument);
+    CHECK(during == 0);
+}
+
+TEST_CASE("direct: direct_latents (the in-betweening encoders) makes no heap allocation") {
+    // The model with LENM / GENM that tests/lib/inbetween_tests.cmake makes (nemf_tools.direct on the shipped model).
+    const char* dir = std::getenv("NEMF_DIRECT_WORK");
+    REQUIRE_MESSAGE(dir != nullptr, "NEMF_DIRECT_WORK is not set (run through ctest: no_allocation_in_direct)");
+    nemf_test::aligned_buffer bytes;
+    REQUIRE(nemf_test::read_file(std::string(dir) + "/model.nemf", bytes));
+    nemf::model m;
+    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+    REQUIRE(m.has_inbetween_encoders());
+    const std::uint32_t J = m.arch().num_joints, T = 128;
+    std::vector<glm::quat> q(std::size_t{T} * J);
+    std::vector<glm::vec3> tr(T);
+    std::vector<std::uint8_t> observed(T, 1);
+    for (std::uint32_t t = 49; t < 79; ++t) observed[t] = 0;
+    for (std::uint32_t t = 0; t < T; ++t) {
+        for (std::uint32_t j = 0; j < J; ++j) {
+            const float a = 0.01f * static_cast<float>(t + j);
+            glm::quat& x = q[std::size_t{t} * J + j];
+            x.w = std::cos(a);
+            x.x = 0.0f;
+            x.y = std::sin(a);
+            x.z = 0.0f;
+        }
+        tr[t] = glm::vec3(0.0f, 0.9f, 0.05f * static_cast<float>(t));
+    }
+    nemf::pose_view v;
+    v.frames = T;
+    v.joints = J;
+    v.local_rotations = q.data();
+    v.root_translations = tr.data();
+    std::vector<float> zl(m.arch().z_l_size), zg(m.arch().z_g_size);
+    nemf_test::aligned_buffer ws(nemf::direct_latents_workspace_size_bytes(m));
+    std::vector<std::uint8_t> one(T, 0);
+    one[3] = 1;
+
+    const long before = g_allocations.load();
+    const nemf::result a = nemf::direct_latents(m, v, observed.data(), zl.data(), zl.size(), zg.data(), zg.size(), ws.data(), ws.size());
+    const nemf::result b = nemf::direct_latents(m, v, one.data(), zl.data(), zl.size(), zg.data(), zg.size(), ws.data(), ws.size());
+    const long during = g_allocations.load() - before;
+    CHECK(a.ok());
+    CHECK(b.code == nemf::status::bad_argument);
+    CHECK(std::isfinite(zl[0]));
     CHECK(during == 0);
 }
 

@@ -236,11 +236,73 @@ def write_blob(blob_path, raw, direct, out_path):
     return len(out)
 
 
+GOLDEN_MAGIC = b"NDGZ"
+
+
+def write_golden(args):
+    """--golden FILE: one window of a clip, a mask and the PyTorch z of the blob's in-betweening encoders, for
+    tests/lib/test_inbetween.cpp (nemf::direct_latents against this module). Little-endian: magic NDGZ, u32
+    frames F, joints J, z_l size, z_g size; then f32 arrays: mask (F, 1 observed / 0 hidden), the local
+    rotations as w-first unit quaternions (F x J x 4; joint 0 = the root's world orientation, others
+    parent-relative: motion.hpp's pose_view), root translations (F x 3, metres, y up), the clip's own
+    skeleton offsets (J x 3, metres), z_l, z_g."""
+    args.init_blob = args.blob
+    tensors, sk = nt.read_init_blob(args)
+    info = nb.read_blob(open(args.blob, "rb").read())
+    if "LENM" not in info["encoders"] or "GENM" not in info["encoders"]:
+        sys.exit("nemf_tools.direct: %s has no LENM / GENM" % args.blob)
+    torch.set_num_threads(args.threads)
+    smap = nsm.SkeletonMap(json.loads(info["skeleton_map"]), args.blob) if info["skeleton_map"] else nsm.load("cmu")
+    clips = nt.load_clips(args.data, [args.clip], smap=smap)
+    poses, f = clips[args.clip]
+    skeleton = {"names": list(sk["names"]), "parents": list(sk["parents"]),
+                "offsets": np.asarray(sk["offsets"], dtype=np.float64).tolist()}
+    T = f["pos"].shape[0]
+    cut = {k: v[args.first_frame:args.first_frame + WINDOW] for k, v in f.items()
+           if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == T}
+    win = nt.WindowSet({"w": (poses, cut)},
+                       ["w"], WINDOW, args.global_input, parents=skeleton["parents"])
+    if len(win) != 1:
+        sys.exit("nemf_tools.direct: clip %s has no %d frames from frame %d" % (args.clip, WINDOW, args.first_frame))
+    d = Direct(args, tensors, skeleton)
+    sd = {k: torch.tensor(np.asarray(v, dtype=np.float32)) for k, v in info["tensors"].items()}
+    for enc, prefix in ((d.lenm, "lenm."), (d.genm, "genm.")):  # the blob's LENM / GENM weights
+        state = enc.state_dict()
+        for k in state:
+            if not k.startswith("logvar."):
+                state[k] = sd[prefix + k].reshape(state[k].shape)
+        enc.load_state_dict(state)
+    d.modes(False)
+    obs = torch.zeros(WINDOW, dtype=torch.bool)
+    if args.every:
+        obs[0::args.every] = True
+        obs[-1] = True
+    else:
+        obs[:] = True
+        e = (WINDOW - args.gap) // 2
+        obs[e:e + args.gap] = False
+    b = win.batch(torch.arange(1))
+    with torch.no_grad():
+        z_l, z_g = d.encode(b, obs.unsqueeze(0))
+    rot = torch.tensor(f["rotmat"][args.first_frame:args.first_frame + WINDOW], dtype=torch.float64)
+    rot[:, 0] = nt.six_to_mat(torch.tensor(f["root_orient"][args.first_frame:args.first_frame + WINDOW]))
+    q = nt.mat_to_quat(rot)
+    trans = f["trans"][args.first_frame:args.first_frame + WINDOW]
+    J = rot.shape[1]
+    with open(args.golden, "wb") as out:
+        out.write(GOLDEN_MAGIC + np.array([WINDOW, J, z_l.shape[1], z_g.shape[1]], dtype="<u4").tobytes())
+        for arr in (obs.double().numpy(), q.numpy(), trans, np.asarray(poses.offsets), z_l[0].numpy(), z_g[0].numpy()):
+            out.write(np.ascontiguousarray(arr, dtype="<f4").tobytes())
+    print("wrote %s: %s frames %d..%d, %d observed" % (args.golden, args.clip, args.first_frame,
+                                                        args.first_frame + WINDOW - 1, int(obs.sum())))
+    return 0
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="nemf_tools.direct", description=__doc__.splitlines()[0])
     p.add_argument("--blob", default=os.path.join(nt.REPO, "models", "default.nemf"),
                    help="the converted model (f32 .nemf with both encoders, their statistics and a skeleton)")
-    p.add_argument("--out", required=True, help="output folder (model.nemf, direct_report.json, loss_log.csv)")
+    p.add_argument("--out", help="output folder (model.nemf, direct_report.json, loss_log.csv); required unless --golden")
     p.add_argument("--data", default=os.path.join(nt.REPO, "..", "shared", "data", "mocap", "cmu_mb"),
                    help="folder of BVH clips (subfolders included)")
     p.add_argument("--skeleton-map", default="", metavar="MAP",
@@ -259,7 +321,18 @@ def main(argv=None):
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="three training clips, one validation clip (tests)")
+    p.add_argument("--golden", default="", metavar="FILE",
+                   help="no training: write one window of --clip, its mask (--gap or --every) and the PyTorch z of the "
+                        "blob's LENM / GENM to FILE (the golden of tests/lib/test_inbetween.cpp)")
+    p.add_argument("--clip", default="05_01", help="with --golden: the clip (under --data, without .bvh)")
+    p.add_argument("--first-frame", type=int, default=0, help="with --golden: the window's first frame")
+    p.add_argument("--gap", type=int, default=30, help="with --golden: hide the middle GAP frames")
+    p.add_argument("--every", type=int, default=0, help="with --golden: keyframes every K frames instead of a gap")
     args = p.parse_args(argv)
+    if args.golden:
+        return write_golden(args)
+    if not args.out:
+        p.error("--out is required for training")
 
     args.init_blob = args.blob
     tensors, sk = nt.read_init_blob(args)  # sets hidden, z sizes, encoder_channels, global_input
