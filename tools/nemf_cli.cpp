@@ -4,7 +4,8 @@
 //   nemf reconstruct MODEL IN.bvh -o OUT.bvh [--fps F] [--stride K] [--refine N] [--mirror-average] [--report R.json]
 //   nemf sample MODEL -o OUT.bvh [--seed S] [--fps F] [--seconds S] [--prior auto|standard]
 //   nemf interpolate MODEL A.bvh B.bvh -o OUT.bvh [--steps N] [--fps F]
-//   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|slerp|inertialization]
+//   nemf inbetween MODEL IN.bvh -o OUT.bvh (--gap N | --every K) [--method nemf|direct|slerp|inertialization]
+//                  [--no-warm-start]
 //                  [--iters N] [--start SECONDS] [--frames W] [--report R.json] [--lock-feet] [--mirror-average]
 //                  [--time-shifts N] [--shift-frames S]
 //   nemf renavigate MODEL REF.bvh -o OUT.bvh (--path PATH.json | --line METRES | --circle RADIUS | --sine A,P)
@@ -862,6 +863,7 @@ struct inbetween_args {
     unsigned frames = 0;  // 0: the model's clip length
     bool lock_feet = false, no_lock_feet = false;            // default: on for nemf, off for the baselines
     bool mirror_average = false, no_mirror_average = false;  // default: on for nemf when the skeleton map has a mirror
+    bool no_warm_start = false;  // nemf: start from the plain encoders even when the model has LENM / GENM
     unsigned time_shifts = 3;     // nemf: views shifted in time by 0, +S, -S, ... frames, averaged
     unsigned shift_frames = 24;   // S
 };
@@ -874,7 +876,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     }
     inbetween_method method;
     if (!parse_method(args.method, method)) {
-        std::cerr << "nemf inbetween: --method must be nemf, slerp or inertialization (got '" << args.method << "')\n";
+        std::cerr << "nemf inbetween: --method must be nemf, direct, slerp or inertialization (got '" << args.method << "')\n";
         return 2;
     }
     if (!std::isfinite(args.start) || args.start < 0.0) {
@@ -884,6 +886,16 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     blob_file f;
     nemf::model m;
     if (!load_model("inbetween", args.model, f, m)) return 1;
+    if (method == inbetween_method::direct && !m.has_inbetween_encoders()) {
+        std::cerr << "nemf inbetween: --method direct: " << args.model
+                  << " has no in-betweening encoders (LENM, GENM; weights_format.md section 13); make them with "
+                     "PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct --blob " << args.model << " --out DIR\n";
+        return 1;
+    }
+    if (method == inbetween_method::direct && (args.mirror_average || args.no_warm_start)) {
+        std::cerr << "nemf inbetween: --mirror-average and --no-warm-start apply to --method nemf only\n";
+        return 2;
+    }
     const nemf::architecture& a = m.arch();
     const std::uint32_t L = a.clip_length;
     const std::uint32_t W = args.frames ? args.frames : L;
@@ -920,7 +932,9 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     settings.method = method;
     settings.solver.max_iterations = args.iters;
     const bool is_nemf = method == inbetween_method::nemf;
-    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && is_nemf);
+    // feet locked by default for the learned methods (nemf, direct), not for the baselines
+    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && (is_nemf || method == inbetween_method::direct));
+    settings.warm_start = !args.no_warm_start;
     if (args.mirror_average && !prep.poses.skel.has_mirror) {
         std::cerr << "nemf inbetween: --mirror-average: the skeleton map '" << map.name << "' has no mirror plane\n";
         return 2;
@@ -1006,9 +1020,14 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         j["mask"] = mask;
         nlohmann::json solve;
         solve["total_ms"] = res.total_ms;
-        solve["definition"] = "wall time of the whole method on one thread: the baseline call, or for nemf SLERP + features "
-                              "+ encoders + solve_latents + decode_window + honour_constraints";
+        solve["definition"] = "wall time of the whole method on one thread: the baseline call, for nemf SLERP + features "
+                              "+ encoders (or, warm-started, direct_latents) + solve_latents + decode_window + "
+                              "honour_constraints, for direct direct_latents + decode_window + honour_constraints; "
+                              "lock_feet included when on";
+        if (method == inbetween_method::direct) solve["direct_latents_ms"] = res.direct_ms;
         if (method == inbetween_method::nemf) {
+            solve["warm_start"] = res.warm_started;  // started from direct_latents' z (the model has LENM / GENM)
+            if (res.warm_started) solve["direct_latents_ms"] = res.direct_ms;
             solve["iterations_requested"] = args.iters;
             solve["iterations"] = res.report.iterations;
             solve["solve_latents_ms"] = res.solve_ms;
@@ -1353,14 +1372,20 @@ int main(int argc, char** argv) {
     auto* gap_opt = inb->add_option("--gap", ba.gap, "hide N frames e..e+N-1, e = (W - N) // 2")->check(CLI::PositiveNumber);
     auto* every_opt = inb->add_option("--every", ba.every, "observe frames 0, K, 2K, ... and the last")->check(CLI::PositiveNumber);
     gap_opt->excludes(every_opt);
-    inb->add_option("--method", ba.method, "nemf (default), slerp or inertialization");
+    inb->add_option("--method", ba.method,
+                    "nemf (default), direct (the in-betweening encoders' z, no iterations; needs LENM / GENM), slerp or "
+                    "inertialization");
+    inb->add_flag("--no-warm-start", ba.no_warm_start,
+                  "nemf: start the solver from the plain encoders on the SLERP in-between even when the model has the "
+                  "in-betweening encoders (default: from their z)");
     inb->add_option("--iters", ba.iters, "Adam iterations per solve for nemf (default 25; 0: encoder initialisation only)")
         ->check(CLI::Range(0u, 100000u));
     inb->add_option("--start", ba.start, "window start in seconds from the first frame kept (default 0)")->check(CLI::NonNegativeNumber);
     inb->add_option("--frames", ba.frames, "window length W (default and maximum: the model's clip length)")->check(CLI::PositiveNumber);
     inb->add_option("--report", ba.report, "JSON report: energy per iteration, solve time, hidden-frame errors");
     auto* ib_lock = inb->add_flag("--lock-feet", ba.lock_feet,
-                                  "hold feet in floor contact in place on the generated frames (two-bone IK; default for nemf)");
+                                  "hold feet in floor contact in place on the generated frames (two-bone IK; default for nemf "
+                                  "and direct)");
     inb->add_flag("--no-lock-feet", ba.no_lock_feet, "leave the feet as the method made them (default for the baselines)")
         ->excludes(ib_lock);
     auto* ib_mirror = inb->add_flag("--mirror-average", ba.mirror_average,

@@ -38,6 +38,13 @@ if(NEMF_PYTHON_TESTS)
                        TIMEOUT 300)
   set_tests_properties(inbetween_direct PROPERTIES FIXTURES_REQUIRED "direct_model;direct_golden"
                        ENVIRONMENT NEMF_DIRECT_WORK=${NEMF_DIRECT_WORK})
+  if(TARGET nemf_cli AND TARGET nemf_motion)
+    add_test(NAME direct_cli
+             COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
+                     -DSHARED=${NEMF_SHARED_DIR} -DDIRECT=${NEMF_DIRECT_WORK}/model.nemf
+                     -DWORK=${CMAKE_CURRENT_BINARY_DIR}/direct_cli_work -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/direct_cli_test.cmake)
+    set_tests_properties(direct_cli PROPERTIES FIXTURES_REQUIRED direct_model TIMEOUT 600)
+  endif()
   if(TARGET test_alloc)
     add_test(NAME no_allocation_in_direct COMMAND test_alloc "--test-case=direct*")
     set_tests_properties(no_allocation_in_direct PROPERTIES FIXTURES_REQUIRED direct_model

@@ -1,5 +1,5 @@
 // nemf tools: the tool side of in-betweening: a W-frame window cut from a prepared CMU
-// clip, the three methods (slerp, inertialization, nemf) behind one call, the window as a BVH, and the
+// clip, the methods (slerp, inertialization, nemf, direct) behind one call, the window as a BVH, and the
 // LaFAN1 benchmark metrics (Harvey et al. 2020) plus foot skating (the authors' src/evaluation.py) on hidden frames.
 // Tool code: it allocates, never throws, does no file I/O.
 //
@@ -115,14 +115,18 @@ inline prep_result features_of_window(const skeleton& skel, const motion_window&
     return compute_features(s, out);
 }
 
-enum class inbetween_method { slerp, inertialization, nemf };
+enum class inbetween_method { slerp, inertialization, nemf, direct };
 inline const char* method_name(inbetween_method m) {
-    return m == inbetween_method::slerp ? "slerp" : (m == inbetween_method::inertialization ? "inertialization" : "nemf");
+    return m == inbetween_method::slerp             ? "slerp"
+           : m == inbetween_method::inertialization ? "inertialization"
+           : m == inbetween_method::direct          ? "direct"
+                                                    : "nemf";
 }
 inline bool parse_method(const std::string& s, inbetween_method& m) {
     if (s == "slerp") m = inbetween_method::slerp;
     else if (s == "inertialization") m = inbetween_method::inertialization;
     else if (s == "nemf") m = inbetween_method::nemf;
+    else if (s == "direct") m = inbetween_method::direct;
     else return false;
     return true;
 }
@@ -132,6 +136,10 @@ struct inbetween_settings {
     solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
     bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
     float slerp_blend = 0.0f;  // nemf: weight of the SLERP in-between mixed into the hidden frames (0: none)
+    // nemf: start the solver from the in-betweening encoders' z (nemf::direct_latents) when the model has
+    // LENM / GENM (weights_format.md §13); false, or a model without them: the plain encoders on the SLERP
+    // in-between's features.
+    bool warm_start = true;
     bool mirror_average = false;  // nemf: also in-between the window's mirror image and average it in (twice the cost)
     // nemf: in-between this many views of the window shifted in time by 0, +s, -s, +2s, -2s, ... frames
     // (s = time_shift_frames) and average them (run_inbetween); 1: the window alone.
@@ -170,6 +178,8 @@ struct inbetween_outcome {
     motion_window motion;       // the in-betweened window (observed frames = the target)
     double total_ms = 0.0;      // the whole method (nemf: SLERP + features + encode + solve + decode + constraints)
     double solve_ms = 0.0;      // solve_latents alone (nemf)
+    double direct_ms = 0.0;     // nemf::direct_latents alone (direct, and nemf when warm-started)
+    bool warm_started = false;  // nemf: the solver started from direct_latents' z
     solver_report report;       // nemf
     std::vector<float> energy;  // per iteration (nemf)
     std::vector<float> z_l, z_g;
@@ -211,6 +221,56 @@ inline prep_result mirror_window(const motion_window& in, const skeleton& skel, 
     motion_span sp = out.span();
     const result fr = motion_positions(k.parents.data(), k.offsets.data(), sp);
     if (!fr) return prep_fail(std::string("mirror_window: ") + fr.message);
+    return prep_result();
+}
+
+// The window's poses as motion.hpp's pose_view takes them (w-first unit quaternions, joint 0 the root's world
+// orientation, root translation in metres), in `q` / `t`.
+inline nemf::pose_view window_poses(const motion_window& w, const fk_skeleton& k, std::vector<glm::quat>& q,
+                                    std::vector<glm::vec3>& t) {
+    const std::size_t J = w.joints;
+    q.assign(std::size_t{w.frames} * J, glm::quat());
+    t.assign(w.frames, glm::vec3(0.0f));
+    for (std::size_t f = 0; f < w.frames; ++f) {
+        for (std::size_t j = 0; j < J; ++j) {
+            const float* R = j == 0 ? &w.root_rot[f * 9] : &w.local_rot[(f * J + j) * 9];
+            float wxyz[4];
+            rot::quat_from_matrix(R, wxyz);
+            glm::quat& g = q[f * J + j];
+            g.w = wxyz[0];
+            g.x = wxyz[1];
+            g.y = wxyz[2];
+            g.z = wxyz[3];
+        }
+        t[f] = glm::vec3(w.trans[f * 3], w.trans[f * 3 + 1], w.trans[f * 3 + 2]);
+    }
+    nemf::pose_view v;
+    v.frames = w.frames;
+    v.joints = w.joints;
+    v.local_rotations = q.data();
+    v.root_translations = t.data();
+    v.offsets = k.offsets.data();
+    return v;
+}
+
+// nemf::direct_latents on the window's observed frames (the clip's own bone offsets): out.z_l / out.z_g.
+inline prep_result direct_z(const model& m, const motion_window& target, const std::vector<std::uint8_t>& observed,
+                            const fk_skeleton& k, inbetween_outcome& out) {
+    if (!m.has_inbetween_encoders())
+        return prep_fail("the model has no in-betweening encoders (LENM, GENM; weights_format.md section 13): "
+                         "make them with nemf_tools.direct");
+    std::vector<glm::quat> q;
+    std::vector<glm::vec3> t;
+    const nemf::pose_view v = window_poses(target, k, q, t);
+    aligned_bytes ws;
+    ws.resize(direct_latents_workspace_size_bytes(m));
+    out.z_l.assign(m.arch().z_l_size, 0.0f);
+    out.z_g.assign(m.arch().z_g_size, 0.0f);
+    const auto t0 = std::chrono::steady_clock::now();
+    const result r = direct_latents(m, v, observed.data(), out.z_l.data(), out.z_l.size(), out.z_g.data(), out.z_g.size(),
+                                    ws.data, ws.size);
+    out.direct_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (!r) return prep_fail(std::string("direct_latents: ") + r.message);
     return prep_result();
 }
 
@@ -333,6 +393,27 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         out.total_ms = impl::ms_since(t0);
         return prep_result();
     }
+    if (settings.method == inbetween_method::direct) {
+        // The in-betweening encoders' z -> decode_window -> honour_constraints (-> lock_feet): no iterations.
+        prep_result pr = direct_z(m, target, observed, k, out);
+        if (!pr) return pr;
+        std::uint32_t anchor_frame = 0;
+        while (anchor_frame < target.frames && !observed[anchor_frame]) ++anchor_frame;
+        const float* anchor = &target.trans[std::size_t{anchor_frame} * 3];
+        aligned_bytes& dw = scratch.decode;
+        dw.resize(decode_window_size_bytes(m, target.frames));
+        if (dw.size == 0) return prep_fail("decode_window_size_bytes is 0 for this model and window");
+        result r = decode_window(m, out.z_l.data(), out.z_g.data(), anchor_frame, anchor, dw.data, dw.size, span);
+        if (!r) return prep_fail(std::string("decode_window: ") + r.message);
+        r = honour_constraints(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
+        if (!r) return prep_fail(std::string("honour_constraints: ") + r.message);
+        if (settings.lock_feet) {
+            pr = lock_cmu_feet(skel, observed, out.motion);
+            if (!pr) return pr;
+        }
+        out.total_ms = impl::ms_since(t0);
+        return prep_result();
+    }
     // nemf
     if (settings.time_shift_views > 1) return run_time_shifted(m, skel, target, observed, settings, out, scratch);
     if (settings.mirror_average) {
@@ -374,11 +455,18 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
     motion_span is = init.span();
     result r = slerp_inbetween(target.view(), observed.data(), is, k.parents.data(), k.offsets.data());
     if (!r) return prep_fail(std::string("slerp initialisation: ") + r.message);
-    motion_features f;
-    prep_result pr = features_of_window(skel, init, f);
-    if (!pr) return pr;
-    pr = encode_window(m, f, 0, out.z_l, out.z_g);
-    if (!pr) return pr;
+    prep_result pr;
+    if (settings.warm_start && m.has_inbetween_encoders()) {  // the solver starts from the direct z
+        pr = direct_z(m, target, observed, k, out);
+        if (!pr) return pr;
+        out.warm_started = true;
+    } else {
+        motion_features f;
+        pr = features_of_window(skel, init, f);
+        if (!pr) return pr;
+        pr = encode_window(m, f, 0, out.z_l, out.z_g);
+        if (!pr) return pr;
+    }
     solver_options opt = settings.solver;
     out.energy.assign(opt.max_iterations, 0.0f);
     opt.energy_log = out.energy.empty() ? nullptr : out.energy.data();
@@ -420,7 +508,10 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
 }  // namespace impl
 
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
-// nemf: SLERP in-between -> its features -> encoders (z = mu) -> solve_latents on the observed frames
+// direct: nemf::direct_latents (the in-betweening encoders LENM / GENM on the observed frames) -> decode_window
+// -> honour_constraints (-> lock_feet), no iterations; an error when the model lacks LENM / GENM.
+// nemf: SLERP in-between -> its features -> encoders (z = mu; with settings.warm_start and a model with
+// LENM / GENM: direct_latents' z instead) -> solve_latents on the observed frames
 // (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
 // the clip and the model do not pull on the rotations) -> decode_window (horizontal root anchored at the
 // first observed frame's target) -> honour_constraints. Output positions are FK over `skel`.
