@@ -4,7 +4,8 @@
 // (the authors' src/evaluation.py) and time per solve. JSON and a markdown table out; benchmarks/plot_inbetween.py draws it.
 //
 //   inbetween_eval --model models/default.nemf --data ../shared/data/mocap/cmu_mb
-//                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf] [--iters 600]
+//                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf,direct] [--iters 600]
+//                  [--no-warm-start]
 //                  [--stride 64] [--max-windows N] [--gaps 10,20,30] [--every 5,10,15,20]
 //                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--mirror-average]
 //                  [--time-shifts N] [--shift-frames S] [--slerp-blend W] [--json out.json] [--markdown out.md]
@@ -71,13 +72,15 @@ int main(int argc, char** argv) {
     std::vector<unsigned> gaps = {10, 20, 30}, intervals = {5, 10, 15, 20};
     nemf::energy_weights weights;
     float learning_rate = 0.1f, slerp_blend = 0.0f;
-    bool mirror_average = false;
+    bool mirror_average = false, no_warm_start = false;
     unsigned time_shifts = 1, shift_frames = 16;
     CLI::App app{"In-betweening evaluation on the validation clips (see the top of benchmarks/inbetween_eval.cpp)"};
     app.add_option("--model", model_path, "model blob");
     app.add_option("--data", data, "folder of the model's BVH clips (the names in --clips are relative to it)");
     app.add_option("--clips", clips_json, "training report naming validation_clips and train_clips");
-    app.add_option("--methods", methods, "slerp, inertialization, nemf")->delimiter(',');
+    app.add_option("--methods", methods, "slerp, inertialization, nemf, direct (needs LENM / GENM)")->delimiter(',');
+    app.add_flag("--no-warm-start", no_warm_start,
+                 "nemf: start from the plain encoders even when the model has LENM / GENM (default: from their z)");
     app.add_option("--iters", iters, "solver iterations (nemf)")->check(CLI::Range(0u, 1000000u));
     app.add_option("--stride", stride, "window stride in frames")->check(CLI::Range(1u, 100000u));
     app.add_option("--max-windows", max_windows, "at most this many windows per clip (0: all)");
@@ -114,6 +117,7 @@ int main(int argc, char** argv) {
         ms.push_back({m, lock, std::string(method_name(m)) + (nemf && mirror_average ? " mirror-average" : "") +
                                    (nemf && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
                                    (nemf && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
+                                   (nemf && no_warm_start ? " no-warm-start" : "") +
                                    (lock ? "+lock" : "")});
     }
     if (stride == 0) {
@@ -244,6 +248,7 @@ int main(int argc, char** argv) {
             is.mirror_average = mirror_average;
             is.time_shift_views = time_shifts;
             is.time_shift_frames = shift_frames;
+            is.warm_start = !no_warm_start;  // nemf: from the direct z when the model has LENM / GENM
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;
