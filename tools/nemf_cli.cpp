@@ -155,6 +155,15 @@ int run_info(const std::string& path) {
         else
             std::printf("%s none\n", which);
     }
+    // The in-betweening encoders (weights_format.md section 13), only when present.
+    for (nemf::encoder_id id : {nemf::encoder_id::inbetween_local, nemf::encoder_id::inbetween_global}) {
+        const nemf::encoder_program& e = m.encoder(id);
+        if (e.present)
+            std::printf("%s %u frames x %u features (the last: observed mask) -> %u (%u ops)\n",
+                        id == nemf::encoder_id::inbetween_local ? "in-betweening local encoder (LENM) "
+                                                                : "in-betweening global encoder (GENM)",
+                        e.input_frames, e.input_channels, e.output_size, e.num_ops);
+    }
     if (m.has_skeleton()) {
         const nemf::skeleton_view& s = m.skeleton();
         std::printf("skeleton       %u joints, up axis %c, root '%s'\n", s.num_joints, "xyz"[s.up_axis], s.joint_name(0));
