@@ -567,7 +567,13 @@ int run_reconstruct(const reconstruct_args& args) {
         fs["reconstruction_cm"] = met.foot_skating_cm;
         fs["input_cm"] = met.foot_skating_input_cm;
         fs["floor_height_m"] = prep.features.floor_height;
-        fs["definition"] = "foot skating as the authors' src/evaluation.py, with y up: feet LeftFoot, RightFoot, LeftToeBase, RightToeBase; v = horizontal (x, z) "
+        std::string feet_names;
+        {
+            std::vector<int> feet;
+            if (nemf::motion::skating_feet(prep.poses.skel, feet))
+                for (int k : feet) feet_names += (feet_names.empty() ? "" : ", ") + prep.poses.skel.names[static_cast<std::size_t>(k)];
+        }
+        fs["definition"] = "foot skating as the authors' src/evaluation.py, with y up: feet (the skeleton map's ankles and toes) " + feet_names + "; v = horizontal (x, z) "
                            "norm of estimate_linear_velocity(world position) * dt; h = y - floor (the input's 5th-percentile "
                            "toe height); contact h < 0.08 m (ankles) / 0.04 m (toes); s = v * (2 - 2^clamp(h/thr, 0, 1)) * "
                            "100 cm on contact, 0 elsewhere; mean over frames x feet; the mask in the feet's own order";

@@ -76,7 +76,7 @@ a, b = nm.read_bvh(sys.argv[1]), nm.read_bvh(sys.argv[2])
 step, offset, unit, frames = int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5]), sys.argv[6]
 pa, pb = nm.world_positions(nm.to_poses(a)), nm.world_positions(nm.to_poses(b))
 from nemf_tools import skeleton_map as sm
-names = [n for n in sm.load("cmu").source if n in a.names and n in b.names]
+names = [n for n in sm.load(sys.argv[8] if len(sys.argv) > 8 else "cmu").source if n in a.names and n in b.names]
 assert len(names) == 21, names
 ia, ib = [a.names.index(n) for n in names], [b.names.index(n) for n in names]
 rows = range(pa.shape[0]) if frames == "all" else [int(x) for x in frames.split(",")]
@@ -215,4 +215,20 @@ foreach(i 1 2 3 4 5 6 8 9)
 endforeach()
 if(EXISTS ${WORK}/bad7.json OR EXISTS ${WORK}/bad10.json)
   message(FATAL_ERROR "a failed encode wrote its output")
+endif()
+
+# The Bandai Namco model (models/bandai.nemf, its own map: other joint names, centimetres, no mirror) on one of
+# its validation takes (no T-pose): nemf inbetween with the defaults (time shifts, feet locked) keeps the
+# observed frames exact, and nemf renavigate's defaults run; both need the map's feet, not CMU's.
+set(bmodel ${SOURCE}/models/bandai.nemf)
+set(bclip ${SHARED}/data/mocap/bandai/dataset-1/dataset-1_walk_proud_001.bvh)
+if(EXISTS ${bmodel} AND EXISTS ${bclip})
+  run(TRUE ${NEMF} inbetween ${bmodel} ${bclip} -o ${WORK}/bandai_ib.bvh --gap 30)
+  if(NOT last_out MATCHES "with nemf")
+    message(FATAL_ERROR "nemf inbetween's default method is not nemf")
+  endif()
+  run(TRUE ${PYTHON} -c "${compare_py}" ${WORK}/bandai_ib.bvh ${bclip} 1 0 0.01 ${observed} 1e-5 bandai)
+  run(TRUE ${NEMF} renavigate ${bmodel} ${bclip} -o ${WORK}/bandai_rn.bvh --line 4)
+else()
+  message(STATUS "Bandai Namco case skipped: needs ${bmodel} and ${bclip}")
 endif()

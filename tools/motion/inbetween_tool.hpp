@@ -96,7 +96,7 @@ inline prep_result cut_window(const prepared_clip& in, long long first, std::uin
 
 // the authors' src/datasets/amass.py features of a window (as prepare_cmu computes them for a clip): the window becomes a
 // pose sequence over `skel` (root: its world rotation and translation; other joints: their local
-// rotation and OFFSET) and goes through compute_features. Used to encode a SLERP in-between (as the authors' src/application.py does).
+// rotation and OFFSET) and goes through compute_features with the options of skel's map. Used to encode a SLERP in-between (as the authors' src/application.py does).
 inline prep_result features_of_window(const skeleton& skel, const motion_window& w, motion_features& out) {
     if (skel.size() != w.joints) return prep_fail("skeleton and window joint counts differ");
     pose_sequence s;
@@ -112,7 +112,7 @@ inline prep_result features_of_window(const skeleton& skel, const motion_window&
             for (int c = 0; c < 9; ++c) s.rot(f, j)[c] = R[c];
             for (int c = 0; c < 3; ++c) s.trans(f, j)[c] = j == 0 ? double(w.trans[f * 3 + c]) : skel.offsets[3 * j + c];
         }
-    return compute_features(s, out);
+    return compute_features(s, out, skeleton_features(skel));
 }
 
 enum class inbetween_method { slerp, inertialization, nemf, direct };

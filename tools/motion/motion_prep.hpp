@@ -64,6 +64,8 @@ struct skeleton {
     std::vector<std::array<std::string, 4>> feet;
     bool has_mirror = false;
     std::vector<std::pair<std::string, std::string>> mirror_pairs;
+    std::vector<std::string> contacts;  // the map's 8 contact joints (empty: CMU's, feature_options' default)
+    int up_axis = 1;
     std::size_t size() const noexcept { return names.size(); }
     int find(const std::string& n) const noexcept {
         for (std::size_t j = 0; j < names.size(); ++j)
@@ -648,6 +650,8 @@ inline prep_result prepare(const bvh_clip& clip, const skeleton_map& map, prepar
     out.poses.skel.feet = map.feet;
     out.poses.skel.has_mirror = map.has_mirror;
     out.poses.skel.mirror_pairs = map.mirror_pairs;
+    out.poses.skel.contacts = map.contacts;
+    out.poses.skel.up_axis = map.up_axis;
     return compute_features(out.poses, out.features, opt != nullptr ? *opt : map.features());
 }
 
@@ -732,12 +736,23 @@ inline prep_result mirror_poses(const pose_sequence& in, pose_sequence& out) {
     return prep_result();
 }
 
+// The feature options of the map a skeleton was prepared with (its contacts, up axis and toes as floor
+// joints; a skeleton no map prepared gets feature_options' CMU defaults).
+inline feature_options skeleton_features(const skeleton& skel) {
+    feature_options o;
+    if (skel.contacts.empty()) return o;
+    o.up_axis = skel.up_axis;
+    o.contact_joints = skel.contacts;
+    if (skel.feet.size() == 2) o.floor_joints = {skel.feet[0][3], skel.feet[1][3]};
+    return o;
+}
+
 // The mirror image of a prepared clip: mirror_poses, then its features (the floor estimated again; a
 // mirror in x leaves the heights as they are).
-inline prep_result mirror_prepared(const prepared_clip& in, prepared_clip& out, const feature_options& opt = {}) {
+inline prep_result mirror_prepared(const prepared_clip& in, prepared_clip& out) {
     prep_result r = mirror_poses(in.poses, out.poses);
     if (!r) return r;
-    return compute_features(out.poses, out.features, opt);
+    return compute_features(out.poses, out.features, skeleton_features(in.poses.skel));
 }
 
 // Text exchange format used by the cross-language tests: per array a line "name frames d1 d2 ..."

@@ -784,7 +784,7 @@ inline void fk_root_relative(const double* local_rot, std::size_t frames, const 
 // `pos`), which adds the offset differences between subjects. MRE over the local rotations of
 // joints 1..J-1; MOE the root orientation; MTE the root translation; FDE the world joint positions of
 // the last frame (truth: the input's own skeleton, unchanged). Foot skating (the authors' src/evaluation.py, y up): feet
-// LeftFoot, RightFoot, LeftToeBase, RightToeBase; v the
+// the skeleton map's ankles and toes (skating_feet: CMU's LeftFoot, RightFoot, LeftToeBase, RightToeBase); v the
 // horizontal (x, z) displacement per frame of the world position (estimate_linear_velocity * dt), h
 // the height above the input's estimated floor, contact h < 0.08 m (ankles) / 0.04 m (toes), skating
 // s = v (2 - 2^clamp(h / thr, 0, 1)) * 100 cm on contact frames, 0 elsewhere, mean over frames x feet
