@@ -143,7 +143,8 @@ inline result blend_motions(const motion_view& other, const std::uint8_t* observ
 // moves linearly to that frame's) by two-bone IK of hip and knee, the foot keeping its root-frame
 // orientation; over `release_frames` frames after a run the ankle returns to the motion's own path.
 // Contact is judged on the motion as it comes in.
-// Observed frames are never changed. Heights are the world positions' up coordinate (floor at 0).
+// Observed frames are never changed. Heights are the world positions' up coordinate above
+// `floor_height` (metres, the floor's up coordinate; 0 by default).
 struct foot_joints {
     std::uint32_t hip = 0, knee = 0, ankle = 0, toe = 0;  // toe: only read (contact test)
 };
@@ -153,6 +154,7 @@ struct foot_lock_settings {
     float toe_height = 0.04f;
     float max_speed = 0.02f;     // metres per frame, horizontal
     std::uint32_t release_frames = 4;
+    float floor_height = 0.0f;   // metres: the floor's up coordinate (the tools estimate it per window)
 };
 
 // Locks the feet of the hidden frames of `motion` (see foot_lock_settings). Needs the skeleton

@@ -657,3 +657,31 @@ TEST_CASE("lock_feet leaves feet off the floor alone and refuses a broken chain"
     CHECK(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, nullptr, s).code ==
           nemf::status::null_argument);
 }
+
+TEST_CASE("lock_feet counts contact heights from floor_height") {
+    const std::uint32_t F = 20;
+    leg_motion low = sliding_leg(F, 0.0);
+    double w[3];
+    low.joint(0, 3, w, nullptr);
+    for (std::uint32_t f = 0; f < F; ++f) low.trans[f * 3 + 1] = float(0.03 - w[1]);  // ankle 3 cm above 0
+    leg_motion high = low;
+    for (std::uint32_t f = 0; f < F; ++f) high.trans[f * 3 + 1] += 0.5f;  // the same motion on a floor at 0.5 m
+    const leg_motion before = high;
+    std::vector<std::uint8_t> observed(F, 1), scratch(F);
+    for (std::uint32_t f = 5; f < 15; ++f) observed[f] = 0;
+    const nemf::foot_joints foot{1, 2, 3, 4};
+    nemf::motion_span sl = low.span(), sh = high.span();
+    REQUIRE(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, scratch.data(), sl).ok());
+    REQUIRE(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, nemf::foot_lock_settings{}, scratch.data(), sh).ok());
+    CHECK(high.local == before.local);  // 0.5 m above a floor at 0: no contact
+    nemf::foot_lock_settings st;
+    st.floor_height = 0.5f;
+    REQUIRE(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, st, scratch.data(), sh).ok());
+    CHECK(high.local != before.local);
+    double worst = 0.0;
+    for (std::size_t i = 0; i < low.local.size(); ++i) worst = std::max(worst, double(std::fabs(high.local[i] - low.local[i])));
+    MESSAGE("floor at 0.5 m against floor at 0: local rotations differ by at most " << worst);
+    CHECK(worst < 1e-4);
+    st.floor_height = std::numeric_limits<float>::quiet_NaN();
+    CHECK(nemf::lock_feet(observed.data(), kLegParents, kLegOffsets, &foot, 1, st, scratch.data(), sh).code == nemf::status::bad_argument);
+}

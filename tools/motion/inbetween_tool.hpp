@@ -162,14 +162,44 @@ inline bool cmu_feet(const skeleton& skel, std::vector<foot_joints>& out) {
 }
 
 // nemf::lock_feet with the CMU legs, y up, the authors' src/evaluation.py's contact heights.
+// The floor of a window: the 5th percentile (lower nearest rank) of the toes' world heights over its observed
+// frames (all frames when none is observed), the rule of the features' floor estimate (feature_options), so
+// that the contact heights of foot locking count from the capture's floor, not from 0 (CMU floors lie
+// between -1 and 6 cm, Bandai Namco's toes about 5 cm above 0).
+inline double window_floor_height(const motion_window& w, const fk_skeleton& k, const std::vector<foot_joints>& feet,
+                                  const std::vector<std::uint8_t>& observed, std::uint32_t up) {
+    const bool any = std::find(observed.begin(), observed.end(), std::uint8_t{1}) != observed.end();
+    motion_window c = w;
+    motion_span sp = c.span();
+    if (!motion_positions(k.parents.data(), k.offsets.data(), sp)) return 0.0;
+    std::vector<double> h;
+    for (std::uint32_t f = 0; f < w.frames; ++f) {
+        if (any && !observed[f]) continue;
+        const float* R = &c.root_rot[std::size_t{f} * 9];
+        for (const foot_joints& ft : feet) {
+            const float* p = &c.pos[(std::size_t{f} * w.joints + ft.toe) * 3];
+            h.push_back(double(R[3 * up]) * p[0] + double(R[3 * up + 1]) * p[1] + double(R[3 * up + 2]) * p[2] +
+                        double(c.trans[std::size_t{f} * 3 + up]));
+        }
+    }
+    if (h.empty()) return 0.0;
+    std::sort(h.begin(), h.end());
+    return h[static_cast<std::size_t>(std::floor(0.05 * double(h.size() - 1)))];
+}
+
+// Foot locking (nemf::lock_feet) of the map's legs on the hidden frames of `w`, contact heights above
+// window_floor_height.
 inline prep_result lock_cmu_feet(const skeleton& skel, const std::vector<std::uint8_t>& observed, motion_window& w) {
     std::vector<foot_joints> feet;
     if (!cmu_feet(skel, feet)) return prep_fail("the skeleton lacks the skeleton map's leg joints (hip, knee, ankle, toe)");
     const fk_skeleton k = fk_skeleton_of(skel);
+    foot_lock_settings st;
+    st.up_axis = static_cast<std::uint32_t>(skel.up_axis);
+    st.floor_height = static_cast<float>(window_floor_height(w, k, feet, observed, st.up_axis));
     std::vector<std::uint8_t> scratch(w.frames);
     motion_span span = w.span();
     const result r = lock_feet(observed.data(), k.parents.data(), k.offsets.data(), feet.data(),
-                               static_cast<std::uint32_t>(feet.size()), foot_lock_settings{}, scratch.data(), span);
+                               static_cast<std::uint32_t>(feet.size()), st, scratch.data(), span);
     if (!r) return prep_fail(std::string("lock_feet: ") + r.message);
     return prep_result();
 }

@@ -130,7 +130,8 @@ inline result lock_feet(const std::uint8_t* observed, const std::int32_t* parent
     if (!observed || !parents || !offsets || (num_feet && !feet) || !scratch || !motion.local_rotations ||
         !motion.root_orientation || !motion.root_translation)
         return detail::fail(r, status::null_argument).text("lock_feet needs the mask, the skeleton, the feet and the motion"), r;
-    if (st.up_axis > 2 || !(st.max_speed >= 0.0f) || !(st.ankle_height >= 0.0f) || !(st.toe_height >= 0.0f))
+    if (st.up_axis > 2 || !(st.max_speed >= 0.0f) || !(st.ankle_height >= 0.0f) || !(st.toe_height >= 0.0f) ||
+        !std::isfinite(st.floor_height))
         return detail::fail(r, status::bad_argument).text("lock_feet settings out of range"), r;
     const std::uint32_t J = motion.joints, F = motion.frames;
     for (std::uint32_t i = 0; i < num_feet; ++i) {
@@ -149,7 +150,7 @@ inline result lock_feet(const std::uint8_t* observed, const std::int32_t* parent
             contact[f] = 0;
             world_joint(motion, parents, offsets, f, ft.ankle, ankle);
             world_joint(motion, parents, offsets, f, ft.toe, toe);
-            if (!(ankle[up] < st.ankle_height || toe[up] < st.toe_height)) continue;
+            if (!(ankle[up] - st.floor_height < st.ankle_height || toe[up] - st.floor_height < st.toe_height)) continue;
             const std::uint32_t fa = f > 0 ? f - 1 : f, fb = f + 1 < F ? f + 1 : f;
             if (fa == fb) {
                 contact[f] = 1;
