@@ -40,10 +40,48 @@ for fps in (30, 60, 120):
     assert abs(p.fps - fps) < 1e-6, (fps, p.fps)
     w = nm.world_positions(p)
     speeds[fps] = float(np.linalg.norm(np.diff(w, axis=0), axis=-1).mean() * fps)
-print("mean joint speeds (m/s):", speeds)
+print("mean joint speeds (BVH units per second):", speeds)
 lo, hi = min(speeds.values()), max(speeds.values())
 assert hi <= 1.02 * lo, speeds
 ]=] ${WORK} RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "the decoded rates disagree")
+endif()
+
+# A clip of another skeleton (Bandai Namco: no T-pose, centimetres): the fit finds the map by the clip's root
+# joint, keeps frame 0, and `nemf decode` writes the clip's joint names and unit (a short fit: names, frame
+# count and the hips' height in the clip's centimetres, within 25 %, not the fit's accuracy).
+set(bclip ${SHARED}/data/mocap/bandai/dataset-1/dataset-1_walk_proud_001.bvh)
+if(NOT EXISTS ${bclip})
+  message(STATUS "Bandai case skipped: needs ${bclip}")
+  return()
+endif()
+execute_process(COMMAND ${PYTHON} -m nemf_tools.fit ${bclip} -o ${WORK}/bandai.nemf --frames 64 --iters 300
+                        --report ${WORK}/bandai.json RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "nemf_tools.fit failed on the Bandai clip")
+endif()
+execute_process(COMMAND ${NEMF} decode ${WORK}/bandai.nemf --fps 30 --frames 64 -o ${WORK}/bandai.bvh
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "nemf decode of the Bandai fit failed: ${err}")
+endif()
+execute_process(COMMAND ${PYTHON} -c [=[
+import json, sys
+import numpy as np
+from nemf_tools import motion as nm
+work, clip = sys.argv[1], sys.argv[2]
+rep = json.load(open(work + "/bandai.json"))
+assert rep["skeleton_map"] == "bandai-namco" and rep["start_frame"] == 0, rep
+src, dec = nm.read_bvh(clip), nm.read_bvh(work + "/bandai.bvh")
+assert dec.names[0] == "Hips" and set(dec.names) <= set(src.names) and len(dec.names) == 21, dec.names
+pd, ps = nm.to_poses(dec), nm.to_poses(src)
+assert pd.rot.shape[0] == 64, pd.rot.shape
+h_dec = nm.world_positions(pd)[0, 0, 1]
+h_src = nm.world_positions(ps)[0, ps.names.index("Hips"), 1]
+print("hips height at frame 0: decoded %.2f, clip %.2f (BVH units)" % (h_dec, h_src))
+assert abs(h_dec - h_src) <= 0.25 * abs(h_src), (h_dec, h_src)
+]=] ${WORK} ${bclip} RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "the Bandai fit's BVH does not have the clip's joints, frame count or unit")
 endif()
