@@ -73,7 +73,8 @@ if [ -f "$bmodel" ] && [ -d "$bdata" ]; then
   "$nemf" reconstruct "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_walk_proud_reconstructed.bvh" --report "$out/bandai_walk_proud_report.json"
   echo "== the Bandai validation takes (never trained on), encode then decode"
   mkdir -p "$out/bandai_validation"
-  for clip in $(/usr/bin/python3 -c 'import json; print(" ".join(json.load(open("models/bandai_train_report.json"))["validation_clips"]))'); do
+  # all 81 validation takes (the training report names the 51 of at least one window; reconstruct pads the others)
+  for clip in $(/usr/bin/python3 -c 'from nemf_tools import train as t; print(" ".join(n for n in t.list_clips("'"$bdata"'") if t.is_validation(n, t.BANDAI_VALIDATION)))'); do
     "$nemf" reconstruct "$bmodel" "$bdata/$clip.bvh" -o "$out/bandai_validation/$(basename "$clip").bvh" \
       --report "$out/bandai_validation/$(basename "$clip").json" > /dev/null
   done
