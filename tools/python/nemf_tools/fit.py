@@ -23,7 +23,11 @@ whatever the length, and where the highest frequency turns 1 radian or more per 
 frames it was fitted on. Measured, mean joint speeds of the decode at 30 and 120 fps: a 64-frame fit (hidden 64,
 1,500 steps) 14 % apart with 7 frequencies (2 radians per frame), 5 % with 6; 256 frames with 8 (1 radian) 2.2 %,
 512 frames with 9 (1 radian) 17.6 %; 128 frames with 7 (1 radian) 0.8 %. At half a radian per frame (the default)
-see docs/real_motion.md.
+see docs/real_motion.md. Between the frames (--between, default 1): each step also takes the loss, with that
+weight, at one random offset u ~ U(0, 1) between every two fitted frames against their slerp (linear for
+positions, velocity and path), which keeps the field from wiggling there (512 frames of 01_08: 1.5 % instead of
+10.2 % between the 30- and 120-fps decodes); it doubles the cost of a step, hence the budget of 2.5 CPU minutes
+per 128 frames (at most 10).
 
 Report (--report, and printed): MPE (cm, root-relative positions on the clip's skeleton), MRE (degrees, local
 rotations of joints 1..J-1), MOE (degrees, root orientation), MTE (cm, root path), as the authors' src/evaluation.py,
@@ -184,7 +188,7 @@ def main(argv=None):
                     help="positional-encoding frequencies 2^0 .. 2^(n-1) (default: round(log2(frames)) - 1, 4..8, so the "
                          "highest turns about half a radian per frame; the authors' 7 whatever the length)")
     ap.add_argument("--minutes", type=float, default=None,
-                    help="CPU-time budget in minutes (default: 1.5 per 128 frames, at most 10)")
+                    help="CPU-time budget in minutes (default: 2.5 per 128 frames, at most 10)")
     ap.add_argument("--iters", type=int, default=None, help="stop after this many Adam steps (default: the budget)")
     ap.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate, cosine-decayed to 1/100 (default 1e-3)")
     ap.add_argument("--seed", type=int, default=0, help="initialisation seed (default 0)")
@@ -192,8 +196,9 @@ def main(argv=None):
     ap.add_argument("--skeleton-map", default="", metavar="MAP",
                     help="skeleton map JSON (models/maps/; the short names cmu and bandai work too); default: bandai when "
                          "the clip's root joint is joint_Root, else cmu")
-    ap.add_argument("--between", type=float, default=0.0,
-                    help="weight of the loss at a random offset between the fitted frames against their slerp (0: off)")
+    ap.add_argument("--between", type=float, default=1.0,
+                    help="weight of the loss at a random offset between the fitted frames against their slerp "
+                         "(default 1; 0: the fitted frames only)")
     ap.add_argument("--first-frame", default="auto", choices=nm.FIRST_FRAME_CHOICES,
                     help="drop frame 0: auto (default: only when it is a hand-set rest pose), motion (never), rest (always)")
     a = ap.parse_args(argv)
@@ -201,7 +206,7 @@ def main(argv=None):
     if a.frames < 2 or a.hidden < 8 or not (a.start >= 0.0) or not math.isfinite(a.start) or not a.lr > 0:
         print("nemf_tools.fit: --frames >= 2, --hidden >= 8, --start >= 0 and --lr > 0 are required", file=sys.stderr)
         return 2
-    budget_min = a.minutes if a.minutes is not None else min(10.0, 1.5 * a.frames / 128.0)
+    budget_min = a.minutes if a.minutes is not None else min(10.0, 2.5 * a.frames / 128.0)
     if not budget_min > 0:
         print("nemf_tools.fit: --minutes must be > 0", file=sys.stderr)
         return 2
