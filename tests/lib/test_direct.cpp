@@ -92,9 +92,15 @@ struct golden {
     }
 };
 
+// The largest |a - b|, infinity as soon as one difference is NaN (a plain loop: GCC 12's aarch64 vectoriser
+// crashes on the std::fmax reduction this was).
 double max_abs(const std::vector<float>& a, const std::vector<float>& b) {
     double e = 0.0;
-    for (std::size_t i = 0; i < a.size(); ++i) e = std::fmax(e, std::fabs(double(a[i]) - double(b[i])));
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        const double d = std::fabs(double(a[i]) - double(b[i]));
+        if (std::isnan(d)) return std::numeric_limits<double>::infinity();
+        if (d > e) e = d;
+    }
     return e;
 }
 double max_abs(const std::vector<float>& a) { return max_abs(a, std::vector<float>(a.size(), 0.0f)); }
