@@ -182,9 +182,7 @@ inline double window_floor_height(const motion_window& w, const fk_skeleton& k, 
                         double(c.trans[std::size_t{f} * 3 + up]));
         }
     }
-    if (h.empty()) return 0.0;
-    std::sort(h.begin(), h.end());
-    return h[static_cast<std::size_t>(std::floor(0.05 * double(h.size() - 1)))];
+    return h.empty() ? 0.0 : floor_percentile(h);
 }
 
 // Foot locking (nemf::lock_feet) of the map's legs on the hidden frames of `w`, contact heights above

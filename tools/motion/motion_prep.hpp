@@ -379,6 +379,13 @@ inline void rotation_to_6d(const double* m, double* d6) noexcept {
     for (int c = 0; c < 6; ++c) d6[c] = m[c];  // rows-6D: [R00 R01 R02 R10 R11 R12]
 }
 
+// The floor estimate of feature_options: the 5th percentile (lower nearest rank, index floor(0.05 (n - 1)) of
+// the sorted values) of floor-joint heights; sorts `heights`, which must not be empty.
+inline double floor_percentile(std::vector<double>& heights) {
+    std::sort(heights.begin(), heights.end());
+    return heights[static_cast<std::size_t>(std::floor(0.05 * static_cast<double>(heights.size() - 1)))];
+}
+
 // s: the subset in metres, at the model's frame rate (the output of the pipeline above).
 inline prep_result compute_features(const pose_sequence& s, motion_features& out, const feature_options& opt = {}) {
     const std::size_t T = s.frames, J = s.joints();
@@ -435,8 +442,7 @@ inline prep_result compute_features(const pose_sequence& s, motion_features& out
             for (std::size_t f = 0; f < T; ++f) hs.push_back(height[f * J + static_cast<std::size_t>(j)]);
         }
         if (hs.empty()) return prep_fail("no floor joints");
-        std::sort(hs.begin(), hs.end());
-        floor = hs[static_cast<std::size_t>(std::floor(0.05 * static_cast<double>(hs.size() - 1)))];
+        floor = floor_percentile(hs);
     }
     std::vector<double> dR, angular(T * J * 3), velocity, root_vel, world_vel;
     linear_velocity(rotmat, T, J * 9, dt, dR);
