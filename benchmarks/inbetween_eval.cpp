@@ -113,10 +113,10 @@ int main(int argc, char** argv) {
             std::cerr << "inbetween_eval: unknown method '" << s << "'\n";
             return 2;
         }
-        const bool nemf = m == inbetween_method::nemf;
-        ms.push_back({m, lock, std::string(method_name(m)) + (nemf && mirror_average ? " mirror-average" : "") +
-                                   (nemf && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
-                                   (nemf && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
+        const bool nemf = m == inbetween_method::nemf, learned = nemf || m == inbetween_method::direct;
+        ms.push_back({m, lock, std::string(method_name(m)) + (learned && mirror_average ? " mirror-average" : "") +
+                                   (learned && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
+                                   (learned && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
                                    (nemf && no_warm_start ? " no-warm-start" : "") +
                                    (lock ? "+lock" : "")});
     }

@@ -879,7 +879,7 @@ struct inbetween_args {
     bool lock_feet = false, no_lock_feet = false;            // default: on for nemf, off for the baselines
     bool mirror_average = false, no_mirror_average = false;  // default: on for nemf when the skeleton map has a mirror
     bool no_warm_start = false;  // nemf: start from the plain encoders even when the model has LENM / GENM
-    unsigned time_shifts = 3;     // nemf: views shifted in time by 0, +S, -S, ... frames, averaged
+    unsigned time_shifts = 0;     // views shifted in time by 0, +S, -S, ... frames, averaged; 0: 3 for nemf, 1 for direct
     unsigned shift_frames = 24;   // S
 };
 
@@ -907,8 +907,8 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
                      "PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct --blob " << args.model << " --out DIR\n";
         return 1;
     }
-    if (method == inbetween_method::direct && (args.mirror_average || args.no_warm_start)) {
-        std::cerr << "nemf inbetween: --mirror-average and --no-warm-start apply to --method nemf only\n";
+    if (method == inbetween_method::direct && args.no_warm_start) {
+        std::cerr << "nemf inbetween: --no-warm-start applies to --method nemf only\n";
         return 2;
     }
     const nemf::architecture& a = m.arch();
@@ -946,18 +946,19 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
     inbetween_settings settings;
     settings.method = method;
     settings.solver.max_iterations = args.iters;
-    const bool is_nemf = method == inbetween_method::nemf;
-    // feet locked by default for the learned methods (nemf, direct), not for the baselines
-    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && (is_nemf || method == inbetween_method::direct));
+    const bool is_nemf = method == inbetween_method::nemf, learned = is_nemf || method == inbetween_method::direct;
+    // feet locked and the mirror image averaged in by default for the learned methods (nemf, direct), not for
+    // the baselines
+    settings.lock_feet = args.lock_feet || (!args.no_lock_feet && learned);
     settings.warm_start = !args.no_warm_start;
     if (args.mirror_average && !prep.poses.skel.has_mirror) {
         std::cerr << "nemf inbetween: --mirror-average: the skeleton map '" << map.name << "' has no mirror plane\n";
         return 2;
     }
-    settings.mirror_average = args.mirror_average || (!args.no_mirror_average && is_nemf && prep.poses.skel.has_mirror);
-    settings.time_shift_views = args.time_shifts;
+    settings.mirror_average = args.mirror_average || (!args.no_mirror_average && learned && prep.poses.skel.has_mirror);
+    settings.time_shift_views = args.time_shifts ? args.time_shifts : (is_nemf ? 3u : 1u);
     settings.time_shift_frames = args.shift_frames;
-    if (args.time_shifts > 1 && args.shift_frames >= W) {
+    if (settings.time_shift_views > 1 && args.shift_frames >= W) {
         std::cerr << "nemf inbetween: --shift-frames must be below the window's " << W << " frames\n";
         return 2;
     }
@@ -1004,7 +1005,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
                 met.observed_max_rotation_deg, met.observed_max_position_mm);
     if (method == inbetween_method::nemf && args.iters > 0)
         std::printf("solve: %u iterations%s in %.1f ms, energy %.5g -> %.5g (best at iteration %u)\n", res.report.iterations,
-                    settings.mirror_average || args.time_shifts > 1
+                    settings.mirror_average || settings.time_shift_views > 1
                         ? " (and as many on each mirrored or time-shifted view; the energies are the window's)"
                         : "",
                     res.solve_ms, double(res.report.initial_energy), double(res.report.best_energy), res.report.best_iteration);
@@ -1017,7 +1018,7 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         j["method"] = method_name(method);
         j["mirror_average"] = settings.mirror_average;  // true: the energy log is the unmirrored solve's
         j["lock_feet"] = settings.lock_feet;
-        j["time_shift_views"] = method == inbetween_method::nemf ? args.time_shifts : 1u;  // >1: the energy log is view 0's
+        j["time_shift_views"] = learned ? settings.time_shift_views : 1u;  // >1: the energy log is view 0's
         j["time_shift_frames"] = args.shift_frames;
         j["fps"] = fps;
         j["frames"] = W;
@@ -1038,7 +1039,8 @@ int run_inbetween_cmd(const inbetween_args& args, bool gap_given, bool every_giv
         solve["definition"] = "wall time of the whole method on one thread: the baseline call, for nemf SLERP + features "
                               "+ encoders (or, warm-started, direct_latents) + solve_latents + decode_window + "
                               "honour_constraints, for direct direct_latents + decode_window + honour_constraints; "
-                              "lock_feet included when on";
+                              "each view's for nemf and direct with the mirror average or time shifts, and the "
+                              "averaging; lock_feet included when on";
         if (method == inbetween_method::direct) solve["direct_latents_ms"] = res.direct_ms;
         if (method == inbetween_method::nemf) {
             solve["warm_start"] = res.warm_started;  // started from direct_latents' z (the model has LENM / GENM)
@@ -1404,14 +1406,14 @@ int main(int argc, char** argv) {
     inb->add_flag("--no-lock-feet", ba.no_lock_feet, "leave the feet as the method made them (default for the baselines)")
         ->excludes(ib_lock);
     auto* ib_mirror = inb->add_flag("--mirror-average", ba.mirror_average,
-                                    "nemf: also in-between the left-right mirror image and average the two (twice the cost; "
-                                    "default when the skeleton map has a mirror)");
-    inb->add_flag("--no-mirror-average", ba.no_mirror_average, "nemf: no mirror image")->excludes(ib_mirror);
+                                    "nemf, direct: also in-between the left-right mirror image and average the two (twice "
+                                    "the cost; default when the skeleton map has a mirror)");
+    inb->add_flag("--no-mirror-average", ba.no_mirror_average, "nemf, direct: no mirror image")->excludes(ib_mirror);
     inb->add_option("--time-shifts", ba.time_shifts,
-                    "nemf: in-between N views of the window shifted by 0, +S, -S, +2S, ... frames and average them "
-                    "(N times the cost; default 3)")
+                    "nemf, direct: in-between N views of the window shifted by 0, +S, -S, +2S, ... frames and "
+                    "average them (N times the cost; default 3 for nemf, 1 for direct)")
         ->check(CLI::Range(1u, 64u));
-    inb->add_option("--shift-frames", ba.shift_frames, "nemf: the time shift S of --time-shifts (default 24)")
+    inb->add_option("--shift-frames", ba.shift_frames, "nemf, direct: the time shift S of --time-shifts (default 24)")
         ->check(CLI::Range(1u, 100000u));
     add_clip_options(inb, ba.clip);
 

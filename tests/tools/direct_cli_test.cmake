@@ -3,8 +3,9 @@
 # time (nemf_tools.direct, a few steps from models/default.nemf); the shipped model has none.
 # Checks: without the sections --method direct fails with a message and writes no file; one observed frame is
 # refused; with them it in-betweens (observed frames exact, the report's solve.total_ms covers the whole
-# method and no iteration is run); the nemf solver starts from the direct z unless --no-warm-start, and with
-# --iters 0 it gives exactly the direct method's output.
+# method and no iteration is run; the mirror average is on by default, one view in time); --no-warm-start is
+# refused for it; the nemf solver starts from the direct z unless --no-warm-start, and with --iters 0 it gives
+# exactly the direct method's output.
 file(REMOVE_RECURSE ${WORK})
 file(MAKE_DIRECTORY ${WORK})
 include(${CMAKE_CURRENT_LIST_DIR}/cli_run.cmake)
@@ -26,7 +27,10 @@ run(FALSE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/one.bvh --gap 127 --met
 if(NOT last_err MATCHES "only one frame" OR EXISTS ${WORK}/one.bvh)
   message(FATAL_ERROR "one observed frame: no clear error, or an output file")
 endif()
-run(FALSE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/x.bvh --gap 30 --method direct --mirror-average)
+run(FALSE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/x.bvh --gap 30 --method direct --no-warm-start)
+if(NOT last_err MATCHES "applies to --method nemf only" OR EXISTS ${WORK}/x.bvh)
+  message(FATAL_ERROR "--method direct --no-warm-start: no clear error, or an output file")
+endif()
 
 run(TRUE ${NEMF} info ${DIRECT})
 if(NOT last_out MATCHES "in-betweening local encoder \\(LENM\\) +128 frames x 316 features")
@@ -43,7 +47,8 @@ if(NOT last_out MATCHES "with direct into")
 endif()
 run(TRUE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/direct_free.bvh --every 20 --method direct --no-lock-feet
     --report ${WORK}/direct_free.json)
-run(TRUE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/direct_gap_free.bvh --gap 30 --method direct --no-lock-feet)
+run(TRUE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/direct_gap_free.bvh --gap 30 --method direct --no-lock-feet
+    --no-mirror-average)
 run(TRUE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/warm.bvh --gap 30 --iters 3 --no-mirror-average --time-shifts 1
     --report ${WORK}/warm.json)
 run(TRUE ${NEMF} inbetween ${DIRECT} ${clip} -o ${WORK}/cold.bvh --gap 30 --iters 3 --no-mirror-average --time-shifts 1
@@ -67,6 +72,8 @@ for r, lock in ((d, True), (f, False)):
     assert e["observed_max_rotation_deg"] < 1e-3 and e["observed_max_position_mm"] < 0.1, e
     assert e["l2p"] > 0 and e["hidden_frames"] == r["mask"]["hidden_count"], e
 assert d["mask"]["hidden_count"] == 30 and f["mask"]["kind"] == "every"
+# direct's defaults: the mirror average (the CMU map has a mirror plane), one view in time
+assert d["mirror_average"] is True and d["time_shift_views"] == 1, (d["mirror_average"], d["time_shift_views"])
 assert w["solve"]["warm_start"] is True and c["solve"]["warm_start"] is False and p["solve"]["warm_start"] is False
 assert w["solve"]["direct_latents_ms"] > 0 and "direct_latents_ms" not in c["solve"]
 # the cold start on the LENM / GENM blob is the shipped model's start (same LENC / GENC, decoder)

@@ -206,7 +206,7 @@ struct inbetween_outcome {
     motion_window motion;       // the in-betweened window (observed frames = the target)
     double total_ms = 0.0;      // the whole method (nemf: SLERP + features + encode + solve + decode + constraints)
     double solve_ms = 0.0;      // solve_latents alone (nemf)
-    double direct_ms = 0.0;     // nemf::direct_latents alone (direct, and nemf when warm-started)
+    double direct_ms = 0.0;     // nemf::direct_latents alone, all views (direct, and nemf when warm-started)
     bool warm_started = false;  // nemf: the solver started from direct_latents' z
     solver_report report;       // nemf
     std::vector<float> energy;  // per iteration (nemf)
@@ -369,6 +369,7 @@ inline prep_result run_time_shifted(const model& m, const skeleton& skel, const 
         pr = run_inbetween_with(m, skel, view, vo, one, vr, scratch);
         if (!pr) return prep_fail("time-shifted view " + std::to_string(s) + ": " + pr.message);
         out.solve_ms += vr.solve_ms;
+        out.direct_ms += vr.direct_ms;
         motion_window mapped = out.motion;
         for (long long f = first; f < end; ++f) copy_window_frame(vr.motion, std::uint32_t(f - s), mapped, std::uint32_t(f));
         // Runs with the same number of views so far take this one at the same weight: one blend per count.
@@ -421,27 +422,12 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         out.total_ms = impl::ms_since(t0);
         return prep_result();
     }
-    if (settings.method == inbetween_method::direct) {
-        // The in-betweening encoders' z -> decode_window -> honour_constraints (-> lock_feet): no iterations.
-        prep_result pr = direct_z(m, target, observed, k, out);
-        if (!pr) return pr;
-        std::uint32_t anchor_frame = 0;
-        while (anchor_frame < target.frames && !observed[anchor_frame]) ++anchor_frame;
-        const float* anchor = &target.trans[std::size_t{anchor_frame} * 3];
-        aligned_bytes& dw = scratch.decode;
-        dw.resize(decode_window_size_bytes(m, target.frames));
-        if (dw.size == 0) return prep_fail("decode_window_size_bytes is 0 for this model and window");
-        result r = decode_window(m, out.z_l.data(), out.z_g.data(), anchor_frame, anchor, dw.data, dw.size, span);
-        if (!r) return prep_fail(std::string("decode_window: ") + r.message);
-        r = honour_constraints(target.view(), observed.data(), span, k.parents.data(), k.offsets.data());
-        if (!r) return prep_fail(std::string("honour_constraints: ") + r.message);
-        if (settings.lock_feet) {
-            pr = lock_cmu_feet(skel, observed, out.motion);
-            if (!pr) return pr;
-        }
-        out.total_ms = impl::ms_since(t0);
-        return prep_result();
-    }
+    // direct is nemf with the in-betweening encoders' z and no iterations (the same views, SLERP blend and
+    // foot locking when set).
+    const bool direct = settings.method == inbetween_method::direct;
+    if (direct && !m.has_inbetween_encoders())
+        return prep_fail("the model has no in-betweening encoders (LENM, GENM; weights_format.md section 13): "
+                         "make them with nemf_tools.direct");
     // nemf
     if (settings.time_shift_views > 1) return run_time_shifted(m, skel, target, observed, settings, out, scratch);
     if (settings.mirror_average) {
@@ -466,6 +452,7 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
             if (!lr) return lr;
         }
         out.solve_ms += om.solve_ms;
+        out.direct_ms += om.direct_ms;
         out.total_ms = impl::ms_since(t0);
         return prep_result();
     }
@@ -484,10 +471,10 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
     result r = slerp_inbetween(target.view(), observed.data(), is, k.parents.data(), k.offsets.data());
     if (!r) return prep_fail(std::string("slerp initialisation: ") + r.message);
     prep_result pr;
-    if (settings.warm_start && m.has_inbetween_encoders()) {  // the solver starts from the direct z
+    if (direct || (settings.warm_start && m.has_inbetween_encoders())) {  // direct, or the solver starts from its z
         pr = direct_z(m, target, observed, k, out);
         if (!pr) return pr;
-        out.warm_started = true;
+        out.warm_started = !direct;
     } else {
         motion_features f;
         pr = features_of_window(skel, init, f);
@@ -496,6 +483,7 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         if (!pr) return pr;
     }
     solver_options opt = settings.solver;
+    if (direct) opt.max_iterations = 0;
     out.energy.assign(opt.max_iterations, 0.0f);
     opt.energy_log = out.energy.empty() ? nullptr : out.energy.data();
     opt.energy_log_capacity = static_cast<std::uint32_t>(out.energy.size());

@@ -3,7 +3,8 @@ observed frames, against the model's frozen decoder; write a copy of the blob wi
 weights_format.md §13).
 
     PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct --blob models/default.nemf --out DIR
-        [--data DIR] [--minutes M] [--iterations N] [--seed S] [--threads T] [--untwist] [--smoke] ...
+        [--data DIR] [--minutes M] [--iterations N] [--seed S] [--threads T] [--lambda-z W] [--lambda-decode W]
+        [--mirror | --no-mirror] [--time-warp S1,S2] [--keep last|best] [--untwist] [--smoke] ...
 
 What it does:
 * model: the blob's decoder (frozen: its tensors are copied into the output unchanged), skeleton and encoder
@@ -17,19 +18,30 @@ What it does:
 * masks (inbetween_masks): a third each of one gap of 5-45 hidden frames anywhere in the window, keyframes
   every 5-30 frames (from frame 0, and the last frame), and a mixture: the first 8-64 frames observed,
   then keyframes every 5-30 frames and the last frame.
-* loss: train.py's reconstruction terms of decode(z) against the WHOLE true window (1·geo(joint rotations)
-  + λ_local·geo(parent-relative rotations) + 1·geo(root orientation) + 10·L1(positions) + 1·L1(root
-  velocity) + 1·L1(root height) + 0.5·BCE(contacts)); no KL term (the encoders give z = mu). Adam, learning
-  rate cosine-decayed to --lr-final × lr over whichever of --iterations and --minutes ends first.
+* loss: --lambda-z (default 1) × distillation: the mean squared difference of z = [z_l, z_g] to the plain
+  encoders' z of the WHOLE true window (what nemf reconstruct encodes: the "oracle"), each latent divided by
+  its spread over 512 training windows; plus --lambda-decode (default 0) × train.py's reconstruction terms of
+  decode(z) against the whole true window (1·geo(joint rotations) + λ_local·geo(parent-relative rotations) +
+  1·geo(root orientation) + 10·L1(positions) + 1·L1(root velocity) + 1·L1(root height) + 0.5·BCE(contacts));
+  no KL term (the encoders give z = mu). Distillation is the default because it is what was measured best
+  (docs/inbetweening.md): after 8 minutes on CMU (mirrored clips, lr 1e-4), direct with the mirror average
+  and feet locked gave L2P 1.287 / 0.818 at gap 30 / keyframes every 20, both terms 1.316 / 0.823, iteration
+  0 1.358 / 0.835; the decode terms alone had not moved L2P in 6 minutes. Adam, learning rate cosine-decayed to --lr-final × lr over whichever of
+  --iterations and --minutes ends first; --keep last (default) or best writes the last iterate or the one
+  with the lowest validation hidden-frame error.
 * data: train.py's (the clips under --data, the validation clips never trained on, 128-frame windows of
-  stride 8, --untwist as there, --skeleton-map, --validation).
-* validation (every --val-every iterations and at the end; the best is kept): on the validation clips'
+  stride 8, --untwist as there, --skeleton-map, --validation); the training clips also mirrored (--mirror,
+  default on where the map has a mirror plane) and played 0.8 and 1.25 times as fast (--time-warp, as
+  train.py's; default 0.8,1.25), the augmentation the plain encoders were trained with.
+* validation (every --val-every iterations and at the end): on the validation clips'
   windows (stride 64) with the 30 middle frames hidden (frames 49..78) and with keyframes every 20 (and the
-  last), the position error on the hidden frames (cm, mean over hidden frames x joints of |p - p_true|,
+  last), the distance of z to the oracle's (as the loss) and the position error on the hidden frames (cm, mean over hidden frames x joints of |p - p_true|,
   root-relative and root-orientation-free, p_true = FK of the true rotations on the model's skeleton:
   train.py's MPE restricted to the hidden frames, an L2P-like number but in the root frame) of SLERP (FK of
   the SLERP in-between's rotations on the model's skeleton), of the plain encoders fed the SLERP
-  in-between (iteration 0) and of the in-betweening encoders.
+  in-between (iteration 0), of the in-betweening encoders and of the oracle. This raw-decode error is
+  measured before honour_constraints; the in-betweening quality that counts (L2P after it) comes from
+  benchmarks/inbetween_eval.
 * outputs in --out: model.nemf (the input blob plus LENM / GENM and their tensors lenm.* / genm.*; an
   existing LENM / GENM is replaced), direct_report.json, loss_log.csv.
 Deterministic under --seed with a fixed --threads and an --iterations cap that ends before --minutes.
@@ -117,6 +129,14 @@ class Direct:
         self.lenm = masked_encoder(self.tr.lenc)
         self.genm = masked_encoder(self.tr.genc)
         self.global_input = args.global_input
+        self.z_scale = (torch.ones(()), torch.ones(()))
+
+    @torch.no_grad()
+    def measure_z_scale(self, train, gen):
+        """Per-latent standard deviation of the plain encoders' z over up to 512 training windows (floored at
+        1e-3): the distillation term weighs every latent alike whatever its spread."""
+        zl, zg = self.oracle(train.batch(torch.randperm(len(train), generator=gen)[:512]))
+        self.z_scale = (zl.std(0).clamp(min=1e-3), zg.std(0).clamp(min=1e-3))
 
     def inputs(self, b, observed):
         """The SLERP-filled features of batch b's observed frames (train.slerp_inputs) with the mask channel."""
@@ -129,9 +149,29 @@ class Direct:
         il, ig, _, _ = self.inputs(b, observed)
         return self.lenm(il)[0], self.genm(ig)[0]
 
-    def losses(self, b, z_l, z_g):
-        """train.Trainer.losses' reconstruction terms of decode(z) against the whole window (no KL)."""
+    @torch.no_grad()
+    def oracle(self, b):
+        """The plain encoders' z of the whole true window (what reconstruct encodes): the distillation target."""
+        self.tr.lenc.eval()
+        self.tr.genc.eval()
+        z_l, z_g, _ = self.tr.encode(b, False)
+        return z_l, z_g
+
+    def z_term(self, b, z_l, z_g):
+        zt_l, zt_g = self.oracle(b)
+        dz = torch.cat([(z_l - zt_l) / self.z_scale[0], (z_g - zt_g) / self.z_scale[1]], dim=1)
+        return (dz ** 2).mean()
+
+    def losses(self, b, z_l, z_g, lambda_z=0.0, lambda_decode=1.0):
+        """lambda_decode x train.Trainer.losses' reconstruction terms of decode(z) against the whole window (no
+        KL) + lambda_z x the mean squared difference of z to the plain encoders' z of the whole true window
+        (each latent divided by the plain z's spread over training windows; 1 before it is measured)."""
         tr = self.tr
+        if lambda_decode == 0.0:
+            zero = torch.zeros(())
+            terms = {k: zero for k in ("rot", "local_rot", "root", "pos", "root_vel", "height", "contacts", "kl")}
+            terms["z"] = self.z_term(b, z_l, z_g)
+            return terms, lambda_z * terms["z"]
         G, pos, glob = tr.decode(z_l, z_g)
         rot_gt, root_gt, w = nt.six_to_mat(b["rot"]), nt.six_to_mat(b["root"]), b["mask"]
         F = torch.nn.functional
@@ -146,7 +186,9 @@ class Direct:
                                                                           reduction="none"), w),
             "kl": torch.zeros(()),
         }
-        return terms, tr.total(terms, 0.0)
+        total = lambda_decode * tr.total(terms, 0.0)
+        terms["z"] = self.z_term(b, z_l, z_g) if lambda_z > 0.0 else torch.zeros(())
+        return terms, total + lambda_z * terms["z"]
 
     def modes(self, training):
         self.lenm.train(training)
@@ -158,8 +200,10 @@ class Direct:
     @torch.no_grad()
     def validate(self, val):
         """Hidden-frame position error (cm, see the top of the file) of SLERP, the plain encoders on the SLERP
-        in-between (iteration 0) and the in-betweening encoders, with the 30 middle frames hidden and with
-        keyframes every 20."""
+        in-between (iteration 0), the in-betweening encoders and the plain encoders on the whole true window
+        (oracle: what reconstruct decodes), with the 30 middle frames hidden and with keyframes every 20; and the
+        mean squared distance of z to the oracle's, each latent divided by its spread (z_scale), of the plain
+        encoders on the SLERP in-between and of the in-betweening encoders."""
         self.modes(False)
         tr = self.tr
         J = tr.J
@@ -170,7 +214,8 @@ class Direct:
         keys[-1] = True
         out = {}
         for setting, obs1 in (("gap30", gap), ("every20", keys)):
-            sums = {"slerp": 0.0, "plain_encoders": 0.0, "direct": 0.0}
+            sums = {"slerp": 0.0, "plain_encoders": 0.0, "direct": 0.0, "oracle": 0.0}
+            zsums = {"plain_encoders": 0.0, "direct": 0.0}
             count = 0
             for s0 in range(0, len(val), 16):
                 b = val.batch(torch.arange(s0, min(len(val), s0 + 16)))
@@ -185,13 +230,22 @@ class Direct:
                 il, ig, x_l, x_g = self.inputs(b, obs)
                 z_l, z_g, _ = tr.encode(dict(b, x_l=x_l, x_g=x_g), False)
                 _, p_plain, _ = tr.decode(z_l, z_g)
-                _, p_direct, _ = tr.decode(self.lenm(il)[0], self.genm(ig)[0])
-                for name, p in (("slerp", p_slerp), ("plain_encoders", p_plain), ("direct", p_direct)):
+                zd_l, zd_g = self.lenm(il)[0], self.genm(ig)[0]
+                _, p_direct, _ = tr.decode(zd_l, zd_g)
+                zo_l, zo_g = self.oracle(b)
+                _, p_oracle, _ = tr.decode(zo_l, zo_g)
+                for name, zl_, zg_ in (("plain_encoders", z_l, z_g), ("direct", zd_l, zd_g)):
+                    dz = torch.cat([(zl_ - zo_l) / self.z_scale[0], (zg_ - zo_g) / self.z_scale[1]], dim=1)
+                    zsums[name] += float((dz ** 2).mean(1).sum())
+                for name, p in (("slerp", p_slerp), ("plain_encoders", p_plain), ("direct", p_direct),
+                                ("oracle", p_oracle)):
                     e = (p - truth).norm(dim=-1).mean(-1)  # (B, T)
                     sums[name] += float(e[hidden].sum())
                 count += int(hidden.sum())
             for name, v in sums.items():
                 out["%s_%s_cm" % (setting, name)] = 100 * v / max(count, 1)
+            for name, v in zsums.items():
+                out["%s_%s_z_error" % (setting, name)] = v / len(val)
             out["%s_direct_over_slerp" % setting] = out["%s_direct_cm" % setting] / max(out["%s_slerp_cm" % setting],
                                                                                          1e-12)
         self.modes(True)
@@ -313,10 +367,20 @@ def main(argv=None):
     p.add_argument("--iterations", type=int, default=1000000, help="iteration cap (whichever ends first)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch", type=int, default=16)
-    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--lr-final", type=float, default=0.1, help="cosine decay of the learning rate to lr × this")
     p.add_argument("--weight-decay", type=float, default=1e-5)
     p.add_argument("--lambda-local-rot", type=float, default=0.0, help="weight of the parent-relative rotation term")
+    p.add_argument("--lambda-z", type=float, default=1.0,
+                   help="weight of the distillation term: z against the plain encoders' z of the whole true window")
+    p.add_argument("--lambda-decode", type=float, default=0.0, help="weight of the decode (reconstruction) terms")
+    p.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
+                   help="training clips only: add their mirror images (as train.py --mirror; maps with a mirror "
+                        "plane; default on)")
+    p.add_argument("--time-warp", default="0.8,1.25", metavar="S1,S2",
+                   help="training clips only: add copies played S times faster (as train.py --time-warp)")
+    p.add_argument("--keep", choices=("last", "best"), default="last",
+                   help="write the last iterate, or the one with the lowest validation hidden-frame error")
     p.add_argument("--untwist", action="store_true", help="training clips only: as train.py --untwist")
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
@@ -364,14 +428,19 @@ def main(argv=None):
     if not val_names or not train_names:
         sys.exit("nemf_tools.direct: need training and validation clips under %s" % args.data)
     t0 = time.time()
-    clips = nt.load_clips(args.data, train_names, untwist=args.untwist, smap=smap)
+    try:
+        variants = nt.training_variants(args.time_warp, args.mirror and smap.has_mirror)
+    except ValueError as e:
+        p.error(str(e))
+    clips = nt.load_clips(args.data, train_names, variants=variants, untwist=args.untwist, smap=smap)
+    train_variants = [nt.variant_name(n, sp, mi) for n in train_names for sp, mi in variants]
     clips.update(nt.load_clips(args.data, val_names, smap=smap))
     skeleton = {"names": list(sk["names"]), "parents": list(sk["parents"]),
                 "offsets": np.asarray(sk["offsets"], dtype=np.float64).tolist()}
     for n in train_names[:1] + val_names[:1]:
         if list(clips[n][0].parents) != skeleton["parents"]:
             sys.exit("nemf_tools.direct: clip %s has another hierarchy than the blob" % n)
-    train = nt.WindowSet(clips, train_names, 8, args.global_input, pad=True, parents=skeleton["parents"])
+    train = nt.WindowSet(clips, train_variants, 8, args.global_input, pad=True, parents=skeleton["parents"])
     val = nt.WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(skeleton["offsets"]),
                        parents=skeleton["parents"])
     if len(val) == 0:
@@ -380,6 +449,7 @@ def main(argv=None):
         len(train_names), len(train), len(val.names), len(val), time.time() - t0))
 
     d = Direct(args, tensors, skeleton)
+    d.measure_z_scale(train, torch.Generator().manual_seed(args.seed + 1))
     params = list(d.lenm.parameters()) + list(d.genm.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
     initial = d.validate(val)
@@ -394,7 +464,7 @@ def main(argv=None):
     d.modes(True)
     with open(os.path.join(args.out, "loss_log.csv"), "w", newline="") as logf:
         log = csv.writer(logf)
-        log.writerow(["iteration", "seconds", "lr", "total", "rot", "root", "pos", "root_vel", "height", "contacts",
+        log.writerow(["iteration", "seconds", "lr", "total", "rot", "root", "pos", "root_vel", "height", "contacts", "z",
                       "val_gap30_direct_cm", "val_every20_direct_cm"])
         while it < args.iterations and time.time() - start < budget:
             if cursor + args.batch > n:
@@ -408,13 +478,13 @@ def main(argv=None):
             for g in opt.param_groups:
                 g["lr"] = lr
             z_l, z_g = d.encode(b, obs)
-            terms, loss = d.losses(b, z_l, z_g)
+            terms, loss = d.losses(b, z_l, z_g, args.lambda_z, args.lambda_decode)
             opt.zero_grad()
             loss.backward()
             opt.step()
             it += 1
             row = [it, round(time.time() - start, 2), "%.3g" % lr, float(loss)] + \
-                  [float(terms[k]) for k in ("rot", "root", "pos", "root_vel", "height", "contacts")]
+                  [float(terms[k]) for k in ("rot", "root", "pos", "root_vel", "height", "contacts", "z")]
             if it % args.val_every == 0 or it == args.iterations:
                 v = d.validate(val)
                 row += [v["gap30_direct_cm"], v["every20_direct_cm"]]
@@ -431,28 +501,35 @@ def main(argv=None):
     if score(last) < score(best):
         best = dict(last, iteration=it)
         best_state = tuple({k: t.clone() for k, t in m.state_dict().items()} for m in (d.lenm, d.genm))
-    d.lenm.load_state_dict(best_state[0])
-    d.genm.load_state_dict(best_state[1])
+    kept = dict(last, iteration=it)
+    if args.keep == "best":
+        d.lenm.load_state_dict(best_state[0])
+        d.genm.load_state_dict(best_state[1])
+        kept = best
     blob_path = os.path.join(args.out, "model.nemf")
     size = write_blob(args.blob, raw, d, blob_path)
     report = {"command": " ".join([COMMAND] + (argv if argv is not None else sys.argv[1:])),
               "blob": args.blob, "iterations": it, "training_minutes": round(minutes, 2),
-              "initial": initial, "best": best, "last": dict(last, iteration=it),
+              "initial": initial, "best": best, "last": dict(last, iteration=it), "kept": args.keep,
               "metric": "hidden-frame position error (cm): mean over hidden frames x joints of |p - p_true|, "
                         "root-relative and root-orientation-free, p_true = FK of the true rotations on the "
                         "model's skeleton; gap30 = frames 49..78 hidden, every20 = keyframes 0, 20, .., 120, 127",
               "train_clips": train_names, "validation_clips": val.names, "train_windows": len(train),
               "validation_windows": len(val), "seed": args.seed, "threads": args.threads,
               "config": {k: getattr(args, k) for k in ("batch", "lr", "lr_final", "weight_decay", "lambda_local_rot",
-                                                       "untwist", "val_every", "smoke", "data", "validation")},
+                                                       "lambda_z", "lambda_decode", "mirror", "time_warp", "keep", "untwist", "val_every",
+                                                       "smoke", "data", "validation")},
               "out_blob": blob_path, "out_blob_bytes": size}
     with open(os.path.join(args.out, "direct_report.json"), "w") as f:
         json.dump(report, f, indent=2)
-    print("%d iterations in %.1f min; best (iteration %d): gap 30 %.3f cm (SLERP %.3f, plain encoders %.3f), "
-          "keyframes every 20 %.3f cm (SLERP %.3f, plain encoders %.3f); wrote %s (%d bytes)" % (
-              it, minutes, best["iteration"], best["gap30_direct_cm"], best["gap30_slerp_cm"],
-              best["gap30_plain_encoders_cm"], best["every20_direct_cm"], best["every20_slerp_cm"],
-              best["every20_plain_encoders_cm"], blob_path, size))
+    print("%d iterations in %.1f min; kept %s (iteration %d): gap 30 %.3f cm (SLERP %.3f, plain encoders %.3f, "
+          "oracle %.3f; z error %.3f, plain %.3f), keyframes every 20 %.3f cm (SLERP %.3f, plain encoders %.3f, "
+          "oracle %.3f; z error %.3f, plain %.3f); wrote %s (%d bytes)" % (
+              it, minutes, args.keep, kept["iteration"], kept["gap30_direct_cm"], kept["gap30_slerp_cm"],
+              kept["gap30_plain_encoders_cm"], kept["gap30_oracle_cm"], kept["gap30_direct_z_error"],
+              kept["gap30_plain_encoders_z_error"], kept["every20_direct_cm"], kept["every20_slerp_cm"],
+              kept["every20_plain_encoders_cm"], kept["every20_oracle_cm"], kept["every20_direct_z_error"],
+              kept["every20_plain_encoders_z_error"], blob_path, size))
     return 0
 
 

@@ -143,6 +143,19 @@ def load_clips(data_dir, names, variants=((1.0, False),), untwist=False, smap=No
     return clips
 
 
+def training_variants(time_warp, mirror):
+    """The (speed, mirror) variants of each training clip for --time-warp S1,S2 (extra copies played S times
+    faster) and --mirror (the mirror image of every copy); the clip as it is first. ValueError on a speed that is
+    not > 0 or is 1."""
+    speeds = [float(x) for x in time_warp.split(",") if x.strip()]
+    if any(not sp > 0 or sp == 1.0 for sp in speeds):
+        raise ValueError("--time-warp speeds must be > 0 and not 1")
+    variants = [(1.0, False)] + [(sp, False) for sp in speeds]
+    if mirror:
+        variants += [(sp, True) for sp, _ in list(variants)]
+    return variants
+
+
 def local_input(f):
     """(T, 15·J) frame-major: per joint [pos 3, velocity 3, global_xform 6, angular 3] (the authors' encode_local)."""
     T, J = f["pos"].shape[:2]
@@ -904,12 +917,10 @@ def main(argv=None):
     if args.smoke:
         args.hidden, args.z_local, args.z_global, args.encoder_channels = 16, 8, 4, 16
         args.iterations, args.val_every, args.batch = 4, 2, 4
-    speeds = [float(x) for x in args.time_warp.split(",") if x.strip()]
-    if any(not sp > 0 or sp == 1.0 for sp in speeds):
-        p.error("--time-warp speeds must be > 0 and not 1")
-    variants = [(1.0, False)] + [(sp, False) for sp in speeds]
-    if args.mirror:
-        variants += [(sp, True) for sp, _ in list(variants)]
+    try:
+        variants = training_variants(args.time_warp, args.mirror)
+    except ValueError as e:
+        p.error(str(e))
 
     init_tensors, init_skeleton = None, None
     if args.init_blob:
