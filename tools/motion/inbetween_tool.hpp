@@ -135,13 +135,13 @@ struct inbetween_settings {
     inbetween_method method = inbetween_method::nemf;
     solver_options solver;  // max_iterations = --iters; 0: the encoders' initialisation only (no solve)
     bool lock_feet = false;  // nemf::lock_feet on the hidden frames after the method (any method)
-    float slerp_blend = 0.0f;  // nemf: weight of the SLERP in-between mixed into the hidden frames (0: none)
+    float slerp_blend = 0.0f;  // nemf, direct: weight of the SLERP in-between mixed into the hidden frames (0: none)
     // nemf: start the solver from the in-betweening encoders' z (nemf::direct_latents) when the model has
     // LENM / GENM (weights_format.md §13); false, or a model without them: the plain encoders on the SLERP
     // in-between's features.
     bool warm_start = true;
-    bool mirror_average = false;  // nemf: also in-between the window's mirror image and average it in (twice the cost)
-    // nemf: in-between this many views of the window shifted in time by 0, +s, -s, +2s, -2s, ... frames
+    bool mirror_average = false;  // nemf, direct: also in-between the window's mirror image and average it in (twice the cost)
+    // nemf, direct: in-between this many views of the window shifted in time by 0, +s, -s, +2s, -2s, ... frames
     // (s = time_shift_frames) and average them (run_inbetween); 1: the window alone.
     std::uint32_t time_shift_views = 1;
     std::uint32_t time_shift_frames = 16;
@@ -525,7 +525,8 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
 
 // Runs one method on `target` (window at the model's fps, positions over `skel`) with mask `observed`.
 // direct: nemf::direct_latents (the in-betweening encoders LENM / GENM on the observed frames) -> decode_window
-// -> honour_constraints (-> lock_feet), no iterations; an error when the model lacks LENM / GENM.
+// -> honour_constraints, no iterations, for each view (mirror image, time shifts) as nemf's, then the views'
+// average, the SLERP blend and lock_feet when set; an error when the model lacks LENM / GENM.
 // nemf: SLERP in-between -> its features -> encoders (z = mu; with settings.warm_start and a model with
 // LENM / GENM: direct_latents' z instead) -> solve_latents on the observed frames
 // (target positions left to the solver's FK over the model's skeleton, so bone-length differences between
