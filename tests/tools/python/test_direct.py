@@ -147,6 +147,17 @@ class Command(unittest.TestCase):
                 self.assertAlmostEqual(r["initial"]["%s_direct_cm" % s], r["initial"]["%s_plain_encoders_cm" % s],
                                        places=4)
                 self.assertGreater(r["initial"]["%s_slerp_cm" % s], 0.0)
+                self.assertAlmostEqual(r["initial"]["%s_direct_z_error" % s],
+                                       r["initial"]["%s_plain_encoders_z_error" % s], places=5)
+            self.assertEqual(r["kept"], "last")
+            # quantizing the decoder keeps the in-betweening encoders as they are
+            from nemf_tools import quantize as nq
+            with open(os.path.join(tmp, "model.nemf"), "rb") as f:
+                q = nb.read_blob(nq.requantize(f.read(), "int8"))
+            for k in ("LENM", "GENM"):
+                self.assertEqual(q["encoders"][k]["ops"], got["encoders"][k]["ops"])
+            for t in ("lenm.mu.weight", "genm.encoder.0.residual.0.weight", "lenm.input_std"):
+                np.testing.assert_array_equal(q["tensors"][t], got["tensors"][t])
             self.assertLessEqual(r["best"]["gap30_direct_cm"] + r["best"]["every20_direct_cm"],
                                  r["initial"]["gap30_direct_cm"] + r["initial"]["every20_direct_cm"])
 

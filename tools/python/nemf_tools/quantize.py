@@ -15,7 +15,8 @@ are chosen (nemf_tools.calibrate; per-row max-abs scales in every case):
     none   plain round to nearest (blob.quantize), biases unchanged: the quantizer of the committed
            fixtures and of the library function requantize's default.
 With bias / gptq the f32 biases of the quantized matrices are rewritten. LayerNorm parameters, encoder
-tensors, the skeleton, the skeleton map (SMAP) and the latent prior (PRIO) are copied unchanged (the biases too
+tensors (the in-betweening encoders LENM / GENM too), the skeleton, the skeleton map (SMAP) and the latent prior
+(PRIO) are copied unchanged (the biases too
 with --calibrate none); a blob with any other section (FXPT, which depends on the weights) is refused.
 ``--precision f32`` rewrites the blob unchanged (byte for byte for a blob written by nemf_blob).
 ``--int16-head`` (with int8) keeps the local head and the block it reads in int16 (a blob of mixed precision).
@@ -62,7 +63,7 @@ def requantize(data, precision, calibrate="none", latent_columns="keep", int16_h
     info = nb.read_blob(data)
     # The skeleton map and the latent prior do not depend on the decoder's weights: copied as they are.
     # Anything else (the integer decoder's FXPT, unknown sections) would go stale: refused.
-    kept = {"ARCH", "TENS", "SKEL", "LENC", "GENC", "SMAP", "PRIO"}
+    kept = {"ARCH", "TENS", "SKEL", "LENC", "GENC", "LENM", "GENM", "SMAP", "PRIO"}
     if info["unknown_sections"] or set(info["sections"]) - kept:
         extra = sorted(set(info["unknown_sections"]) | (set(info["sections"]) - kept))
         raise nb.BlobError("the blob has sections this tool does not copy: %s" % ", ".join(extra))
