@@ -4,7 +4,8 @@
 // (the authors' src/evaluation.py) and time per solve. JSON and a markdown table out; benchmarks/plot_inbetween.py draws it.
 //
 //   inbetween_eval --model models/default.nemf --data ../shared/data/mocap/cmu_mb
-//                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf,direct] [--iters 600]
+//                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf,direct,oracle]
+//                  [--iters 600]
 //                  [--no-warm-start]
 //                  [--stride 64] [--max-windows N] [--gaps 10,20,30] [--every 5,10,15,20]
 //                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--mirror-average]
@@ -78,7 +79,9 @@ int main(int argc, char** argv) {
     app.add_option("--model", model_path, "model blob");
     app.add_option("--data", data, "folder of the model's BVH clips (the names in --clips are relative to it)");
     app.add_option("--clips", clips_json, "training report naming validation_clips and train_clips");
-    app.add_option("--methods", methods, "slerp, inertialization, nemf, direct (needs LENM / GENM)")->delimiter(',');
+    app.add_option("--methods", methods,
+                   "slerp, inertialization, nemf, direct (needs LENM / GENM), oracle (the plain encoders' z of the whole "
+                   "true window, no iteration: a reference); each may end in +lock")->delimiter(',');
     app.add_flag("--no-warm-start", no_warm_start,
                  "nemf: start from the plain encoders even when the model has LENM / GENM (default: from their z)");
     app.add_option("--iters", iters, "solver iterations (nemf)")->check(CLI::Range(0u, 1000000u));
@@ -100,25 +103,31 @@ int main(int argc, char** argv) {
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
     // A method, optionally followed by "+lock" (nemf::lock_feet on the hidden frames afterwards).
+    // "oracle": nemf with no iteration from the plain encoders' z of the whole true window (hidden frames
+    // included; inbetween_settings::oracle), the reference of what the decoder reaches from the true motion's z.
     struct method_choice {
         inbetween_method method;
         bool lock;
         std::string label;
+        bool oracle;
     };
     std::vector<method_choice> ms;
     for (const std::string& s : methods) {
         const bool lock = s.size() > 5 && s.compare(s.size() - 5, 5, "+lock") == 0;
-        inbetween_method m;
-        if (!parse_method(lock ? s.substr(0, s.size() - 5) : s, m)) {
+        const std::string base = lock ? s.substr(0, s.size() - 5) : s;
+        const bool oracle = base == "oracle";
+        inbetween_method m = inbetween_method::nemf;
+        if (!oracle && !parse_method(base, m)) {
             std::cerr << "inbetween_eval: unknown method '" << s << "'\n";
             return 2;
         }
-        const bool nemf = m == inbetween_method::nemf, learned = nemf || m == inbetween_method::direct;
-        ms.push_back({m, lock, std::string(method_name(m)) + (learned && mirror_average ? " mirror-average" : "") +
+        const bool nemf = m == inbetween_method::nemf && !oracle, learned = m != inbetween_method::slerp &&
+                                                                            m != inbetween_method::inertialization;
+        ms.push_back({m, lock, std::string(oracle ? "oracle" : method_name(m)) + (learned && mirror_average ? " mirror-average" : "") +
                                    (learned && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
                                    (learned && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
                                    (nemf && no_warm_start ? " no-warm-start" : "") +
-                                   (lock ? "+lock" : "")});
+                                   (lock ? "+lock" : ""), oracle});
     }
     if (stride == 0) {
         std::cerr << "inbetween_eval: --stride must be positive\n";
@@ -249,6 +258,8 @@ int main(int argc, char** argv) {
             is.time_shift_views = time_shifts;
             is.time_shift_frames = shift_frames;
             is.warm_start = !no_warm_start;  // nemf: from the direct z when the model has LENM / GENM
+            is.oracle = mc.oracle;
+            if (mc.oracle) is.solver.max_iterations = 0;
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;
@@ -279,7 +290,8 @@ int main(int argc, char** argv) {
             row["mode"] = st.gap ? "gap" : "every";
             row["value"] = st.value;
             row["method"] = mc.label;
-            row["iterations"] = m == inbetween_method::nemf ? iters : 0;
+            const bool solved = m == inbetween_method::nemf && !mc.oracle;
+            row["iterations"] = solved ? iters : 0;
             row["l2p"] = l2p / n;
             row["l2q"] = l2q / n;
             row["npss"] = npss.value();
@@ -296,7 +308,7 @@ int main(int argc, char** argv) {
             rows.push_back(row);
             char line[512];
             std::snprintf(line, sizeof line, "| %s | %s%s | %.3f | %.3f | %.4f | %.3f (%.3f) | %.3f |\n", st.label().c_str(),
-                          mc.label.c_str(), m == inbetween_method::nemf ? (" " + std::to_string(iters) + " it").c_str() : "",
+                          mc.label.c_str(), solved ? (" " + std::to_string(iters) + " it").c_str() : "",
                           l2p / n, l2q / n, npss.value(), fs / n, fs_gt / n, bench::summarize(times).median);
             md += line;
             std::printf("%s", line);

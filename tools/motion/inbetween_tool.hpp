@@ -145,6 +145,10 @@ struct inbetween_settings {
     // (s = time_shift_frames) and average them (run_inbetween); 1: the window alone.
     std::uint32_t time_shift_views = 1;
     std::uint32_t time_shift_frames = 16;
+    // nemf, benchmarks only (inbetween_eval --methods oracle): z from the plain encoders of the WHOLE target
+    // window, hidden frames included, instead of its SLERP in-between: what the decoder with honour_constraints
+    // reaches from the z of the true motion, a reference no in-betweener has. With max_iterations 0.
+    bool oracle = false;
 };
 
 // The skeleton map's legs (hip, knee, ankle, toe) for nemf::lock_feet, the CMU subset's on a skeleton no map
@@ -471,7 +475,13 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
     result r = slerp_inbetween(target.view(), observed.data(), is, k.parents.data(), k.offsets.data());
     if (!r) return prep_fail(std::string("slerp initialisation: ") + r.message);
     prep_result pr;
-    if (direct || (settings.warm_start && m.has_inbetween_encoders())) {  // direct, or the solver starts from its z
+    if (!direct && settings.oracle) {
+        motion_features f;
+        pr = features_of_window(skel, target, f);
+        if (!pr) return pr;
+        pr = encode_window(m, f, 0, out.z_l, out.z_g);
+        if (!pr) return pr;
+    } else if (direct || (settings.warm_start && m.has_inbetween_encoders())) {  // direct, or the solver starts from its z
         pr = direct_z(m, target, observed, k, out);
         if (!pr) return pr;
         out.warm_started = !direct;
