@@ -173,3 +173,68 @@ TEST_CASE("encode resolves the ops from the blob: bytes changed after create giv
               nemf::status::invalid_model);
     }
 }
+
+// detail::encoder_conv1d computes interior frames (every tap inside the row) without the bounds test, with
+// unrolled loops for 1- and 4-tap kernels at strides 1 and 2. Every output must equal the plain sum over taps
+// in k order with the padding rules of weights_format.md §7 (zero or PyTorch reflect), bit for bit, for any
+// kernel, stride and padding, including rows shorter than the kernel's reach.
+TEST_CASE("encoder conv1d: the interior fast path equals the bounds-checked sum for every shape") {
+    std::uint32_t seed = 12345u;
+    auto uniform = [&seed] {
+        seed = seed * 1664525u + 1013904223u;
+        return static_cast<float>(seed >> 8) / 8388608.0f - 1.0f;
+    };
+    int cases = 0;
+    for (std::uint32_t K : {1u, 2u, 3u, 4u, 5u})
+        for (std::uint32_t S : {1u, 2u, 3u})
+            for (std::uint32_t T : {1u, 2u, 3u, 7u, 16u, 33u})
+                for (std::uint32_t pad : {0u, 1u, 2u})
+                    for (bool reflect : {false, true}) {
+                        if (reflect && pad >= T) continue;  // reflect needs pad < T (§7)
+                        if (T + 2 * pad < K) continue;      // no output frame
+                        nemf::encoder_op_info op;
+                        op.op = nemf::encoder_op::conv1d;
+                        op.in_channels = 3;
+                        op.out_channels = 2;
+                        op.in_frames = T;
+                        op.kernel = K;
+                        op.stride = S;
+                        op.pad_left = pad;
+                        op.pad_right = pad;
+                        op.reflect = reflect;
+                        op.out_frames = (T + 2 * pad - K) / S + 1;
+                        std::vector<float> w(std::size_t{op.out_channels} * op.in_channels * K), b(op.out_channels),
+                            x(std::size_t{op.in_channels} * T);
+                        for (float& v : w) v = uniform();
+                        for (float& v : b) v = uniform();
+                        for (float& v : x) v = uniform();
+                        op.weight = w.data();
+                        op.bias = b.data();
+                        std::vector<float> y(std::size_t{op.out_channels} * op.out_frames, -7.0f), ref(y.size());
+                        nemf::detail::encoder_conv1d(op, x.data(), y.data());
+                        for (std::uint32_t o = 0; o < op.out_channels; ++o)
+                            for (std::uint32_t t = 0; t < op.out_frames; ++t) {
+                                float r = b[o];
+                                for (std::uint32_t i = 0; i < op.in_channels; ++i) {
+                                    float acc = 0.0f;
+                                    for (std::uint32_t k = 0; k < K; ++k) {
+                                        long s = long(t) * long(S) - long(pad) + long(k);
+                                        if (s < 0 || s >= long(T)) {
+                                            if (!reflect) continue;
+                                            s = s < 0 ? -s : 2 * (long(T) - 1) - s;
+                                        }
+                                        acc += w[(std::size_t{o} * op.in_channels + i) * K + k] * x[std::size_t{i} * T + std::size_t(s)];
+                                    }
+                                    r += acc;
+                                }
+                                ref[std::size_t{o} * op.out_frames + t] = r;
+                            }
+                        for (std::size_t n = 0; n < y.size(); ++n) {
+                            INFO("K " << K << " stride " << S << " T " << T << " pad " << pad << " reflect " << reflect
+                                      << " output " << n);
+                            REQUIRE(y[n] == ref[n]);
+                        }
+                        ++cases;
+                    }
+    CHECK(cases > 300);
+}
