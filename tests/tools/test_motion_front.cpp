@@ -50,6 +50,27 @@ void to_library(const pose_sequence& s, library_poses& out) {
     out.offsets.assign(s.skel.offsets.begin(), s.skel.offsets.end());
 }
 
+// The shipped model and CMU 05_01 prepared at 30 fps, both cases' input; load() is false (the case is
+// skipped with a message) when the clip is absent.
+struct shipped_05_01 {
+    nemf_test::aligned_buffer bytes;
+    nemf::model m;
+    bvh_clip clip;
+    prepared_clip prep;
+    bool load() {
+        const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/05_01.bvh";
+        if (!std::ifstream(clip_path).good()) {
+            MESSAGE("skipped: " << clip_path << " is absent");
+            return false;
+        }
+        REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
+        REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
+        REQUIRE(read_bvh_file(clip_path, clip).ok);
+        REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+        return true;
+    }
+};
+
 float max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {
     REQUIRE(a.size() == b.size());
     float d = 0.0f;
@@ -60,19 +81,10 @@ float max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {
 }  // namespace
 
 TEST_CASE("library encoder features and latents match the tools' on CMU 05_01") {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/05_01.bvh";
-    if (!std::ifstream(clip_path).good()) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return;
-    }
-    nemf_test::aligned_buffer bytes;
-    nemf::model m;
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
-    bvh_clip clip;
-    prepared_clip prep;
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
-    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    shipped_05_01 fx;
+    if (!fx.load()) return;
+    const nemf::model& m = fx.m;
+    const prepared_clip& prep = fx.prep;
     const std::uint32_t J = m.arch().num_joints;
     REQUIRE(prep.poses.joints() == J);
     const nemf::encoder_program& lp = m.encoder(nemf::encoder_id::local);
@@ -164,19 +176,10 @@ TEST_CASE("library encoder features and latents match the tools' on CMU 05_01") 
 }
 
 TEST_CASE("reconstruct_clip matches the tools' reconstruct() on CMU 05_01") {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/05_01.bvh";
-    if (!std::ifstream(clip_path).good()) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return;
-    }
-    nemf_test::aligned_buffer bytes;
-    nemf::model m;
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
-    bvh_clip clip;
-    prepared_clip prep;
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
-    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
+    shipped_05_01 fx;
+    if (!fx.load()) return;
+    const nemf::model& m = fx.m;
+    const prepared_clip& prep = fx.prep;
     const std::uint32_t J = m.arch().num_joints;
     library_poses lib;
     to_library(prep.poses, lib);
@@ -192,7 +195,7 @@ TEST_CASE("reconstruct_clip matches the tools' reconstruct() on CMU 05_01") {
             opt.fps = fps;
             opt.stride = stride;
             reconstruction rec;
-            REQUIRE(reconstruct(m, prep, duration_seconds(clip, prep.dropped_first_frame), opt, rec).ok);
+            REQUIRE(reconstruct(m, prep, duration_seconds(fx.clip, prep.dropped_first_frame), opt, rec).ok);
             const std::size_t N = rec.frames;
             std::vector<glm::quat> q(N * J);
             std::vector<glm::vec3> tr(N), pos(N * J), vel(N);
