@@ -13,11 +13,9 @@
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
+#include "shipped_clip.hpp"
 #include "test_support.hpp"
 
-#ifndef NEMF_SHARED_DIR
-#define NEMF_SHARED_DIR "../shared"
-#endif
 
 using namespace nemf::motion;
 
@@ -57,18 +55,7 @@ struct shipped_05_01 {
     nemf::model m;
     bvh_clip clip;
     prepared_clip prep;
-    bool load() {
-        const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/05_01.bvh";
-        if (!std::ifstream(clip_path).good()) {
-            MESSAGE("skipped: " << clip_path << " is absent");
-            return false;
-        }
-        REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
-        REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
-        REQUIRE(read_bvh_file(clip_path, clip).ok);
-        REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
-        return true;
-    }
+    bool load() { return nemf_test::load_model_and_clip("05_01", bytes, m, clip, prep); }
 };
 
 float max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {

@@ -14,13 +14,11 @@
 #include "motion/motion_prep.hpp"
 #include "motion/reconstruct.hpp"
 #include "nemf/nemf.hpp"
+#include "shipped_clip.hpp"
 #include "test_support.hpp"
 
-#ifndef NEMF_SHARED_DIR
-#define NEMF_SHARED_DIR "../shared"
-#endif
-
 using namespace nemf::motion;
+using nemf_test::load_model_and_clip;
 
 namespace {
 double mat_diff(const double* a, const double* b) {
@@ -29,21 +27,6 @@ double mat_diff(const double* a, const double* b) {
     return m;
 }
 bool file_exists(const std::string& p) { return std::ifstream(p).good(); }
-
-// The shipped model and one CMU clip prepared at 30 fps; false (with a message) when the clip is absent.
-bool load_model_and_clip(const char* clip_name, nemf_test::aligned_buffer& bytes, nemf::model& m, bvh_clip& clip,
-                         prepared_clip& prep) {
-    const std::string clip_path = std::string(NEMF_SHARED_DIR) + "/data/mocap/cmu_mb/" + clip_name + ".bvh";
-    if (!file_exists(clip_path)) {
-        MESSAGE("skipped: " << clip_path << " is absent");
-        return false;
-    }
-    REQUIRE(nemf_test::read_file(std::string(NEMF_SOURCE_DIR) + "/models/default.nemf", bytes));
-    REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
-    REQUIRE(read_bvh_file(clip_path, clip).ok);
-    REQUIRE(prepare_cmu(clip, prep, 30.0).ok);
-    return true;
-}
 
 // Mean joint speed (world, m/s) in the output frames within 2 model frames of the window boundaries
 // (each window's first and last frame and the middle of each overlap, where a hard cut switches),
