@@ -98,9 +98,10 @@ class TrainingInputsTest(unittest.TestCase):
         self.assertAlmostEqual(float(self.nt.masked_mean(x, b["mask"][:2])), 1.0, places=6)
 
     def test_quaternions_match_nemf_motion(self):
-        # The torch helpers of --inbetween-fraction against nemf_motion's numpy ones (which motion_prep.hpp mirrors).
+        # The torch rotation helpers (torch_rotations) against nemf_motion's numpy ones (which motion_prep.hpp mirrors).
         np, nt = self.np, self.nt
         from nemf_tools import motion as nm
+        from nemf_tools import torch_rotations as trot
         rng = np.random.default_rng(3)
         q = rng.normal(size=(64, 4))
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
@@ -109,13 +110,13 @@ class TrainingInputsTest(unittest.TestCase):
         m = np.concatenate([m, np.eye(3)[None], np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],
                             np.diag([-1.0, -1, 1])[None], nm.quat_to_mat(np.array([[1e-4, 0.6, 0.8, 0.0]]) /
                                                                         np.linalg.norm([1e-4, 0.6, 0.8, 0.0]))])
-        qt = nt.mat_to_quat(nt.torch.tensor(m)).numpy()
+        qt = trot.mat_to_quat(nt.torch.tensor(m)).numpy()
         np.testing.assert_allclose(qt, nm.mat_to_quat(m), atol=1e-9)
         np.testing.assert_allclose(nt.quat_to_mat(nt.torch.tensor(qt)).numpy(), m, atol=1e-9)
         a, b = qt[:-1], qt[1:]
         for u in (0.0, 0.3, 1.0):
             uu = np.full(a.shape[:-1], u)
-            got = nt.quat_slerp(nt.torch.tensor(a), nt.torch.tensor(b), nt.torch.tensor(uu)).numpy()
+            got = trot.quat_slerp(nt.torch.tensor(a), nt.torch.tensor(b), nt.torch.tensor(uu)).numpy()
             want = nm.slerp(a, b, uu[..., None])
             np.testing.assert_allclose(np.abs((got * want).sum(-1)), 1.0, atol=1e-9)  # same rotation
 
@@ -154,6 +155,7 @@ class InbetweenInputsTest(unittest.TestCase):
     def test_against_nemf_motion(self):
         import numpy as np
         from nemf_tools import motion as nm
+        from nemf_tools import torch_rotations as trot
         from nemf_tools import train as nt
         torch = nt.torch
         clips = nt.load_clips(DATA, ["07_05"])
@@ -171,7 +173,7 @@ class InbetweenInputsTest(unittest.TestCase):
             x_l, x_g = nt.slerp_inputs(b, obs, poses.parents, "orient_vel")
             # The same in numpy: local rotations and root orientation slerped, translation lerped, features.
             rot = feats["rotmat"][:W].copy()
-            rot[:, 0] = nt.six_to_mat(torch.tensor(feats["root_orient"][:W])).numpy()  # the world root rotation
+            rot[:, 0] = trot.six_to_mat(torch.tensor(feats["root_orient"][:W])).numpy()  # the world root rotation
             trans = feats["trans"][:W].copy()
             seen = np.flatnonzero(obs_np)
             for f in range(W):

@@ -62,6 +62,7 @@ from . import blob as nb
 from . import encoders as ne
 from . import motion as nm
 from . import skeleton_map as nsm
+from . import torch_rotations as tr_rot
 from . import train as nt
 
 COMMAND = "PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct"
@@ -173,12 +174,12 @@ class Direct:
             terms["z"] = self.z_term(b, z_l, z_g)
             return terms, lambda_z * terms["z"]
         G, pos, glob = tr.decode(z_l, z_g)
-        rot_gt, root_gt, w = nt.six_to_mat(b["rot"]), nt.six_to_mat(b["root"]), b["mask"]
+        rot_gt, root_gt, w = tr_rot.six_to_mat(b["rot"]), tr_rot.six_to_mat(b["root"]), b["mask"]
         F = torch.nn.functional
         terms = {
-            "rot": nt.masked_mean(nt.geodesic(G, rot_gt), w),
-            "local_rot": nt.masked_mean(nt.geodesic(tr.local_rotations(G), tr.local_rotations(rot_gt)), w),
-            "root": nt.masked_mean(nt.geodesic(nt.six_to_mat(glob[..., 0:6]), root_gt), w),
+            "rot": nt.masked_mean(tr_rot.geodesic(G, rot_gt), w),
+            "local_rot": nt.masked_mean(tr_rot.geodesic(tr.local_rotations(G), tr.local_rotations(rot_gt)), w),
+            "root": nt.masked_mean(tr_rot.geodesic(tr_rot.six_to_mat(glob[..., 0:6]), root_gt), w),
             "pos": nt.masked_mean((pos - b["pos"]).abs(), w),
             "root_vel": nt.masked_mean((glob[..., 6:9] - b["root_vel"]).abs(), w),
             "height": nt.masked_mean((glob[..., 9] - b["height"]).abs(), w),
@@ -339,8 +340,8 @@ def write_golden(args):
     with torch.no_grad():
         z_l, z_g = d.encode(b, obs.unsqueeze(0))
     rot = torch.tensor(f["rotmat"][args.first_frame:args.first_frame + WINDOW], dtype=torch.float64)
-    rot[:, 0] = nt.six_to_mat(torch.tensor(f["root_orient"][args.first_frame:args.first_frame + WINDOW]))
-    q = nt.mat_to_quat(rot)
+    rot[:, 0] = tr_rot.six_to_mat(torch.tensor(f["root_orient"][args.first_frame:args.first_frame + WINDOW]))
+    q = tr_rot.mat_to_quat(rot)
     trans = f["trans"][args.first_frame:args.first_frame + WINDOW]
     J = rot.shape[1]
     with open(args.golden, "wb") as out:

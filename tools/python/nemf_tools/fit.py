@@ -49,17 +49,9 @@ from . import convert as nemf_convert
 from . import motion as nm
 from . import reference as ref
 from . import skeleton_map as nsm
+from .torch_rotations import geodesic, mat_to_quat, quat_slerp, quat_to_mat, six_to_mat
 
 FPS = 30.0
-
-
-six_to_mat = ref.rotation_6d_to_matrix  # rows-6D, the reference's Gram-Schmidt
-
-
-def geodesic(a, b):
-    """Angle (radians) between rotation batches, acos clamped at +-(1 - 1e-7) as the authors' src/nemf/losses.py."""
-    c = ((a * b).sum((-1, -2)) - 1.0) * 0.5
-    return torch.acos(torch.clamp(c, -1.0 + 1e-7, 1.0 - 1e-7))
 
 
 def fk(G, parents, offsets):
@@ -92,7 +84,6 @@ class Targets:
     def between(self, u):
         """Targets at u (0..1) of the way from each fitted frame to the next (frames - 1 of them): rotations
         slerped (shortest arc), positions, velocity and path linear; t moved by 2 u / frames."""
-        from .train import mat_to_quat, quat_slerp, quat_to_mat
         if not hasattr(self, "_q"):
             self._q = mat_to_quat(self.G), mat_to_quat(self.R)
         qG, qR = self._q

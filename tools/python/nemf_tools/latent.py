@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from . import blob as nemf_blob
+from .torch_rotations import geodesic, six_to_mat as rot6d_to_matrix
 
 UP = {"x": 0, "y": 1, "z": 2}
 
@@ -108,19 +109,6 @@ class BlobDecoder:
         s = self.seg[meaning]
         src = head_out[s["head"]]
         return src[:, s["first"]:s["first"] + s["count"]]
-
-
-def rot6d_to_matrix(d6):
-    a1, a2 = d6[..., 0:3], d6[..., 3:6]
-    b1 = F.normalize(a1, dim=-1)
-    b2 = F.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
-    b3 = torch.cross(b1, b2, dim=-1)
-    return torch.stack((b1, b2, b3), dim=-2)
-
-
-def geodesic(A, B):
-    c = ((A * B).sum((-1, -2)) - 1.0) * 0.5
-    return torch.acos(torch.clamp(c, -1.0 + 1e-7, 1.0 - 1e-7))
 
 
 def fk_positions(dec, L):
