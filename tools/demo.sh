@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: build nemf; with each shipped model (the CMU one, then the Bandai Namco
 # one), reconstruct a held-out clip, score the validation clips, sample two new motions, in-between a
-# 1-second gap (NeMF with the default recipe, and SLERP); with the CMU model also interpolate between two
-# clips and re-navigate a walk; draw them. Everything lands in demo_out/; the errors and the per-frame
+# 1-second gap (NeMF with the default recipe, and SLERP); with the CMU model also in-between the gap in one
+# pass (models/default_direct.nemf, --method direct), interpolate between two clips and re-navigate a walk;
+# draw them. Everything lands in demo_out/; the errors and the per-frame
 # decode cost are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,6 +49,10 @@ echo "   image and three time shifts, 25 iterations each, feet locked) and SLERP
   --report "$out/05_01_inbetween_nemf.json"
 "$nemf" inbetween "$model" "$data/05_01.bvh" -o "$out/05_01_inbetween_slerp.bvh" --gap 30 --method slerp \
   --report "$out/05_01_inbetween_slerp.json"
+echo "== the same gap in one pass, no iterations: the in-betweening encoders of models/default_direct.nemf"
+echo "   (--method direct: z from the observed frames, mirror image averaged in, feet locked)"
+"$nemf" inbetween models/default_direct.nemf "$data/05_01.bvh" -o "$out/05_01_inbetween_direct.bvh" --gap 30 \
+  --method direct --report "$out/05_01_inbetween_direct.json"
 echo "== re-navigating the first 128 frames of 05_01 along a 4 m line, a circle of radius 1.5 m and a sine (defaults)"
 for shape in "line --line 4" "circle --circle 1.5" "sine --sine 0.5,4"; do
   set -- $shape
@@ -59,7 +64,8 @@ echo "== pictures"
   --labels "05_01 input,reconstruction (60 fps)" --seconds 4.9
 /usr/bin/python3 -m nemf_tools.plot "$out/sample_1.bvh" "$out/sample_2.bvh" -o "$out/samples.png" --labels "sample 1,sample 2"
 /usr/bin/python3 -m nemf_tools.plot "$out/05_01_inbetween_nemf.bvh" "$out/05_01_inbetween_slerp.bvh" \
-  -o "$out/05_01_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
+  "$out/05_01_inbetween_direct.bvh" -o "$out/05_01_inbetween.png" \
+  --labels "NeMF in-between (gap 30),SLERP in-between,NeMF direct (one pass)"
 /usr/bin/python3 -m nemf_tools.plot "$out/05_01_renavigate_reference.bvh" "$out"/05_01_renavigate_{line,circle,sine}.bvh \
   -o "$out/05_01_renavigate.png" --labels "reference (05_01),line 4 m,circle r 1.5 m,sine 0.5 m / 4 m" \
   --paths ",$out/05_01_renavigate_line.json,$out/05_01_renavigate_circle.json,$out/05_01_renavigate_sine.json"
@@ -96,5 +102,5 @@ else
   echo "   (skipped: needs $bmodel and $bdata)"
 fi
 echo "== results in $out/: 05_01_reconstructed.bvh, 05_01_report.json, validation/*/CLIP.{bvh,json}, sample_1.bvh, sample_2.bvh,"
-echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp}.{bvh,json}, 05_01_renavigate_{line,circle,sine}.{bvh,json},"
+echo "   interpolate_05_01_06_02.bvh, 05_01_inbetween_{nemf,slerp,direct}.{bvh,json}, 05_01_renavigate_{line,circle,sine}.{bvh,json},"
 echo "   05_01.png, samples.png, 05_01_inbetween.png, 05_01_renavigate.png; bandai_*.{bvh,json,png}, bandai_validation/"
