@@ -2,6 +2,7 @@
 // reference (authors' encoder structure, scaled down), argument checks, malformed programs.
 #include <doctest/doctest.h>
 
+#include <cfloat>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -176,8 +177,11 @@ TEST_CASE("encode resolves the ops from the blob: bytes changed after create giv
 
 // detail::encoder_conv1d computes interior frames (every tap inside the row) without the bounds test, with
 // unrolled loops for 1- and 4-tap kernels at strides 1 and 2. Every output must equal the plain sum over taps
-// in k order with the padding rules of weights_format.md §7 (zero or PyTorch reflect), bit for bit, for any
-// kernel, stride and padding, including rows shorter than the kernel's reach.
+// in k order with the padding rules of weights_format.md §7 (zero or PyTorch reflect), for any kernel, stride
+// and padding, including rows shorter than the kernel's reach: to the rounding of the sum, since the compiler
+// may fuse the multiply-adds of one loop and not of the other (GCC 12 for aarch64 does: the values differ in
+// the last bit there; on x86-64 with -march=native they are equal), so within (n + 2) ulp of the sum of the
+// terms' magnitudes, n the terms summed; a wrong tap or padding rule is off by a whole term.
 TEST_CASE("encoder conv1d: the interior fast path equals the bounds-checked sum for every shape") {
     std::uint32_t seed = 12345u;
     auto uniform = [&seed] {
@@ -210,11 +214,13 @@ TEST_CASE("encoder conv1d: the interior fast path equals the bounds-checked sum 
                         for (float& v : x) v = uniform();
                         op.weight = w.data();
                         op.bias = b.data();
-                        std::vector<float> y(std::size_t{op.out_channels} * op.out_frames, -7.0f), ref(y.size());
+                        std::vector<float> y(std::size_t{op.out_channels} * op.out_frames, -7.0f), ref(y.size()),
+                            mag(y.size());
                         nemf::detail::encoder_conv1d(op, x.data(), y.data());
                         for (std::uint32_t o = 0; o < op.out_channels; ++o)
                             for (std::uint32_t t = 0; t < op.out_frames; ++t) {
                                 float r = b[o];
+                                double m = std::fabs(double(b[o]));
                                 for (std::uint32_t i = 0; i < op.in_channels; ++i) {
                                     float acc = 0.0f;
                                     for (std::uint32_t k = 0; k < K; ++k) {
@@ -223,16 +229,20 @@ TEST_CASE("encoder conv1d: the interior fast path equals the bounds-checked sum 
                                             if (!reflect) continue;
                                             s = s < 0 ? -s : 2 * (long(T) - 1) - s;
                                         }
-                                        acc += w[(std::size_t{o} * op.in_channels + i) * K + k] * x[std::size_t{i} * T + std::size_t(s)];
+                                        const float term = w[(std::size_t{o} * op.in_channels + i) * K + k] * x[std::size_t{i} * T + std::size_t(s)];
+                                        acc += term;
+                                        m += std::fabs(double(term));
                                     }
                                     r += acc;
                                 }
                                 ref[std::size_t{o} * op.out_frames + t] = r;
+                                mag[std::size_t{o} * op.out_frames + t] = static_cast<float>(m);
                             }
                         for (std::size_t n = 0; n < y.size(); ++n) {
                             INFO("K " << K << " stride " << S << " T " << T << " pad " << pad << " reflect " << reflect
                                       << " output " << n);
-                            REQUIRE(y[n] == ref[n]);
+                            const double bound = double(op.in_channels * K + 2) * double(FLT_EPSILON) * double(mag[n]);
+                            REQUIRE(std::fabs(double(y[n]) - double(ref[n])) <= bound);
                         }
                         ++cases;
                     }

@@ -16,8 +16,9 @@ namespace detail {
 // One output row's taps at frame t: acc = sum over k of w[k] * x[t * stride - pad_left + k], in k
 // order from 0, taps outside the row skipped (zero padding) or mirrored (reflect). The interior frames
 // (every tap inside the row) run the same sum without the bounds test, unrolled for the usual kernels
-// of 1 and 4 taps, so the compiler can vectorise over t; each output gets the same operations in the
-// same order as on the edge path, so results do not depend on which path computed them.
+// of 1 and 4 taps, so the compiler can vectorise over t. Each output is the same sum in the same order as
+// on the edge path; whether its multiply-adds are fused is the compiler's choice per loop (so the two paths
+// may differ in the last bit where it fuses one and not the other: GCC 12 for aarch64 does).
 inline float encoder_conv_tap_edge(const encoder_op_info& op, const float* w, const float* xi, std::uint32_t t) noexcept {
     const std::uint32_t T = op.in_frames;
     float acc = 0.0f;
