@@ -1,6 +1,6 @@
 """Train the in-betweening encoders of a converted model (issue #22): z = [z_l, z_g] in one pass from a window's
-observed frames, against the model's frozen decoder; write a copy of the blob with them (LENM / GENM,
-weights_format.md §13).
+observed frames, the model's decoder and plain encoders frozen (by default distilled from the plain encoders' z of
+the whole window, below); write a copy of the blob with them (LENM / GENM, weights_format.md §13).
 
     PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct --blob models/default.nemf --out DIR
         [--data DIR] [--minutes M] [--iterations N] [--seed S] [--threads T] [--lambda-z W] [--lambda-decode W]
