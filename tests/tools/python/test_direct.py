@@ -162,5 +162,20 @@ class Command(unittest.TestCase):
                                  r["initial"]["gap30_direct_cm"] + r["initial"]["every20_direct_cm"])
 
 
+    def test_zeroed_hidden_input_is_a_measurement_only(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            self.assertEqual(nd.main(["--blob", str(SHIPPED), "--out", tmp, "--data", str(CMU), "--smoke",
+                                      "--iterations", "1", "--val-every", "1", "--threads", "1",
+                                      "--hidden-input", "zero"]), 0)
+            self.assertFalse(os.path.exists(os.path.join(tmp, "model.nemf")))
+            with open(os.path.join(tmp, "direct_report.json")) as f:
+                r = json.load(f)
+            self.assertEqual(r["config"]["hidden_input"], "zero")
+            self.assertIsNone(r["out_blob"])
+            # zeroing the hidden frames changes iteration 0's z (the plain encoders on the SLERP in-between)
+            self.assertNotAlmostEqual(r["initial"]["gap30_direct_z_error"],
+                                      r["initial"]["gap30_plain_encoders_z_error"], places=4)
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -131,6 +131,7 @@ class Direct:
         self.genm = masked_encoder(self.tr.genc)
         self.global_input = args.global_input
         self.z_scale = (torch.ones(()), torch.ones(()))
+        self.hidden_input = getattr(args, "hidden_input", "slerp")
 
     @torch.no_grad()
     def measure_z_scale(self, train, gen):
@@ -140,11 +141,21 @@ class Direct:
         self.z_scale = (zl.std(0).clamp(min=1e-3), zg.std(0).clamp(min=1e-3))
 
     def inputs(self, b, observed):
-        """The SLERP-filled features of batch b's observed frames (train.slerp_inputs) with the mask channel."""
+        """The SLERP-filled features of batch b's observed frames (train.slerp_inputs) with the mask channel; with
+        hidden_input "zero" the hidden frames' standardised features are 0 instead (a measurement only: the
+        runtime's direct_latents feeds the SLERP in-between)."""
         x_l, x_g = nt.slerp_inputs(b, observed, self.tr.parents, self.global_input)
         st = self.tr.stats
-        return (masked_input(x_l, st["local_mean"], st["local_std"], observed),
-                masked_input(x_g, st["global_mean"], st["global_std"], observed), x_l, x_g)
+        il = masked_input(x_l, st["local_mean"], st["local_std"], observed)
+        ig = masked_input(x_g, st["global_mean"], st["global_std"], observed)
+        if self.hidden_input == "zero":
+            keep = torch.cat([observed.float().unsqueeze(1).expand(-1, il.shape[1] - 1, -1),
+                              torch.ones_like(il[:, :1])], dim=1)
+            il = il * keep
+            keep = torch.cat([observed.float().unsqueeze(1).expand(-1, ig.shape[1] - 1, -1),
+                              torch.ones_like(ig[:, :1])], dim=1)
+            ig = ig * keep
+        return il, ig, x_l, x_g
 
     def encode(self, b, observed):
         il, ig, _, _ = self.inputs(b, observed)
@@ -380,6 +391,9 @@ def main(argv=None):
                         "plane; default on)")
     p.add_argument("--time-warp", default="0.8,1.25", metavar="S1,S2",
                    help="training clips only: add copies played S times faster (as train.py --time-warp)")
+    p.add_argument("--hidden-input", choices=("slerp", "zero"), default="slerp",
+                   help="the hidden frames' features: the SLERP in-between's (what direct_latents feeds), or zero after "
+                        "standardisation (a measurement: no model.nemf is written)")
     p.add_argument("--keep", choices=("last", "best"), default="last",
                    help="write the last iterate, or the one with the lowest validation hidden-frame error")
     p.add_argument("--untwist", action="store_true", help="training clips only: as train.py --untwist")
@@ -508,7 +522,9 @@ def main(argv=None):
         d.genm.load_state_dict(best_state[1])
         kept = best
     blob_path = os.path.join(args.out, "model.nemf")
-    size = write_blob(args.blob, raw, d, blob_path)
+    size = write_blob(args.blob, raw, d, blob_path) if args.hidden_input == "slerp" else 0
+    if not size:
+        blob_path = None
     report = {"command": " ".join([COMMAND] + (argv if argv is not None else sys.argv[1:])),
               "blob": args.blob, "iterations": it, "training_minutes": round(minutes, 2),
               "initial": initial, "best": best, "last": dict(last, iteration=it), "kept": args.keep,
@@ -518,7 +534,7 @@ def main(argv=None):
               "train_clips": train_names, "validation_clips": val.names, "train_windows": len(train),
               "validation_windows": len(val), "seed": args.seed, "threads": args.threads,
               "config": {k: getattr(args, k) for k in ("batch", "lr", "lr_final", "weight_decay", "lambda_local_rot",
-                                                       "lambda_z", "lambda_decode", "mirror", "time_warp", "keep", "untwist", "val_every",
+                                                       "lambda_z", "lambda_decode", "mirror", "time_warp", "hidden_input", "keep", "untwist", "val_every",
                                                        "smoke", "data", "validation")},
               "out_blob": blob_path, "out_blob_bytes": size}
     with open(os.path.join(args.out, "direct_report.json"), "w") as f:
