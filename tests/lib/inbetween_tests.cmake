@@ -44,6 +44,7 @@ if(NEMF_PYTHON_TESTS)
                      -DSHARED=${NEMF_SHARED_DIR} -DDIRECT=${NEMF_DIRECT_WORK}/model.nemf
                      -DWORK=${CMAKE_CURRENT_BINARY_DIR}/direct_cli_work -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/direct_cli_test.cmake)
     set_tests_properties(direct_cli PROPERTIES FIXTURES_REQUIRED direct_model TIMEOUT 600)
+    # the shipped models/default_direct.nemf: default.nemf plus LENM / GENM, --method direct with its defaults
     add_test(NAME direct_model
              COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
                      -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/direct_model_work
