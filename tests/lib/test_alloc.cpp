@@ -15,6 +15,7 @@
 #include "nemf/solver.hpp"
 #include "nemf/renavigate.hpp"
 #include "nemf/inbetween.hpp"
+#include "pose_clip.hpp"
 #include "test_support.hpp"
 #include "decode_support.hpp"
 
@@ -258,34 +259,6 @@ TEST_CASE("encode makes no heap allocation") {
     CHECK(during == 0);
 }
 
-// A smooth synthetic clip for the motion front end: joint j at frame t turned by 0.02 (t + j) rad about
-// axis x (0) or y (1), w-first unit quaternions; the root walking along +z at 1.5 m/s (30 fps), 0.9 m up.
-struct synthetic_clip {
-    std::vector<glm::quat> q;
-    std::vector<glm::vec3> t;
-    std::uint32_t frames, joints;
-    synthetic_clip(std::uint32_t J, std::uint32_t T, int axis) : q(std::size_t{T} * J), t(T), frames(T), joints(J) {
-        for (std::uint32_t f = 0; f < T; ++f) {
-            for (std::uint32_t j = 0; j < J; ++j) {
-                const float a = 0.01f * static_cast<float>(f + j);
-                glm::quat& x = q[std::size_t{f} * J + j];
-                x.w = std::cos(a);
-                x.x = axis == 0 ? std::sin(a) : 0.0f;
-                x.y = axis == 1 ? std::sin(a) : 0.0f;
-                x.z = 0.0f;
-            }
-            t[f] = glm::vec3(0.0f, 0.9f, 0.05f * static_cast<float>(f));
-        }
-    }
-    nemf::pose_view view() const {
-        nemf::pose_view v;
-        v.frames = frames;
-        v.joints = joints;
-        v.local_rotations = q.data();
-        v.root_translations = t.data();
-        return v;
-    }
-};
 
 TEST_CASE("the motion front end (encoder_features, encode_window, the window sampler, reconstruct_clip) makes no heap allocation") {
     nemf_test::aligned_buffer bytes;
@@ -293,7 +266,7 @@ TEST_CASE("the motion front end (encoder_features, encode_window, the window sam
     nemf::model m;
     REQUIRE(nemf::model::create(bytes.data(), bytes.size(), m).ok());
     const std::uint32_t J = m.arch().num_joints, T = 200;
-    synthetic_clip clip(J, T, 0);
+    const nemf_test::pose_clip clip = nemf_test::turning_walk(T, J, 30.0f);
     nemf::pose_view v = clip.view();
     std::vector<float> xl(nemf::encoder_input_floats(m, nemf::encoder_id::local)),
         xg(nemf::encoder_input_floats(m, nemf::encoder_id::global)), zl(m.arch().z_l_size), zg(m.arch().z_g_size);
@@ -341,7 +314,7 @@ TEST_CASE("direct: direct_latents (the in-betweening encoders) makes no heap all
     const std::uint32_t J = m.arch().num_joints, T = 128;
     std::vector<std::uint8_t> observed(T, 1);
     for (std::uint32_t t = 49; t < 79; ++t) observed[t] = 0;
-    synthetic_clip clip(J, T, 1);
+    const nemf_test::pose_clip clip = nemf_test::turning_walk(T, J, 30.0f);
     const nemf::pose_view v = clip.view();
     std::vector<float> zl(m.arch().z_l_size), zg(m.arch().z_g_size);
     nemf_test::aligned_buffer ws(nemf::direct_latents_workspace_size_bytes(m));

@@ -10,18 +10,12 @@
 #include <vector>
 
 #include "nemf/nemf.hpp"
+#include "pose_clip.hpp"
 #include "test_support.hpp"
 
 namespace {
 
-glm::quat wxyz(float w, float x, float y, float z) {
-    glm::quat q;
-    q.w = w;
-    q.x = x;
-    q.y = y;
-    q.z = z;
-    return q;
-}
+using nemf_test::wxyz;
 
 struct shipped {
     nemf_test::aligned_buffer bytes;
@@ -32,30 +26,10 @@ struct shipped {
     }
 };
 
-// A clip of `T` frames: joint j turns about x by 0.01 j t rad per frame, the root walks along +z at 1.5 m/s
-// (0.05 m per frame at 30 fps) and turns about y by 0.02 t rad.
-struct clip {
-    std::uint32_t T, J;
-    std::vector<glm::quat> q;
-    std::vector<glm::vec3> tr;
-    clip(std::uint32_t T_, std::uint32_t J_, float fps) : T(T_), J(J_), q(std::size_t{T_} * J_), tr(T_) {
-        for (std::uint32_t t = 0; t < T; ++t) {
-            for (std::uint32_t j = 0; j < J; ++j) {
-                const float ft = static_cast<float>(t), fj = static_cast<float>(j);
-                const float a = j == 0 ? 0.02f * ft : 0.01f * fj * std::sin(0.1f * ft);
-                q[std::size_t{t} * J + j] = j == 0 ? wxyz(std::cos(a / 2), 0, std::sin(a / 2), 0) : wxyz(std::cos(a / 2), std::sin(a / 2), 0, 0);
-            }
-            tr[t] = glm::vec3(0.0f, 0.9f, 1.5f * static_cast<float>(t) / fps);
-        }
-    }
-    nemf::pose_view view() const {
-        nemf::pose_view v;
-        v.frames = T;
-        v.joints = J;
-        v.local_rotations = q.data();
-        v.root_translations = tr.data();
-        return v;
-    }
+// The test clip (pose_clip.hpp): joint j turns about x by 0.01 j sin(0.1 t) rad, the root walks along +z at
+// 1.5 m/s and turns about y by 0.02 t rad.
+struct clip : nemf_test::pose_clip {
+    clip(std::uint32_t T_, std::uint32_t J_, float fps) : nemf_test::pose_clip(nemf_test::turning_walk(T_, J_, fps)) {}
 };
 
 }  // namespace
