@@ -169,10 +169,13 @@ class Direct:
         z_l, z_g, _ = self.tr.encode(b, False)
         return z_l, z_g
 
-    def z_term(self, b, z_l, z_g):
-        zt_l, zt_g = self.oracle(b)
+    def z_distance(self, z_l, z_g, zt_l, zt_g):
+        """(B,) mean squared distance of z to the target z, each latent divided by its spread (z_scale)."""
         dz = torch.cat([(z_l - zt_l) / self.z_scale[0], (z_g - zt_g) / self.z_scale[1]], dim=1)
-        return (dz ** 2).mean()
+        return (dz ** 2).mean(1)
+
+    def z_term(self, b, z_l, z_g):
+        return self.z_distance(z_l, z_g, *self.oracle(b)).mean()
 
     def losses(self, b, z_l, z_g, lambda_z=0.0, lambda_decode=1.0):
         """lambda_decode x train.Trainer.losses' reconstruction terms of decode(z) against the whole window (no
@@ -247,8 +250,7 @@ class Direct:
                 zo_l, zo_g = self.oracle(b)
                 _, p_oracle, _ = tr.decode(zo_l, zo_g)
                 for name, zl_, zg_ in (("plain_encoders", z_l, z_g), ("direct", zd_l, zd_g)):
-                    dz = torch.cat([(zl_ - zo_l) / self.z_scale[0], (zg_ - zo_g) / self.z_scale[1]], dim=1)
-                    zsums[name] += float((dz ** 2).mean(1).sum())
+                    zsums[name] += float(self.z_distance(zl_, zg_, zo_l, zo_g).sum())
                 for name, p in (("slerp", p_slerp), ("plain_encoders", p_plain), ("direct", p_direct),
                                 ("oracle", p_oracle)):
                     e = (p - truth).norm(dim=-1).mean(-1)  # (B, T)
