@@ -17,6 +17,7 @@
 
 #include "nemf/nemf.hpp"
 #include "nemf/inbetween.hpp"
+#include "pose_clip.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -36,13 +37,13 @@ struct direct_model {
     }
 };
 
-// The golden of nemf_tools.direct --golden (its docstring gives the layout).
+// The golden of nemf_tools.direct --golden (its docstring gives the layout): the window's poses (clip, with
+// the clip's bone offsets), its mask and the PyTorch z.
 struct golden {
     std::uint32_t frames = 0, joints = 0, zl = 0, zg = 0;
     std::vector<std::uint8_t> observed;
-    std::vector<glm::quat> q;
-    std::vector<glm::vec3> t;
-    std::vector<float> offsets, z_l, z_g;
+    nemf_test::pose_clip clip;
+    std::vector<float> z_l, z_g;
     explicit golden(const std::string& path) {
         nemf_test::aligned_buffer b;
         REQUIRE_MESSAGE(nemf_test::read_file(path, b), path);
@@ -68,28 +69,22 @@ struct golden {
             g.x = next();
             g.y = next();
             g.z = next();
-            q.push_back(g);
+            clip.q.push_back(g);
         }
         for (std::size_t f = 0; f < F; ++f) {
             glm::vec3 v;
             v.x = next();
             v.y = next();
             v.z = next();
-            t.push_back(v);
+            clip.tr.push_back(v);
         }
-        for (std::size_t i = 0; i < J * 3; ++i) offsets.push_back(next());
+        for (std::size_t i = 0; i < J * 3; ++i) clip.offsets.push_back(next());
+        clip.T = frames;
+        clip.J = joints;
         for (std::uint32_t i = 0; i < zl; ++i) z_l.push_back(next());
         for (std::uint32_t i = 0; i < zg; ++i) z_g.push_back(next());
     }
-    nemf::pose_view view() const {
-        nemf::pose_view v;
-        v.frames = frames;
-        v.joints = joints;
-        v.local_rotations = q.data();
-        v.root_translations = t.data();
-        v.offsets = offsets.data();
-        return v;
-    }
+    nemf::pose_view view() const { return clip.view(); }
 };
 
 // The largest |a - b|, infinity as soon as one difference is NaN (a plain loop: GCC 12's aarch64 vectoriser
@@ -140,11 +135,11 @@ TEST_CASE("direct golden: nemf::direct_latents gives the PyTorch module's z on a
         golden h = g;
         for (std::uint32_t f = 0; f < h.frames; ++f)
             if (!h.observed[f]) {
-                h.t[f].x = std::numeric_limits<float>::quiet_NaN();
-                h.q[std::size_t{f} * h.joints].w = 0.0f;
-                h.q[std::size_t{f} * h.joints].x = 0.0f;
-                h.q[std::size_t{f} * h.joints].y = 0.0f;
-                h.q[std::size_t{f} * h.joints].z = 0.0f;
+                h.clip.tr[f].x = std::numeric_limits<float>::quiet_NaN();
+                h.clip.q[std::size_t{f} * h.joints].w = 0.0f;
+                h.clip.q[std::size_t{f} * h.joints].x = 0.0f;
+                h.clip.q[std::size_t{f} * h.joints].y = 0.0f;
+                h.clip.q[std::size_t{f} * h.joints].z = 0.0f;
             }
         std::vector<float> p_l(g.zl), p_g(g.zg);
         REQUIRE(nemf::direct_latents(m, h.view(), h.observed.data(), p_l.data(), p_l.size(), p_g.data(), p_g.size(),
@@ -189,10 +184,10 @@ TEST_CASE("direct refusals: no sections, no or one observed frame, a window too 
     // A window longer than the encoders take.
     const std::uint32_t W = m.encoder(nemf::encoder_id::inbetween_local).input_frames;
     REQUIRE(W == g.frames);
-    std::vector<glm::quat> q(g.q);
-    q.insert(q.end(), g.q.begin(), g.q.begin() + g.joints);
-    std::vector<glm::vec3> t(g.t);
-    t.push_back(g.t.back());
+    std::vector<glm::quat> q(g.clip.q);
+    q.insert(q.end(), g.clip.q.begin(), g.clip.q.begin() + g.joints);
+    std::vector<glm::vec3> t(g.clip.tr);
+    t.push_back(g.clip.tr.back());
     std::vector<std::uint8_t> obs(g.observed);
     obs.push_back(1);
     nemf::pose_view longer = g.view();
@@ -220,7 +215,7 @@ TEST_CASE("direct refusals: no sections, no or one observed frame, a window too 
     golden bad = g;
     std::uint32_t f0 = 0;
     while (!bad.observed[f0]) ++f0;
-    bad.t[f0].y = std::numeric_limits<float>::infinity();
+    bad.clip.tr[f0].y = std::numeric_limits<float>::infinity();
     r = run(m, bad.view(), bad.observed.data(), g.zl, g.zg, ws.size());
     CHECK(r.code == nemf::status::non_finite_input);
     CHECK(has(r, "frame"));
