@@ -6,7 +6,7 @@
 //   inbetween_eval --model models/default.nemf --data ../shared/data/mocap/cmu_mb
 //                  --clips models/default_train_report.json [--methods slerp,inertialization,nemf,direct,oracle]
 //                  [--iters 600]
-//                  [--no-warm-start]
+//                  [--no-warm-start] [--oracle-iters N]
 //                  [--stride 64] [--max-windows N] [--gaps 10,20,30] [--every 5,10,15,20]
 //                  [--w-rot 1 --w-pos 10 --w-orient 1 --w-trans 1 --w-prior 0 --lr 0.1] [--mirror-average]
 //                  [--time-shifts N] [--shift-frames S] [--slerp-blend W] [--json out.json] [--markdown out.md]
@@ -69,7 +69,7 @@ int main(int argc, char** argv) {
     std::string model_path = "models/default.nemf", data = "../shared/data/mocap/cmu_mb",
                 clips_json = "models/default_train_report.json", json_out, md_out;
     std::vector<std::string> methods = {"slerp", "inertialization"};
-    unsigned iters = 600, stride = 64, max_windows = 0;
+    unsigned iters = 600, stride = 64, max_windows = 0, oracle_iters = 0;
     std::vector<unsigned> gaps = {10, 20, 30}, intervals = {5, 10, 15, 20};
     nemf::energy_weights weights;
     float learning_rate = 0.1f, slerp_blend = 0.0f;
@@ -86,6 +86,9 @@ int main(int argc, char** argv) {
                  "nemf: start from the plain encoders even when the model has LENM / GENM (default: from their z)");
     app.add_option("--iters", iters, "solver iterations (nemf)")->check(CLI::Range(0u, 1000000u));
     app.add_option("--stride", stride, "window stride in frames")->check(CLI::Range(1u, 100000u));
+    app.add_option("--oracle-iters", oracle_iters,
+                   "oracle: first refine its z by this many solver iterations on the whole true window (default 0)")
+        ->check(CLI::Range(0u, 1000000u));
     app.add_option("--max-windows", max_windows, "at most this many windows per clip (0: all)");
     app.add_option("--gaps", gaps, "gap lengths")->delimiter(',');
     app.add_option("--every", intervals, "keyframe intervals")->delimiter(',');
@@ -103,8 +106,9 @@ int main(int argc, char** argv) {
     app.add_option("--markdown", md_out, "markdown table output");
     CLI11_PARSE(app, argc, argv);
     // A method, optionally followed by "+lock" (nemf::lock_feet on the hidden frames afterwards).
-    // "oracle": nemf with no iteration from the plain encoders' z of the whole true window (hidden frames
-    // included; inbetween_settings::oracle), the reference of what the decoder reaches from the true motion's z.
+    // "oracle": nemf from the plain encoders' z of the whole true window (hidden frames included;
+    // inbetween_settings::oracle), the reference of what the decoder reaches from the true motion's z; with
+    // --oracle-iters N that z is first refined by N solver iterations on every frame of the true window.
     struct method_choice {
         inbetween_method method;
         bool lock;
@@ -123,7 +127,8 @@ int main(int argc, char** argv) {
         }
         const bool nemf = m == inbetween_method::nemf && !oracle, learned = m != inbetween_method::slerp &&
                                                                             m != inbetween_method::inertialization;
-        ms.push_back({m, lock, std::string(oracle ? "oracle" : method_name(m)) + (learned && mirror_average ? " mirror-average" : "") +
+        ms.push_back({m, lock, (oracle ? (oracle_iters ? "oracle refined " + std::to_string(oracle_iters) : std::string("oracle"))
+                                  : std::string(method_name(m))) + (learned && mirror_average ? " mirror-average" : "") +
                                    (learned && time_shifts > 1 ? " time-shifts " + std::to_string(time_shifts) + "x" + std::to_string(shift_frames) : "") +
                                    (learned && slerp_blend > 0.0f ? " slerp-blend " + std::to_string(slerp_blend).substr(0, 4) : "") +
                                    (nemf && no_warm_start ? " no-warm-start" : "") +
@@ -259,7 +264,7 @@ int main(int argc, char** argv) {
             is.time_shift_frames = shift_frames;
             is.warm_start = !no_warm_start;  // nemf: from the direct z when the model has LENM / GENM
             is.oracle = mc.oracle;
-            if (mc.oracle) is.solver.max_iterations = 0;
+            if (mc.oracle) is.solver.max_iterations = oracle_iters;
             double l2p = 0, l2q = 0, fs = 0, fs_gt = 0, gpe = 0;
             npss_sums npss;
             std::vector<double> times;
@@ -291,7 +296,7 @@ int main(int argc, char** argv) {
             row["value"] = st.value;
             row["method"] = mc.label;
             const bool solved = m == inbetween_method::nemf && !mc.oracle;
-            row["iterations"] = solved ? iters : 0;
+            row["iterations"] = solved ? iters : mc.oracle ? oracle_iters : 0;
             row["l2p"] = l2p / n;
             row["l2q"] = l2q / n;
             row["npss"] = npss.value();

@@ -147,7 +147,8 @@ struct inbetween_settings {
     std::uint32_t time_shift_frames = 16;
     // nemf, benchmarks only (inbetween_eval --methods oracle): z from the plain encoders of the WHOLE target
     // window, hidden frames included, instead of its SLERP in-between: what the decoder with honour_constraints
-    // reaches from the z of the true motion, a reference no in-betweener has. With max_iterations 0.
+    // reaches from the z of the true motion, a reference no in-betweener has. max_iterations > 0 refines
+    // that z by solving on every frame of the target (all observed), not only the mask's.
     bool oracle = false;
 };
 
@@ -502,7 +503,8 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         ws.resize(solver_workspace_size_bytes(m, target.frames));
         if (ws.size == 0) return prep_fail("the model cannot be solved over this window (solver_workspace_size_bytes is 0)");
         const auto ts = std::chrono::steady_clock::now();
-        r = solve_latents(m, target.view(false), observed.data(), opt, out.z_l.data(), out.z_g.data(), ws.data, ws.size,
+        const std::vector<std::uint8_t> all(observed.size(), std::uint8_t{1});
+        r = solve_latents(m, target.view(false), settings.oracle ? all.data() : observed.data(), opt, out.z_l.data(), out.z_g.data(), ws.data, ws.size,
                           out.report);
         out.solve_ms = impl::ms_since(ts);
         if (!r) return prep_fail(std::string("solve_latents: ") + r.message);
