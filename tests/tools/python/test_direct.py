@@ -162,6 +162,28 @@ class Command(unittest.TestCase):
                                  r["initial"]["gap30_direct_cm"] + r["initial"]["every20_direct_cm"])
 
 
+    def test_refined_targets_decode_closer_than_the_oracle(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            self.assertEqual(nd.main(["--blob", str(SHIPPED), "--out", tmp, "--data", str(CMU), "--smoke",
+                                      "--iterations", "1", "--val-every", "1", "--threads", "1", "--refine", "5",
+                                      "--stride", "64"]), 0)
+            with open(os.path.join(tmp, "direct_report.json")) as f:
+                r = json.load(f)
+            self.assertEqual((r["config"]["refine"], r["config"]["stride"]), (5, 64))
+            for s in ("gap30", "every20"):
+                # the validation windows' refined targets decode nearer the true window than the encoders' z
+                self.assertLess(r["initial"]["%s_target_cm" % s], r["initial"]["%s_oracle_cm" % s] - 0.05)
+                # and iteration 0 (the plain encoders on the SLERP in-between) is measured against them
+                self.assertGreater(r["initial"]["%s_direct_z_error" % s], 0.0)
+        with tempfile.TemporaryDirectory() as tmp:  # --refine 0: the target is the oracle itself
+            self.assertEqual(nd.main(["--blob", str(SHIPPED), "--out", tmp, "--data", str(CMU), "--smoke",
+                                      "--iterations", "1", "--val-every", "1", "--threads", "1", "--refine", "0",
+                                      "--stride", "64"]), 0)
+            with open(os.path.join(tmp, "direct_report.json")) as f:
+                r = json.load(f)
+            for s in ("gap30", "every20"):
+                self.assertAlmostEqual(r["initial"]["%s_target_cm" % s], r["initial"]["%s_oracle_cm" % s], places=5)
+
     def test_zeroed_hidden_input_is_a_measurement_only(self):
         with tempfile.TemporaryDirectory() as tmp:
             self.assertEqual(nd.main(["--blob", str(SHIPPED), "--out", tmp, "--data", str(CMU), "--smoke",

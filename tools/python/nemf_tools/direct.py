@@ -4,7 +4,7 @@ the whole window, below); write a copy of the blob with them (LENM / GENM, weigh
 
     PYTHONPATH=tools/python /usr/bin/python3 -m nemf_tools.direct --blob models/default.nemf --out DIR
         [--data DIR] [--minutes M] [--iterations N] [--seed S] [--threads T] [--lambda-z W] [--lambda-decode W]
-        [--mirror | --no-mirror] [--time-warp S1,S2] [--keep last|best] [--untwist] [--smoke] ...
+        [--mirror | --no-mirror] [--time-warp S1,S2] [--keep last|best] [--refine N] [--stride S] [--untwist] ...
 
 What it does:
 * model: the blob's decoder (frozen: its tensors are copied into the output unchanged), skeleton and encoder
@@ -26,7 +26,11 @@ What it does:
   no KL term (the encoders give z = mu). Distillation is the default because it is what was measured best
   (docs/inbetweening.md): after 8 minutes on CMU (mirrored clips, lr 1e-4), direct with the mirror average
   and feet locked gave L2P 1.287 / 0.818 at gap 30 / keyframes every 20, both terms 1.316 / 0.823, iteration
-  0 1.358 / 0.835; the decode terms alone had not moved L2P in 6 minutes. Adam, learning rate cosine-decayed to --lr-final × lr over whichever of
+  0 1.358 / 0.835; the decode terms alone had not moved L2P in 6 minutes. --refine N (default 0) distils to
+  the oracle's z after N Adam steps (lr --refine-lr) on the decode terms against the whole window instead, the
+  latents the solver finds on the whole window (they decode closer to it); measured on CMU with N = 10 and
+  --stride 16 in the same budget (50 minutes after 6.8 of refining), direct gave 1.257 / 0.815 against the
+  shipped 1.254 / 0.796: the encoders do not learn the refined latents, so the default stays 0. Adam, learning rate cosine-decayed to --lr-final × lr over whichever of
   --iterations and --minutes ends first; --keep last (default) or best writes the last iterate or the one
   with the lowest validation hidden-frame error.
 * data: train.py's (the clips under --data, the validation clips never trained on, 128-frame windows of
@@ -132,12 +136,51 @@ class Direct:
         self.global_input = args.global_input
         self.z_scale = (torch.ones(()), torch.ones(()))
         self.hidden_input = getattr(args, "hidden_input", "slerp")
+        self.refine_steps = getattr(args, "refine", 0)
+        self.refine_lr = getattr(args, "refine_lr", 0.1)
+        self.targets = {}  # id(WindowSet) -> (z_l, z_g) of every window: the distillation targets (set_targets)
+
+    def refined(self, b):
+        """The distillation target of batch b: the plain encoders' z of the whole true window (oracle), then
+        refine_steps Adam steps (lr refine_lr, each window's z alone) on the decode terms of train.py (losses,
+        lambda_decode 1) against that window: the latents the solver would find on the whole window (the
+        authors' motion reconstruction), which decode closer to it than the encoders' z."""
+        z_l, z_g = self.oracle(b)
+        if self.refine_steps <= 0:
+            return z_l, z_g
+        z_l, z_g = z_l.clone().requires_grad_(True), z_g.clone().requires_grad_(True)
+        opt = torch.optim.Adam([z_l, z_g], lr=self.refine_lr)
+        self.tr.decoder.train(True)  # the folded products, in bfloat16 (train.py --bf16) for speed
+        self.tr.args.bf16 = True
+        B = z_l.shape[0]
+        for _ in range(self.refine_steps):
+            _, loss = self.losses(b, z_l, z_g, 0.0, 1.0)
+            opt.zero_grad()
+            (loss * B).backward()  # each window's gradient as if it were alone (the terms are batch means)
+            opt.step()
+        self.tr.args.bf16 = False
+        return z_l.detach(), z_g.detach()
+
+    def set_targets(self, ws, batch=128):
+        """Compute and keep the targets (refined) of every window of ws, in order."""
+        zl, zg = [], []
+        for s0 in range(0, len(ws), batch):
+            a, g = self.refined(ws.batch(torch.arange(s0, min(len(ws), s0 + batch))))
+            zl.append(a)
+            zg.append(g)
+        self.targets[id(ws)] = (torch.cat(zl), torch.cat(zg))
+
+    def target(self, ws, idx, b):
+        """The targets of windows idx of ws: the stored ones (set_targets) or the oracle's."""
+        t = self.targets.get(id(ws))
+        return (t[0][idx], t[1][idx]) if t is not None else self.oracle(b)
 
     @torch.no_grad()
     def measure_z_scale(self, train, gen):
-        """Per-latent standard deviation of the plain encoders' z over up to 512 training windows (floored at
+        """Per-latent standard deviation of the targets (target) over up to 512 training windows (floored at
         1e-3): the distillation term weighs every latent alike whatever its spread."""
-        zl, zg = self.oracle(train.batch(torch.randperm(len(train), generator=gen)[:512]))
+        idx = torch.randperm(len(train), generator=gen)[:512]
+        zl, zg = self.target(train, idx, train.batch(idx))
         self.z_scale = (zl.std(0).clamp(min=1e-3), zg.std(0).clamp(min=1e-3))
 
     def inputs(self, b, observed):
@@ -174,10 +217,10 @@ class Direct:
         dz = torch.cat([(z_l - zt_l) / self.z_scale[0], (z_g - zt_g) / self.z_scale[1]], dim=1)
         return (dz ** 2).mean(1)
 
-    def z_term(self, b, z_l, z_g):
-        return self.z_distance(z_l, z_g, *self.oracle(b)).mean()
+    def z_term(self, b, z_l, z_g, target=None):
+        return self.z_distance(z_l, z_g, *(target if target is not None else self.oracle(b))).mean()
 
-    def losses(self, b, z_l, z_g, lambda_z=0.0, lambda_decode=1.0):
+    def losses(self, b, z_l, z_g, lambda_z=0.0, lambda_decode=1.0, target=None):
         """lambda_decode x train.Trainer.losses' reconstruction terms of decode(z) against the whole window (no
         KL) + lambda_z x the mean squared difference of z to the plain encoders' z of the whole true window
         (each latent divided by the plain z's spread over training windows; 1 before it is measured)."""
@@ -185,7 +228,7 @@ class Direct:
         if lambda_decode == 0.0:
             zero = torch.zeros(())
             terms = {k: zero for k in ("rot", "local_rot", "root", "pos", "root_vel", "height", "contacts", "kl")}
-            terms["z"] = self.z_term(b, z_l, z_g)
+            terms["z"] = self.z_term(b, z_l, z_g, target)
             return terms, lambda_z * terms["z"]
         G, pos, glob = tr.decode(z_l, z_g)
         rot_gt, root_gt, w = tr_rot.six_to_mat(b["rot"]), tr_rot.six_to_mat(b["root"]), b["mask"]
@@ -202,7 +245,7 @@ class Direct:
             "kl": torch.zeros(()),
         }
         total = lambda_decode * tr.total(terms, 0.0)
-        terms["z"] = self.z_term(b, z_l, z_g) if lambda_z > 0.0 else torch.zeros(())
+        terms["z"] = self.z_term(b, z_l, z_g, target) if lambda_z > 0.0 else torch.zeros(())
         return terms, total + lambda_z * terms["z"]
 
     def modes(self, training):
@@ -229,7 +272,7 @@ class Direct:
         keys[-1] = True
         out = {}
         for setting, obs1 in (("gap30", gap), ("every20", keys)):
-            sums = {"slerp": 0.0, "plain_encoders": 0.0, "direct": 0.0, "oracle": 0.0}
+            sums = {"slerp": 0.0, "plain_encoders": 0.0, "direct": 0.0, "oracle": 0.0, "target": 0.0}
             zsums = {"plain_encoders": 0.0, "direct": 0.0}
             count = 0
             for s0 in range(0, len(val), 16):
@@ -247,12 +290,14 @@ class Direct:
                 _, p_plain, _ = tr.decode(z_l, z_g)
                 zd_l, zd_g = self.lenm(il)[0], self.genm(ig)[0]
                 _, p_direct, _ = tr.decode(zd_l, zd_g)
-                zo_l, zo_g = self.oracle(b)
-                _, p_oracle, _ = tr.decode(zo_l, zo_g)
+                idx = torch.arange(s0, s0 + B)
+                _, p_oracle, _ = tr.decode(*self.oracle(b))
+                zo_l, zo_g = self.target(val, idx, b)
+                _, p_target, _ = tr.decode(zo_l, zo_g)
                 for name, zl_, zg_ in (("plain_encoders", z_l, z_g), ("direct", zd_l, zd_g)):
                     zsums[name] += float(self.z_distance(zl_, zg_, zo_l, zo_g).sum())
                 for name, p in (("slerp", p_slerp), ("plain_encoders", p_plain), ("direct", p_direct),
-                                ("oracle", p_oracle)):
+                                ("oracle", p_oracle), ("target", p_target)):
                     e = (p - truth).norm(dim=-1).mean(-1)  # (B, T)
                     sums[name] += float(e[hidden].sum())
                 count += int(hidden.sum())
@@ -388,6 +433,11 @@ def main(argv=None):
     p.add_argument("--lambda-z", type=float, default=1.0,
                    help="weight of the distillation term: z against the plain encoders' z of the whole true window")
     p.add_argument("--lambda-decode", type=float, default=0.0, help="weight of the decode (reconstruction) terms")
+    p.add_argument("--refine", type=int, default=0, metavar="N",
+                   help="distillation target: the oracle's z after N Adam steps on the decode terms against the whole "
+                        "window (0: the oracle's z)")
+    p.add_argument("--stride", type=int, default=8, help="stride of the training windows in frames")
+    p.add_argument("--refine-lr", type=float, default=0.1, help="learning rate of --refine's steps")
     p.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
                    help="training clips only: add their mirror images (as train.py --mirror; maps with a mirror "
                         "plane; default on)")
@@ -457,7 +507,7 @@ def main(argv=None):
     for n in train_names[:1] + val_names[:1]:
         if list(clips[n][0].parents) != skeleton["parents"]:
             sys.exit("nemf_tools.direct: clip %s has another hierarchy than the blob" % n)
-    train = nt.WindowSet(clips, train_variants, 8, args.global_input, pad=True, parents=skeleton["parents"])
+    train = nt.WindowSet(clips, train_variants, args.stride, args.global_input, pad=True, parents=skeleton["parents"])
     val = nt.WindowSet(clips, val_names, WINDOW // 2, args.global_input, model_offsets=np.asarray(skeleton["offsets"]),
                        parents=skeleton["parents"])
     if len(val) == 0:
@@ -466,6 +516,12 @@ def main(argv=None):
         len(train_names), len(train), len(val.names), len(val), time.time() - t0))
 
     d = Direct(args, tensors, skeleton)
+    if args.refine > 0 and args.lambda_z > 0.0:
+        t1 = time.time()
+        d.set_targets(val)
+        d.set_targets(train)
+        print("targets: the oracle's z refined by %d steps for %d + %d windows; %.1f s" % (
+            args.refine, len(train), len(val), time.time() - t1))
     d.measure_z_scale(train, torch.Generator().manual_seed(args.seed + 1))
     params = list(d.lenm.parameters()) + list(d.genm.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
@@ -495,7 +551,8 @@ def main(argv=None):
             for g in opt.param_groups:
                 g["lr"] = lr
             z_l, z_g = d.encode(b, obs)
-            terms, loss = d.losses(b, z_l, z_g, args.lambda_z, args.lambda_decode)
+            terms, loss = d.losses(b, z_l, z_g, args.lambda_z, args.lambda_decode,
+                                   d.target(train, idx, b) if args.lambda_z > 0.0 else None)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -536,7 +593,7 @@ def main(argv=None):
               "train_clips": train_names, "validation_clips": val.names, "train_windows": len(train),
               "validation_windows": len(val), "seed": args.seed, "threads": args.threads,
               "config": {k: getattr(args, k) for k in ("batch", "lr", "lr_final", "weight_decay", "lambda_local_rot",
-                                                       "lambda_z", "lambda_decode", "mirror", "time_warp", "hidden_input", "keep", "untwist", "val_every",
+                                                       "lambda_z", "lambda_decode", "refine", "refine_lr", "stride", "mirror", "time_warp", "hidden_input", "keep", "untwist", "val_every",
                                                        "smoke", "data", "validation")},
               "out_blob": blob_path, "out_blob_bytes": size}
     with open(os.path.join(args.out, "direct_report.json"), "w") as f:
