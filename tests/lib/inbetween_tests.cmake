@@ -50,6 +50,14 @@ if(NEMF_PYTHON_TESTS)
                      -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/direct_model_work
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/direct_model_test.cmake)
     set_tests_properties(direct_model PROPERTIES ENVIRONMENT PYTHONPATH=${NEMF_PYTHON_PATH} TIMEOUT 300)
+    # the same for models/bandai_direct.nemf (bandai.nemf plus LENM / GENM; its map has no mirror plane)
+    add_test(NAME direct_model_bandai
+             COMMAND ${CMAKE_COMMAND} -DNEMF=$<TARGET_FILE:nemf_cli> -DPYTHON=${NEMF_PYTHON} -DSOURCE=${PROJECT_SOURCE_DIR}
+                     -DSHARED=${NEMF_SHARED_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/direct_model_bandai_work
+                     -DPLAIN=${PROJECT_SOURCE_DIR}/models/bandai.nemf -DDIRECT=${PROJECT_SOURCE_DIR}/models/bandai_direct.nemf
+                     -DCLIP=${NEMF_SHARED_DIR}/data/mocap/bandai/dataset-1/dataset-1_walk_proud_001.bvh -DMIRROR=False
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/direct_model_test.cmake)
+    set_tests_properties(direct_model_bandai PROPERTIES ENVIRONMENT PYTHONPATH=${NEMF_PYTHON_PATH} TIMEOUT 300)
   endif()
   if(TARGET test_alloc)
     add_test(NAME no_allocation_in_direct COMMAND test_alloc "--test-case=direct*")
