@@ -92,12 +92,17 @@ if [ -f "$bmodel" ] && [ -d "$bdata" ]; then
   "$nemf" inbetween "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_inbetween_nemf.bvh" --gap 30 --report "$out/bandai_inbetween_nemf.json"
   "$nemf" inbetween "$bmodel" "$bdata/$bclip.bvh" -o "$out/bandai_inbetween_slerp.bvh" --gap 30 --method slerp \
     --report "$out/bandai_inbetween_slerp.json"
+  echo "== the same gap in one pass, no iterations: the in-betweening encoders of models/bandai_direct.nemf"
+  "$nemf" inbetween models/bandai_direct.nemf "$bdata/$bclip.bvh" -o "$out/bandai_inbetween_direct.bvh" --gap 30 \
+    --method direct --report "$out/bandai_inbetween_direct.json"
   /usr/bin/python3 -m nemf_tools.plot "$bdata/$bclip.bvh" "$out/bandai_walk_proud_reconstructed.bvh" -o "$out/bandai_walk_proud.png" \
     --labels "walk (proud) input,reconstruction"
   /usr/bin/python3 -m nemf_tools.plot "$out/bandai_sample_1.bvh" "$out/bandai_sample_2.bvh" -o "$out/bandai_samples.png" \
     --labels "Bandai sample 1,Bandai sample 2"
   /usr/bin/python3 -m nemf_tools.plot "$out/bandai_inbetween_nemf.bvh" "$out/bandai_inbetween_slerp.bvh" \
     -o "$out/bandai_inbetween.png" --labels "NeMF in-between (gap 30),SLERP in-between"
+  /usr/bin/python3 -m nemf_tools.plot "$out/bandai_inbetween_direct.bvh" "$out/bandai_inbetween_slerp.bvh" \
+    -o "$out/bandai_inbetween_direct.png" --labels "one-pass in-between (gap 30),SLERP in-between"
 else
   echo "   (skipped: needs $bmodel and $bdata)"
 fi
