@@ -40,7 +40,7 @@ struct direct_model {
 // The golden of nemf_tools.direct --golden (its docstring gives the layout): the window's poses (clip, with
 // the clip's bone offsets), its mask and the PyTorch z.
 struct golden {
-    std::uint32_t frames = 0, joints = 0, zl = 0, zg = 0;
+    std::uint32_t zl = 0, zg = 0;  // the window is clip.T frames of clip.J joints
     std::vector<std::uint8_t> observed;
     nemf_test::pose_clip clip;
     std::vector<float> z_l, z_g;
@@ -49,11 +49,11 @@ struct golden {
         REQUIRE_MESSAGE(nemf_test::read_file(path, b), path);
         REQUIRE(b.size() > 20);
         REQUIRE(std::memcmp(b.data(), "NDGZ", 4) == 0);
-        frames = nemf_test::get_u32(b.data() + 4);
-        joints = nemf_test::get_u32(b.data() + 8);
+        clip.T = nemf_test::get_u32(b.data() + 4);
+        clip.J = nemf_test::get_u32(b.data() + 8);
         zl = nemf_test::get_u32(b.data() + 12);
         zg = nemf_test::get_u32(b.data() + 16);
-        const std::size_t F = frames, J = joints;
+        const std::size_t F = clip.T, J = clip.J;
         REQUIRE(b.size() == 20 + 4 * (F + F * J * 4 + F * 3 + J * 3 + zl + zg));
         const unsigned char* p = b.data() + 20;
         auto next = [&]() {
@@ -79,8 +79,6 @@ struct golden {
             clip.tr.push_back(v);
         }
         for (std::size_t i = 0; i < J * 3; ++i) clip.offsets.push_back(next());
-        clip.T = frames;
-        clip.J = joints;
         for (std::uint32_t i = 0; i < zl; ++i) z_l.push_back(next());
         for (std::uint32_t i = 0; i < zg; ++i) z_g.push_back(next());
     }
@@ -124,7 +122,7 @@ TEST_CASE("direct golden: nemf::direct_latents gives the PyTorch module's z on a
         CHECK(el < 2e-3 * (1.0 + max_abs(g.z_l)));
         CHECK(eg < 2e-3 * (1.0 + max_abs(g.z_g)));
         // The mask matters: all frames observed gives another z (this model's mask weights are not zero).
-        std::vector<std::uint8_t> all(g.frames, 1);
+        std::vector<std::uint8_t> all(g.clip.T, 1);
         std::vector<float> a_l(g.zl), a_g(g.zg);
         REQUIRE(nemf::direct_latents(m, g.view(), all.data(), a_l.data(), a_l.size(), a_g.data(), a_g.size(), ws.data(),
                                      ws.size()).ok());
@@ -133,13 +131,13 @@ TEST_CASE("direct golden: nemf::direct_latents gives the PyTorch module's z on a
         CHECK(max_abs(a_l, z_l) > 4e-3 * (1.0 + max_abs(g.z_l)));  // beyond the tolerance above
         // Hidden frames are not read: poison them and get the same z.
         golden h = g;
-        for (std::uint32_t f = 0; f < h.frames; ++f)
+        for (std::uint32_t f = 0; f < h.clip.T; ++f)
             if (!h.observed[f]) {
                 h.clip.tr[f].x = std::numeric_limits<float>::quiet_NaN();
-                h.clip.q[std::size_t{f} * h.joints].w = 0.0f;
-                h.clip.q[std::size_t{f} * h.joints].x = 0.0f;
-                h.clip.q[std::size_t{f} * h.joints].y = 0.0f;
-                h.clip.q[std::size_t{f} * h.joints].z = 0.0f;
+                h.clip.q[std::size_t{f} * h.clip.J].w = 0.0f;
+                h.clip.q[std::size_t{f} * h.clip.J].x = 0.0f;
+                h.clip.q[std::size_t{f} * h.clip.J].y = 0.0f;
+                h.clip.q[std::size_t{f} * h.clip.J].z = 0.0f;
             }
         std::vector<float> p_l(g.zl), p_g(g.zg);
         REQUIRE(nemf::direct_latents(m, h.view(), h.observed.data(), p_l.data(), p_l.size(), p_g.data(), p_g.size(),
@@ -170,7 +168,7 @@ TEST_CASE("direct refusals: no sections, no or one observed frame, a window too 
     CHECK(r.code == nemf::status::bad_argument);
     CHECK(has(r, "no in-betweening encoders (LENM, GENM"));
 
-    std::vector<std::uint8_t> none(g.frames, 0), one(g.frames, 0), two(g.frames, 0);
+    std::vector<std::uint8_t> none(g.clip.T, 0), one(g.clip.T, 0), two(g.clip.T, 0);
     one[5] = 1;
     two[5] = two[100] = 1;
     r = run(m, g.view(), none.data(), g.zl, g.zg, ws.size());
@@ -183,9 +181,9 @@ TEST_CASE("direct refusals: no sections, no or one observed frame, a window too 
 
     // A window longer than the encoders take.
     const std::uint32_t W = m.encoder(nemf::encoder_id::inbetween_local).input_frames;
-    REQUIRE(W == g.frames);
+    REQUIRE(W == g.clip.T);
     std::vector<glm::quat> q(g.clip.q);
-    q.insert(q.end(), g.clip.q.begin(), g.clip.q.begin() + g.joints);
+    q.insert(q.end(), g.clip.q.begin(), g.clip.q.begin() + g.clip.J);
     std::vector<glm::vec3> t(g.clip.tr);
     t.push_back(g.clip.tr.back());
     std::vector<std::uint8_t> obs(g.observed);
@@ -209,7 +207,7 @@ TEST_CASE("direct refusals: no sections, no or one observed frame, a window too 
     r = run(m, g.view(), nullptr, g.zl, g.zg, ws.size());
     CHECK(r.code == nemf::status::null_argument);
     nemf::pose_view wrong = g.view();
-    wrong.joints = g.joints - 1;
+    wrong.joints = g.clip.J - 1;
     CHECK(run(m, wrong, g.observed.data(), g.zl, g.zg, ws.size()).code == nemf::status::bad_argument);
     // A non-finite observed frame is refused, with its frame.
     golden bad = g;

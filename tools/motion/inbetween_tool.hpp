@@ -503,9 +503,10 @@ inline prep_result run_inbetween_with(const model& m, const skeleton& skel, cons
         ws.resize(solver_workspace_size_bytes(m, target.frames));
         if (ws.size == 0) return prep_fail("the model cannot be solved over this window (solver_workspace_size_bytes is 0)");
         const auto ts = std::chrono::steady_clock::now();
-        const std::vector<std::uint8_t> all(observed.size(), std::uint8_t{1});
-        r = solve_latents(m, target.view(false), settings.oracle ? all.data() : observed.data(), opt, out.z_l.data(), out.z_g.data(), ws.data, ws.size,
-                          out.report);
+        std::vector<std::uint8_t> all;  // the oracle solves on every frame of the target
+        if (settings.oracle) all.assign(observed.size(), std::uint8_t{1});
+        r = solve_latents(m, target.view(false), settings.oracle ? all.data() : observed.data(), opt, out.z_l.data(),
+                          out.z_g.data(), ws.data, ws.size, out.report);
         out.solve_ms = impl::ms_since(ts);
         if (!r) return prep_fail(std::string("solve_latents: ") + r.message);
         out.energy.resize(std::min<std::size_t>(out.energy.size(), out.report.iterations));

@@ -30,9 +30,10 @@ What it does:
   the oracle's z after N Adam steps (lr --refine-lr) on the decode terms against the whole window instead, the
   latents the solver finds on the whole window (they decode closer to it); measured on CMU with N = 10 and
   --stride 16 in the same budget (50 minutes after 6.8 of refining), direct gave 1.257 / 0.815 against the
-  shipped 1.254 / 0.796: the encoders do not learn the refined latents, so the default stays 0. Adam, learning rate cosine-decayed to --lr-final × lr over whichever of
-  --iterations and --minutes ends first; --keep last (default) or best writes the last iterate or the one
-  with the lowest validation hidden-frame error.
+  shipped 1.254 / 0.796: the encoders do not learn the refined latents, so the default stays 0.
+  Adam, learning rate cosine-decayed to --lr-final × lr over whichever of --iterations and --minutes ends
+  first; --keep last (default) or best writes the last iterate or the one with the lowest validation
+  hidden-frame error.
 * data: train.py's (the clips under --data, the validation clips never trained on, 128-frame windows of
   stride 8, --untwist as there, --skeleton-map, --validation); the training clips also mirrored (--mirror,
   default on where the map has a mirror plane) and played 0.8 and 1.25 times as fast (--time-warp, as
@@ -153,12 +154,14 @@ class Direct:
         self.tr.decoder.train(True)  # the folded products, in bfloat16 (train.py --bf16) for speed
         self.tr.args.bf16 = True
         B = z_l.shape[0]
-        for _ in range(self.refine_steps):
-            _, loss = self.losses(b, z_l, z_g, 0.0, 1.0)
-            opt.zero_grad()
-            (loss * B).backward()  # each window's gradient as if it were alone (the terms are batch means)
-            opt.step()
-        self.tr.args.bf16 = False
+        try:
+            for _ in range(self.refine_steps):
+                _, loss = self.losses(b, z_l, z_g, 0.0, 1.0)
+                opt.zero_grad()
+                (loss * B).backward()  # each window's gradient as if it were alone (the terms are batch means)
+                opt.step()
+        finally:
+            self.tr.args.bf16 = False
         return z_l.detach(), z_g.detach()
 
     def set_targets(self, ws, batch=128):
@@ -170,10 +173,13 @@ class Direct:
             zg.append(g)
         self.targets[id(ws)] = (torch.cat(zl), torch.cat(zg))
 
-    def target(self, ws, idx, b):
-        """The targets of windows idx of ws: the stored ones (set_targets) or the oracle's."""
+    def target(self, ws, idx, b, oracle=None):
+        """The targets of windows idx of ws (batch b): the stored ones (set_targets), else the oracle's z
+        (`oracle` when the caller has it already)."""
         t = self.targets.get(id(ws))
-        return (t[0][idx], t[1][idx]) if t is not None else self.oracle(b)
+        if t is not None:
+            return t[0][idx], t[1][idx]
+        return oracle if oracle is not None else self.oracle(b)
 
     @torch.no_grad()
     def measure_z_scale(self, train, gen):
@@ -290,10 +296,11 @@ class Direct:
                 _, p_plain, _ = tr.decode(z_l, z_g)
                 zd_l, zd_g = self.lenm(il)[0], self.genm(ig)[0]
                 _, p_direct, _ = tr.decode(zd_l, zd_g)
-                idx = torch.arange(s0, s0 + B)
-                _, p_oracle, _ = tr.decode(*self.oracle(b))
-                zo_l, zo_g = self.target(val, idx, b)
-                _, p_target, _ = tr.decode(zo_l, zo_g)
+                zo = self.oracle(b)
+                _, p_oracle, _ = tr.decode(*zo)
+                zt = self.target(val, torch.arange(s0, s0 + B), b, zo)
+                p_target = p_oracle if zt is zo else tr.decode(*zt)[1]
+                zo_l, zo_g = zt
                 for name, zl_, zg_ in (("plain_encoders", z_l, z_g), ("direct", zd_l, zd_g)):
                     zsums[name] += float(self.z_distance(zl_, zg_, zo_l, zo_g).sum())
                 for name, p in (("slerp", p_slerp), ("plain_encoders", p_plain), ("direct", p_direct),
